@@ -1,0 +1,14 @@
+# Measured actuator state, Pixhawk -> NUC (/pixhawk/actuator_state).
+# Rotor and arm order as in ActuatorCommand.msg.
+
+# stamp: sim time of the measurement; frame_id: body frame ("base_link", FLU).
+std_msgs/Header header
+
+# Measured rotor speeds, rad/s (non-negative; the spin direction is fixed per rotor by vehicle.rotor_spin).
+float64[12] rotor_speed
+
+# Measured tilt angles alpha_i about the arm axes, rad, unwrapped (continuous joints).
+float64[6] tilt_angle
+
+# Measured tilt rates d(alpha_i)/dt, rad/s.
+float64[6] tilt_rate

@@ -1,0 +1,36 @@
+# Controller (LQRI | PID) and differential allocation, ROS 2 parameter file.
+# Gains: OMAV paper Table 5 (experimental values), the same value on each axis where the table gives
+# one number.
+/**:
+  ros__parameters:
+    controller:
+      type: lqri                       # lqri | pid.
+      max_state_age: 0.05              # s: older state or reference is rejected (hold position).
+      integrator_limit_position: 0.5   # m s, anti-windup bound per axis. ASSUMPTION (not in the paper).
+      integrator_limit_attitude: 0.5   # rad s, anti-windup bound per axis. ASSUMPTION.
+    lqri:                              # Table 5, LQRI: Q = diag(...) per axis, R = diag(r_f, r_tau).
+      k_p: [200.0, 200.0, 200.0]
+      k_p_i: [50.0, 50.0, 50.0]
+      k_v: [100.0, 100.0, 100.0]
+      k_a: [0.0, 0.0, 0.0]
+      k_R: [100.0, 100.0, 100.0]
+      k_R_i: [100.0, 100.0, 100.0]
+      k_omega: [200.0, 200.0, 200.0]
+      k_psi: [0.0, 0.0, 0.0]
+      r_f: [1.0, 1.0, 0.2]
+      r_tau: [1.0, 1.0, 1.0]
+    pid:                               # Table 5, PID (eq. 30).
+      k_p: [5.0, 5.0, 5.0]
+      k_p_i: [0.3, 0.3, 0.3]
+      k_v: [1.0, 1.0, 1.0]
+      k_R: [3.5, 3.5, 3.5]
+      k_R_i: [0.3, 0.3, 0.3]
+      k_omega: [0.8, 0.8, 0.8]
+    allocation:                        # Table 5, allocation; eqs. 34-36.
+      k_alpha: 1000.0
+      v_alpha: 1.0                     # rad/s
+      v_omega: 250.0                   # rad/s^2
+      rotor_acceleration_max: 20000.0  # rad/s^2. ASSUMPTION: not in the paper (0 -> w_max in ~60 ms).
+      efficient_configuration: true
+      unwinding: true
+      singularity_bias: true

@@ -1,0 +1,18 @@
+# State estimator (EKF + Savitzky-Golay), ROS 2 parameter file. These are the filter's assumed noise
+# figures; the plant's true sensor noise is set separately in sim.yaml (defaults equal).
+/**:
+  ros__parameters:
+    estimator:
+      accel_noise_density: 2.3e-3      # m/s^2/sqrt(Hz), as sim.imu (ASSUMPTION there).
+      gyro_noise_density: 2.4e-4       # rad/s/sqrt(Hz).
+      accel_bias_random_walk: 1.0e-4   # m/s^3/sqrt(Hz).
+      gyro_bias_random_walk: 1.0e-5    # rad/s^2/sqrt(Hz).
+      mocap_position_std: 5.0e-4       # m.
+      mocap_attitude_std: 1.7e-3       # rad.
+      mocap_latency: 0.015             # s, compensated by buffering states and re-propagating.
+      outlier_chi2_threshold: 27.86    # chi-square quantile 0.9999 for 6 degrees of freedom.
+      outlier_reset_count: 10          # consecutive rejected poses (0.5 s at 20 Hz) -> reset to mocap.
+      coast_after: 0.15                # s without mocap: COASTING (three missed 20 Hz poses).
+      invalid_after: 1.0               # s without mocap: INVALID.
+      savgol_window: 11                # IMU samples (0.1 s at 100 Hz). Section 5.3: first-order SG.
+      savgol_order: 1                  # Section 5.3: first-order Savitzky-Golay filter.

@@ -1,0 +1,36 @@
+# Simulation: rates, sensor models and initial state of the plant (ROS 2 parameter file).
+# Rates are in Hz; each must divide the physics rate into a whole number of steps.
+/**:
+  ros__parameters:
+    sim:
+      seed: 0                          # seed of the plant's noise generator (same seed: same streams).
+      lockstep: true                   # plant advances only after the command for the tick arrived.
+      physics_rate: 1000.0             # Hz. ARCHITECTURE.md: physics at 1 kHz.
+      control_rate: 100.0              # Hz. Paper section 5.2: references at 100 Hz, EKF at 102 Hz;
+                                       # the control loop runs at the IMU/estimator rate.
+      imu_rate: 100.0                  # Hz. Section 5.2 fuses the IMU at ~102 Hz; 100 Hz divides 1 kHz.
+      mocap_rate: 20.0                 # Hz. Section 5.2: Vicon poses at 20 Hz.
+      reference_rate: 100.0            # Hz. Section 5.2: references sampled at 100 Hz.
+      command_timeout: 0.1             # s sim time without a command: hold the last one, then ramp down.
+      failsafe_ramp_time: 2.0          # s to ramp rotor speeds to zero after the timeout.
+      lockstep_wall_timeout: 10.0      # s wall clock before a waiting plant says which topic it waits for.
+      imu:
+        # ASSUMPTION (all imu values): the paper names the IMU (ADIS16448, Table 4) but no noise
+        # figures; these are of the order of that class of IMU. No vibration is modelled.
+        accel_noise_density: 2.3e-3    # m/s^2/sqrt(Hz) (~0.23 mg/sqrt(Hz)).
+        gyro_noise_density: 2.4e-4     # rad/s/sqrt(Hz) (~0.0135 deg/s/sqrt(Hz)).
+        accel_bias_random_walk: 1.0e-4 # m/s^3/sqrt(Hz).
+        gyro_bias_random_walk: 1.0e-5  # rad/s^2/sqrt(Hz).
+        accel_bias_initial_std: 0.05   # m/s^2, initial bias drawn once per run.
+        gyro_bias_initial_std: 0.005   # rad/s.
+      mocap:
+        # ASSUMPTION (all mocap values): Vicon noise and latency are not given in the paper.
+        position_std: 5.0e-4           # m (sub-millimetre marker tracking).
+        attitude_std: 1.7e-3           # rad (0.1 deg).
+        latency: 0.015                 # s (processing plus the wireless link of section 5.2).
+      initial:
+        position: [0.0, 0.0, 1.0]      # m, world ENU: 1 m above the floor of the 4 x 4 x 3 m volume.
+        rpy_deg: [0.0, 0.0, 0.0]       # deg, roll, pitch, yaw.
+        tilt_angle: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # rad; 6.283185307179586 starts a wound arm.
+        hover: true                    # rotors start at the hover allocation of the initial attitude.
+        rotor_speed: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # rad/s, if hover false.

@@ -1,0 +1,40 @@
+# OMAV vehicle parameters (ROS 2 parameter file; every node reads it: --ros-args --params-file).
+# Source of each value in its comment. "Table 4" etc. refer to the OMAV paper
+# (shared/papers/omav_tiltrotor_design_and_control.txt). ASSUMPTION marks a value the paper does not
+# give, with the reason for the number chosen. Doubles must be written with a decimal point:
+# ROS 2 parameters are typed and 4 would be an integer.
+/**:
+  ros__parameters:
+    vehicle:
+      mass: 4.27                       # kg. Table 4, total system mass (also section 5.1).
+      inertia: [0.086, 0.088, 0.16]    # kg m^2. Table 4 ("primary components, from CAD"); products of
+                                       # inertia neglected (section 2.2).
+      com_offset: [0.0, 0.0, 0.0]      # m. Section 2.2: tilt axes intersect the body origin, COM there.
+      gravity: 9.81                    # m/s^2. Table 1, g = 9.81.
+      arm_length: 0.3                  # m. Table 4, arm length l.
+      arm_angles_deg: [30.0, 90.0, 150.0, 210.0, 270.0, 330.0]  # deg. Section 3.3 / Fig. 5:
+                                       # gamma = pi/6 * [1, 3, 5, 7, 9, 11].
+      arm_inclination_deg: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]     # deg. Section 5.1: arms equally spaced
+                                       # in the x_B-y_B plane (beta = 0 in eq. 57, Table 2 cost 1).
+      rotor_thrust_coefficient: 7.1e-6 # N s^2/rad^2. Table 4, c_f (c_f * 1250^2 = 11.1 N = f_ri,max).
+      rotor_drag_coefficient: 0.016    # m (drag torque = c_d * thrust). ASSUMPTION: not in the paper;
+                                       # 0.016 m is the moment constant RotorS uses for its multicopters,
+                                       # typical of 8-10 in propellers.
+      rotor_spin: [1, -1, 1, -1, 1, -1, -1, 1, -1, 1, -1, 1]  # s_i of rotors 1..12 (1..6 upper,
+                                       # 7..12 lower). Section 3.3: upper and lower counter-rotate and
+                                       # upper directions alternate between adjacent arms. ASSUMPTION:
+                                       # which arm starts with +1 is not given.
+      rotor_speed_min: 200.0           # rad/s. ASSUMPTION: not in the paper. ESCs keep the rotors at an
+                                       # idle speed in flight; 200 rad/s (0.28 N, 16% of w_max) keeps the
+                                       # differential allocation (which scales with w) well conditioned.
+      rotor_speed_max: 1250.0          # rad/s. Table 4, w_max.
+      rotor_time_constant: 0.02        # s. ASSUMPTION: the paper assumes negligible rotor transients
+                                       # (section 2.2); 20 ms is typical of a 9 in propeller on a
+                                       # 2315-size motor and lets the simulation show the lag.
+      rotor_axial_offset: 0.035        # m. ASSUMPTION: upper/lower rotor spacing along the rotor axis is
+                                       # not given; only the MuJoCo geometry uses it (thrust acts along the
+                                       # axis, so the offset changes no moment).
+      tilt_time_constant: 0.05         # s, tau_alpha of eq. (10). ASSUMPTION: not given in the paper;
+                                       # 50 ms is a stiff position loop of a Dynamixel XL430 servo.
+      tilt_rate_max: 5.9               # rad/s. ASSUMPTION: no-load speed of the Dynamixel XL430-W250
+                                       # (57 rpm at 11.1 V, manufacturer's data), the tilt motor of Table 4.

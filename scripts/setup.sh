@@ -1,0 +1,116 @@
+#!/usr/bin/env bash
+# Build everything from nothing into .venv (idempotent; a second run with nothing changed skips every
+# step). Steps: python -> venv -> deps (scripts/requirements.txt, all pinned) -> msgs (msg_defs/ built
+# with CMake into the venv) -> package (tiltrotor_ros installed editable) -> check (imports).
+# A step re-runs when its inputs changed (fingerprints in .venv/.setup/); a failing step says which,
+# where its log is and how to retry.
+#
+# Environment: PYTHON (default python3.11; the ROS 2 wheels are cp311), SETUP_FORCE=1 redoes every step.
+set -euo pipefail
+
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+venv="$root/.venv"
+state="$venv/.setup"
+PYTHON="${PYTHON:-python3.11}"
+
+log() { printf 'setup.sh: %s\n' "$*"; }
+
+fingerprint() {  # sha256 over the named files and directories (content and relative paths)
+  local f
+  for f in "$@"; do
+    if [ -d "$f" ]; then find "$f" -type f -not -name '*.pyc' -print0 | LC_ALL=C sort -z | xargs -0 sha256sum
+    elif [ -e "$f" ]; then sha256sum "$f"
+    else echo "missing $f"
+    fi
+  done | sha256sum | cut -d' ' -f1
+}
+
+# run_step NAME FINGERPRINT COMMAND...: run unless the stored fingerprint matches.
+run_step() {
+  local name="$1" fp="$2"; shift 2
+  if [ -z "${SETUP_FORCE:-}" ] && [ -f "$state/$name" ] && [ "$(cat "$state/$name")" = "$fp" ]; then
+    log "$name: up to date"
+    return 0
+  fi
+  log "$name: running"
+  mkdir -p "$state/logs"
+  local t0=$SECONDS
+  if ! "$@" > "$state/logs/$name.log" 2>&1; then
+    rm -f "$state/$name"
+    echo "----- last lines of $state/logs/$name.log -----" >&2
+    tail -n 25 "$state/logs/$name.log" >&2 || true
+    echo "---------------------------------------------------" >&2
+    log "step '$name' FAILED. Fix the cause shown above and run scripts/setup.sh again: it resumes at this step. To start from nothing: rm -rf .venv && scripts/setup.sh" >&2
+    exit 1
+  fi
+  echo "$fp" > "$state/$name"
+  log "$name: done in $((SECONDS - t0)) s"
+}
+
+# --- python: the interpreter the wheels need
+if ! command -v "$PYTHON" >/dev/null 2>&1; then
+  log "step 'python' FAILED: '$PYTHON' not found. The ROS 2 Jazzy wheels on PyPI are built for CPython 3.11: install it (e.g. pyenv install 3.11) or set PYTHON=/path/to/python3.11, then re-run." >&2
+  exit 1
+fi
+if ! "$PYTHON" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
+  log "step 'python' FAILED: $PYTHON is $("$PYTHON" -V 2>&1), the ROS 2 Jazzy wheels need CPython 3.11; set PYTHON=/path/to/python3.11 and re-run." >&2
+  exit 1
+fi
+
+# --- venv: (re)create when missing or broken
+make_venv() { rm -rf "$venv"; "$PYTHON" -m venv "$venv"; }
+if [ -n "${SETUP_FORCE:-}" ] || ! "$venv/bin/python" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then
+  log "venv: creating $venv"
+  make_venv || { log "step 'venv' FAILED: '$PYTHON -m venv $venv' did not work; check the interpreter has the venv module, then re-run." >&2; exit 1; }
+fi
+mkdir -p "$state"
+py="$venv/bin/python"
+
+# --- deps: exactly the pinned set
+install_deps() {
+  "$py" -m pip install --disable-pip-version-check --no-input -r scripts/requirements.txt
+}
+run_step deps "$(fingerprint scripts/requirements.txt scripts/setup.sh)" install_deps
+
+# --- msgs: the rosidl interface package, built against the venv (the venv is the ROS prefix)
+build_msgs() {
+  local bdir="$venv/build/tiltrotor_msgs"
+  rm -rf "$bdir" "$venv/share/tiltrotor_msgs"
+  "$py" - <<'PY'
+import shutil, site, glob
+for d in site.getsitepackages():
+    for p in glob.glob(d + "/tiltrotor_msgs*"):
+        shutil.rmtree(p, ignore_errors=True)
+PY
+  mkdir -p "$bdir"
+  AMENT_PREFIX_PATH="$venv" cmake -S "$root/msg_defs" -B "$bdir" \
+    -DCMAKE_PREFIX_PATH="$venv" -DCMAKE_INSTALL_PREFIX="$venv" \
+    -DPython3_EXECUTABLE="$py" -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release
+  AMENT_PREFIX_PATH="$venv" cmake --build "$bdir" --target install -- -j"$(nproc)"
+}
+run_step msgs "$(fingerprint msg_defs scripts/setup.sh "$state/deps")" build_msgs
+
+# --- package: tiltrotor_ros editable (code edits take effect without re-running setup)
+install_package() {
+  "$py" -m pip install --disable-pip-version-check --no-input --no-deps --no-build-isolation -e "$root"
+  # An editable (PEP 660) install skips setup.py's data_files; link them into the prefix as
+  # `colcon build --symlink-install` would, so the ament index finds tiltrotor_ros and its params.
+  mkdir -p "$venv/share/ament_index/resource_index/packages" "$venv/share/tiltrotor_ros"
+  ln -sfn "$root/resource/tiltrotor_ros" "$venv/share/ament_index/resource_index/packages/tiltrotor_ros"
+  ln -sfn "$root/package.xml" "$venv/share/tiltrotor_ros/package.xml"
+  ln -sfn "$root/params" "$venv/share/tiltrotor_ros/params"
+}
+run_step package "$(fingerprint setup.py setup.cfg package.xml resource scripts/setup.sh "$state/deps")" install_package
+
+# --- check: the environment imports (cheap; always runs)
+check_imports() {
+  # shellcheck disable=SC1091
+  ( source "$root/scripts/env.sh" && python -c "import rclpy, mujoco, mcap, mcap_ros2, scipy, tiltrotor_msgs.msg, tiltrotor_ros.core.vehicle; from ament_index_python.packages import get_package_share_directory as g; g('tiltrotor_ros'); g('tiltrotor_msgs')" )
+}
+if ! out=$(check_imports 2>&1); then
+  echo "$out" >&2
+  log "step 'check' FAILED: the venv does not import rclpy / tiltrotor_msgs / tiltrotor_ros. Run SETUP_FORCE=1 scripts/setup.sh to redo every step, or rm -rf .venv && scripts/setup.sh." >&2
+  exit 1
+fi
+log "ready: source scripts/env.sh to use the environment"

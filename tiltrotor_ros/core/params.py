@@ -1,0 +1,433 @@
+"""Parameter schema, loading and validation (pure Python, no rclpy).
+
+The parameter *values* live only in the YAML files under ``params/`` (ROS 2 parameter-file format,
+loadable with ``--ros-args --params-file``). This module holds what a value may be: its type, size,
+range, unit and description. :func:`load` reads one or more files (later files override earlier
+ones), and refuses anything it cannot vouch for with a :class:`~tiltrotor_ros.errors.ParameterError`
+naming the file, the key, the value and what is allowed:
+
+- unknown keys (with a "did you mean" suggestion),
+- wrong types (ROS 2 parameters are typed: ``4`` is an integer, a double needs ``4.0``),
+- wrong array sizes, values out of range, choices not in the list,
+- missing keys (after all files are merged),
+- cross-field constraints (rate ratios, limits in order, hover within the rotor limits).
+
+Keys are dotted (``vehicle.mass``); in YAML they are nested mappings under ``ros__parameters``, which
+is how ROS 2 itself flattens parameter files.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import yaml
+
+from tiltrotor_ros.errors import ParameterError
+
+__all__ = ["Spec", "SCHEMA", "Params", "load", "default_files", "params_dir"]
+
+
+@dataclass(frozen=True)
+class Spec:
+    """What one parameter may be.
+
+    kind: ``float``, ``int``, ``bool`` or ``str`` (for arrays: the element type).
+    size: ``None`` for a scalar, an int for an array of exactly that length.
+    lo, hi: inclusive bounds (``lo_open``/``hi_open`` make them exclusive) for numbers and elements.
+    choices: allowed values for strings or ints.
+    """
+
+    kind: type
+    description: str
+    unit: str = ""
+    size: int | None = None
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple | None = None
+
+    def allowed(self) -> str:
+        """A human-readable statement of what this parameter accepts."""
+        what = {float: "a double", int: "an integer", bool: "true or false", str: "a string"}[self.kind]
+        if self.size is not None:
+            what = f"a list of exactly {self.size} " + {
+                float: "doubles", int: "integers", bool: "booleans", str: "strings"
+            }[self.kind]
+        rng = []
+        if self.lo is not None:
+            rng.append(f"{'>' if self.lo_open else '>='} {self.lo:g}")
+        if self.hi is not None:
+            rng.append(f"{'<' if self.hi_open else '<='} {self.hi:g}")
+        if rng:
+            what += (" each" if self.size is not None else "") + " " + " and ".join(rng)
+        if self.choices is not None:
+            what += " one of " + ", ".join(repr(c) for c in self.choices)
+        if self.unit:
+            what += f" [{self.unit}]"
+        return what
+
+
+def _f(description, unit="", **kw):
+    return Spec(float, description, unit, **kw)
+
+
+def _fa(size, description, unit="", **kw):
+    return Spec(float, description, unit, size=size, **kw)
+
+
+_N_ARMS = 6
+_N_ROTORS = 12
+
+#: Every parameter tiltrotor_ros knows, by dotted key. Sections: vehicle, sim, estimator,
+#: controller, lqri, pid, allocation. Values: params/*.yaml.
+SCHEMA: dict[str, Spec] = {
+    # --- vehicle (OMAV paper Table 4, section 2, 3.3, A.5) ---
+    "vehicle.mass": _f("total mass m", "kg", lo=0.0, lo_open=True),
+    "vehicle.inertia": _fa(3, "principal moments of inertia J = diag(Jxx, Jyy, Jzz) about the body axes",
+                           "kg m^2", lo=0.0, lo_open=True),
+    "vehicle.com_offset": _fa(3, "centre-of-mass offset r_com from the body origin, body frame", "m",
+                              lo=-1.0, hi=1.0),
+    "vehicle.gravity": _f("gravitational acceleration g (world -z)", "m/s^2", lo=0.0),
+    "vehicle.arm_length": _f("distance l from the body origin to each rotor group", "m",
+                             lo=0.0, lo_open=True, hi=10.0),
+    "vehicle.arm_angles_deg": _fa(_N_ARMS, "arm spacing angles gamma_i about z_B", "deg",
+                                  lo=-360.0, hi=360.0),
+    "vehicle.arm_inclination_deg": _fa(_N_ARMS, "arm inclination beta_i out of the x_B-y_B plane (eq. 57)",
+                                       "deg", lo=-90.0, hi=90.0, lo_open=True, hi_open=True),
+    "vehicle.rotor_thrust_coefficient": _f("thrust coefficient c_f: f = c_f w^2", "N s^2/rad^2",
+                                           lo=0.0, lo_open=True),
+    "vehicle.rotor_drag_coefficient": _f("drag-torque coefficient c_d: drag torque = c_d f", "m", lo=0.0),
+    "vehicle.rotor_spin": Spec(int, "spin sign s_i of rotors 1..12: +1 turns positively about its thrust "
+                               "axis (drag torque on the body -c_d f n), -1 the opposite",
+                               size=_N_ROTORS, choices=(-1, 1)),
+    "vehicle.rotor_speed_min": _f("lowest rotor speed in flight", "rad/s", lo=0.0),
+    "vehicle.rotor_speed_max": _f("highest rotor speed", "rad/s", lo=0.0, lo_open=True),
+    "vehicle.rotor_time_constant": _f("first-order lag of rotor speed to its command (0 = ideal)", "s",
+                                      lo=0.0, hi=1.0),
+    "vehicle.rotor_axial_offset": _f("distance of the upper (+) and lower (-) rotor from the arm tip "
+                                     "along the rotor axis", "m", lo=0.0, hi=0.5),
+    "vehicle.tilt_time_constant": _f("first-order lag tau_alpha of the tilt servo (eq. 10)", "s",
+                                     lo=0.0, lo_open=True, hi=5.0),
+    "vehicle.tilt_rate_max": _f("tilt servo rate limit", "rad/s", lo=0.0, lo_open=True),
+    # --- simulation: rates, sensors, initial state ---
+    "sim.seed": Spec(int, "seed of the plant's random generator (sensor noise, biases)", lo=0, hi=2**32 - 1),
+    "sim.lockstep": Spec(bool, "advance one control tick only after that tick's actuator command arrived"),
+    "sim.physics_rate": _f("physics integration rate", "Hz", lo=1.0, hi=100000.0),
+    "sim.control_rate": _f("control tick rate (actuator commands)", "Hz", lo=1.0, hi=10000.0),
+    "sim.imu_rate": _f("IMU publication rate", "Hz", lo=1.0, hi=10000.0),
+    "sim.mocap_rate": _f("motion-capture publication rate", "Hz", lo=1.0, hi=10000.0),
+    "sim.reference_rate": _f("trajectory reference sampling rate", "Hz", lo=1.0, hi=10000.0),
+    "sim.command_timeout": _f("sim time without an actuator command before the failsafe holds", "s",
+                              lo=0.0, lo_open=True),
+    "sim.failsafe_ramp_time": _f("after the timeout: ramp rotor speeds down to zero over this time", "s",
+                                 lo=0.0),
+    "sim.lockstep_wall_timeout": _f("wall-clock time the plant waits for a command in lockstep before "
+                                    "saying which topic it waits for", "s", lo=0.0, lo_open=True),
+    "sim.imu.accel_noise_density": _f("accelerometer white noise density", "m/s^2/sqrt(Hz)", lo=0.0),
+    "sim.imu.gyro_noise_density": _f("gyroscope white noise density", "rad/s/sqrt(Hz)", lo=0.0),
+    "sim.imu.accel_bias_random_walk": _f("accelerometer bias random walk", "m/s^3/sqrt(Hz)", lo=0.0),
+    "sim.imu.gyro_bias_random_walk": _f("gyroscope bias random walk", "rad/s^2/sqrt(Hz)", lo=0.0),
+    "sim.imu.accel_bias_initial_std": _f("std of the initial accelerometer bias", "m/s^2", lo=0.0),
+    "sim.imu.gyro_bias_initial_std": _f("std of the initial gyroscope bias", "rad/s", lo=0.0),
+    "sim.mocap.position_std": _f("mocap position white noise std, each axis", "m", lo=0.0),
+    "sim.mocap.attitude_std": _f("mocap attitude white noise std, each axis (rotation vector)", "rad",
+                                 lo=0.0),
+    "sim.mocap.latency": _f("mocap latency: a pose is published this long after it was measured", "s",
+                            lo=0.0, hi=1.0),
+    "sim.initial.position": _fa(3, "initial position, world ENU", "m"),
+    "sim.initial.rpy_deg": _fa(3, "initial attitude as roll, pitch, yaw (extrinsic x-y-z)", "deg",
+                               lo=-360.0, hi=360.0),
+    "sim.initial.tilt_angle": _fa(_N_ARMS, "initial tilt angles, unwrapped (2 pi is a wound arm)", "rad",
+                                  lo=-100.0, hi=100.0),
+    "sim.initial.hover": Spec(bool, "start the rotors at the hover allocation of the initial attitude "
+                              "(else at sim.initial.rotor_speed)"),
+    "sim.initial.rotor_speed": _fa(_N_ROTORS, "initial rotor speeds when sim.initial.hover is false",
+                                   "rad/s", lo=0.0),
+    # --- estimator (the filter's own noise model; the plant's truth is under sim.*) ---
+    "estimator.accel_noise_density": _f("assumed accelerometer noise density", "m/s^2/sqrt(Hz)",
+                                        lo=0.0, lo_open=True),
+    "estimator.gyro_noise_density": _f("assumed gyroscope noise density", "rad/s/sqrt(Hz)",
+                                       lo=0.0, lo_open=True),
+    "estimator.accel_bias_random_walk": _f("assumed accelerometer bias random walk", "m/s^3/sqrt(Hz)",
+                                           lo=0.0, lo_open=True),
+    "estimator.gyro_bias_random_walk": _f("assumed gyroscope bias random walk", "rad/s^2/sqrt(Hz)",
+                                          lo=0.0, lo_open=True),
+    "estimator.mocap_position_std": _f("assumed mocap position noise std", "m", lo=0.0, lo_open=True),
+    "estimator.mocap_attitude_std": _f("assumed mocap attitude noise std", "rad", lo=0.0, lo_open=True),
+    "estimator.mocap_latency": _f("mocap latency compensated by re-propagation", "s", lo=0.0, hi=1.0),
+    "estimator.outlier_chi2_threshold": _f("innovation gate on the normalised innovation squared "
+                                           "(chi-square, 6 dof)", lo=0.0, lo_open=True),
+    "estimator.outlier_reset_count": Spec(int, "consecutive rejected mocap poses that trigger a filter "
+                                          "reset to mocap", lo=1, hi=10000),
+    "estimator.coast_after": _f("time without mocap after which the status says COASTING", "s",
+                                lo=0.0, lo_open=True),
+    "estimator.invalid_after": _f("time without mocap after which the estimate is INVALID", "s",
+                                  lo=0.0, lo_open=True),
+    "estimator.savgol_window": Spec(int, "Savitzky-Golay window length in IMU samples", lo=2, hi=1001),
+    "estimator.savgol_order": Spec(int, "Savitzky-Golay polynomial order", lo=1, hi=10),
+    # --- controller ---
+    "controller.type": Spec(str, "which controller computes the jerk command", choices=("lqri", "pid")),
+    "controller.max_state_age": _f("a state or reference older than this is rejected (hold position)",
+                                   "s", lo=0.0, lo_open=True),
+    "controller.integrator_limit_position": _f("anti-windup bound of each position-error integral",
+                                               "m s", lo=0.0),
+    "controller.integrator_limit_attitude": _f("anti-windup bound of each attitude-error integral",
+                                               "rad s", lo=0.0),
+    # LQRI weights (Table 5): Q = diag(k_p, k_p_i, k_v, k_a, k_R, k_R_i, k_omega, k_psi) per axis,
+    # R = diag(r_f, r_tau).
+    "lqri.k_p": _fa(3, "Q weight of the position error", lo=0.0),
+    "lqri.k_p_i": _fa(3, "Q weight of the position-error integral", lo=0.0),
+    "lqri.k_v": _fa(3, "Q weight of the velocity error", lo=0.0),
+    "lqri.k_a": _fa(3, "Q weight of the acceleration error", lo=0.0),
+    "lqri.k_R": _fa(3, "Q weight of the attitude error", lo=0.0),
+    "lqri.k_R_i": _fa(3, "Q weight of the attitude-error integral", lo=0.0),
+    "lqri.k_omega": _fa(3, "Q weight of the angular-velocity error", lo=0.0),
+    "lqri.k_psi": _fa(3, "Q weight of the angular-acceleration error", lo=0.0),
+    "lqri.r_f": _fa(3, "R weight of the linear virtual input", lo=0.0, lo_open=True),
+    "lqri.r_tau": _fa(3, "R weight of the angular virtual input", lo=0.0, lo_open=True),
+    # PID gains (Table 5, eq. 30), diagonal per axis.
+    "pid.k_p": _fa(3, "position gain", "1/s^2", lo=0.0),
+    "pid.k_p_i": _fa(3, "position-integral gain", "1/s^3", lo=0.0),
+    "pid.k_v": _fa(3, "velocity gain", "1/s", lo=0.0),
+    "pid.k_R": _fa(3, "attitude gain", "1/s^2", lo=0.0),
+    "pid.k_R_i": _fa(3, "attitude-integral gain", "1/s^3", lo=0.0),
+    "pid.k_omega": _fa(3, "angular-velocity gain", "1/s", lo=0.0),
+    # --- differential allocation (Table 5, eqs. 34-36) ---
+    "allocation.k_alpha": _f("weight of the tilt rates in W = blkdiag(I12, k_alpha I6)", lo=0.0, lo_open=True),
+    "allocation.v_alpha": _f("tilt velocity of the null-space tasks", "rad/s", lo=0.0),
+    "allocation.v_omega": _f("rotor acceleration of the null-space tasks", "rad/s^2", lo=0.0),
+    "allocation.rotor_acceleration_max": _f("saturation of the commanded rotor accelerations",
+                                            "rad/s^2", lo=0.0, lo_open=True),
+    "allocation.efficient_configuration": Spec(bool, "null-space task: move toward the pseudo-inverse "
+                                               "optimum of the current wrench (eq. 36)"),
+    "allocation.unwinding": Spec(bool, "null-space task: unwind arms wound beyond a full turn"),
+    "allocation.singularity_bias": Spec(bool, "rank-reduction singularity handling with alpha_bias"),
+}
+
+
+def params_dir() -> Path:
+    """The directory of the default parameter files.
+
+    From a source checkout (editable install) this is ``<repo>/params``, so edits take effect without
+    a re-install; from an installed package it is ``share/tiltrotor_ros/params`` of the ament prefix.
+    """
+    src = Path(__file__).resolve().parents[2] / "params"
+    if (src / "vehicle.yaml").is_file():
+        return src
+    from ament_index_python.packages import get_package_share_directory  # only when installed
+
+    return Path(get_package_share_directory("tiltrotor_ros")) / "params"
+
+
+#: The default files, in load order; together they set every key of SCHEMA exactly once.
+DEFAULT_FILES = ("vehicle.yaml", "sim.yaml", "estimator.yaml", "controller.yaml")
+
+
+def default_files() -> list[Path]:
+    return [params_dir() / name for name in DEFAULT_FILES]
+
+
+class Params(Mapping):
+    """Validated parameters: a read-only mapping from dotted key to value, with the file each came from.
+
+    Arrays are tuples. ``section("vehicle")`` gives the keys of one section with the prefix removed.
+    """
+
+    def __init__(self, values: dict[str, Any], sources: dict[str, str]):
+        self._values = dict(values)
+        self._sources = dict(sources)
+
+    def __getitem__(self, key):
+        try:
+            return self._values[key]
+        except KeyError:
+            raise KeyError(f"unknown parameter '{key}'") from None
+
+    def __iter__(self):
+        return iter(self._values)
+
+    def __len__(self):
+        return len(self._values)
+
+    def source(self, key: str) -> str:
+        """The file that set ``key``."""
+        return self._sources[key]
+
+    def section(self, prefix: str) -> dict[str, Any]:
+        p = prefix.rstrip(".") + "."
+        return {k[len(p):]: v for k, v in self._values.items() if k.startswith(p)}
+
+    def with_overrides(self, overrides: Mapping[str, Any], source: str = "<override>") -> "Params":
+        """A new, re-validated Params with some values replaced (e.g. from a command line)."""
+        values = dict(self._values)
+        sources = dict(self._sources)
+        for key, value in overrides.items():
+            values[key] = _check_value(key, value, source)
+            sources[key] = source
+        _check_cross(values, sources)
+        return Params(values, sources)
+
+
+def _flatten(tree, prefix, out, file):
+    for k, v in tree.items():
+        if not isinstance(k, str):
+            raise ParameterError(f"keys must be strings, found key {k!r} under '{prefix or 'ros__parameters'}'",
+                                 file=file)
+        key = f"{prefix}.{k}" if prefix else k
+        if isinstance(v, dict):
+            _flatten(v, key, out, file)
+        else:
+            out[key] = v
+
+
+def _read_file(path: Path, node_name: str | None) -> dict[str, Any]:
+    """Flattened parameters of one ROS 2 parameter file, for ``node_name`` (``None``: every block)."""
+    if not path.is_file():
+        raise ParameterError("file not found; pass an existing ROS 2 parameter YAML file", file=path)
+    try:
+        tree = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"not valid YAML: {exc}", file=path) from None
+    layout = ("expected the ROS 2 parameter-file layout '<node name or /**>: {ros__parameters: {...}}'")
+    if not isinstance(tree, dict) or not tree:
+        raise ParameterError(f"empty or not a mapping; {layout}", file=path)
+    out: dict[str, Any] = {}
+    for node, block in tree.items():
+        if not isinstance(block, dict) or set(block) != {"ros__parameters"}:
+            raise ParameterError(f"block '{node}' has no single 'ros__parameters' entry; {layout}", file=path)
+        names = {"/**", "**"}
+        if node_name is not None:
+            bare = node_name.lstrip("/")
+            names |= {bare, "/" + bare}
+        if node_name is not None and str(node) not in names:
+            continue
+        params = block["ros__parameters"]
+        if not isinstance(params, dict):
+            raise ParameterError(f"'ros__parameters' of block '{node}' is not a mapping; {layout}", file=path)
+        _flatten(params, "", out, path)
+    return out
+
+
+def _type_name(v):
+    return {bool: "a boolean", int: "an integer", float: "a double", str: "a string"}.get(
+        type(v), type(v).__name__)
+
+
+def _scalar_ok(kind, v) -> bool:
+    # ROS 2 parameters are strictly typed: bool is not int, int is not double.
+    return type(v) is kind
+
+
+def _check_value(key: str, value: Any, file) -> Any:
+    """Validate one value against SCHEMA[key]; returns the normalised value (lists become tuples)."""
+    spec = SCHEMA.get(key)
+    if spec is None:
+        section = key.split(".")[0]
+        near = difflib.get_close_matches(key, list(SCHEMA), n=1, cutoff=0.75)
+        hint = f"did you mean '{near[0]}'?" if near else (
+            "known keys of section '" + section + "': " + ", ".join(
+                k for k in SCHEMA if k.startswith(section + ".")) if any(
+                k.startswith(section + ".") for k in SCHEMA) else
+            "known sections: " + ", ".join(sorted({k.split('.')[0] for k in SCHEMA})))
+        raise ParameterError(f"unknown parameter; {hint}", file=file, key=key, value=value)
+
+    def bad(msg):
+        return ParameterError(msg, file=file, key=key, value=value, allowed=spec.allowed())
+
+    if spec.size is None:
+        if isinstance(value, (list, tuple)):
+            raise bad("expected a single value, not a list")
+        elems = [value]
+    else:
+        if not isinstance(value, (list, tuple)):
+            raise bad(f"expected a list, got {_type_name(value)}")
+        if len(value) != spec.size:
+            raise bad(f"has {len(value)} entries, needs {spec.size}")
+        elems = list(value)
+    for e in elems:
+        if not _scalar_ok(spec.kind, e):
+            fix = ""
+            if spec.kind is float and type(e) is int:
+                fix = f": ROS 2 parameters are typed, write {e}.0"
+            raise bad(f"{'an element is ' if spec.size else 'is '}{_type_name(e)}{fix}")
+        if spec.kind is float and not math.isfinite(e):
+            raise bad("must be finite")
+        if spec.kind in (int, float):
+            if spec.lo is not None and (e < spec.lo or (spec.lo_open and e == spec.lo)):
+                raise bad("out of range")
+            if spec.hi is not None and (e > spec.hi or (spec.hi_open and e == spec.hi)):
+                raise bad("out of range")
+        if spec.choices is not None and e not in spec.choices:
+            raise bad("not an allowed value")
+    return tuple(value) if spec.size is not None else value
+
+
+def _check_cross(values: dict[str, Any], sources: dict[str, str]) -> None:
+    """Constraints between keys. Only runs on a complete set."""
+
+    def fail(msg, *keys):
+        where = ", ".join(f"'{k}' = {values[k]!r} ({sources[k]})" for k in keys)
+        raise ParameterError(f"{msg}: {where}")
+
+    if values["vehicle.rotor_speed_min"] >= values["vehicle.rotor_speed_max"]:
+        fail("rotor_speed_min must be below rotor_speed_max", "vehicle.rotor_speed_min",
+             "vehicle.rotor_speed_max")
+    jx, jy, jz = values["vehicle.inertia"]
+    if jx + jy < jz or jy + jz < jx or jz + jx < jy:
+        fail("principal moments of a rigid body must satisfy the triangle inequality "
+             "(Jxx + Jyy >= Jzz and permutations)", "vehicle.inertia")
+    f_max = 2 * len(values["vehicle.arm_angles_deg"]) * values["vehicle.rotor_thrust_coefficient"] * \
+        values["vehicle.rotor_speed_max"] ** 2
+    weight = values["vehicle.mass"] * values["vehicle.gravity"]
+    if f_max <= weight:
+        fail(f"the rotors cannot lift the vehicle: 12 c_f w_max^2 = {f_max:.1f} N <= m g = {weight:.1f} N",
+             "vehicle.mass", "vehicle.rotor_thrust_coefficient", "vehicle.rotor_speed_max")
+    physics = values["sim.physics_rate"]
+    for k in ("sim.control_rate", "sim.imu_rate", "sim.mocap_rate", "sim.reference_rate"):
+        ratio = physics / values[k]
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            fail(f"must divide the physics rate into a whole number of steps (ratio {ratio:g}); "
+                 f"choose a rate of {physics:g} / N Hz", k, "sim.physics_rate")
+    if values["estimator.coast_after"] >= values["estimator.invalid_after"]:
+        fail("coast_after must be shorter than invalid_after", "estimator.coast_after",
+             "estimator.invalid_after")
+    if values["estimator.savgol_order"] >= values["estimator.savgol_window"]:
+        fail("the Savitzky-Golay order must be below its window length", "estimator.savgol_order",
+             "estimator.savgol_window")
+    if not values["sim.initial.hover"]:
+        for w in values["sim.initial.rotor_speed"]:
+            if w > values["vehicle.rotor_speed_max"]:
+                fail("initial rotor speeds must not exceed rotor_speed_max", "sim.initial.rotor_speed",
+                     "vehicle.rotor_speed_max")
+
+
+def load(files: Iterable[os.PathLike | str] | None = None, *, node_name: str | None = None,
+         extra_files: Iterable[os.PathLike | str] = ()) -> Params:
+    """Load, merge and validate parameter files.
+
+    files: the base files, default :func:`default_files`. extra_files: loaded after them and
+    overriding them (a user's partial file). node_name: use the ``/**`` blocks and the blocks of this
+    node only (``None``: all blocks). Raises ParameterError on any problem.
+    """
+    paths = [Path(f) for f in (default_files() if files is None else files)] + [Path(f) for f in extra_files]
+    values: dict[str, Any] = {}
+    sources: dict[str, str] = {}
+    for path in paths:
+        for key, value in _read_file(path, node_name).items():
+            values[key] = _check_value(key, value, path)
+            sources[key] = str(path)
+    missing = [k for k in SCHEMA if k not in values]
+    if missing:
+        raise ParameterError(
+            "missing parameter(s) " + ", ".join(f"'{k}'" for k in missing)
+            + "; every key must be set: start from the files in params/ ("
+            + ", ".join(DEFAULT_FILES) + ")",
+            file=", ".join(str(p) for p in paths))
+    _check_cross(values, sources)
+    return Params(values, sources)

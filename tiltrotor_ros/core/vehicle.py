@@ -1,0 +1,248 @@
+"""Tiltrotor vehicle model: geometry and static allocation (pure numpy, no rclpy).
+
+Frames: body frame B is FLU with origin O_B at the tilt-axis intersection (OMAV paper section 2.2);
+every vector here is expressed in B. Units: SI (m, N, N m, rad, rad/s).
+
+Geometry (OMAV paper sections 2, 3.3 and A.5)
+--------------------------------------------
+``n`` arms, arm i at spacing angle gamma_i about z_B and inclination beta_i. The arm frame is
+R_BA_i = Rz(gamma_i) Ry(-beta_i): its x axis is the arm (and tilt) axis, pointing from O_B to the rotor
+group at distance l; at tilt alpha_i = 0 the rotors thrust along its z axis. Tilting by alpha_i about the
+arm axis turns the thrust axis into
+
+    n_i(alpha_i) = R_BA_i Rx(alpha_i) e_z = sin(alpha_i) * lat_i + cos(alpha_i) * z_A_i,  lat_i = -y_A_i.
+
+Each arm carries ``k`` coaxial rotors (the OMAV: k = 2, upper rotors 1..n, lower rotors n+1..2n).
+Rotor j produces thrust f_j = c_f w_j^2 along n and a drag torque -s_j c_d f_j n about it, where the spin
+sign s_j = +1 means the rotor turns positively about its thrust axis. Its force acts on the arm axis at
+l x_A (an axial offset of the rotor along n changes no moment, since the force is along n).
+
+With these conventions the per-rotor static allocation matrix below reproduces eq. (57) of the paper
+entry by entry (eq. (57) writes s_j once where it means s_i; tested in test/test_vehicle.py).
+
+Matrices
+--------
+- ``A_rotor`` (6 x 2kn): static allocation over the lateral/vertical components of each rotor's squared
+  speed, [sin(alpha) Omega_j, cos(alpha) Omega_j] (eqs. 8-9, 32, 57 with one column pair per rotor).
+- ``A`` (6 x 2n): the same per rotor group, for the k rotors of a group commanded equally
+  (eqs. 8, 15, 57 with n = 6 groups). For the OMAV the counter-rotating pair cancels its drag torques.
+- ``A_alpha(alpha)`` (6 x kn): the instantaneous allocation, w = A_alpha Omega (eq. 7).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tiltrotor_ros.errors import NonFiniteError, ShapeError
+
+__all__ = ["Vehicle", "check_vector", "rot_x", "rot_y", "rot_z", "skew"]
+
+
+def check_vector(x, size: int, name: str) -> np.ndarray:
+    """``x`` as a float64 vector of length ``size``; ShapeError / NonFiniteError naming ``name`` otherwise."""
+    a = np.asarray(x, dtype=float)
+    if a.shape != (size,):
+        raise ShapeError(f"{name} must have shape ({size},), got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise NonFiniteError(f"{name} contains NaN or Inf at index {int(np.flatnonzero(~np.isfinite(a))[0])}")
+    return a
+
+
+def rot_x(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def skew(v) -> np.ndarray:
+    """[v]x: skew(v) @ u == np.cross(v, u)."""
+    x, y, z = v
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A tiltrotor with ``n`` tilting arms of ``rotors_per_arm`` coaxial rotors each.
+
+    Angles in rad; ``spin`` has one entry (+1/-1) per rotor, rotors ordered by layer: rotor j sits on
+    arm ``j % n`` (OMAV: 1..6 upper, 7..12 lower).
+    """
+
+    mass: float                     # kg
+    inertia: np.ndarray             # (3,) principal moments, kg m^2
+    arm_length: float               # m
+    arm_angles: np.ndarray          # (n,) gamma_i, rad
+    arm_inclinations: np.ndarray    # (n,) beta_i, rad
+    c_f: float                      # N s^2 / rad^2
+    c_d: float                      # m
+    spin: np.ndarray                # (k n,) +-1
+    w_min: float                    # rad/s
+    w_max: float                    # rad/s
+    gravity: float = 9.81           # m/s^2
+    com_offset: np.ndarray = field(default_factory=lambda: np.zeros(3))  # m, body frame
+    rotors_per_arm: int = 2
+
+    def __post_init__(self):
+        n = np.asarray(self.arm_angles).size
+        if n < 1:
+            raise ShapeError("a vehicle needs at least one arm (arm_angles is empty)")
+        if int(self.rotors_per_arm) < 1:
+            raise ShapeError(f"rotors_per_arm must be >= 1, got {self.rotors_per_arm}")
+        k = int(self.rotors_per_arm)
+        put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731 (frozen dataclass)
+        put("rotors_per_arm", k)
+        put("arm_angles", check_vector(self.arm_angles, n, "arm_angles"))
+        put("arm_inclinations", check_vector(self.arm_inclinations, n, "arm_inclinations"))
+        put("inertia", check_vector(self.inertia, 3, "inertia"))
+        put("com_offset", check_vector(self.com_offset, 3, "com_offset"))
+        spin = check_vector(self.spin, k * n, "spin")
+        if not np.all(np.abs(spin) == 1.0):
+            raise ValueError(f"spin entries must be +1 or -1, got {spin.tolist()}")
+        put("spin", spin)
+        for name in ("mass", "arm_length", "c_f", "w_max"):
+            v = float(getattr(self, name))
+            if not np.isfinite(v) or v <= 0.0:
+                raise ValueError(f"{name} must be a positive finite number, got {v}")
+            put(name, v)
+        for name in ("c_d", "w_min", "gravity"):
+            v = float(getattr(self, name))
+            if not np.isfinite(v) or v < 0.0:
+                raise ValueError(f"{name} must be a non-negative finite number, got {v}")
+            put(name, v)
+        if self.w_min >= self.w_max:
+            raise ValueError(f"w_min ({self.w_min}) must be below w_max ({self.w_max})")
+        # Geometry and the static matrices never change: compute them once.
+        frames = np.stack([rot_z(g) @ rot_y(-b) for g, b in zip(self.arm_angles, self.arm_inclinations)])
+        put("arm_frames", frames)                                   # (n, 3, 3), columns x_A, y_A, z_A
+        put("arm_rotor", np.arange(k * n) % n)                      # arm index of each rotor
+        put("A_rotor", self._static_rotor_matrix())
+        A_group = self.A_rotor.reshape(6, k, n, 2).sum(axis=1) / k  # equal speeds within a group
+        put("A", A_group.reshape(6, 2 * n))
+        put("_A_pinv", np.linalg.pinv(self.A))
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_params(cls, params) -> "Vehicle":
+        """The OMAV of a validated :class:`~tiltrotor_ros.core.params.Params` (section ``vehicle``)."""
+        v = params.section("vehicle")
+        return cls(
+            mass=v["mass"], inertia=v["inertia"], arm_length=v["arm_length"],
+            arm_angles=np.deg2rad(v["arm_angles_deg"]), arm_inclinations=np.deg2rad(v["arm_inclination_deg"]),
+            c_f=v["rotor_thrust_coefficient"], c_d=v["rotor_drag_coefficient"], spin=v["rotor_spin"],
+            w_min=v["rotor_speed_min"], w_max=v["rotor_speed_max"], gravity=v["gravity"],
+            com_offset=v["com_offset"], rotors_per_arm=2)
+
+    # ------------------------------------------------------------------ sizes and geometry
+    @property
+    def n_arms(self) -> int:
+        return self.arm_angles.size
+
+    @property
+    def n_rotors(self) -> int:
+        return self.spin.size
+
+    @property
+    def weight(self) -> float:
+        """m g, N."""
+        return self.mass * self.gravity
+
+    def arm_axes(self) -> np.ndarray:
+        """(n, 3) unit tilt axes x_A of the arms."""
+        return self.arm_frames[:, :, 0].copy()
+
+    def rotor_group_positions(self) -> np.ndarray:
+        """(n, 3) positions l x_A of the rotor groups (on the tilt axes, which pass through O_B), m."""
+        return self.arm_length * self.arm_frames[:, :, 0]
+
+    def thrust_axes(self, alpha) -> np.ndarray:
+        """(kn, 3) unit thrust axes n_j of the rotors at tilt angles ``alpha`` (n,), rad."""
+        alpha = check_vector(alpha, self.n_arms, "alpha")
+        a = alpha[self.arm_rotor]
+        lat = -self.arm_frames[self.arm_rotor, :, 1]
+        up = self.arm_frames[self.arm_rotor, :, 2]
+        return np.sin(a)[:, None] * lat + np.cos(a)[:, None] * up
+
+    def _static_rotor_matrix(self) -> np.ndarray:
+        k, n = self.rotors_per_arm, self.n_arms
+        A = np.empty((6, 2 * k * n))
+        pos = self.rotor_group_positions()
+        for j in range(k * n):
+            i = j % n
+            lat = -self.arm_frames[i, :, 1]
+            up = self.arm_frames[i, :, 2]
+            for c, d in enumerate((lat, up)):
+                A[:3, 2 * j + c] = self.c_f * d
+                A[3:, 2 * j + c] = self.c_f * (np.cross(pos[i], d) - self.spin[j] * self.c_d * d)
+        return A
+
+    # ------------------------------------------------------------------ allocation
+    def A_alpha(self, alpha) -> np.ndarray:
+        """Instantaneous allocation matrix (6, kn) at tilt angles ``alpha`` (n,) rad: w = A_alpha @ w**2."""
+        alpha = check_vector(alpha, self.n_arms, "alpha")
+        a = alpha[self.arm_rotor]
+        return self.A_rotor[:, 0::2] * np.sin(a) + self.A_rotor[:, 1::2] * np.cos(a)
+
+    def wrench(self, omega, alpha) -> np.ndarray:
+        """Body wrench [f (N); tau (N m)] about O_B of rotor speeds ``omega`` (kn,) rad/s at tilts ``alpha``."""
+        omega = check_vector(omega, self.n_rotors, "omega")
+        return self.A_alpha(alpha) @ (omega * omega)
+
+    def allocate(self, wrench):
+        """Pseudo-inverse allocation (eq. 15): rotor speeds and tilt angles producing ``wrench`` (6,).
+
+        Omega_tilde = A^+ w over the rotor groups; each group's tilt is atan2(lateral, vertical) in
+        (-pi, pi] and its squared speed |(lateral, vertical)| is shared equally by its k rotors.
+        Returns (omega (kn,) rad/s, alpha (n,) rad). The speeds are not clamped (the wrench is then
+        reproduced exactly); compare against w_min/w_max with :meth:`within_limits`.
+        """
+        w = check_vector(wrench, 6, "wrench")
+        u = (self._A_pinv @ w).reshape(self.n_arms, 2)
+        alpha = np.arctan2(u[:, 0], u[:, 1])
+        omega_sq_group = np.hypot(u[:, 0], u[:, 1])
+        omega = np.sqrt(omega_sq_group / self.rotors_per_arm)[self.arm_rotor]
+        return omega, alpha
+
+    def hover(self, R_WB=None):
+        """(omega, alpha) of the pseudo-inverse allocation that cancels gravity at attitude R_WB (3x3)."""
+        R = np.eye(3) if R_WB is None else np.asarray(R_WB, dtype=float)
+        if R.shape != (3, 3):
+            raise ShapeError(f"R_WB must have shape (3, 3), got {R.shape}")
+        f = R.T @ np.array([0.0, 0.0, self.weight])
+        return self.allocate(np.concatenate([f, np.zeros(3)]))
+
+    def within_limits(self, omega) -> bool:
+        omega = check_vector(omega, self.n_rotors, "omega")
+        return bool(np.all(omega >= self.w_min) and np.all(omega <= self.w_max))
+
+    # ------------------------------------------------------------------ metrics
+    def condition_number(self, alpha) -> float:
+        """kappa(A_alpha) = sigma_max / sigma_min (eq. 37); inf when A_alpha has lost rank."""
+        s = np.linalg.svd(self.A_alpha(alpha), compute_uv=False)
+        if s[-1] <= s[0] * np.finfo(float).eps * max(self.A_rotor.shape):
+            return float("inf")
+        return float(s[0] / s[-1])
+
+    def force_efficiency(self, omega, alpha) -> float:
+        """Force efficiency index eta_f = |B f| / sum_i |B f_ri| (eq. 11), f_ri the force of rotor group i.
+
+        0 when no rotor thrusts. In [0, 1]; 1 means every group thrusts along the resulting force.
+        """
+        omega = check_vector(omega, self.n_rotors, "omega")
+        f_rotor = self.c_f * (omega * omega)[:, None] * self.thrust_axes(alpha)
+        f_group = np.zeros((self.n_arms, 3))
+        np.add.at(f_group, self.arm_rotor, f_rotor)
+        total = np.linalg.norm(f_group, axis=1).sum()
+        if total == 0.0:
+            return 0.0
+        return float(np.linalg.norm(f_group.sum(axis=0)) / total)

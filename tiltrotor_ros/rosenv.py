@@ -1,0 +1,63 @@
+"""The ROS 2 process environment of this project (no rclpy import here).
+
+Hard rule: DDS discovery never leaves the machine, so every process that calls ``rclpy.init()`` runs
+with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` unique to its run.
+``scripts/env.sh`` sets both for shell scripts; :func:`ensure_local_ros_env` does the same for Python
+entry points (the test suite), with the same ID pool and lock protocol: an ID is taken by holding an
+``flock`` on ``$TILTROTOR_LOCK_DIR/domain-<id>.lock`` for as long as the process lives.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import sys
+from pathlib import Path
+
+DOMAIN_POOL = range(1, 102)  # 0 is the ROS default other software uses; Fast DDS allows up to 101
+_held = []  # lock files kept open for the life of the process
+
+
+def lock_dir() -> Path:
+    return Path(os.environ.get("TILTROTOR_LOCK_DIR", "/tmp/tiltrotor_ros-domains"))
+
+
+def reserve_domain_id() -> int:
+    """Take a free domain ID of the pool and hold it until this process exits."""
+    d = lock_dir()
+    d.mkdir(parents=True, exist_ok=True)
+    start = os.getpid() % len(DOMAIN_POOL)
+    for i in range(len(DOMAIN_POOL)):
+        dom = DOMAIN_POOL[(start + i) % len(DOMAIN_POOL)]
+        f = open(d / f"domain-{dom}.lock", "a")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _held.append(f)
+        return dom
+    raise RuntimeError(f"all ROS domain IDs {DOMAIN_POOL.start}..{DOMAIN_POOL.stop - 1} are held by other "
+                       f"runs (locks in {d}); wait for one to end or set ROS_DOMAIN_ID")
+
+
+def ensure_local_ros_env() -> dict[str, str]:
+    """Set the environment of the hard rule before rclpy is imported; keep explicit user choices.
+
+    ROS_AUTOMATIC_DISCOVERY_RANGE is always LOCALHOST. ROS_DOMAIN_ID is kept when set (validated),
+    else reserved from the pool. Returns the values set.
+    """
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    prefix = sys.prefix
+    ament = os.environ.get("AMENT_PREFIX_PATH", "")
+    if prefix not in ament.split(os.pathsep):
+        os.environ["AMENT_PREFIX_PATH"] = prefix + (os.pathsep + ament if ament else "")
+    dom = os.environ.get("ROS_DOMAIN_ID")
+    if dom:
+        if not dom.isdigit() or int(dom) > 101:
+            raise RuntimeError(f"ROS_DOMAIN_ID={dom!r} is not a number in 0..101; unset it to get a free one")
+    else:
+        os.environ["ROS_DOMAIN_ID"] = str(reserve_domain_id())
+    return {k: os.environ[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID",
+                                       "RMW_IMPLEMENTATION", "AMENT_PREFIX_PATH")}
