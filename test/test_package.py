@@ -1,0 +1,79 @@
+"""The two ROS packages stay correct ament packages, so `colcon build` in a Jazzy workspace also works."""
+
+import ast
+import configparser
+import re
+import sys
+from pathlib import Path
+
+from catkin_pkg.package import parse_package
+
+ROOT = Path(__file__).resolve().parents[1]
+ROS_PYTHON_PACKAGES = {"rclpy", "ament_index_python", "builtin_interfaces", "std_msgs", "geometry_msgs",
+                       "sensor_msgs", "nav_msgs", "rosgraph_msgs", "tiltrotor_msgs", "rosidl_runtime_py",
+                       "mcap_ros2", "rcl_interfaces"}
+ROSDEP_OF_PYPI = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
+                  "matplotlib": "python3-matplotlib"}
+
+
+def imported_top_modules(pkg_dir: Path) -> set[str]:
+    mods = set()
+    for f in pkg_dir.rglob("*.py"):
+        for node in ast.walk(ast.parse(f.read_text(), str(f))):
+            if isinstance(node, ast.Import):
+                mods |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                mods.add(node.module.split(".")[0])
+    return mods
+
+
+def test_tiltrotor_ros_package_xml_is_format3_ament_python_with_every_dependency():
+    pkg = parse_package(str(ROOT / "package.xml"))
+    assert pkg.package_format == 3 and pkg.name == "tiltrotor_ros"
+    assert pkg.get_build_type() == "ament_python"
+    deps = {d.name for d in pkg.exec_depends}
+    imported = imported_top_modules(ROOT / "tiltrotor_ros")
+    for mod in imported & ROS_PYTHON_PACKAGES:
+        if mod != "mcap_ros2":
+            assert mod in deps, f"tiltrotor_ros imports {mod} but package.xml has no <exec_depend>{mod}"
+    for mod, key in ROSDEP_OF_PYPI.items():
+        if mod in imported:
+            assert key in deps, f"tiltrotor_ros imports {mod} but package.xml lacks {key}"
+    assert "python3-pytest" in {d.name for d in pkg.test_depends}
+
+
+def test_ament_python_layout():
+    assert (ROOT / "resource" / "tiltrotor_ros").is_file()
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / "setup.cfg")
+    assert cfg["develop"]["script_dir"] == "$base/lib/tiltrotor_ros"
+    assert cfg["install"]["install_scripts"] == "$base/lib/tiltrotor_ros"
+    setup = (ROOT / "setup.py").read_text()
+    for needle in ('"share/ament_index/resource_index/packages"', '"resource/" + package_name',
+                   '"share/" + package_name, ["package.xml"]', 'glob("params/*.yaml")'):
+        assert needle in setup
+
+
+def test_installed_into_the_venv_prefix():
+    from ament_index_python.packages import get_package_share_directory
+
+    share = Path(get_package_share_directory("tiltrotor_ros"))
+    assert (share / "params" / "vehicle.yaml").is_file()
+    assert Path(get_package_share_directory("tiltrotor_msgs"), "package.xml").is_file()
+    assert Path(sys.prefix) in share.parents
+
+
+def test_msg_package_is_a_rosidl_interface_package():
+    pkg = parse_package(str(ROOT / "msg_defs" / "package.xml"))
+    assert pkg.package_format == 3 and pkg.name == "tiltrotor_msgs"
+    assert pkg.get_build_type() == "ament_cmake"
+    assert "rosidl_interface_packages" in {g.name for g in pkg.member_of_groups}
+    assert {"ament_cmake", "rosidl_default_generators"} <= {d.name for d in pkg.buildtool_depends}
+    assert "rosidl_default_runtime" in {d.name for d in pkg.exec_depends}
+    cmake = (ROOT / "msg_defs" / "CMakeLists.txt").read_text()
+    cmake_deps = set(re.search(r"DEPENDENCIES ([\w ]+)\n", cmake).group(1).split())
+    used = set()
+    for f in (ROOT / "msg_defs" / "msg").glob("*.msg"):
+        used |= set(re.findall(r"^(\w+)/\w+", f.read_text(), re.M))
+    assert used <= cmake_deps <= {d.name for d in pkg.build_depends} | {"builtin_interfaces"}
+    assert used <= {d.name for d in pkg.exec_depends}
