@@ -9,7 +9,7 @@
       gyro_bias_random_walk: 1.0e-5    # rad/s^2/sqrt(Hz).
       mocap_position_std: 5.0e-4       # m.
       mocap_attitude_std: 1.7e-3       # rad.
-      mocap_latency: 0.015             # s, compensated by buffering states and re-propagating.
+      mocap_latency: 0.02              # s, compensated by buffering states and re-propagating.
       outlier_chi2_threshold: 27.86    # chi-square quantile 0.9999 for 6 degrees of freedom.
       outlier_reset_count: 10          # consecutive rejected poses (0.5 s at 20 Hz) -> reset to mocap.
       coast_after: 0.15                # s without mocap: COASTING (three missed 20 Hz poses).

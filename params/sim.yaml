@@ -13,6 +13,7 @@
       reference_rate: 100.0            # Hz. Section 5.2: references sampled at 100 Hz.
       command_timeout: 0.1             # s sim time without a command: hold the last one, then ramp down.
       failsafe_ramp_time: 2.0          # s to ramp rotor speeds to zero after the timeout.
+      tilt_command_limit: 25.132741228718345  # rad (4 turns): a tilt reference beyond is rejected.
       lockstep_wall_timeout: 10.0      # s wall clock before a waiting plant says which topic it waits for.
       imu:
         # ASSUMPTION (all imu values): the paper names the IMU (ADIS16448, Table 4) but no noise
@@ -27,7 +28,8 @@
         # ASSUMPTION (all mocap values): Vicon noise and latency are not given in the paper.
         position_std: 5.0e-4           # m (sub-millimetre marker tracking).
         attitude_std: 1.7e-3           # rad (0.1 deg).
-        latency: 0.015                 # s (processing plus the wireless link of section 5.2).
+        latency: 0.02                  # s (processing plus the wireless link of section 5.2); a whole
+                                       # number of control ticks (the plant publishes on ticks).
       initial:
         position: [0.0, 0.0, 1.0]      # m, world ENU: 1 m above the floor of the 4 x 4 x 3 m volume.
         rpy_deg: [0.0, 0.0, 0.0]       # deg, roll, pitch, yaw.

@@ -34,6 +34,12 @@
       rotor_axial_offset: 0.035        # m. ASSUMPTION: upper/lower rotor spacing along the rotor axis is
                                        # not given; only the MuJoCo geometry uses it (thrust acts along the
                                        # axis, so the offset changes no moment).
+      tilt_group_mass: 0.16            # kg. ASSUMPTION: not in the paper; two KDE 2315XF motors, two 9 in
+                                       # propellers and their mount. Part of the total mass (the MuJoCo
+                                       # model keeps total mass and inertia equal to the values above).
+      tilt_group_inertia: [2.4e-4, 2.4e-4, 1.2e-4]  # kg m^2 about the group's centre, arm frame (x = tilt
+                                       # axis, z = rotor axis). ASSUMPTION: two motors 0.035 m above/below
+                                       # the arm axis plus the propeller disks.
       tilt_time_constant: 0.05         # s, tau_alpha of eq. (10). ASSUMPTION: not given in the paper;
                                        # 50 ms is a stiff position loop of a Dynamixel XL430 servo.
       tilt_rate_max: 5.9               # rad/s. ASSUMPTION: no-load speed of the Dynamixel XL430-W250

@@ -52,7 +52,7 @@ def test_defaults_load_and_carry_table_values():
     assert p["lqri.k_p"] == (200.0,) * 3 and p["lqri.r_f"] == (1.0, 1.0, 0.2)            # Table 5
     assert p["pid.k_R"] == (3.5,) * 3 and p["allocation.k_alpha"] == 1000.0
     assert p.source("vehicle.mass").endswith("vehicle.yaml")
-    assert p.section("sim.mocap") == {"position_std": 5.0e-4, "attitude_std": 1.7e-3, "latency": 0.015}
+    assert p.section("sim.mocap") == {"position_std": 5.0e-4, "attitude_std": 1.7e-3, "latency": 0.02}
 
 
 def test_every_assumed_vehicle_value_is_marked():

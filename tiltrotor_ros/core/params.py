@@ -112,6 +112,9 @@ SCHEMA: dict[str, Spec] = {
                                       lo=0.0, hi=1.0),
     "vehicle.rotor_axial_offset": _f("distance of the upper (+) and lower (-) rotor from the arm tip "
                                      "along the rotor axis", "m", lo=0.0, hi=0.5),
+    "vehicle.tilt_group_mass": _f("mass of one tilting rotor group (part of vehicle.mass)", "kg", lo=0.0),
+    "vehicle.tilt_group_inertia": _fa(3, "principal inertia of one tilting group about its centre, arm frame "
+                                      "(x = tilt axis)", "kg m^2", lo=0.0, lo_open=True),
     "vehicle.tilt_time_constant": _f("first-order lag tau_alpha of the tilt servo (eq. 10)", "s",
                                      lo=0.0, lo_open=True, hi=5.0),
     "vehicle.tilt_rate_max": _f("tilt servo rate limit", "rad/s", lo=0.0, lo_open=True),
@@ -127,6 +130,8 @@ SCHEMA: dict[str, Spec] = {
                               lo=0.0, lo_open=True),
     "sim.failsafe_ramp_time": _f("after the timeout: ramp rotor speeds down to zero over this time", "s",
                                  lo=0.0),
+    "sim.tilt_command_limit": _f("commands with a tilt reference beyond +- this are rejected (cable wind-up)",
+                                 "rad", lo=0.0, lo_open=True, hi=1000.0),
     "sim.lockstep_wall_timeout": _f("wall-clock time the plant waits for a command in lockstep before "
                                     "saying which topic it waits for", "s", lo=0.0, lo_open=True),
     "sim.imu.accel_noise_density": _f("accelerometer white noise density", "m/s^2/sqrt(Hz)", lo=0.0),
@@ -389,11 +394,23 @@ def _check_cross(values: dict[str, Any], sources: dict[str, str]) -> None:
         fail(f"the rotors cannot lift the vehicle: 12 c_f w_max^2 = {f_max:.1f} N <= m g = {weight:.1f} N",
              "vehicle.mass", "vehicle.rotor_thrust_coefficient", "vehicle.rotor_speed_max")
     physics = values["sim.physics_rate"]
+    step_ns = 1e9 / physics
+    if abs(step_ns - round(step_ns)) > 1e-6:
+        fail(f"the physics step must be a whole number of nanoseconds (1e9 / rate = {step_ns:g})",
+             "sim.physics_rate")
     for k in ("sim.control_rate", "sim.imu_rate", "sim.mocap_rate", "sim.reference_rate"):
         ratio = physics / values[k]
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             fail(f"must divide the physics rate into a whole number of steps (ratio {ratio:g}); "
                  f"choose a rate of {physics:g} / N Hz", k, "sim.physics_rate")
+    tick = 1.0 / values["sim.control_rate"]
+    lat_ticks = values["sim.mocap.latency"] / tick
+    if abs(lat_ticks - round(lat_ticks)) > 1e-6:
+        fail(f"the mocap latency must be a whole number of control ticks ({tick:g} s)", "sim.mocap.latency",
+             "sim.control_rate")
+    if 6 * values["vehicle.tilt_group_mass"] >= values["vehicle.mass"]:
+        fail("six tilting groups cannot weigh as much as the whole vehicle", "vehicle.tilt_group_mass",
+             "vehicle.mass")
     if values["estimator.coast_after"] >= values["estimator.invalid_after"]:
         fail("coast_after must be shorter than invalid_after", "estimator.coast_after",
              "estimator.invalid_after")

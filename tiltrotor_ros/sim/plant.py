@@ -1,0 +1,362 @@
+"""The OMAV plant: MuJoCo physics, the Pixhawk's actuators and IMU, and the Vicon (no rclpy).
+
+Time is kept as an integer count of physics steps (nanosecond stamps stay exact). One *control tick*
+is ``physics_rate / control_rate`` physics steps. Use:
+
+    plant = Plant(params)
+    out = plant.observe()              # sensor output at t = 0
+    while ...:
+        plant.set_command(omega, alpha)  # rotor speeds (12,) rad/s, tilt references (6,) rad
+        out = plant.advance()          # one control tick; sensor output at the new time
+
+Actuators
+---------
+- Rotor j: its speed follows the command through a first-order lag (vehicle.rotor_time_constant,
+  exact discretisation; 0 = ideal); commands are clamped to [w_min, w_max]. Thrust c_f w^2 and drag
+  torque are applied by MuJoCo at the rotor's site (see model.py).
+- Tilt i: alpha follows alpha_ref as eq. (10), d alpha/dt = (alpha_ref - alpha) / tau_alpha, limited to
+  +- tilt_rate_max, by a velocity servo between core and arm (the reaction torque acts on the core).
+
+Failsafe (no valid command for longer than sim.command_timeout, sim time): the last command is held
+up to the timeout; after it the rotor speed commands ramp linearly to zero over
+sim.failsafe_ramp_time while the tilt references stay; the next valid command ends it.
+
+Sensors
+-------
+- IMU at sim.imu_rate: specific force and angular velocity in the body frame (MuJoCo accelerometer
+  and gyro at O_B), plus a bias (initial value drawn once, then a random walk) plus white noise of the
+  given density (discrete std = density * sqrt(rate)).
+- Mocap at sim.mocap_rate: position (white noise) and attitude (rotation-vector white noise) of O_B in
+  the world frame, published sim.mocap.latency after it was measured and stamped with the
+  measurement time.
+Randomness comes from one seed (sim.seed) split into independent streams for the IMU and the mocap:
+the same seed gives identical streams, bit for bit.
+
+Faults: a non-finite state or any MuJoCo warning (e.g. bad accelerations, a diverging integrator)
+latches a :class:`PlantFault`; every later call raises it again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from tiltrotor_ros.core.vehicle import Vehicle
+from tiltrotor_ros.errors import TiltrotorError
+from tiltrotor_ros.sim.model import ROTOR_NAMES, TILT_NAMES, build_mjcf
+
+__all__ = ["Plant", "PlantFault", "Observation", "ImuSample", "MocapSample"]
+
+
+_WARNINGS = [(name, int(w)) for name, w in mujoco.mjtWarning.__members__.items() if name != "mjNWARNING"]
+
+
+class PlantFault(TiltrotorError, RuntimeError):
+    """The simulation diverged (non-finite state or a MuJoCo warning); the plant must stop."""
+
+
+@dataclass(frozen=True)
+class ImuSample:
+    stamp_ns: int
+    accel: np.ndarray        # specific force, body frame, m/s^2
+    gyro: np.ndarray         # angular velocity, body frame, rad/s
+
+
+@dataclass(frozen=True)
+class MocapSample:
+    stamp_ns: int            # time the pose was measured
+    position: np.ndarray     # world ENU, m
+    quat_xyzw: np.ndarray    # R_WB, x y z w
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Everything the plant gives out at one control tick (all arrays are copies)."""
+
+    stamp_ns: int
+    imu: list                # ImuSample taken since the previous tick (at t = 0: the initial one)
+    mocap: list              # MocapSample whose latency has elapsed by now
+    rotor_speed: np.ndarray  # (12,) rad/s
+    tilt_angle: np.ndarray   # (6,) rad, unwrapped
+    tilt_rate: np.ndarray    # (6,) rad/s
+    # ground truth (evaluation only)
+    position: np.ndarray     # world, m
+    quat_xyzw: np.ndarray    # R_WB
+    velocity: np.ndarray     # world, m/s
+    angular_velocity: np.ndarray  # body, rad/s
+    acceleration: np.ndarray      # world, m/s^2
+    angular_acceleration: np.ndarray  # body, rad/s^2
+    accel_bias: np.ndarray   # true IMU biases, body frame
+    gyro_bias: np.ndarray
+    failsafe: str            # "off" | "hold" | "ramp"
+
+    @property
+    def t(self) -> float:
+        return self.stamp_ns * 1e-9
+
+
+@dataclass
+class Counters:
+    commands_accepted: int = 0
+    commands_rejected: int = 0
+    last_reject_reason: str = ""
+    failsafe_activations: int = 0
+    reasons: dict = field(default_factory=dict)
+
+
+class Plant:
+    def __init__(self, params, *, seed: int | None = None):
+        self.params = params
+        self.vehicle = Vehicle.from_params(params)
+        sp, vp = params.section("sim"), params.section("vehicle")
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(params))
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.dt_ns = int(round(1e9 / sp["physics_rate"]))
+        self.dt = self.dt_ns * 1e-9
+        self.steps_per_tick = int(round(sp["physics_rate"] / sp["control_rate"]))
+        self.imu_every = int(round(sp["physics_rate"] / sp["imu_rate"]))
+        self.mocap_every = int(round(sp["physics_rate"] / sp["mocap_rate"]))
+        self.mocap_latency_ns = int(round(params["sim.mocap.latency"] * 1e9))
+        # named indices, resolved once
+        self._rotor_act = np.array([m.actuator(n).id for n in ROTOR_NAMES])
+        self._tilt_act = np.array([m.actuator(n).id for n in TILT_NAMES])
+        self._tilt_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in TILT_NAMES])
+        self._tilt_qvel = np.array([m.jnt_dofadr[m.joint(n).id] for n in TILT_NAMES])
+        free = m.joint("omav")
+        self._qpos0, self._qvel0 = m.jnt_qposadr[free.id], m.jnt_dofadr[free.id]
+        self._acc_adr = m.sensor_adr[m.sensor("imu_accel").id]
+        self._gyr_adr = m.sensor_adr[m.sensor("imu_gyro").id]
+        # actuator models
+        self.c_f = vp["rotor_thrust_coefficient"]
+        self.w_min, self.w_max = vp["rotor_speed_min"], vp["rotor_speed_max"]
+        tau_r, tau_a = vp["rotor_time_constant"], vp["tilt_time_constant"]
+        self._rotor_keep = np.exp(-self.dt / tau_r) if tau_r > 0 else 0.0
+        self._tilt_gain = (1.0 - np.exp(-self.dt / tau_a)) / self.dt   # exact first-order step
+        self.tilt_rate_max = vp["tilt_rate_max"]
+        self.tilt_limit = params["sim.tilt_command_limit"]
+        self.command_timeout_ns = int(round(params["sim.command_timeout"] * 1e9))
+        self.ramp_ns = int(round(params["sim.failsafe_ramp_time"] * 1e9))
+        # noise
+        seed = params["sim.seed"] if seed is None else seed
+        self._imu_rng, self._mocap_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+        rate = sp["imu_rate"]
+        g = lambda k: params[f"sim.imu.{k}"]  # noqa: E731
+        self._acc_sd, self._gyr_sd = g("accel_noise_density") * np.sqrt(rate), g("gyro_noise_density") * np.sqrt(rate)
+        self._acc_rw, self._gyr_rw = g("accel_bias_random_walk") / np.sqrt(rate), g("gyro_bias_random_walk") / np.sqrt(rate)
+        self.accel_bias = self._imu_rng.normal(0.0, g("accel_bias_initial_std"), 3)
+        self.gyro_bias = self._imu_rng.normal(0.0, g("gyro_bias_initial_std"), 3)
+        self._pos_sd, self._att_sd = params["sim.mocap.position_std"], params["sim.mocap.attitude_std"]
+        self.counters = Counters()
+        self._fault: PlantFault | None = None
+        self._step = 0
+        self._mocap_queue: list[MocapSample] = []
+        self._imu_pending: list[ImuSample] = []
+        self._set_initial_state()
+
+    # ------------------------------------------------------------------ state
+    def _set_initial_state(self):
+        p = self.params
+        d = self.data
+        R0 = Rotation.from_euler("xyz", p["sim.initial.rpy_deg"], degrees=True)
+        d.qpos[self._qpos0:self._qpos0 + 3] = p["sim.initial.position"]
+        x, y, z, w = R0.as_quat()
+        d.qpos[self._qpos0 + 3:self._qpos0 + 7] = [w, x, y, z]       # MuJoCo: w x y z
+        d.qpos[self._tilt_qpos] = p["sim.initial.tilt_angle"]
+        if p["sim.initial.hover"]:
+            omega, alpha = self.vehicle.hover(R0.as_matrix())
+            # keep each arm's initial (possibly wound) angle: choose the hover tilt closest to it
+            a0 = np.asarray(p["sim.initial.tilt_angle"])
+            alpha = a0 + np.angle(np.exp(1j * (alpha - a0)))
+            d.qpos[self._tilt_qpos] = alpha
+            self.rotor_speed = np.clip(omega, 0.0, self.w_max)
+        else:
+            alpha = np.asarray(p["sim.initial.tilt_angle"], dtype=float)
+            self.rotor_speed = np.asarray(p["sim.initial.rotor_speed"], dtype=float).copy()
+        self.cmd_rotor = self.rotor_speed.copy()
+        self.cmd_tilt = np.array(d.qpos[self._tilt_qpos])
+        self._last_cmd_step = 0
+        self._failsafe = "off"
+        self._apply_actuators(self.cmd_rotor, self.cmd_tilt, lag=False)
+        mujoco.mj_forward(self.model, self.data)
+        self._sample_imu()
+        self._sample_mocap()
+
+    @property
+    def stamp_ns(self) -> int:
+        return self._step * self.dt_ns
+
+    @property
+    def t(self) -> float:
+        return self.stamp_ns * 1e-9
+
+    @property
+    def tick_ns(self) -> int:
+        return self.steps_per_tick * self.dt_ns
+
+    @property
+    def failsafe(self) -> str:
+        return self._failsafe
+
+    # ------------------------------------------------------------------ commands
+    def check_command(self, rotor_speed, tilt_angle) -> str:
+        """'' when the command is acceptable, else the reason it is not."""
+        try:
+            w = np.asarray(rotor_speed, dtype=float)
+            a = np.asarray(tilt_angle, dtype=float)
+        except (TypeError, ValueError):
+            return "not numeric"
+        if w.shape != (12,):
+            return f"rotor_speed has shape {w.shape}, needs (12,)"
+        if a.shape != (6,):
+            return f"tilt_angle has shape {a.shape}, needs (6,)"
+        if not np.all(np.isfinite(w)):
+            return "rotor_speed contains NaN or Inf"
+        if not np.all(np.isfinite(a)):
+            return "tilt_angle contains NaN or Inf"
+        if np.any(w < 0.0) or np.any(w > self.w_max * (1 + 1e-9)):
+            j = int(np.flatnonzero((w < 0.0) | (w > self.w_max * (1 + 1e-9)))[0])
+            return f"rotor_speed[{j}] = {w[j]:g} rad/s outside [0, {self.w_max:g}]"
+        if np.any(np.abs(a) > self.tilt_limit):
+            i = int(np.flatnonzero(np.abs(a) > self.tilt_limit)[0])
+            return f"tilt_angle[{i}] = {a[i]:g} rad beyond +-{self.tilt_limit:g} (sim.tilt_command_limit)"
+        return ""
+
+    def set_command(self, rotor_speed, tilt_angle) -> bool:
+        """Take a command for the coming tick; refuse (and count) an invalid one, keeping the last valid."""
+        self._raise_if_faulted()
+        reason = self.check_command(rotor_speed, tilt_angle)
+        if reason:
+            self.counters.commands_rejected += 1
+            self.counters.last_reject_reason = reason
+            return False
+        self.cmd_rotor = np.clip(np.asarray(rotor_speed, dtype=float), self.w_min, self.w_max)
+        self.cmd_tilt = np.array(tilt_angle, dtype=float)
+        self.counters.commands_accepted += 1
+        self._last_cmd_step = self._step
+        self._failsafe = "off"
+        return True
+
+    # ------------------------------------------------------------------ stepping
+    def _apply_actuators(self, w_cmd, a_ref, lag=True):
+        if lag:
+            self.rotor_speed = w_cmd + (self.rotor_speed - w_cmd) * self._rotor_keep
+        self.data.ctrl[self._rotor_act] = self.c_f * self.rotor_speed ** 2
+        alpha = self.data.qpos[self._tilt_qpos]
+        self.data.ctrl[self._tilt_act] = np.clip((a_ref - alpha) * self._tilt_gain, -self.tilt_rate_max,
+                                                 self.tilt_rate_max)
+
+    def _rotor_target(self) -> np.ndarray:
+        steps = self._step - self._last_cmd_step
+        since = steps * self.dt_ns
+        if since <= self.command_timeout_ns:
+            # a command is good for its own tick; past that it is being held
+            self._failsafe = "off" if steps < self.steps_per_tick else "hold"
+            return self.cmd_rotor
+        if self._failsafe != "ramp":
+            self._failsafe = "ramp"
+            self.counters.failsafe_activations += 1
+        if self.ramp_ns == 0:
+            return np.zeros(12)
+        frac = max(0.0, 1.0 - (since - self.command_timeout_ns) / self.ramp_ns)
+        return self.cmd_rotor * frac
+
+    def advance(self) -> Observation:
+        """Advance one control tick; return the observation at the new time."""
+        self._raise_if_faulted()
+        m, d = self.model, self.data
+        for _ in range(self.steps_per_tick):
+            w_cmd = self._rotor_target()
+            self._apply_actuators(w_cmd, self.cmd_tilt)
+            mujoco.mj_step(m, d)
+            self._step += 1
+            if self._step % self.imu_every == 0:
+                mujoco.mj_forward(m, d)          # sensors and accelerations at the new time
+                self._sample_imu()
+            if self._step % self.mocap_every == 0:
+                self._sample_mocap()
+        self._check_health()
+        return self.observe()
+
+    def _check_health(self):
+        d = self.data
+        problems = []
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)) and np.all(np.isfinite(d.qacc))):
+            problems.append("non-finite state")
+        for name, w in _WARNINGS:
+            n = d.warning[w].number
+            if n > 0:
+                problems.append(f"MuJoCo warning {name} (x{n})")
+        if problems:
+            self._fault = PlantFault(f"simulation diverged at t = {self.t:.3f} s: " + ", ".join(problems)
+                                     + "; the state can no longer be trusted")
+            raise self._fault
+
+    def _raise_if_faulted(self):
+        if self._fault is not None:
+            raise self._fault
+
+    # ------------------------------------------------------------------ sensors
+    def _sample_imu(self):
+        d, rng = self.data, self._imu_rng
+        acc = d.sensordata[self._acc_adr:self._acc_adr + 3] + self.accel_bias + rng.normal(0.0, self._acc_sd, 3)
+        gyr = d.sensordata[self._gyr_adr:self._gyr_adr + 3] + self.gyro_bias + rng.normal(0.0, self._gyr_sd, 3)
+        self._imu_pending.append(ImuSample(self.stamp_ns, acc.copy(), gyr.copy()))
+        self.accel_bias = self.accel_bias + rng.normal(0.0, self._acc_rw, 3)
+        self.gyro_bias = self.gyro_bias + rng.normal(0.0, self._gyr_rw, 3)
+
+    def _sample_mocap(self):
+        d, rng = self.data, self._mocap_rng
+        pos = d.qpos[self._qpos0:self._qpos0 + 3] + rng.normal(0.0, self._pos_sd, 3)
+        w, x, y, z = d.qpos[self._qpos0 + 3:self._qpos0 + 7]
+        R = Rotation.from_rotvec(rng.normal(0.0, self._att_sd, 3)) * Rotation.from_quat([x, y, z, w])
+        q = R.as_quat()
+        if q[3] < 0:
+            q = -q
+        self._mocap_queue.append(MocapSample(self.stamp_ns, pos.copy(), q))
+
+    def observe(self) -> Observation:
+        """The observation at the current time; hands out (and clears) pending IMU and due mocap samples."""
+        self._raise_if_faulted()
+        d = self.data
+        due = [s for s in self._mocap_queue if s.stamp_ns + self.mocap_latency_ns <= self.stamp_ns]
+        self._mocap_queue = [s for s in self._mocap_queue if s.stamp_ns + self.mocap_latency_ns > self.stamp_ns]
+        imu, self._imu_pending = self._imu_pending, []
+        w, x, y, z = d.qpos[self._qpos0 + 3:self._qpos0 + 7]
+        return Observation(
+            stamp_ns=self.stamp_ns, imu=imu, mocap=due,
+            rotor_speed=self.rotor_speed.copy(),
+            tilt_angle=np.array(d.qpos[self._tilt_qpos]), tilt_rate=np.array(d.qvel[self._tilt_qvel]),
+            position=np.array(d.qpos[self._qpos0:self._qpos0 + 3]), quat_xyzw=np.array([x, y, z, w]),
+            velocity=np.array(d.qvel[self._qvel0:self._qvel0 + 3]),
+            angular_velocity=np.array(d.qvel[self._qvel0 + 3:self._qvel0 + 6]),
+            acceleration=np.array(d.qacc[self._qvel0:self._qvel0 + 3]),
+            angular_acceleration=np.array(d.qacc[self._qvel0 + 3:self._qvel0 + 6]),
+            accel_bias=self.accel_bias.copy(), gyro_bias=self.gyro_bias.copy(), failsafe=self._failsafe)
+
+    # ------------------------------------------------------------------ analysis helpers
+    def set_actuator_state(self, rotor_speed, tilt_angle):
+        """Put the actuators directly into a state (speeds (12,) rad/s, tilts (6,) rad, at rest) and
+        recompute the derived quantities; the command becomes the same. For analysis and tests."""
+        reason = self.check_command(rotor_speed, tilt_angle)
+        if reason:
+            raise ValueError(f"set_actuator_state: {reason}")
+        self.rotor_speed = np.array(rotor_speed, dtype=float)
+        self.cmd_rotor = self.rotor_speed.copy()
+        self.cmd_tilt = np.array(tilt_angle, dtype=float)
+        self.data.qpos[self._tilt_qpos] = self.cmd_tilt
+        self.data.qvel[self._tilt_qvel] = 0.0
+        self._apply_actuators(self.cmd_rotor, self.cmd_tilt, lag=False)
+        mujoco.mj_forward(self.model, self.data)
+
+    def applied_wrench_body(self) -> np.ndarray:
+        """Net actuator wrench on the vehicle [f; tau] about O_B in the body frame, from MuJoCo's
+        generalised actuator forces on the free joint (valid after mj_forward / a step)."""
+        d = self.data
+        q = d.qfrc_actuator[self._qvel0:self._qvel0 + 6]
+        w, x, y, z = d.qpos[self._qpos0 + 3:self._qpos0 + 7]
+        R = Rotation.from_quat([x, y, z, w]).as_matrix()
+        return np.concatenate([R.T @ q[:3], q[3:]])
