@@ -39,6 +39,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AccelerationEstimate.msg"
   "msg/AllocationStatus.msg"
   "msg/EstimatorStatus.msg"
+  "msg/PlantStatus.msg"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 

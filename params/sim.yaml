@@ -14,6 +14,10 @@
       command_timeout: 0.1             # s sim time without a command: hold the last one, then ramp down.
       failsafe_ramp_time: 2.0          # s to ramp rotor speeds to zero after the timeout.
       tilt_command_limit: 25.132741228718345  # rad (4 turns): a tilt reference beyond is rejected.
+      duration: 0.0                    # s sim time; 0 runs until stopped (scripts set it per mission).
+      lockstep_min_subscribers: 1      # lockstep starts once /pixhawk/imu has this many subscribers.
+      lockstep_resend_after: 0.25      # s wall without an answer: publish the tick's sensors again
+                                       # (covers a message lost while nodes discover each other).
       lockstep_wall_timeout: 10.0      # s wall clock before a waiting plant says which topic it waits for.
       imu:
         # ASSUMPTION (all imu values): the paper names the IMU (ADIS16448, Table 4) but no noise

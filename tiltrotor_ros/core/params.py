@@ -132,6 +132,11 @@ SCHEMA: dict[str, Spec] = {
                                  lo=0.0),
     "sim.tilt_command_limit": _f("commands with a tilt reference beyond +- this are rejected (cable wind-up)",
                                  "rad", lo=0.0, lo_open=True, hi=1000.0),
+    "sim.duration": _f("sim time after which the plant ends the run (0: run until stopped)", "s", lo=0.0),
+    "sim.lockstep_min_subscribers": Spec(int, "lockstep: start once /pixhawk/imu has this many subscribers "
+                                         "(and the command topic a publisher)", lo=0, hi=100),
+    "sim.lockstep_resend_after": _f("lockstep: wall time without an answer after which the tick's sensor "
+                                    "messages are published again", "s", lo=0.0, lo_open=True),
     "sim.lockstep_wall_timeout": _f("wall-clock time the plant waits for a command in lockstep before "
                                     "saying which topic it waits for", "s", lo=0.0, lo_open=True),
     "sim.imu.accel_noise_density": _f("accelerometer white noise density", "m/s^2/sqrt(Hz)", lo=0.0),

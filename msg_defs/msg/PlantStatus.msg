@@ -1,0 +1,23 @@
+# Status of the simulated plant (/sim/plant_status), every 10 control ticks and at the end of a run.
+
+uint8 MODE_LOCKSTEP = 0   # the plant advances a tick only after that tick's actuator command arrived
+uint8 MODE_REALTIME = 1   # the plant paces to the wall clock and holds the last command when one is late
+
+# stamp: sim time; frame_id: "world".
+std_msgs/Header header
+uint8 mode
+
+# Failsafe state: "off", "hold" (no new command this tick, the last one is held) or "ramp"
+# (no command for longer than sim.command_timeout: rotor speeds ramp down to zero).
+string failsafe
+
+# Counters since start-up.
+uint32 commands_accepted
+uint32 commands_rejected        # NaN/Inf, out of range (logged at most once a second)
+uint32 commands_late            # real-time: arrived for an earlier tick; lockstep: stale stamp
+uint32 commands_missing         # real-time: no new command for a tick
+uint32 ticks_resent             # lockstep: sensor messages of a tick published again (no answer)
+string last_reject_reason
+
+# Sim time over wall time since the first tick.
+float64 real_time_factor

@@ -1,0 +1,84 @@
+"""Helpers for tests that start node processes and listen to their topics (no sleeps as synchronisation:
+every wait has a deadline and fails loudly when it passes)."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from tiltrotor_ros.nodes.common import RELIABLE
+
+
+class Procs:
+    """Node processes of one test; their output goes to files in ``tmp``; stopped at the end."""
+
+    def __init__(self, tmp: Path):
+        self.tmp = tmp
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def start(self, name: str, module: str, *ros_args: str) -> subprocess.Popen:
+        out = open(self.tmp / f"{name}.log", "w")
+        args = [sys.executable, "-m", module]
+        if ros_args:
+            args += ["--ros-args", *ros_args]
+        p = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT)
+        self.procs[name] = p
+        return p
+
+    def log(self, name: str) -> str:
+        return (self.tmp / f"{name}.log").read_text()
+
+    def stop(self, name: str, timeout=20.0) -> int:
+        p = self.procs[name]
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=10)
+                raise AssertionError(f"{name} did not stop within {timeout} s of SIGINT:\n{self.log(name)}")
+        return p.returncode
+
+    def stop_all(self):
+        for name, p in self.procs.items():
+            if p.poll() is None:
+                p.kill()
+                p.wait(timeout=10)
+
+
+class Listener:
+    """A node in a private context that records every message of some topics."""
+
+    def __init__(self, topics: dict[str, type], name="test_listener"):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node(name, context=self.ctx)
+        self.msgs: dict[str, list] = {t: [] for t in topics}
+        for topic, typ in topics.items():
+            self.node.create_subscription(typ, topic, self.msgs[topic].append, RELIABLE)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+
+    def spin_until(self, predicate, timeout: float, what: str):
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+            self.ex.spin_once(timeout_sec=0.02)
+
+    def drain(self, seconds=0.3):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.02)
+
+    def close(self):
+        self.ex.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)

@@ -1,0 +1,170 @@
+"""The plant node as a process: lockstep rates and determinism, bad commands, a dead command source,
+real-time failsafe, and refusal of bad parameters."""
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu
+
+from graph import Listener, Procs
+from tiltrotor_msgs.msg import ActuatorCommand, ActuatorState, PlantStatus
+from tiltrotor_ros.core import params as P
+from tiltrotor_ros.core.vehicle import Vehicle
+from tiltrotor_ros.nodes.common import RELIABLE, stamp_to_ns
+
+PLANT = "tiltrotor_ros.nodes.plant"
+ECHO = "tiltrotor_ros.nodes.echo_commander"
+TOPICS = {"/clock": Clock, "/pixhawk/imu": Imu, "/vicon/omav/pose": PoseStamped, "/pixhawk/actuator_state": ActuatorState,
+          "/sim/ground_truth": Odometry, "/sim/plant_status": PlantStatus}
+
+
+@pytest.fixture
+def procs(tmp_path):
+    p = Procs(tmp_path)
+    yield p
+    p.stop_all()
+
+
+def by_stamp(msgs, values):
+    """Messages keyed by stamp (a tick published again after a lost answer appears twice)."""
+    return {stamp_to_ns(m.header.stamp): values(m) for m in msgs}
+
+
+def run_lockstep(procs, name, seed, duration=2.0):
+    listener = Listener(TOPICS, name=f"listener_{name}")
+    try:
+        procs.start(f"echo_{name}", ECHO)
+        plant = procs.start(f"plant_{name}", PLANT, "-p", f"sim.seed:={seed}", "-p", f"sim.duration:={duration}",
+                            "-p", "sim.lockstep_min_subscribers:=1")
+        listener.spin_until(lambda: plant.poll() is not None, 90.0, f"plant run {name} to end")
+        listener.drain()
+        assert plant.returncode == 0, procs.log(f"plant_{name}")
+        procs.stop(f"echo_{name}")
+        return listener.msgs
+    finally:
+        listener.close()
+
+
+def test_lockstep_run_rates_and_determinism(procs):
+    a = run_lockstep(procs, "a", seed=0)
+    b = run_lockstep(procs, "b", seed=0)
+    c = run_lockstep(procs, "c", seed=5)
+    ticks = sorted({stamp_to_ns(m.clock) for m in a["/clock"]})
+    assert ticks == [k * 10_000_000 for k in range(201)]            # 100 Hz over 0..2 s
+    imu = by_stamp(a["/pixhawk/imu"], lambda m: (m.linear_acceleration.x, m.linear_acceleration.y,
+                                                  m.linear_acceleration.z, m.angular_velocity.x,
+                                                  m.angular_velocity.y, m.angular_velocity.z))
+    assert sorted(imu) == ticks                                      # IMU at 100 Hz
+    mocap = by_stamp(a["/vicon/omav/pose"], lambda m: (m.pose.position.x, m.pose.position.y, m.pose.position.z,
+                                                       m.pose.orientation.x, m.pose.orientation.w))
+    # 20 Hz, stamped at measurement; the last one measured at 1.95 s (+20 ms latency <= 2 s)
+    assert sorted(mocap) == [k * 50_000_000 for k in range(40)]
+    assert sorted(by_stamp(a["/pixhawk/actuator_state"], lambda m: 0)) == ticks
+    # stamped at measurement: the pose matches the ground truth of its stamp within the noise
+    truth = by_stamp(a["/sim/ground_truth"], lambda m: (m.pose.pose.position.x, m.pose.pose.position.y,
+                                                        m.pose.pose.position.z))
+    err = np.array([np.subtract(mocap[s][:3], truth[s]) for s in mocap])
+    assert np.abs(err).max() < 5 * 5.0e-4
+    # same seed -> identical streams, bit for bit; another seed -> other noise
+    for topic, f in (("/pixhawk/imu", lambda m: (m.linear_acceleration.x, m.angular_velocity.z)),
+                     ("/vicon/omav/pose", lambda m: (m.pose.position.x, m.pose.orientation.w))):
+        assert by_stamp(a[topic], f) == by_stamp(b[topic], f)
+        assert by_stamp(a[topic], f) != by_stamp(c[topic], f)
+    status = a["/sim/plant_status"][-1]
+    assert status.commands_accepted == 201 and status.commands_rejected == 0 and status.failsafe == "off"
+
+
+class ScriptedCommander:
+    """The test as the NUC: answers each actuator state with ``command(stamp_ns)`` (None: no answer)."""
+
+    def __init__(self, listener, command):
+        self.pub = listener.node.create_publisher(ActuatorCommand, "/pixhawk/actuator_command", RELIABLE)
+        self.command = command
+        listener.node.create_subscription(ActuatorState, "/pixhawk/actuator_state", self.answer, RELIABLE)
+
+    def answer(self, state):
+        c = self.command(stamp_to_ns(state.header.stamp))
+        if c is not None:
+            c.header = state.header
+            self.pub.publish(c)
+
+
+def hover_command():
+    omega, alpha = Vehicle.from_params(P.load()).hover()
+    cmd = ActuatorCommand()
+    cmd.rotor_speed, cmd.tilt_angle = omega, alpha
+    return cmd
+
+
+def test_bad_commands_are_rejected_counted_and_logged_once_a_second(procs):
+    good = hover_command()
+
+    def command(stamp_ns):
+        c = ActuatorCommand(rotor_speed=np.array(good.rotor_speed), tilt_angle=np.array(good.tilt_angle))
+        tick = stamp_ns // 10_000_000
+        if tick in (3, 4, 5):
+            c.rotor_speed[2] = float("nan")
+        elif tick == 6:
+            c.tilt_angle[0] = float("inf")
+        elif tick == 7:
+            c.rotor_speed[0] = 5000.0
+        return c
+
+    listener = Listener(TOPICS)
+    try:
+        ScriptedCommander(listener, command)
+        plant = procs.start("plant", PLANT, "-p", "sim.duration:=0.3")
+        listener.spin_until(lambda: plant.poll() is not None, 60.0, "plant to end")
+        listener.drain()
+    finally:
+        listener.close()
+    assert plant.returncode == 0
+    status = listener.msgs["/sim/plant_status"][-1]
+    assert status.commands_rejected == 5 and status.commands_accepted == 26
+    assert "rotor_speed[0] = 5000" in status.last_reject_reason
+    log = procs.log("plant")
+    assert 1 <= log.count("actuator command rejected") <= 2          # throttled to once a second
+    truth = listener.msgs["/sim/ground_truth"][-1].pose.pose.position
+    assert abs(truth.z - 1.0) < 1e-3                                 # the held command kept it hovering
+
+
+def test_dead_command_source_is_named_and_sigint_stops_cleanly(procs):
+    good = hover_command()
+    listener = Listener(TOPICS)
+    try:
+        ScriptedCommander(listener, lambda s: good if s < 50_000_000 else None)   # dies after t = 0.04 s
+        plant = procs.start("plant", PLANT, "-p", "sim.lockstep_wall_timeout:=1.0",
+                            "-p", "sim.lockstep_resend_after:=0.2")
+        listener.spin_until(lambda: "stamped t = 0.050 s" in procs.log("plant"), 60.0, "the waiting message")
+        assert plant.poll() is None                                  # paused, not dead
+        assert procs.stop("plant") == 0
+    finally:
+        listener.close()
+    assert "waiting" in procs.log("plant") and "/pixhawk/actuator_command" in procs.log("plant")
+
+
+def test_realtime_without_commands_goes_to_failsafe(procs):
+    listener = Listener(TOPICS)
+    try:
+        plant = procs.start("plant", PLANT, "-p", "sim.lockstep:=false", "-p", "sim.duration:=0.6")
+        listener.spin_until(lambda: plant.poll() is not None, 60.0, "plant to end")
+        listener.drain()
+    finally:
+        listener.close()
+    assert plant.returncode == 0, procs.log("plant")
+    status = listener.msgs["/sim/plant_status"][-1]
+    assert status.mode == PlantStatus.MODE_REALTIME and status.failsafe == "ramp"
+    assert status.commands_missing >= 55 and status.commands_accepted == 0
+    assert status.real_time_factor <= 1.05          # paced to the wall clock, never ahead of it
+
+
+def test_bad_parameter_file_stops_the_node_with_the_reason(procs, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    sim:\n      imu_rate: 300.0\n")
+    plant = procs.start("plant", PLANT, "--params-file", str(bad))
+    plant.wait(timeout=60)
+    assert plant.returncode == 2
+    log = procs.log("plant")
+    assert "bad.yaml" in log and "'sim.imu_rate'" in log and "whole number of steps" in log

@@ -1,0 +1,115 @@
+"""What every node shares: parameters from the schema, the main() pattern, stamps and topic names."""
+
+from __future__ import annotations
+
+import sys
+from typing import Callable, Iterable
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from tiltrotor_ros.core import params as P
+from tiltrotor_ros.errors import ParameterError
+
+# The one documented list of topic names (README, ARCHITECTURE).
+TOPICS = {
+    "clock": "/clock",
+    "imu": "/pixhawk/imu",
+    "mocap": "/vicon/omav/pose",
+    "actuator_state": "/pixhawk/actuator_state",
+    "actuator_command": "/pixhawk/actuator_command",
+    "ground_truth": "/sim/ground_truth",
+    "ground_truth_accel": "/sim/ground_truth_acceleration",
+    "imu_bias": "/sim/imu_bias",
+    "plant_status": "/sim/plant_status",
+}
+
+#: Reliable, volatile, depth 100: nothing is lost between processes on one machine in lockstep.
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def params_files_from_argv(argv: Iterable[str]) -> list[str]:
+    """The ``--params-file`` arguments inside ``--ros-args`` sections of ``argv``."""
+    files, in_ros, it = [], False, iter(argv)
+    for a in it:
+        if a == "--ros-args":
+            in_ros = True
+        elif a == "--":
+            in_ros = False
+        elif in_ros and a == "--params-file":
+            files.append(next(it, ""))
+    return files
+
+
+def load_params(node_name: str, argv: Iterable[str]) -> P.Params:
+    """Defaults plus every --params-file of the command line, validated (ParameterError on a problem)."""
+    return P.load(extra_files=[f for f in params_files_from_argv(argv)], node_name=node_name)
+
+
+def _descriptor(key: str) -> ParameterDescriptor:
+    spec = P.SCHEMA[key]
+    d = ParameterDescriptor(description=spec.description + (f" [{spec.unit}]" if spec.unit else ""),
+                            additional_constraints=spec.allowed(), read_only=True)
+    if spec.size is None and spec.kind is float and spec.lo is not None and spec.hi is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.lo), to_value=float(spec.hi))]
+    if spec.size is None and spec.kind is int and spec.lo is not None and spec.hi is not None \
+            and spec.hi <= 2 ** 31:
+        d.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=1)]
+    return d
+
+
+def declare_params(node: Node, params: P.Params, sections: Iterable[str]) -> P.Params:
+    """Declare the keys of ``sections`` as read-only ROS parameters (description, range) with the
+    validated values; apply command-line ``-p`` overrides, re-validated. Returns the final Params."""
+    changed = {}
+    for key in P.SCHEMA:
+        if key.split(".")[0] not in sections:
+            continue
+        value = params[key]
+        default = list(value) if isinstance(value, tuple) else value
+        try:
+            got = node.declare_parameter(key, default, _descriptor(key)).value
+        except Exception as exc:  # rclpy raises several types for a bad override
+            raise ParameterError(f"command-line override refused by ROS: {exc}", key=key) from None
+        got = tuple(got) if isinstance(value, tuple) else got
+        if got != value:
+            changed[key] = got
+    return params.with_overrides(changed, source="--ros-args -p") if changed else params
+
+
+def ns_to_stamp(ns: int, stamp) -> None:
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+def stamp_to_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def run_node(name: str, make: Callable[[list[str]], "Node"], argv=None) -> int:
+    """The main() of every node: validate parameters before rclpy starts, init, construct, run,
+    clean shutdown. ``make(argv)`` builds the node; if it has ``run()``, that drives it, else it spins.
+    Exit codes: 0 done or interrupted, 2 bad parameters, 3 node fault (its ``fault`` attribute)."""
+    argv = list(sys.argv if argv is None else argv)
+    rclpy.init(args=argv)
+    node = None
+    code = 0
+    try:
+        node = make(argv)
+        if hasattr(node, "run"):
+            code = node.run()
+        else:
+            rclpy.spin(node)
+    except ParameterError as exc:
+        print(f"{name}: {exc}", file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,46 @@
+"""Echo commander: a stand-in for the NUC that answers every actuator state with a fixed command.
+
+    python -m tiltrotor_ros.nodes.echo_commander [--ros-args --params-file F ...]
+
+For each /pixhawk/actuator_state it publishes /pixhawk/actuator_command with the same stamp: the
+pseudo-inverse hover allocation of the initial attitude (no feedback). It lets the plant run in
+lockstep without the estimator, controller and allocator: tests, and the messaging/physics benchmark.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rclpy.node import Node
+from scipy.spatial.transform import Rotation
+
+from tiltrotor_msgs.msg import ActuatorCommand, ActuatorState
+from tiltrotor_ros.core.vehicle import Vehicle
+from tiltrotor_ros.nodes.common import RELIABLE, TOPICS, declare_params, load_params, run_node
+
+NAME = "echo_commander"
+
+
+class EchoCommander(Node):
+    def __init__(self, argv):
+        super().__init__(NAME)
+        params = declare_params(self, load_params(NAME, argv), ("vehicle",))
+        R0 = Rotation.from_euler("xyz", params["sim.initial.rpy_deg"], degrees=True).as_matrix()
+        self.omega, self.alpha = Vehicle.from_params(params).hover(R0)
+        self.pub = self.create_publisher(ActuatorCommand, TOPICS["actuator_command"], RELIABLE)
+        self.create_subscription(ActuatorState, TOPICS["actuator_state"], self._echo, RELIABLE)
+
+    def _echo(self, state: ActuatorState):
+        cmd = ActuatorCommand()
+        cmd.header = state.header
+        cmd.rotor_speed = self.omega
+        cmd.tilt_angle = self.alpha
+        self.pub.publish(cmd)
+
+
+def main(argv=None) -> int:
+    return run_node(NAME, EchoCommander, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

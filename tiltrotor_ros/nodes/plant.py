@@ -1,0 +1,257 @@
+"""Plant node: the MuJoCo OMAV with its Pixhawk (IMU, actuators) and Vicon, owner of /clock.
+
+    python -m tiltrotor_ros.nodes.plant [--ros-args --params-file F ... -p sim.seed:=3]
+
+Publishes (each control tick, sensors at their own rates): /clock, /pixhawk/imu, /vicon/omav/pose,
+/pixhawk/actuator_state, /sim/ground_truth (nav_msgs/Odometry: pose in world, twist in the body frame
+as nav_msgs defines), /sim/ground_truth_acceleration, /sim/imu_bias (true biases, sensor_msgs/Imu
+fields), /sim/plant_status. Subscribes /pixhawk/actuator_command.
+
+Lockstep (sim.lockstep true): publish tick k's messages, wait for the command stamped t_k, advance.
+The first tick waits for a command publisher and sim.lockstep_min_subscribers IMU subscribers; a tick
+without an answer after sim.lockstep_resend_after is published again; after sim.lockstep_wall_timeout
+the plant logs which topic it is waiting for (and keeps waiting). Real time: each tick is paced to the
+wall clock; the newest command is used, commands for earlier ticks count as late, ticks without a new
+command as missing, and the plant's failsafe takes over after sim.command_timeout.
+
+Exit codes: 0 run ended (sim.duration reached, SIGINT/SIGTERM), 2 bad parameters, 3 simulation fault.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import Imu
+
+from tiltrotor_msgs.msg import AccelerationEstimate, ActuatorCommand, ActuatorState, PlantStatus
+from tiltrotor_ros.nodes.common import RELIABLE, TOPICS, declare_params, load_params, ns_to_stamp, run_node, \
+    stamp_to_ns
+from tiltrotor_ros.sim.plant import Plant, PlantFault
+
+NAME = "plant"
+
+
+def _vec(v, xyz):
+    xyz.x, xyz.y, xyz.z = float(v[0]), float(v[1]), float(v[2])
+
+
+def _quat(q_xyzw, q):
+    q.x, q.y, q.z, q.w = (float(c) for c in q_xyzw)
+
+
+class PlantNode(Node):
+    def __init__(self, argv):
+        super().__init__(NAME, parameter_overrides=[Parameter("use_sim_time", value=False)])
+        params = declare_params(self, load_params(NAME, argv), ("vehicle", "sim"))
+        self.params = params
+        self.plant = Plant(params)
+        self.lockstep = params["sim.lockstep"]
+        self.duration_ns = int(round(params["sim.duration"] * 1e9))
+        self.wall_timeout = params["sim.lockstep_wall_timeout"]
+        self.resend_after = params["sim.lockstep_resend_after"]
+        self.min_subs = params["sim.lockstep_min_subscribers"]
+        sd = lambda k: (params[f"sim.imu.{k}"] * np.sqrt(params["sim.imu_rate"])) ** 2  # noqa: E731
+        self._acc_var, self._gyr_var = sd("accel_noise_density"), sd("gyro_noise_density")
+        pub = lambda t, name: self.create_publisher(t, TOPICS[name], RELIABLE)  # noqa: E731
+        self.pub_clock = pub(Clock, "clock")
+        self.pub_imu = pub(Imu, "imu")
+        self.pub_mocap = pub(PoseStamped, "mocap")
+        self.pub_state = pub(ActuatorState, "actuator_state")
+        self.pub_truth = pub(Odometry, "ground_truth")
+        self.pub_truth_acc = pub(AccelerationEstimate, "ground_truth_accel")
+        self.pub_bias = pub(Imu, "imu_bias")
+        self.pub_status = pub(PlantStatus, "plant_status")
+        self.create_subscription(ActuatorCommand, TOPICS["actuator_command"], self._on_command, RELIABLE)
+        self.executor_ = SingleThreadedExecutor(context=self.context)
+        self.executor_.add_node(self)
+        self._latest = None          # newest command message (real time) or the one for this tick
+        self._answered = False
+        self.late = self.missing = self.resent = 0
+        self._wall0 = None
+        self.fault: str | None = None
+
+    # ------------------------------------------------------------------ input
+    def _on_command(self, msg: ActuatorCommand):
+        stamp = stamp_to_ns(msg.header.stamp)
+        now = self.plant.stamp_ns
+        if self.lockstep:
+            if stamp == now:
+                self._latest, self._answered = msg, True
+            elif stamp < now:
+                self.late += 1
+            return
+        if stamp < now - self.plant.tick_ns:
+            self.late += 1
+        self._latest = msg
+
+    def _apply(self, msg) -> None:
+        if not self.plant.set_command(msg.rotor_speed, msg.tilt_angle):
+            self.get_logger().warn(f"actuator command rejected ({self.plant.counters.commands_rejected} so far): "
+                                   f"{self.plant.counters.last_reject_reason}; holding the last valid command",
+                                   throttle_duration_sec=1.0)
+
+    # ------------------------------------------------------------------ output
+    def _publish(self, o) -> None:
+        clock = Clock()
+        ns_to_stamp(o.stamp_ns, clock.clock)
+        self.pub_clock.publish(clock)
+        for s in o.imu:
+            m = Imu()
+            ns_to_stamp(s.stamp_ns, m.header.stamp)
+            m.header.frame_id = "base_link"
+            m.orientation_covariance[0] = -1.0                      # no orientation estimate
+            _vec(s.gyro, m.angular_velocity)
+            _vec(s.accel, m.linear_acceleration)
+            m.angular_velocity_covariance[0::4] = [self._gyr_var] * 3
+            m.linear_acceleration_covariance[0::4] = [self._acc_var] * 3
+            self.pub_imu.publish(m)
+        for s in o.mocap:
+            m = PoseStamped()
+            ns_to_stamp(s.stamp_ns, m.header.stamp)
+            m.header.frame_id = "world"
+            _vec(s.position, m.pose.position)
+            _quat(s.quat_xyzw, m.pose.orientation)
+            self.pub_mocap.publish(m)
+        st = ActuatorState()
+        ns_to_stamp(o.stamp_ns, st.header.stamp)
+        st.header.frame_id = "base_link"
+        st.rotor_speed, st.tilt_angle, st.tilt_rate = o.rotor_speed, o.tilt_angle, o.tilt_rate
+        od = Odometry()
+        od.header.stamp = st.header.stamp
+        od.header.frame_id, od.child_frame_id = "world", "base_link"
+        _vec(o.position, od.pose.pose.position)
+        _quat(o.quat_xyzw, od.pose.pose.orientation)
+        _vec(Rotation.from_quat(o.quat_xyzw).inv().apply(o.velocity), od.twist.twist.linear)
+        _vec(o.angular_velocity, od.twist.twist.angular)
+        acc = AccelerationEstimate()
+        acc.header.stamp = st.header.stamp
+        acc.header.frame_id = "world"
+        _vec(o.acceleration, acc.linear)
+        _vec(o.angular_acceleration, acc.angular)
+        bias = Imu()
+        bias.header.stamp = st.header.stamp
+        bias.header.frame_id = "base_link"
+        bias.orientation_covariance[0] = -1.0
+        _vec(o.accel_bias, bias.linear_acceleration)
+        _vec(o.gyro_bias, bias.angular_velocity)
+        self.pub_truth.publish(od)
+        self.pub_truth_acc.publish(acc)
+        self.pub_bias.publish(bias)
+        self.pub_state.publish(st)      # last: a commander answering to it has seen everything of the tick
+
+    def publish_status(self) -> None:
+        c = self.plant.counters
+        s = PlantStatus()
+        ns_to_stamp(self.plant.stamp_ns, s.header.stamp)
+        s.header.frame_id = "world"
+        s.mode = PlantStatus.MODE_LOCKSTEP if self.lockstep else PlantStatus.MODE_REALTIME
+        s.failsafe = self.plant.failsafe
+        s.commands_accepted, s.commands_rejected = c.commands_accepted, c.commands_rejected
+        s.commands_late, s.commands_missing, s.ticks_resent = self.late, self.missing, self.resent
+        s.last_reject_reason = c.last_reject_reason
+        wall = time.monotonic() - self._wall0 if self._wall0 else 0.0
+        s.real_time_factor = self.plant.t / wall if wall > 0 else 0.0
+        self.pub_status.publish(s)
+
+    # ------------------------------------------------------------------ loop
+    def _spin_until(self, predicate, deadline) -> bool:
+        while rclpy.ok(context=self.context):
+            if predicate():
+                return True
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return predicate()
+            self.executor_.spin_once(timeout_sec=min(left, 0.05))
+        return False
+
+    def _wait_for_peers(self) -> None:
+        topic, imu = TOPICS["actuator_command"], TOPICS["imu"]
+        ready = lambda: self.count_publishers(topic) >= 1 and self.count_subscribers(imu) >= self.min_subs  # noqa
+        while not self._spin_until(ready, time.monotonic() + self.wall_timeout):
+            if not rclpy.ok(context=self.context):
+                return
+            self.get_logger().warn(
+                f"lockstep: waiting to start: {self.count_publishers(topic)} publisher(s) on {topic} (need 1), "
+                f"{self.count_subscribers(imu)} subscriber(s) on {imu} (need {self.min_subs}); "
+                f"start the allocator (or a commander) or set sim.lockstep false")
+
+    def _lockstep_tick(self, o) -> bool:
+        """Publish tick o, wait for its command; False when shut down."""
+        self._answered = False
+        self._publish(o)
+        waited = 0.0
+        t_start = time.monotonic()
+        while not self._answered:
+            if not self._spin_until(lambda: self._answered, time.monotonic() + self.resend_after):
+                if not rclpy.ok(context=self.context):
+                    return False
+                waited = time.monotonic() - t_start
+                self.resent += 1
+                self._publish(o)
+                if waited >= self.wall_timeout:
+                    self.get_logger().warn(
+                        f"lockstep: waiting {waited:.0f} s for {TOPICS['actuator_command']} stamped t = {o.t:.3f} s "
+                        f"({self.count_publishers(TOPICS['actuator_command'])} publisher(s)); the sim is paused",
+                        throttle_duration_sec=self.wall_timeout)
+        self._apply(self._latest)
+        return True
+
+    def run(self) -> int:
+        mode = "lockstep" if self.lockstep else "real time"
+        self.get_logger().info(f"OMAV plant: {mode}, physics {self.params['sim.physics_rate']:g} Hz, control "
+                               f"{self.params['sim.control_rate']:g} Hz, seed {self.params['sim.seed']}, "
+                               f"duration {self.params['sim.duration']:g} s (0 = until stopped)")
+        if self.lockstep:
+            self._wait_for_peers()
+        o = self.plant.observe()
+        self._wall0 = time.monotonic()
+        tick = self.plant.tick_ns * 1e-9
+        k = 0
+        try:
+            while rclpy.ok(context=self.context):
+                if self.lockstep:
+                    if not self._lockstep_tick(o):
+                        break
+                else:
+                    self._publish(o)
+                    prev = self._latest
+                    self._spin_until(lambda: False, self._wall0 + (k + 1) * tick)
+                    if self._latest is not None and self._latest is not prev:
+                        self._apply(self._latest)
+                    else:
+                        self.missing += 1
+                if self.duration_ns and self.plant.stamp_ns >= self.duration_ns:
+                    break
+                o = self.plant.advance()
+                k += 1
+                if k % 10 == 0:
+                    self.publish_status()
+        except PlantFault as exc:
+            self.fault = str(exc)
+            self.get_logger().error(f"{exc}; stopping the plant (exit 3)")
+            self.publish_status()
+            return 3
+        self.publish_status()
+        c = self.plant.counters
+        self.get_logger().info(f"plant done at t = {self.plant.t:.3f} s: {c.commands_accepted} commands, "
+                               f"{c.commands_rejected} rejected, {self.late} late, {self.missing} missing, "
+                               f"{self.resent} resent, failsafe {self.plant.failsafe}")
+        return 0
+
+
+def main(argv=None) -> int:
+    return run_node(NAME, PlantNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
