@@ -158,6 +158,7 @@ def test_realtime_without_commands_goes_to_failsafe(procs):
     assert status.mode == PlantStatus.MODE_REALTIME and status.failsafe == "ramp"
     assert status.commands_missing >= 55 and status.commands_accepted == 0
     assert status.real_time_factor <= 1.05          # paced to the wall clock, never ahead of it
+    assert "FAILSAFE at t = 0.1" in procs.log("plant") and "sim.command_timeout" in procs.log("plant")
 
 
 def test_bad_parameter_file_stops_the_node_with_the_reason(procs, tmp_path):

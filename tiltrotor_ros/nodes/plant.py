@@ -206,6 +206,17 @@ class PlantNode(Node):
         self._apply(self._latest)
         return True
 
+    def _log_failsafe(self, before: str, now: str) -> None:
+        if now == before:
+            return
+        if now == "ramp":
+            self.get_logger().error(
+                f"FAILSAFE at t = {self.plant.t:.3f} s: no valid {TOPICS['actuator_command']} for "
+                f"{self.params['sim.command_timeout']:g} s (sim.command_timeout); rotor speeds ramp to zero over "
+                f"{self.params['sim.failsafe_ramp_time']:g} s, tilts held")
+        elif before == "ramp":
+            self.get_logger().warn(f"failsafe ended at t = {self.plant.t:.3f} s: valid commands again")
+
     def run(self) -> int:
         mode = "lockstep" if self.lockstep else "real time"
         self.get_logger().info(f"OMAV plant: {mode}, physics {self.params['sim.physics_rate']:g} Hz, control "
@@ -232,7 +243,9 @@ class PlantNode(Node):
                         self.missing += 1
                 if self.duration_ns and self.plant.stamp_ns >= self.duration_ns:
                     break
+                before = self.plant.failsafe
                 o = self.plant.advance()
+                self._log_failsafe(before, self.plant.failsafe)
                 k += 1
                 if k % 10 == 0:
                     self.publish_status()
