@@ -26,11 +26,16 @@
       k_R: [3.5, 3.5, 3.5]
       k_R_i: [0.3, 0.3, 0.3]
       k_omega: [0.8, 0.8, 0.8]
+      k_track: 20.0                    # 1/s. Not in the paper (see core/control.py PID): 0 is eq. (31).
     allocation:                        # Table 5, allocation; eqs. 34-36.
       k_alpha: 1000.0
       v_alpha: 1.0                     # rad/s
       v_omega: 250.0                   # rad/s^2
       rotor_acceleration_max: 20000.0  # rad/s^2. ASSUMPTION: not in the paper (0 -> w_max in ~60 ms).
+      k_wrench: 10.0                   # 1/s. Not in the paper (core/allocation.py): stops second-order
+                                       # drift of the integrated commands; 0 = eq. (35) alone.
       efficient_configuration: true
       unwinding: true
       singularity_bias: true
+      singularity_bias_angle: 0.1      # rad. This project's alpha_bias (core/allocation.py); the paper
+                                       # gives no value. Chosen from the kappa envelope (closing note).

@@ -208,6 +208,8 @@ SCHEMA: dict[str, Spec] = {
     "pid.k_R": _fa(3, "attitude gain", "1/s^2", lo=0.0),
     "pid.k_R_i": _fa(3, "attitude-integral gain", "1/s^3", lo=0.0),
     "pid.k_omega": _fa(3, "angular-velocity gain", "1/s", lo=0.0),
+    "pid.k_track": _f("rate at which the measured accelerations are pulled onto the command (0: eq. 31 only)",
+                      "1/s", lo=0.0),
     # --- differential allocation (Table 5, eqs. 34-36) ---
     "allocation.k_alpha": _f("weight of the tilt rates in W = blkdiag(I12, k_alpha I6)", lo=0.0, lo_open=True),
     "allocation.v_alpha": _f("tilt velocity of the null-space tasks", "rad/s", lo=0.0),
@@ -218,6 +220,10 @@ SCHEMA: dict[str, Spec] = {
                                                "optimum of the current wrench (eq. 36)"),
     "allocation.unwinding": Spec(bool, "null-space task: unwind arms wound beyond a full turn"),
     "allocation.singularity_bias": Spec(bool, "rank-reduction singularity handling with alpha_bias"),
+    "allocation.k_wrench": _f("rate at which the commanded wrench is pulled back onto the integral of the "
+                              "requested wrench rates (second-order drift of finite steps)", "1/s", lo=0.0),
+    "allocation.singularity_bias_angle": _f("largest alternating tilt bias b of the singularity handling", "rad",
+                                            lo=0.0, hi=1.5),
 }
 
 

@@ -1,0 +1,260 @@
+"""Controllers and differential allocation against independent formulations, then in closed loop with
+the plant core (ground-truth state)."""
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_continuous_lyapunov
+from scipy.spatial.transform import Rotation
+
+from tiltrotor_ros.core import params as P
+from tiltrotor_ros.core.allocation import DifferentialAllocator, alpha_bias, differential_matrix, wrap_angle
+from tiltrotor_ros.core.control import LQRI, PID, Reference, State, attitude_error, make_controller
+from tiltrotor_ros.core.vehicle import Vehicle
+from tiltrotor_ros.errors import NonFiniteError
+from tiltrotor_ros.sim.plant import Plant
+
+
+@pytest.fixture(scope="module")
+def params():
+    return P.load()
+
+
+@pytest.fixture(scope="module")
+def omav(params):
+    return Vehicle.from_params(params)
+
+
+# ---------------------------------------------------------------- differential allocation
+def test_differential_matrix_is_the_jacobian_of_the_wrench(omav):
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        w, a = rng.uniform(200, 1250, 12), rng.uniform(-7, 7, 6)
+        x, h = np.concatenate([w, a]), 1e-5
+        f = lambda x: omav.wrench(x[:12], x[12:])  # noqa: E731
+        J = np.array([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(18)]).T
+        assert np.abs(differential_matrix(omav, w, a) - J).max() < 1e-6 * np.abs(J).max()
+
+
+def allocator(omav, params, **over):
+    a = DifferentialAllocator.from_params(omav, params)
+    for k, v in over.items():
+        setattr(a, k, v)
+    return a
+
+
+def test_unsaturated_allocation_reproduces_the_wrench_rate(omav, params):
+    rng = np.random.default_rng(1)
+    al = allocator(omav, params)
+    w0, a0 = omav.hover()
+    for _ in range(20):
+        al.reset(w0 + rng.uniform(-5, 5, 12), a0 + rng.uniform(-0.02, 0.02, 6))
+        wd = rng.uniform(-5, 5, 6)
+        A_t = differential_matrix(omav, al.omega, al.alpha)
+        r = al.step(wd, 0.01)
+        assert not r.rotor_acceleration_saturated.any() and not r.tilt_rate_saturated.any()
+        assert np.abs(A_t @ r.rates - wd).max() < 1e-9
+        assert r.force_rate_error < 1e-9 and r.torque_rate_error < 1e-9
+
+
+def test_null_space_motion_leaves_the_wrench_unchanged(omav):
+    rng = np.random.default_rng(2)
+    w, a = omav.hover()
+    w, a = w + rng.uniform(-30, 30, 12), a + rng.uniform(-0.4, 0.4, 6)
+    A_t = differential_matrix(omav, w, a)
+    N = np.eye(18) - np.linalg.pinv(A_t) @ A_t
+    u = N @ (rng.normal(0, 1, 18) * np.concatenate([np.full(12, 100.0), np.ones(6)]))
+    assert np.abs(A_t @ u).max() < 1e-9 * np.abs(u).max()
+    # and a small finite step along it changes the wrench only at second order
+    dt = 1e-6
+    dw = omav.wrench(w + u[:12] * dt, a + u[12:] * dt) - omav.wrench(w, a)
+    assert np.abs(dw).max() < 1e-9
+
+
+def test_unwinding_four_wound_arms_holds_the_wrench(omav, params):
+    al = allocator(omav, params)
+    w0, a0 = omav.hover()
+    wound = a0 + np.array([2 * np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi, 0, 0])
+    al.reset(w0, wound)
+    target = omav.wrench(w0, wound)
+    worst, ever_unwinding = 0.0, False
+    for _ in range(6000):                       # 60 s at 100 Hz; v_alpha = 1 rad/s, one pair at a time
+        r = al.step(np.zeros(6), 0.01)
+        ever_unwinding |= r.unwinding_active
+        worst = max(worst, np.abs(omav.wrench(r.omega, r.alpha) - target).max())
+    assert ever_unwinding
+    assert np.all(np.abs(al.alpha) <= np.pi)
+    assert worst < 0.01 * np.abs(target).max()
+
+
+def test_without_unwinding_wound_arms_stay_wound(omav, params):
+    al = allocator(omav, params, unwinding=False)
+    w0, a0 = omav.hover()
+    al.reset(w0, a0 + np.array([2 * np.pi, 0, 0, 0, 0, 0]))
+    for _ in range(300):
+        al.step(np.zeros(6), 0.01)
+    assert abs(al.alpha[0] - 2 * np.pi) < 0.5
+
+
+def sphere_grid(n=40):
+    lat, lon = np.linspace(-np.pi / 2, np.pi / 2, n + 1), np.linspace(-np.pi, np.pi, 2 * n + 1)
+    return np.array([[np.cos(a) * np.cos(o), np.cos(a) * np.sin(o), np.sin(a)] for a in lat for o in lon])
+
+
+def max_log_kappa(omav, hover_dir, bias_angle):
+    worst = 0.0
+    for u in sphere_grid():
+        f = omav.weight * (np.asarray(hover_dir, float) + u)
+        _, a = omav.allocate(np.concatenate([f, np.zeros(3)]))
+        if bias_angle:
+            a = a + alpha_bias(omav, f, bias_angle)
+        s = np.linalg.svd(omav.A_alpha(a), compute_uv=False)
+        worst = max(worst, np.log(s[0] / s[-1]))
+    return worst
+
+
+@pytest.mark.parametrize("hover", [(0, 1, 0), (0, 0, 1)])
+def test_singularity_bias_lowers_the_condition_number_envelope(omav, params, hover):
+    """Fig. 9: kappa(A_alpha) over a force envelope of magnitude m g around a hover force along y_B or
+    z_B. Paper: max ln kappa 34.2 -> 4.19 (y_B), 33.6 -> 5.77 (z_B). Measured here: 38.1 -> 6.4 (y_B),
+    38.1 -> 7.0 (z_B) with b = 0.1 rad (the grid meets the exact singular directions, as the paper's)."""
+    without = max_log_kappa(omav, hover, 0.0)
+    with_bias = max_log_kappa(omav, hover, params["allocation.singularity_bias_angle"])
+    assert without > 30.0            # numerically singular somewhere on the envelope
+    assert with_bias < 8.0           # bounded everywhere once biased
+
+
+def test_wrap_angle():
+    assert np.allclose(wrap_angle([0.0, np.pi, -np.pi, 3 * np.pi, 2 * np.pi + 0.1]), [0, np.pi, np.pi, np.pi, 0.1])
+
+
+# ---------------------------------------------------------------- LQRI / PID math
+def test_lqri_riccati_solution_and_cost(omav, params):
+    c = LQRI.from_params(omav, params)
+    res = c.A.T @ c.P + c.P @ c.A - c.P @ c.B @ np.linalg.solve(c.Rw, c.B.T @ c.P) + c.Q
+    assert np.abs(res).max() < 1e-8 * max(1.0, np.abs(c.P).max())
+    assert np.all(np.linalg.eigvals(c.A - c.B @ c.K).real < 0)
+    # independent: the cost of the closed loop from e0 is e0' X e0 with X from a Lyapunov equation
+    Acl = c.A - c.B @ c.K
+    X = solve_continuous_lyapunov(Acl.T, -(c.Q + c.K.T @ c.Rw @ c.K))
+    assert np.allclose(X, c.P, rtol=1e-6, atol=1e-8 * np.abs(c.P).max())
+
+
+def random_state(rng):
+    R = Rotation.random(random_state=rng).as_matrix()
+    return State(rng.normal(0, 1, 3), rng.normal(0, 1, 3), rng.normal(0, 2, 3), R, rng.normal(0, 1, 3),
+                 rng.normal(0, 2, 3))
+
+
+def random_reference(rng):
+    return Reference(rng.normal(0, 1, 3), rng.normal(0, 1, 3), rng.normal(0, 1, 3), rng.normal(0, 1, 3),
+                     Rotation.random(random_state=rng).as_matrix(), rng.normal(0, 1, 3), rng.normal(0, 1, 3),
+                     rng.normal(0, 1, 3))
+
+
+@pytest.mark.parametrize("kind", ["lqri", "pid"])
+def test_wrench_rate_realises_the_commanded_jerk(omav, params, kind):
+    """Rigid body, by finite differences: wrench (f, tau) + rates over a tiny dt gives the commanded
+    linear jerk and d psi/dt, with psi = J^-1 (tau - omega x J omega - r x f) and a = R f / m + g."""
+    rng = np.random.default_rng(3)
+    m, J = omav.mass, np.diag(omav.inertia)
+    g = np.array([0, 0, -omav.gravity])
+    ctl = make_controller(omav, params.with_overrides({"controller.type": kind}))
+    for _ in range(10):
+        s, r = random_state(rng), random_reference(rng)
+        ctl.reset()
+        c = ctl.update(0.0, s, r)
+        f = m * s.R.T @ (s.a - g)
+        tau = J @ s.psi + np.cross(s.omega, J @ s.omega)
+        h = 1e-7
+        R2 = s.R @ Rotation.from_rotvec(s.omega * h).as_matrix()
+        f2, tau2, w2 = f + c.force_rate * h, tau + c.torque_rate * h, s.omega + s.psi * h
+        a2 = R2 @ f2 / m + g
+        psi2 = np.linalg.solve(J, tau2 - np.cross(w2, J @ w2))
+        jerk_world = (a2 - s.a) / h
+        assert np.allclose(s.R.T @ jerk_world, c.jerk_body, rtol=1e-5, atol=1e-4)
+        psi_dot = (psi2 - s.psi) / h
+        assert np.allclose(psi_dot + np.cross(s.omega, s.psi), c.angular_jerk_body, rtol=1e-5, atol=1e-4)
+
+
+def test_angular_error_definitions_are_consistent(params, omav):
+    """d e_omega / dt equals e_psi along a smooth motion (finite differences): the model of eq. (44)."""
+    ctl = LQRI.from_params(omav, params)
+    t = np.linspace(0.0, 1.0, 2001)
+    dt = t[1] - t[0]
+    w = lambda t: np.array([np.sin(t), 0.5 * np.cos(2 * t), 0.3 * t])          # noqa: E731  body rate
+    wd = lambda t: np.array([0.2 * t, np.sin(3 * t), -0.4])                     # noqa: E731  ref rate (world)
+    R, Rd = np.eye(3), Rotation.from_rotvec([0.3, -0.2, 0.1]).as_matrix()
+    e_w, e_psi = [], []
+    for k, tk in enumerate(t):
+        psi = (w(tk + 1e-6) - w(tk - 1e-6)) / 2e-6
+        psid = (wd(tk + 1e-6) - wd(tk - 1e-6)) / 2e-6
+        ctl.reset()
+        e = ctl.update(tk, State(np.zeros(3), np.zeros(3), np.zeros(3), R, w(tk), psi),
+                       Reference(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), Rd, wd(tk), psid,
+                                 np.zeros(3))).error
+        e_w.append(e[18:21])
+        e_psi.append(e[21:24])
+        R = R @ Rotation.from_rotvec(w(tk + dt / 2) * dt).as_matrix()
+        Rd = Rotation.from_rotvec(wd(tk + dt / 2) * dt).as_matrix() @ Rd
+    de = np.gradient(np.array(e_w), dt, axis=0)
+    assert np.abs(de[5:-5] - np.array(e_psi)[5:-5]).max() < 2e-3
+
+
+def test_attitude_error_small_angle():
+    R = Rotation.from_rotvec([0.01, -0.02, 0.005]).as_matrix()
+    assert np.allclose(attitude_error(R, np.eye(3)), [0.01, -0.02, 0.005], atol=1e-5)
+
+
+def test_non_finite_inputs_are_refused(omav, params):
+    ctl = LQRI.from_params(omav, params)
+    s = State(np.zeros(3), np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3))
+    bad = Reference.hold([np.nan, 0, 1], np.eye(3))
+    with pytest.raises(NonFiniteError):
+        ctl.update(0.0, s, bad)
+    with pytest.raises(NonFiniteError):
+        ctl.update(0.0, State(np.zeros(3), np.array([np.inf, 0, 0]), np.zeros(3), np.eye(3), np.zeros(3),
+                              np.zeros(3)), Reference.hold([0, 0, 1], np.eye(3)))
+
+
+def test_unstable_weights_are_refused(omav, params):
+    with pytest.raises(ValueError, match="R 6 positive"):
+        LQRI(omav, np.ones(24), np.zeros(6), integrator_limit_position=1.0, integrator_limit_attitude=1.0)
+
+
+# ---------------------------------------------------------------- closed loop with the plant core
+def fly(params, ref, seconds):
+    plant = Plant(params)
+    v = plant.vehicle
+    ctl, al = make_controller(v, params), DifferentialAllocator.from_params(v, params)
+    o = plant.observe()
+    al.reset(o.rotor_speed, o.tilt_angle)
+    pos, att = [], []
+    dt = 1.0 / params["sim.control_rate"]
+    for _ in range(int(round(seconds / dt))):
+        R = Rotation.from_quat(o.quat_xyzw).as_matrix()
+        c = ctl.update(o.t, State(o.position, o.velocity, o.acceleration, R, o.angular_velocity,
+                                  o.angular_acceleration), ref)
+        res = al.step(np.concatenate([c.force_rate, c.torque_rate]), dt)
+        plant.set_command(res.omega, res.alpha)
+        o = plant.advance()
+        pos.append(o.position - ref.p)
+        att.append((Rotation.from_matrix(ref.R).inv() * Rotation.from_quat(o.quat_xyzw)).as_rotvec())
+    return np.array(pos), np.array(att)
+
+
+@pytest.mark.parametrize("kind", ["lqri", "pid"])
+def test_closed_loop_hover(params, kind):
+    p = params.with_overrides({"controller.type": kind})
+    pos, att = fly(p, Reference.hold([0.0, 0.0, 1.0], np.eye(3)), 10.0)
+    assert np.sqrt((pos ** 2).sum(1).mean()) < 5e-3
+    assert np.rad2deg(np.sqrt((att ** 2).sum(1).mean())) < 0.2
+
+
+@pytest.mark.parametrize("kind", ["lqri", "pid"])
+def test_closed_loop_one_metre_step_settles(params, kind):
+    p = params.with_overrides({"controller.type": kind})
+    pos, att = fly(p, Reference.hold([1.0, 0.0, 1.0], np.eye(3)), 20.0)
+    assert np.abs(pos[0, 0] + 1.0) < 1e-3                      # it really started 1 m away
+    last = pos[-200:]                                           # the final 2 s
+    assert np.abs(last).max() < 0.02
+    assert np.rad2deg(np.abs(att[-200:]).max()) < 1.0
