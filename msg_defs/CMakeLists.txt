@@ -40,6 +40,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AllocationStatus.msg"
   "msg/EstimatorStatus.msg"
   "msg/PlantStatus.msg"
+  "msg/ControllerStatus.msg"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 

@@ -5,6 +5,7 @@
   ros__parameters:
     controller:
       type: lqri                       # lqri | pid.
+      state_source: estimator          # estimator | ground_truth (evaluation and tests only).
       max_state_age: 0.05              # s: older state or reference is rejected (hold position).
       integrator_limit_position: 0.5   # m s, anti-windup bound per axis. ASSUMPTION (not in the paper).
       integrator_limit_attitude: 0.5   # rad s, anti-windup bound per axis. ASSUMPTION.

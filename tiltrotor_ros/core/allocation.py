@@ -239,7 +239,7 @@ class DifferentialAllocator:
         return AllocationResult(
             omega=self.omega.copy(), alpha=self.alpha.copy(), rates=u,
             rotor_speed_saturated=speed_sat, rotor_acceleration_saturated=acc_sat, tilt_rate_saturated=tilt_sat,
-            efficient_active=self.efficient, unwinding_active=unwinding,
+            efficient_active=self.efficient and not unwinding, unwinding_active=unwinding,
             bias_active=bias_on, force_rate_error=float(np.linalg.norm(err[:3])),
             torque_rate_error=float(np.linalg.norm(err[3:])),
             condition_number=v.condition_number(self.alpha),

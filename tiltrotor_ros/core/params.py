@@ -183,6 +183,9 @@ SCHEMA: dict[str, Spec] = {
     "estimator.savgol_order": Spec(int, "Savitzky-Golay polynomial order", lo=1, hi=10),
     # --- controller ---
     "controller.type": Spec(str, "which controller computes the jerk command", choices=("lqri", "pid")),
+    "controller.state_source": Spec(str, "where the controller takes the state from: the estimator "
+                                    "(/nuc/odometry, /nuc/acceleration) or the plant's ground truth (tests)",
+                                    choices=("estimator", "ground_truth")),
     "controller.max_state_age": _f("a state or reference older than this is rejected (hold position)",
                                    "s", lo=0.0, lo_open=True),
     "controller.integrator_limit_position": _f("anti-windup bound of each position-error integral",

@@ -7,7 +7,7 @@ from typing import Callable, Iterable
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -25,6 +25,13 @@ TOPICS = {
     "ground_truth_accel": "/sim/ground_truth_acceleration",
     "imu_bias": "/sim/imu_bias",
     "plant_status": "/sim/plant_status",
+    "odometry": "/nuc/odometry",
+    "acceleration": "/nuc/acceleration",
+    "estimator_status": "/nuc/estimator_status",
+    "reference": "/nuc/reference",
+    "jerk_command": "/nuc/jerk_command",
+    "controller_status": "/nuc/controller_status",
+    "allocation_status": "/nuc/allocation_status",
 }
 
 #: Reliable, volatile, depth 100: nothing is lost between processes on one machine in lockstep.
@@ -96,19 +103,26 @@ def run_node(name: str, make: Callable[[list[str]], "Node"], argv=None) -> int:
     argv = list(sys.argv if argv is None else argv)
     rclpy.init(args=argv)
     node = None
+    executor = None
     code = 0
     try:
         node = make(argv)
         if hasattr(node, "run"):
             code = node.run()
         else:
-            rclpy.spin(node)
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            executor.spin()
     except ParameterError as exc:
         print(f"{name}: {exc}", file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     finally:
+        # executors first: one collected after rclpy's shutdown raises InvalidHandle in __del__
+        for ex in (executor, getattr(node, "executor_", None)):
+            if ex is not None:
+                ex.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

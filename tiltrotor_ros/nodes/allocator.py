@@ -1,0 +1,100 @@
+"""Allocator node: differential actuator allocation on the NUC (paper section 4.4).
+
+    python -m tiltrotor_ros.nodes.allocator [--ros-args --params-file F -p allocation.unwinding:=false]
+
+Starts from the first /pixhawk/actuator_state (the measured rotor speeds and tilts); for each
+/nuc/jerk_command it turns the wrench rate into actuator rates (null-space tasks, saturation),
+integrates them over the tick and publishes /pixhawk/actuator_command and /nuc/allocation_status with
+the command's stamp. A command seen again (same stamp) is answered with the same actuator command;
+a non-finite wrench rate is rejected (zero rate, counted in the log).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from rclpy.node import Node
+
+from tiltrotor_msgs.msg import ActuatorCommand, ActuatorState, AllocationStatus, BodyJerk
+from tiltrotor_ros.core.allocation import DifferentialAllocator
+from tiltrotor_ros.core.vehicle import Vehicle
+from tiltrotor_ros.nodes.common import RELIABLE, TOPICS, declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.convert import vec
+
+NAME = "allocator"
+
+
+class AllocatorNode(Node):
+    def __init__(self, argv):
+        super().__init__(NAME)
+        params = declare_params(self, load_params(NAME, argv), ("vehicle", "allocation", "sim"))
+        self.alloc = DifferentialAllocator.from_params(Vehicle.from_params(params), params)
+        self.dt_nominal = 1.0 / params["sim.control_rate"]
+        self.pub_cmd = self.create_publisher(ActuatorCommand, TOPICS["actuator_command"], RELIABLE)
+        self.pub_status = self.create_publisher(AllocationStatus, TOPICS["allocation_status"], RELIABLE)
+        self.create_subscription(ActuatorState, TOPICS["actuator_state"], self._on_state, RELIABLE)
+        self.create_subscription(BodyJerk, TOPICS["jerk_command"], self._on_jerk, RELIABLE)
+        self._ready = False
+        self._pending: list = []
+        self._last_stamp = None
+        self._last_out = None
+        self.rejected = 0
+
+    def _on_state(self, msg: ActuatorState):
+        if self._ready:
+            return
+        w, a = np.array(msg.rotor_speed), np.array(msg.tilt_angle)
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(a))):
+            return
+        self.alloc.reset(np.clip(w, self.alloc.v.w_min, self.alloc.v.w_max), a)
+        self._ready = True
+        self.get_logger().info(f"allocator starts from the measured actuators at t = "
+                               f"{stamp_to_ns(msg.header.stamp) * 1e-9:.3f} s")
+        for m in self._pending:
+            self._on_jerk(m)
+        self._pending.clear()
+
+    def _on_jerk(self, msg: BodyJerk):
+        if not self._ready:
+            self._pending.append(msg)
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        if self._last_stamp is not None and stamp <= self._last_stamp:
+            if stamp == self._last_stamp and self._last_out is not None:
+                self.pub_cmd.publish(self._last_out[0])
+                self.pub_status.publish(self._last_out[1])
+            return
+        dt = self.dt_nominal if self._last_stamp is None else (stamp - self._last_stamp) * 1e-9
+        rate = np.concatenate([vec(msg.force_rate), vec(msg.torque_rate)])
+        if not np.all(np.isfinite(rate)):
+            self.rejected += 1
+            self.get_logger().warn(f"wrench rate with NaN/Inf rejected ({self.rejected} so far); zero rate used",
+                                   throttle_duration_sec=1.0)
+            rate = np.zeros(6)
+        res = self.alloc.step(rate, dt)
+        cmd = ActuatorCommand()
+        cmd.header = msg.header
+        cmd.rotor_speed, cmd.tilt_angle = res.omega, res.alpha
+        st = AllocationStatus()
+        st.header = msg.header
+        st.condition_number = res.condition_number
+        st.force_efficiency = res.force_efficiency
+        st.rotor_speed_saturated = [bool(x) for x in res.rotor_speed_saturated]
+        st.rotor_acceleration_saturated = [bool(x) for x in res.rotor_acceleration_saturated]
+        st.tilt_rate_saturated = [bool(x) for x in res.tilt_rate_saturated]
+        st.efficient_configuration_active = res.efficient_active
+        st.unwinding_active = res.unwinding_active
+        st.singularity_bias_active = res.bias_active
+        st.force_rate_error, st.torque_rate_error = res.force_rate_error, res.torque_rate_error
+        self._last_stamp, self._last_out = stamp, (cmd, st)
+        self.pub_cmd.publish(cmd)
+        self.pub_status.publish(st)
+
+
+def main(argv=None) -> int:
+    return run_node(NAME, AllocatorNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

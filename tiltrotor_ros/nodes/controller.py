@@ -1,0 +1,146 @@
+"""Controller node: the jerk-level LQRI or PID (parameter controller.type) on the NUC.
+
+    python -m tiltrotor_ros.nodes.controller [--ros-args --params-file F -p controller.type:=pid]
+
+State: /nuc/odometry + /nuc/acceleration (controller.state_source: estimator) or /sim/ground_truth +
+/sim/ground_truth_acceleration (ground_truth, for tests); a tick runs when both messages of one stamp
+are in. Reference: /nuc/reference, the newest one stamped at or before the state. Publishes
+/nuc/jerk_command (BodyJerk with the wrench rate for the allocator) and /nuc/controller_status, stamped
+with the state's time.
+
+Holding: without a usable reference (none yet, older than controller.max_state_age, or non-finite)
+the controller holds the position and attitude of the last valid state and says why in its status. A
+non-finite or out-of-order state is rejected and counted; the tick is answered with a zero wrench rate
+(actuators keep their commands). A tick seen again (the plant re-sent it) gets the same answer again.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import deque
+
+import numpy as np
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from scipy.spatial.transform import Rotation
+
+from tiltrotor_msgs.msg import AccelerationEstimate, BodyJerk, ControllerStatus, FullStateReference
+from tiltrotor_ros.core.control import Reference, make_controller
+from tiltrotor_ros.core.vehicle import Vehicle
+from tiltrotor_ros.errors import TiltrotorError
+from tiltrotor_ros.nodes.common import RELIABLE, TOPICS, declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.convert import reference_from, set_vec, state_from
+
+NAME = "controller"
+
+
+class ControllerNode(Node):
+    def __init__(self, argv):
+        super().__init__(NAME)
+        params = declare_params(self, load_params(NAME, argv), ("vehicle", "controller", "lqri", "pid", "sim"))
+        self.params = params
+        self.ctl = make_controller(Vehicle.from_params(params), params)
+        self.kind = params["controller.type"]
+        self.max_age_ns = int(params["controller.max_state_age"] * 1e9)
+        truth = params["controller.state_source"] == "ground_truth"
+        odom_topic = TOPICS["ground_truth" if truth else "odometry"]
+        acc_topic = TOPICS["ground_truth_accel" if truth else "acceleration"]
+        self.pub_jerk = self.create_publisher(BodyJerk, TOPICS["jerk_command"], RELIABLE)
+        self.pub_status = self.create_publisher(ControllerStatus, TOPICS["controller_status"], RELIABLE)
+        self.create_subscription(Odometry, odom_topic, lambda m: self._on_part(m, 0), RELIABLE)
+        self.create_subscription(AccelerationEstimate, acc_topic, lambda m: self._on_part(m, 1), RELIABLE)
+        self.create_subscription(FullStateReference, TOPICS["reference"], self._on_reference, RELIABLE)
+        self._parts: dict[int, list] = {}
+        self._refs: deque = deque(maxlen=200)
+        self._last_stamp = -1
+        self._last_out = None
+        self._last_state = None
+        self._hold: Reference | None = None
+        self.states_rejected = self.refs_rejected = 0
+        self.get_logger().info(f"controller {self.kind}, state from {odom_topic} + {acc_topic}")
+
+    def _on_reference(self, msg):
+        try:
+            ref = reference_from(msg)
+            ref.check()
+        except (ValueError, TiltrotorError) as exc:
+            self.refs_rejected += 1
+            self.get_logger().warn(f"reference rejected: {exc}", throttle_duration_sec=1.0)
+            return
+        self._refs.append((stamp_to_ns(msg.header.stamp), ref))
+
+    def _on_part(self, msg, i):
+        stamp = stamp_to_ns(msg.header.stamp)
+        slot = self._parts.setdefault(stamp, [None, None])
+        slot[i] = msg
+        if slot[0] is not None and slot[1] is not None:
+            del self._parts[stamp]
+            for old in [s for s in self._parts if s < stamp]:
+                del self._parts[old]
+            self._tick(stamp, slot[0], slot[1])
+
+    def _reference_for(self, stamp):
+        """(reference, reason): the newest valid reference at or before ``stamp``, else the hold pose."""
+        best = None
+        for s, ref in reversed(self._refs):
+            if s <= stamp:
+                best = (s, ref)
+                break
+        if best is None:
+            return None, "no reference yet" if not self._refs else "only references for later times"
+        if stamp - best[0] > self.max_age_ns:
+            return None, f"reference is {(stamp - best[0]) * 1e-9:.3f} s old (controller.max_state_age)"
+        return best[1], ""
+
+    def _tick(self, stamp, odom, accel):
+        if stamp == self._last_stamp and self._last_out is not None:
+            self.pub_jerk.publish(self._last_out[0])      # the plant re-sent this tick
+            self.pub_status.publish(self._last_out[1])
+            return
+        out = BodyJerk()
+        out.header = odom.header
+        status = ControllerStatus(header=odom.header, controller=self.kind)
+        try:
+            if stamp < self._last_stamp:
+                raise ValueError(f"state stamped {stamp * 1e-9:.3f} s is older than the last one")
+            state = state_from(odom, accel)
+            state.check()
+        except (ValueError, TiltrotorError) as exc:
+            self.states_rejected += 1
+            self.get_logger().warn(f"state rejected: {exc}; answering with a zero wrench rate",
+                                   throttle_duration_sec=1.0)
+            status.mode, status.reason = ControllerStatus.MODE_HOLDING, f"state rejected: {exc}"
+        else:
+            ref, reason = self._reference_for(stamp)
+            if ref is None:
+                if self._hold is None:
+                    base = self._last_state or state
+                    self._hold = Reference.hold(base.p, base.R)
+                ref = self._hold
+                status.mode, status.reason = ControllerStatus.MODE_HOLDING, reason
+            else:
+                self._hold = None
+                status.mode = ControllerStatus.MODE_TRACKING
+            cmd = self.ctl.update(stamp * 1e-9, state, ref)
+            set_vec(cmd.jerk_body, out.linear)
+            set_vec(cmd.angular_jerk_body, out.angular)
+            set_vec(cmd.force_rate, out.force_rate)
+            set_vec(cmd.torque_rate, out.torque_rate)
+            status.position_error = float(np.linalg.norm(cmd.error[0:3]))
+            status.attitude_error = float(Rotation.from_matrix(ref.R.T @ state.R).magnitude())
+            status.integrators_saturated = bool(
+                np.any(np.abs(self.ctl.e_pi) >= self.ctl.lim_p) or np.any(np.abs(self.ctl.e_Ri) >= self.ctl.lim_R))
+            self._last_state = state
+            self._last_stamp = stamp
+        status.states_rejected, status.references_rejected = self.states_rejected, self.refs_rejected
+        self._last_out = (out, status)
+        self.pub_jerk.publish(out)
+        self.pub_status.publish(status)
+
+
+def main(argv=None) -> int:
+    return run_node(NAME, ControllerNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
