@@ -14,5 +14,10 @@
       outlier_reset_count: 10          # consecutive rejected poses (0.5 s at 20 Hz) -> reset to mocap.
       coast_after: 0.15                # s without mocap: COASTING (three missed 20 Hz poses).
       invalid_after: 1.0               # s without mocap: INVALID.
+      buffer_time: 0.5                 # s of IMU history for delayed poses (latency 0.02 s + margin).
+      reentry_blend_time: 0.2          # s: published estimate blends into the corrected one after a
+                                       # dropout (converged to 1% within 1 s).
+      reentry_max_jump: 0.002          # m per IMU sample at most while blending (0.2 m/s at 100 Hz).
+      max_future: 0.5                  # s: an IMU stamp this far past the previous one is dropped.
       savgol_window: 11                # IMU samples (0.1 s at 100 Hz). Section 5.3: first-order SG.
       savgol_order: 1                  # Section 5.3: first-order Savitzky-Golay filter.

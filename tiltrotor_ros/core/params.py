@@ -179,6 +179,13 @@ SCHEMA: dict[str, Spec] = {
                                 lo=0.0, lo_open=True),
     "estimator.invalid_after": _f("time without mocap after which the estimate is INVALID", "s",
                                   lo=0.0, lo_open=True),
+    "estimator.buffer_time": _f("IMU history kept for re-propagating delayed mocap poses", "s", lo=0.0, hi=10.0),
+    "estimator.reentry_blend_time": _f("after a mocap dropout the published estimate blends into the "
+                                       "corrected one with this time constant (0: jump)", "s", lo=0.0),
+    "estimator.reentry_max_jump": _f("largest change of the published position per IMU sample while blending",
+                                     "m", lo=0.0, lo_open=True),
+    "estimator.max_future": _f("an IMU stamp this far past the previous one is dropped (until it persists)",
+                               "s", lo=0.0, lo_open=True),
     "estimator.savgol_window": Spec(int, "Savitzky-Golay window length in IMU samples", lo=2, hi=1001),
     "estimator.savgol_order": Spec(int, "Savitzky-Golay polynomial order", lo=1, hi=10),
     # --- controller ---

@@ -1,0 +1,193 @@
+"""Estimator core: Savitzky-Golay against an independent least-squares fit; EKF accuracy against the
+plant's ground truth (estimator in the loop); dropouts, outliers and bad timestamps."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from tiltrotor_ros.core import params as P
+from tiltrotor_ros.core.allocation import DifferentialAllocator
+from tiltrotor_ros.core.control import Reference, State, make_controller
+from tiltrotor_ros.core.estimator import (STATE_COASTING, STATE_INVALID, STATE_VALID, Estimator, ImuMeasurement,
+                                          PoseMeasurement, SavitzkyGolay)
+from tiltrotor_ros.sim.plant import Plant
+
+
+@pytest.fixture(scope="module")
+def params():
+    return P.load()
+
+
+# ---------------------------------------------------------------- Savitzky-Golay
+def test_savgol_equals_a_least_squares_fit_at_the_newest_sample():
+    rng = np.random.default_rng(0)
+    dt = 0.01
+    for window, order in ((11, 1), (15, 2), (7, 3)):
+        sg = SavitzkyGolay(window, order, dt)
+        x = rng.normal(size=(40, 3))
+        for k, xi in enumerate(x):
+            sg.push(xi)
+        t = np.arange(window) * dt
+        for axis in range(3):
+            c = np.polyfit(t, x[-window:, axis], order)
+            assert sg.value()[axis] == pytest.approx(np.polyval(c, t[-1]), abs=1e-9)
+            assert sg.derivative()[axis] == pytest.approx(np.polyval(np.polyder(c), t[-1]), abs=1e-7)
+
+
+def test_savgol_first_order_is_exact_on_ramps_and_reports_its_delay():
+    sg = SavitzkyGolay(11, 1, 0.01)
+    for k in range(11):
+        sg.push(np.array([2.0 + 3.0 * k * 0.01]))
+    assert sg.value()[0] == pytest.approx(2.0 + 3.0 * 0.10, abs=1e-12)
+    assert sg.derivative()[0] == pytest.approx(3.0, abs=1e-9)
+    assert sg.delay == pytest.approx(0.0, abs=1e-12)       # endpoint fit: no delay at low frequency
+    assert SavitzkyGolay(11, 0, 0.01).delay == pytest.approx(0.05)   # order 0 = moving average: (N-1)/2 dt
+
+
+# ---------------------------------------------------------------- closed loop helpers
+def figure_eight(t, period=20.0):
+    w = 2 * np.pi / period
+    s, c = np.sin, np.cos
+    z = np.zeros(3)
+    return Reference(np.array([s(w * t), 0.5 * s(2 * w * t), 1.0]), np.array([w * c(w * t), w * c(2 * w * t), 0.0]),
+                     np.array([-w * w * s(w * t), -2 * w * w * s(2 * w * t), 0.0]),
+                     np.array([-w ** 3 * c(w * t), -4 * w ** 3 * c(2 * w * t), 0.0]), np.eye(3), z, z, z)
+
+
+def run(params, seconds, *, ref=lambda t: Reference.hold([0, 0, 1.0], np.eye(3)), fly_on_estimate=True,
+        mocap_hook=lambda k, s: s, imu_hook=lambda s: [s]):
+    """Plant + controller + allocator with the estimator; per control tick: (truth obs, estimator output)."""
+    plant = Plant(params)
+    v = plant.vehicle
+    ctl, al, est = make_controller(v, params), DifferentialAllocator.from_params(v, params), Estimator(params)
+    o = plant.observe()
+    al.reset(o.rotor_speed, o.tilt_angle)
+    log = []
+    for k in range(int(round(seconds * 100))):
+        for s in o.mocap:
+            s = mocap_hook(k, s)
+            if s is not None:
+                est.correct(PoseMeasurement(s.stamp_ns, s.position, Rotation.from_quat(s.quat_xyzw).as_matrix()))
+        for s in o.imu:
+            for m in imu_hook(s):
+                est.predict(ImuMeasurement(m.stamp_ns, m.accel, m.gyro))
+        e = est.output()
+        R = Rotation.from_quat(o.quat_xyzw).as_matrix()
+        if fly_on_estimate and e is not None:
+            st = State(e.p, e.v, e.accel_world, e.R, e.omega, e.psi)
+        else:
+            st = State(o.position, o.velocity, o.acceleration, R, o.angular_velocity, o.angular_acceleration)
+        c = ctl.update(o.t, st, ref(o.t))
+        res = al.step(np.concatenate([c.force_rate, c.torque_rate]), 0.01)
+        log.append((o, e))
+        plant.set_command(res.omega, res.alpha)
+        o = plant.advance()
+    return log, est
+
+
+def errors(log, start=1.0):
+    rows = []
+    for o, e in log:
+        if e is None or o.t < start:
+            continue
+        dR = (Rotation.from_quat(o.quat_xyzw).inv() * Rotation.from_matrix(e.R)).as_rotvec()
+        rows.append(np.concatenate([e.p - o.position, dR, e.v - o.velocity]))
+    E = np.array(rows)
+    rms = lambda x: float(np.sqrt((x ** 2).sum(1).mean()))  # noqa: E731
+    return rms(E[:, 0:3]), np.rad2deg(rms(E[:, 3:6])), rms(E[:, 6:9])
+
+
+@pytest.mark.parametrize("name,ref,seconds", [("hover", lambda t: Reference.hold([0, 0, 1.0], np.eye(3)), 20.0),
+                                              ("figure-eight", figure_eight, 30.0)])
+def test_accuracy_with_the_estimator_in_the_loop(params, name, ref, seconds):
+    log, est = run(params, seconds, ref=ref)
+    pos, att, vel = errors(log)
+    assert pos < 5e-3 and att < 0.5 and vel < 0.02, (name, pos, att, vel)
+    o, e = log[-1]
+    # biases converge to the plant's true biases
+    assert np.abs(e.accel_bias - o.accel_bias).max() < 0.01 < np.abs(o.accel_bias).max()
+    assert np.abs(e.gyro_bias - o.gyro_bias).max() < 5e-4 < np.abs(o.gyro_bias).max()
+    assert est.counters.mocap_rejected_outliers == 0 and est.counters.messages_dropped_invalid == 0
+
+
+@pytest.mark.parametrize("gap", [0.5, 2.0])
+def test_mocap_dropout_coasts_then_recovers_without_a_jump(params, gap):
+    t0 = 3.0
+    drop = lambda k, s: None if t0 <= s.stamp_ns * 1e-9 < t0 + gap else s  # noqa: E731
+    log, est = run(params, t0 + gap + 3.0, ref=figure_eight, fly_on_estimate=False, mocap_hook=drop)
+    log = [(o, e) for o, e in log if e is not None]
+    t = np.array([o.t for o, _ in log])
+    states = np.array([e.state for _, e in log])
+    pstd = np.array([np.sqrt(np.linalg.eigvalsh(e.P[0:3, 0:3]).max()) for _, e in log])
+    pub = np.array([e.p for _, e in log])
+    truth = np.array([o.position for o, _ in log])
+    inside = (t > t0 + 0.2) & (t < t0 + gap)
+    # the last pose before the gap was measured at t0 - 0.05 s
+    assert np.all(states[(t > t0 + 0.2) & (t < t0 - 0.06 + min(gap, 1.0))] == STATE_COASTING)
+    if gap > 1.0:
+        assert np.all(states[(t > t0 + 1.05) & (t < t0 + gap)] == STATE_INVALID)
+    assert np.all(np.diff(pstd[inside]) > 0)                           # covariance grows
+    assert np.all(states[t > t0 + gap + 0.1] == STATE_VALID)
+    back = t >= t0 + gap
+    steps = np.linalg.norm(np.diff(pub[back], axis=0), axis=1)
+    vel = np.linalg.norm(np.diff(truth[back], axis=0), axis=1)
+    assert np.max(steps - vel) <= params["estimator.reentry_max_jump"] + 1e-3
+    assert np.abs(pub - truth)[t > t0 + gap + 1.0].max() < 5e-3        # converged within 1 s
+
+
+@pytest.mark.parametrize("size", [1.0, 10.0])
+def test_single_outlier_is_rejected_and_counted(params, size):
+    def outlier(k, s):
+        if s.stamp_ns == 2_000_000_000:
+            return type(s)(s.stamp_ns, s.position + np.array([size, 0, 0]), s.quat_xyzw)
+        return s
+    log, est = run(params, 4.0, fly_on_estimate=False, mocap_hook=outlier)
+    assert est.counters.mocap_rejected_outliers == 1 and est.counters.resets == 0
+    pos, _, _ = errors(log)
+    assert pos < 5e-3
+
+
+def test_persistent_offset_resets_the_filter(params):
+    offset = np.array([0.0, 0.3, 0.0])
+    shift = lambda k, s: type(s)(s.stamp_ns, s.position + offset, s.quat_xyzw) if k >= 200 else s  # noqa: E731
+    log, est = run(params, 4.0, fly_on_estimate=False, mocap_hook=shift)
+    assert est.counters.resets == 1
+    assert est.counters.mocap_rejected_outliers == params["estimator.outlier_reset_count"]
+    o, e = log[-1]
+    assert np.abs(e.p - (o.position + offset)).max() < 5e-3          # follows the (new) mocap frame
+
+
+def test_bad_timestamps_and_values_are_dropped_and_counted(params):
+    def imu_hook(s):
+        k = int(round(s.stamp_ns * 1e-7))
+        if k == 50:      # duplicate
+            return [s, s]
+        if k == 60:      # out of order: an older sample after this one
+            return [s, type(s)(s.stamp_ns - 30_000_000, s.accel, s.gyro)]
+        if k == 70:      # future
+            return [s, type(s)(s.stamp_ns + 10_000_000_000, s.accel, s.gyro)]
+        if k == 80:      # NaN / Inf
+            return [type(s)(s.stamp_ns, s.accel * np.nan, s.gyro)]
+        if k == 81:
+            return [type(s)(s.stamp_ns, s.accel, s.gyro + np.inf)]
+        return [s]
+
+    def mocap_hook(k, s):
+        ms = s.stamp_ns // 1_000_000
+        if ms == 1000:
+            return type(s)(s.stamp_ns, s.position * np.nan, s.quat_xyzw)
+        if ms == 1500:   # stale: far older than the buffer
+            return type(s)(s.stamp_ns - 5_000_000_000, s.position, s.quat_xyzw)
+        if ms == 2000:   # from the future
+            return type(s)(s.stamp_ns + 1_000_000_000, s.position, s.quat_xyzw)
+        return s
+
+    log, est = run(params, 3.0, fly_on_estimate=False, imu_hook=imu_hook, mocap_hook=mocap_hook)
+    r = est.counters.drop_reasons
+    assert r == {"imu duplicate stamp": 1, "imu out of order": 1, "imu stamp too far in the future": 1,
+                 "imu non-finite": 2, "mocap non-finite": 1, "mocap stale (older than the buffer)": 1,
+                 "mocap stamp in the future": 1}, r
+    assert est.counters.messages_dropped_invalid == 8
+    pos, att, vel = errors(log)
+    assert pos < 5e-3
+    assert all(np.all(np.isfinite(e.p)) and np.all(np.isfinite(e.P)) for _, e in log if e is not None)

@@ -1,0 +1,410 @@
+"""State estimation (paper sections 5.2-5.3, Fig. 11): an error-state EKF fusing mocap poses with the
+IMU, and Savitzky-Golay acceleration estimates. Pure numpy/scipy, no rclpy.
+
+Interface: ``predict(imu)`` for every IMU sample, ``correct(pose)`` for every mocap pose; both return
+whether the input was used (anything invalid is dropped and counted, never propagated).
+
+EKF
+---
+Nominal state: position p and velocity v (world ENU), attitude R_WB, accelerometer bias b_a and
+gyroscope bias b_g (body). Error state (15): dp, dv, dtheta (body, R = R_hat Exp(dtheta)), db_a, db_g.
+IMU model: f_m = R^T (a - g_W) + b_a + n_a, w_m = omega + b_g + n_g; biases are random walks.
+Propagation between two samples uses their mean (trapezoid); the error covariance with
+F = I + F_c dt and Q = G Q_c G^T dt from the noise densities.
+Mocap: z = (p + n_p, R Exp(n_theta)); innovation (z_p - p, Log(R^T z_R)), Joseph-form update.
+
+Latency: a pose is stamped when it was measured and arrives later. The filter keeps the states and
+covariances of the last estimator.buffer_time seconds of IMU samples; a pose is applied at the state
+of its own stamp and the later IMU samples are propagated again (a delay-compensated filter).
+
+Robustness: a pose whose normalised innovation squared exceeds estimator.outlier_chi2_threshold is
+rejected and counted; estimator.outlier_reset_count consecutive rejections (a persistent offset) reset
+the filter to the mocap pose (counted in ``resets``). Without mocap the filter coasts on the IMU
+(state COASTING after coast_after, INVALID after invalid_after). When poses return after a dropout the
+*published* estimate blends from the coasted one into the corrected one over reentry_blend_time
+(exponentially), so it does not jump; the filter itself corrects at once.
+
+Savitzky-Golay (section 5.3)
+----------------------------
+Over the last estimator.savgol_window IMU samples, scipy.signal.savgol_coeffs of the given order,
+evaluated at the newest sample (pos = window - 1: causal, one-sided): smoothed specific force and
+angular velocity, and the derivative of the angular velocity fit (angular acceleration).
+``savgol_delay`` is the group delay of the smoother at low frequency, from its coefficients.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.signal import savgol_coeffs
+from scipy.spatial.transform import Rotation
+
+__all__ = ["ErrorStateEKF", "ImuMeasurement", "PoseMeasurement", "SavitzkyGolay", "EstimatorOutput",
+           "Estimator", "STATE_INITIALIZING", "STATE_VALID", "STATE_COASTING", "STATE_INVALID"]
+
+STATE_INITIALIZING, STATE_VALID, STATE_COASTING, STATE_INVALID = 0, 1, 2, 3
+
+
+def _skew(v):
+    x, y, z = v
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def _exp(phi):
+    return Rotation.from_rotvec(phi).as_matrix()
+
+
+def _log(R):
+    return Rotation.from_matrix(R).as_rotvec()
+
+
+@dataclass(frozen=True)
+class ImuMeasurement:
+    stamp_ns: int
+    accel: np.ndarray   # specific force, body, m/s^2
+    gyro: np.ndarray    # rad/s
+
+
+@dataclass(frozen=True)
+class PoseMeasurement:
+    stamp_ns: int       # measurement time
+    position: np.ndarray
+    R: np.ndarray
+
+
+class SavitzkyGolay:
+    """Causal Savitzky-Golay smoother and differentiator over a window of samples (uniform dt)."""
+
+    def __init__(self, window: int, order: int, dt: float):
+        if order >= window:
+            raise ValueError(f"Savitzky-Golay order {order} must be below the window {window}")
+        # savgol_coeffs with use="dot" gives weights for samples oldest..newest, evaluated at pos
+        self.c0 = savgol_coeffs(window, order, deriv=0, pos=window - 1, use="dot")
+        self.c1 = savgol_coeffs(window, order, deriv=1, delta=dt, pos=window - 1, use="dot")
+        self.window, self.dt = window, dt
+        self.buf: deque = deque(maxlen=window)
+        k = np.arange(window)[::-1]          # samples back from the newest
+        self.delay = float((k * self.c0).sum() / self.c0.sum() * dt)
+
+    def push(self, x: np.ndarray):
+        self.buf.append(np.asarray(x, float))
+
+    def ready(self) -> bool:
+        return len(self.buf) == self.window
+
+    def value(self) -> np.ndarray:
+        return self.c0 @ np.array(self.buf) if self.ready() else self.buf[-1]
+
+    def derivative(self) -> np.ndarray:
+        return self.c1 @ np.array(self.buf) if self.ready() else np.zeros_like(self.buf[-1])
+
+
+@dataclass
+class _Snapshot:
+    stamp_ns: int
+    p: np.ndarray
+    v: np.ndarray
+    R: np.ndarray
+    ba: np.ndarray
+    bg: np.ndarray
+    P: np.ndarray
+    imu: ImuMeasurement
+
+
+class ErrorStateEKF:
+    def __init__(self, *, accel_noise, gyro_noise, accel_bias_rw, gyro_bias_rw, pos_std, att_std,
+                 gravity=9.81, buffer_time=0.5, init_bias_std=(0.1, 0.01)):
+        self.g = np.array([0.0, 0.0, -gravity])
+        self.Qc = np.diag(np.concatenate([np.full(3, accel_noise ** 2), np.full(3, gyro_noise ** 2),
+                                          np.full(3, accel_bias_rw ** 2), np.full(3, gyro_bias_rw ** 2)]))
+        self.Rm = np.diag(np.concatenate([np.full(3, pos_std ** 2), np.full(3, att_std ** 2)]))
+        self.H = np.zeros((6, 15))
+        self.H[0:3, 0:3] = np.eye(3)
+        self.H[3:6, 6:9] = np.eye(3)
+        self.buffer_ns = int(buffer_time * 1e9)
+        self.init_bias_std = init_bias_std
+        self.initialized = False
+        self.hist: deque[_Snapshot] = deque()
+
+    # ------------------------------------------------------------------ state
+    def initialize(self, pose: PoseMeasurement, imu: ImuMeasurement | None):
+        self.p, self.v, self.R = pose.position.copy(), np.zeros(3), pose.R.copy()
+        self.ba, self.bg = np.zeros(3), np.zeros(3)
+        sp, sa = np.sqrt(self.Rm[0, 0]), np.sqrt(self.Rm[3, 3])
+        sba, sbg = self.init_bias_std
+        self.P = np.diag(np.concatenate([np.full(3, (3 * sp) ** 2), np.full(3, 0.1 ** 2), np.full(3, (3 * sa) ** 2),
+                                         np.full(3, sba ** 2), np.full(3, sbg ** 2)]))
+        self.stamp_ns = pose.stamp_ns if imu is None else imu.stamp_ns
+        self.last_imu = imu
+        self.hist.clear()
+        self.initialized = True
+
+    def _propagate(self, prev: ImuMeasurement, cur: ImuMeasurement):
+        dt = (cur.stamp_ns - prev.stamp_ns) * 1e-9
+        f = 0.5 * (prev.accel + cur.accel) - self.ba
+        w = 0.5 * (prev.gyro + cur.gyro) - self.bg
+        R = self.R
+        a = R @ f + self.g
+        self.p = self.p + self.v * dt + 0.5 * a * dt * dt
+        self.v = self.v + a * dt
+        self.R = R @ _exp(w * dt)
+        F = np.eye(15)
+        F[0:3, 3:6] = np.eye(3) * dt
+        F[3:6, 6:9] = -R @ _skew(f) * dt
+        F[3:6, 9:12] = -R * dt
+        F[6:9, 6:9] = _exp(-w * dt)
+        F[6:9, 12:15] = -np.eye(3) * dt
+        G = np.zeros((15, 12))
+        G[3:6, 0:3] = -R
+        G[6:9, 3:6] = -np.eye(3)
+        G[9:12, 6:9] = np.eye(3)
+        G[12:15, 9:12] = np.eye(3)
+        self.P = F @ self.P @ F.T + G @ self.Qc @ G.T * dt
+        self.P = 0.5 * (self.P + self.P.T)
+        self.stamp_ns = cur.stamp_ns
+
+    def _snapshot(self, imu):
+        return _Snapshot(imu.stamp_ns, self.p.copy(), self.v.copy(), self.R.copy(), self.ba.copy(), self.bg.copy(),
+                         self.P.copy(), imu)
+
+    def predict(self, imu: ImuMeasurement):
+        if self.last_imu is not None:
+            self._propagate(self.last_imu, imu)
+        else:
+            self.stamp_ns = imu.stamp_ns
+        self.last_imu = imu
+        self.hist.append(self._snapshot(imu))
+        while self.hist and self.hist[0].stamp_ns < imu.stamp_ns - self.buffer_ns:
+            self.hist.popleft()
+
+    def innovation(self, pose: PoseMeasurement):
+        r = np.concatenate([pose.position - self.p, _log(self.R.T @ pose.R)])
+        S = self.H @ self.P @ self.H.T + self.Rm
+        return r, S, float(r @ np.linalg.solve(S, r))
+
+    def _update(self, r, S):
+        K = self.P @ self.H.T @ np.linalg.inv(S)
+        dx = K @ r
+        self.p = self.p + dx[0:3]
+        self.v = self.v + dx[3:6]
+        self.R = self.R @ _exp(dx[6:9])
+        self.ba = self.ba + dx[9:12]
+        self.bg = self.bg + dx[12:15]
+        IKH = np.eye(15) - K @ self.H
+        self.P = IKH @ self.P @ IKH.T + K @ self.Rm @ K.T
+
+    def rewind_to(self, stamp_ns) -> int | None:
+        """Restore the newest snapshot taken at or before ``stamp_ns`` (a pose between two IMU samples, or
+        just after the newest, is applied at the sample before it); index into the history, None if the
+        history does not reach back that far."""
+        for i in range(len(self.hist) - 1, -1, -1):
+            if self.hist[i].stamp_ns <= stamp_ns:
+                s = self.hist[i]
+                self.p, self.v, self.R, self.ba, self.bg, self.P = s.p.copy(), s.v.copy(), s.R.copy(), \
+                    s.ba.copy(), s.bg.copy(), s.P.copy()
+                self.stamp_ns = s.stamp_ns
+                return i
+        return None
+
+    def replay_from(self, i: int):
+        """After a correction at snapshot i: refresh it and propagate through the later samples again."""
+        self.hist[i] = self._snapshot(self.hist[i].imu)
+        for k in range(i + 1, len(self.hist)):
+            self._propagate(self.hist[k - 1].imu, self.hist[k].imu)
+            self.hist[k] = self._snapshot(self.hist[k].imu)
+        self.last_imu = self.hist[-1].imu
+
+
+@dataclass
+class EstimatorOutput:
+    stamp_ns: int
+    p: np.ndarray
+    v: np.ndarray
+    R: np.ndarray
+    omega: np.ndarray          # body, bias-corrected
+    accel_world: np.ndarray    # SG-smoothed, bias-corrected, gravity removed
+    psi: np.ndarray            # SG angular acceleration, body
+    P: np.ndarray              # 15 x 15 error covariance
+    state: int
+    time_since_mocap: float
+    accel_bias: np.ndarray
+    gyro_bias: np.ndarray
+
+
+@dataclass
+class Counters:
+    imu_received: int = 0
+    mocap_received: int = 0
+    mocap_rejected_outliers: int = 0
+    messages_dropped_invalid: int = 0
+    resets: int = 0
+    last_nis: float = 0.0
+    drop_reasons: dict = field(default_factory=dict)
+
+
+class Estimator:
+    """EKF + Savitzky-Golay with input checks, outlier gate, dropout handling and output blending."""
+
+    def __init__(self, params):
+        e = params.section("estimator")
+        rate = params["sim.imu_rate"]
+        self.ekf = ErrorStateEKF(accel_noise=e["accel_noise_density"], gyro_noise=e["gyro_noise_density"],
+                                 accel_bias_rw=e["accel_bias_random_walk"], gyro_bias_rw=e["gyro_bias_random_walk"],
+                                 pos_std=e["mocap_position_std"], att_std=e["mocap_attitude_std"],
+                                 gravity=params["vehicle.gravity"], buffer_time=e["buffer_time"])
+        self.sg_acc = SavitzkyGolay(e["savgol_window"], e["savgol_order"], 1.0 / rate)
+        self.sg_gyr = SavitzkyGolay(e["savgol_window"], e["savgol_order"], 1.0 / rate)
+        self.gate = e["outlier_chi2_threshold"]
+        self.reset_count = e["outlier_reset_count"]
+        self.coast_ns, self.invalid_ns = int(e["coast_after"] * 1e9), int(e["invalid_after"] * 1e9)
+        self.blend_tau = e["reentry_blend_time"]
+        self.max_future_ns = int(e["max_future"] * 1e9)
+        self.max_jump = e["reentry_max_jump"]
+        self.pose_tolerance_ns = int(2e9 / rate)   # a pose up to two IMU periods ahead of the newest sample
+        self._future_drops = 0
+        self.counters = Counters()
+        self._consecutive_outliers = 0
+        self._last_mocap_ns = None
+        self._pending_pose = None        # first pose, waiting for an IMU sample to start the filter
+        self._offset_p = np.zeros(3)      # published - filter, decays after a re-entry
+        self._offset_theta = np.zeros(3)
+        self._last_out = None
+        self._was_coasting = False
+
+    @property
+    def savgol_delay(self) -> float:
+        return self.sg_acc.delay
+
+    def _drop(self, reason):
+        self.last_drop = reason
+        self.counters.messages_dropped_invalid += 1
+        self.counters.drop_reasons[reason] = self.counters.drop_reasons.get(reason, 0) + 1
+        return False
+
+    # ------------------------------------------------------------------ inputs
+    def predict(self, imu: ImuMeasurement) -> bool:
+        self.counters.imu_received += 1
+        if not (np.all(np.isfinite(imu.accel)) and np.all(np.isfinite(imu.gyro))):
+            return self._drop("imu non-finite")
+        last = self.ekf.last_imu.stamp_ns if self.ekf.initialized and self.ekf.last_imu else None
+        if last is not None and imu.stamp_ns == last:
+            return self._drop("imu duplicate stamp")
+        if last is not None and imu.stamp_ns < last:
+            return self._drop("imu out of order")
+        if last is not None and imu.stamp_ns - last > self.max_future_ns:
+            self._future_drops += 1
+            if self._future_drops < self.reset_count:
+                return self._drop("imu stamp too far in the future")
+            # time really moved on (an IMU gap): restart the propagation from this sample
+            self.ekf.last_imu = None
+            self.ekf.P[3:9, 3:9] += np.eye(6) * 1.0
+        self._future_drops = 0
+        self.sg_acc.push(imu.accel)
+        self.sg_gyr.push(imu.gyro)
+        if not self.ekf.initialized:
+            if self._pending_pose is not None:
+                self.ekf.initialize(self._pending_pose, imu)
+                self.ekf.predict(imu)
+                self._last_mocap_ns = self._pending_pose.stamp_ns
+                self._pending_pose = None
+            return True
+        self.ekf.predict(imu)
+        self._decay_offset((imu.stamp_ns - last) * 1e-9 if last is not None else 0.0)
+        return True
+
+    def correct(self, pose: PoseMeasurement) -> bool:
+        self.counters.mocap_received += 1
+        if not (np.all(np.isfinite(pose.position)) and np.all(np.isfinite(pose.R))):
+            return self._drop("mocap non-finite")
+        if abs(np.linalg.det(pose.R) - 1.0) > 1e-3:
+            return self._drop("mocap attitude is not a rotation")
+        if not self.ekf.initialized:
+            self._pending_pose = pose
+            return True
+        newest = self.ekf.hist[-1].stamp_ns if self.ekf.hist else self.ekf.stamp_ns
+        if pose.stamp_ns > newest + self.pose_tolerance_ns:
+            return self._drop("mocap stamp in the future")
+        if not self.ekf.hist or pose.stamp_ns < self.ekf.hist[0].stamp_ns:
+            return self._drop("mocap stale (older than the buffer)")
+        if self._last_mocap_ns is not None and pose.stamp_ns <= self._last_mocap_ns:
+            return self._drop("mocap duplicate or out of order")
+        before = self._filter_pose()
+        i = self.ekf.rewind_to(pose.stamp_ns)
+        if i is None:
+            self._restore_newest()
+            return self._drop("mocap stale (older than the buffer)")
+        r, S, nis = self.ekf.innovation(pose)
+        self.counters.last_nis = nis
+        if nis > self.gate:
+            self.counters.mocap_rejected_outliers += 1
+            self._consecutive_outliers += 1
+            if self._consecutive_outliers >= self.reset_count:
+                self._reset_to(pose)
+                return True
+            self._restore_newest()
+            return False
+        self._consecutive_outliers = 0
+        coasted = self._last_mocap_ns is not None and pose.stamp_ns - self._last_mocap_ns > self.coast_ns
+        self.ekf._update(r, S)
+        self.ekf.replay_from(i)
+        self._last_mocap_ns = pose.stamp_ns
+        if coasted and self.blend_tau > 0:
+            # blend the published estimate from where it was into the corrected one
+            p_now, R_now = self._filter_pose()
+            self._offset_p = before[0] - p_now + self._offset_p
+            self._offset_theta = _log(R_now.T @ before[1] @ _exp(self._offset_theta))
+        return True
+
+    def _restore_newest(self):
+        s = self.ekf.hist[-1]
+        self.ekf.p, self.ekf.v, self.ekf.R, self.ekf.ba, self.ekf.bg, self.ekf.P = s.p.copy(), s.v.copy(), s.R.copy(), \
+            s.ba.copy(), s.bg.copy(), s.P.copy()
+        self.ekf.stamp_ns = s.stamp_ns
+
+    def _reset_to(self, pose):
+        last_imu = self.ekf.last_imu
+        self.ekf.initialize(pose, None)
+        if last_imu is not None:
+            self.ekf.last_imu = None
+            self.ekf.predict(last_imu)
+        self.counters.resets += 1
+        self._consecutive_outliers = 0
+        self._last_mocap_ns = pose.stamp_ns
+        self._offset_p[:] = 0.0
+        self._offset_theta[:] = 0.0
+
+    def _filter_pose(self):
+        return self.ekf.p.copy(), self.ekf.R.copy()
+
+    def _decay_offset(self, dt):
+        """Exponential decay of the published offset, at most max_jump (m) of position per sample."""
+        if self.blend_tau > 0 and dt > 0:
+            k = np.exp(-dt / self.blend_tau)
+            step = self._offset_p * (1.0 - k)
+            n = np.linalg.norm(step)
+            if n > self.max_jump:
+                step *= self.max_jump / n
+            self._offset_p = self._offset_p - step
+            self._offset_theta *= k
+
+    # ------------------------------------------------------------------ output
+    def output(self) -> EstimatorOutput | None:
+        """The estimate at the newest IMU sample (None before the filter has started)."""
+        if not self.ekf.initialized or self.ekf.last_imu is None:
+            return None
+        ekf = self.ekf
+        since = ekf.stamp_ns - (self._last_mocap_ns if self._last_mocap_ns is not None else ekf.stamp_ns)
+        state = STATE_VALID if since <= self.coast_ns else STATE_COASTING if since <= self.invalid_ns else STATE_INVALID
+        R = ekf.R @ _exp(self._offset_theta)
+        f = self.sg_acc.value() - ekf.ba
+        omega = ekf.last_imu.gyro - ekf.bg
+        out = EstimatorOutput(stamp_ns=ekf.stamp_ns, p=ekf.p + self._offset_p, v=ekf.v.copy(), R=R, omega=omega,
+                              accel_world=ekf.R @ f + ekf.g, psi=self.sg_gyr.derivative(), P=ekf.P.copy(),
+                              state=state, time_since_mocap=since * 1e-9, accel_bias=ekf.ba.copy(),
+                              gyro_bias=ekf.bg.copy())
+        for x in (out.p, out.v, out.R, out.omega, out.accel_world, out.psi, out.P):
+            if not np.all(np.isfinite(x)):
+                raise FloatingPointError("estimator produced a non-finite estimate; this is a bug")
+        return out
