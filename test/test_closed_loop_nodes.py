@@ -20,10 +20,10 @@ def procs(tmp_path):
     p.stop_all()
 
 
-def fly(procs, kind, target_after_1s, seconds):
+def fly(procs, kind, target_after_1s, seconds, source="ground_truth", seed=0, tag=""):
     topics = {"/sim/ground_truth": Odometry, "/nuc/controller_status": ControllerStatus,
-              "/nuc/allocation_status": AllocationStatus, "/pixhawk/imu": Imu}
-    listener = Listener(topics, name=f"listener_{kind}")
+              "/nuc/allocation_status": AllocationStatus, "/pixhawk/imu": Imu, "/nuc/odometry": Odometry}
+    listener = Listener(topics, name=f"listener_{kind}{tag}")
     pub = listener.node.create_publisher(FullStateReference, "/nuc/reference", RELIABLE)
 
     def on_clock(msg):
@@ -38,15 +38,19 @@ def fly(procs, kind, target_after_1s, seconds):
 
     listener.node.create_subscription(Clock, "/clock", on_clock, RELIABLE)
     try:
+        nodes = ["controller", "allocator"] + (["estimator"] if source == "estimator" else [])
+        if source == "estimator":
+            procs.start("estimator", "tiltrotor_ros.nodes.estimator", "-p", f"sim.seed:={seed}")
         procs.start("controller", "tiltrotor_ros.nodes.controller", "-p", f"controller.type:={kind}",
-                    "-p", "controller.state_source:=ground_truth")
+                    "-p", f"controller.state_source:={source}")
         procs.start("allocator", "tiltrotor_ros.nodes.allocator")
         plant = procs.start("plant", "tiltrotor_ros.nodes.plant", "-p", f"sim.duration:={seconds}",
-                            "-p", "sim.lockstep_min_subscribers:=1")
+                            "-p", f"sim.lockstep_min_subscribers:={2 if source == 'estimator' else 1}",
+                            "-p", f"sim.seed:={seed}")
         listener.spin_until(lambda: plant.poll() is not None, 240.0, f"{kind} flight to end")
         listener.drain()
         assert plant.returncode == 0, procs.log("plant")
-        for n in ("controller", "allocator"):
+        for n in nodes:
             assert procs.stop(n) == 0, procs.log(n)
     finally:
         listener.close()
@@ -90,3 +94,37 @@ def test_controller_holds_without_reference(procs):
     assert st.mode == ControllerStatus.MODE_HOLDING and st.reason == "no reference yet"
     p = listener.msgs["/sim/ground_truth"][-1].pose.pose.position
     assert np.abs([p.x, p.y, p.z - 1.0]).max() < 1e-3
+
+
+def test_full_graph_with_the_estimator_tracks(procs):
+    """Plant, estimator, controller, allocator: a 0.5 m step flown on the estimate."""
+    t, pos, att, msgs = fly(procs, "lqri", (0.5, 0.0, 1.0), 8.0, source="estimator")
+    assert np.abs(pos[t > 7.0] - [0.5, 0.0, 1.0]).max() < 0.05
+    truth = {stamp_to_ns(m.header.stamp): m.pose.pose.position for m in msgs["/sim/ground_truth"]}
+    err = [(m.pose.pose.position.x - truth[s].x, m.pose.pose.position.y - truth[s].y,
+            m.pose.pose.position.z - truth[s].z)
+           for m in msgs["/nuc/odometry"] for s in [stamp_to_ns(m.header.stamp)] if s in truth and s > 1e9]
+    assert len(err) > 600 and np.sqrt((np.array(err) ** 2).sum(1).mean()) < 5e-3
+
+
+def test_full_graph_is_deterministic(procs):
+    """The same seed twice: the estimator's output is the same bit for bit (hover, no reference stream:
+    a reference publisher that starts on its own clock would start at a run-dependent tick)."""
+    def hover(tag):
+        listener = Listener({"/nuc/odometry": Odometry, "/pixhawk/imu": Imu}, name=f"det_{tag}")
+        try:
+            for n, m in (("estimator", "estimator"), ("controller", "controller"), ("allocator", "allocator")):
+                procs.start(f"{n}{tag}", f"tiltrotor_ros.nodes.{m}")
+            plant = procs.start(f"plant{tag}", "tiltrotor_ros.nodes.plant", "-p", "sim.duration:=4.0",
+                                "-p", "sim.lockstep_min_subscribers:=2")
+            listener.spin_until(lambda: plant.poll() is not None, 120.0, "hover to end")
+            listener.drain()
+            for n in ("estimator", "controller", "allocator"):
+                assert procs.stop(f"{n}{tag}") == 0
+        finally:
+            listener.close()
+        return {stamp_to_ns(m.header.stamp): (m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z,
+                                              m.pose.pose.orientation.z, m.twist.twist.linear.x)
+                for m in listener.msgs["/nuc/odometry"]}
+    a, b = hover("a"), hover("b")
+    assert len(a) == 399 and a == b

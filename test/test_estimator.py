@@ -191,3 +191,16 @@ def test_bad_timestamps_and_values_are_dropped_and_counted(params):
     pos, att, vel = errors(log)
     assert pos < 5e-3
     assert all(np.all(np.isfinite(e.p)) and np.all(np.isfinite(e.P)) for _, e in log if e is not None)
+
+
+def test_duplicates_before_the_filter_starts_do_not_enter_the_smoother(params):
+    """A plant re-sending its first tick must not change what the Savitzky-Golay buffers hold."""
+    a, b = Estimator(params), Estimator(params)
+    s0 = ImuMeasurement(0, np.array([0.1, 0.0, 9.8]), np.zeros(3))
+    s1 = ImuMeasurement(10_000_000, np.array([0.3, 0.0, 9.8]), np.zeros(3))
+    for s in (s0, s1):
+        a.predict(s)
+    for s in (s0, s0, s0, s1):
+        b.predict(s)
+    assert np.array_equal(np.array(a.sg_acc.buf), np.array(b.sg_acc.buf))
+    assert b.counters.drop_reasons == {"imu duplicate stamp": 2}

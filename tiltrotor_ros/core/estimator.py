@@ -264,6 +264,7 @@ class Estimator:
         self.max_jump = e["reentry_max_jump"]
         self.pose_tolerance_ns = int(2e9 / rate)   # a pose up to two IMU periods ahead of the newest sample
         self._future_drops = 0
+        self._last_imu_ns = None
         self.counters = Counters()
         self._consecutive_outliers = 0
         self._last_mocap_ns = None
@@ -288,7 +289,7 @@ class Estimator:
         self.counters.imu_received += 1
         if not (np.all(np.isfinite(imu.accel)) and np.all(np.isfinite(imu.gyro))):
             return self._drop("imu non-finite")
-        last = self.ekf.last_imu.stamp_ns if self.ekf.initialized and self.ekf.last_imu else None
+        last = self._last_imu_ns          # also before the filter starts: the SG buffers take every sample
         if last is not None and imu.stamp_ns == last:
             return self._drop("imu duplicate stamp")
         if last is not None and imu.stamp_ns < last:
@@ -301,6 +302,7 @@ class Estimator:
             self.ekf.last_imu = None
             self.ekf.P[3:9, 3:9] += np.eye(6) * 1.0
         self._future_drops = 0
+        self._last_imu_ns = imu.stamp_ns
         self.sg_acc.push(imu.accel)
         self.sg_gyr.push(imu.gyro)
         if not self.ekf.initialized:

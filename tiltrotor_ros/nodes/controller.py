@@ -4,9 +4,14 @@
 
 State: /nuc/odometry + /nuc/acceleration (controller.state_source: estimator) or /sim/ground_truth +
 /sim/ground_truth_acceleration (ground_truth, for tests); a tick runs when both messages of one stamp
-are in. Reference: /nuc/reference, the newest one stamped at or before the state. Publishes
+are in. Reference: /nuc/reference, the newest one stamped at or before the state; in lockstep, once
+references flow, a tick on the reference schedule (sim.reference_rate) waits for the reference of
+its own stamp (up to sim.lockstep_resend_after of wall time), so runs are deterministic. Publishes
 /nuc/jerk_command (BodyJerk with the wrench rate for the allocator) and /nuc/controller_status, stamped
 with the state's time.
+
+While the estimator initialises (its status says INITIALIZING and no state comes) each tick is answered
+with a zero wrench rate, so a lockstep graph keeps going.
 
 Holding: without a usable reference (none yet, older than controller.max_state_age, or non-finite)
 the controller holds the position and attitude of the last valid state and says why in its status. A
@@ -17,6 +22,7 @@ non-finite or out-of-order state is rejected and counted; the tick is answered w
 from __future__ import annotations
 
 import sys
+import time
 from collections import deque
 
 import numpy as np
@@ -24,7 +30,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from scipy.spatial.transform import Rotation
 
-from tiltrotor_msgs.msg import AccelerationEstimate, BodyJerk, ControllerStatus, FullStateReference
+from tiltrotor_msgs.msg import AccelerationEstimate, BodyJerk, ControllerStatus, EstimatorStatus, FullStateReference
 from tiltrotor_ros.core.control import Reference, make_controller
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import TiltrotorError
@@ -50,6 +56,15 @@ class ControllerNode(Node):
         self.create_subscription(Odometry, odom_topic, lambda m: self._on_part(m, 0), RELIABLE)
         self.create_subscription(AccelerationEstimate, acc_topic, lambda m: self._on_part(m, 1), RELIABLE)
         self.create_subscription(FullStateReference, TOPICS["reference"], self._on_reference, RELIABLE)
+        if not truth:
+            # while the estimator initialises it publishes a status but no state: answer those ticks
+            self.create_subscription(EstimatorStatus, TOPICS["estimator_status"], self._on_estimator_status,
+                                     RELIABLE)
+        self.lockstep = params["sim.lockstep"]
+        self.ref_period_ns = int(round(1e9 / params["sim.reference_rate"]))
+        self.wait_s = params["sim.lockstep_resend_after"]
+        self._waiting = None
+        self.create_timer(0.02, self._check_waiting)
         self._parts: dict[int, list] = {}
         self._refs: deque = deque(maxlen=200)
         self._last_stamp = -1
@@ -67,7 +82,10 @@ class ControllerNode(Node):
             self.refs_rejected += 1
             self.get_logger().warn(f"reference rejected: {exc}", throttle_duration_sec=1.0)
             return
-        self._refs.append((stamp_to_ns(msg.header.stamp), ref))
+        stamp = stamp_to_ns(msg.header.stamp)
+        self._refs.append((stamp, ref))
+        if self._waiting is not None and stamp >= self._waiting[0]:
+            self._run_waiting()
 
     def _on_part(self, msg, i):
         stamp = stamp_to_ns(msg.header.stamp)
@@ -77,7 +95,41 @@ class ControllerNode(Node):
             del self._parts[stamp]
             for old in [s for s in self._parts if s < stamp]:
                 del self._parts[old]
+            if self._reference_due(stamp):
+                self._waiting = (stamp, slot[0], slot[1], time.monotonic())
+                return
             self._tick(stamp, slot[0], slot[1])
+
+    def _reference_due(self, stamp) -> bool:
+        """Lockstep, once references flow: the reference of this very tick is on its way (schedule
+        sim.reference_rate) and not here yet; wait for it so the answer does not depend on arrival order."""
+        if not self.lockstep or not self._refs or stamp % self.ref_period_ns != 0:
+            return False
+        return not any(s == stamp for s, _ in reversed(self._refs))
+
+    def _run_waiting(self):
+        stamp, odom, accel, _ = self._waiting
+        self._waiting = None
+        self._tick(stamp, odom, accel)
+
+    def _check_waiting(self):
+        if self._waiting is not None and time.monotonic() - self._waiting[3] > self.wait_s:
+            self.get_logger().warn("lockstep: the reference of this tick did not come; using the newest one",
+                                   throttle_duration_sec=1.0)
+            self._run_waiting()
+
+    def _on_estimator_status(self, msg):
+        if msg.state != EstimatorStatus.STATE_INITIALIZING:
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        if stamp <= self._last_stamp:
+            return
+        out = BodyJerk(header=msg.header)          # zero wrench rate: the actuators keep their commands
+        status = ControllerStatus(header=msg.header, controller=self.kind, mode=ControllerStatus.MODE_HOLDING,
+                                  reason="estimator initialising: no state yet")
+        self._last_stamp, self._last_out = stamp, (out, status)
+        self.pub_jerk.publish(out)
+        self.pub_status.publish(status)
 
     def _reference_for(self, stamp):
         """(reference, reason): the newest valid reference at or before ``stamp``, else the hold pose."""

@@ -105,6 +105,13 @@ class PlantNode(Node):
         clock = Clock()
         ns_to_stamp(o.stamp_ns, clock.clock)
         self.pub_clock.publish(clock)
+        for s in o.mocap:
+            m = PoseStamped()
+            ns_to_stamp(s.stamp_ns, m.header.stamp)
+            m.header.frame_id = "world"
+            _vec(s.position, m.pose.position)
+            _quat(s.quat_xyzw, m.pose.orientation)
+            self.pub_mocap.publish(m)
         for s in o.imu:
             m = Imu()
             ns_to_stamp(s.stamp_ns, m.header.stamp)
@@ -115,13 +122,6 @@ class PlantNode(Node):
             m.angular_velocity_covariance[0::4] = [self._gyr_var] * 3
             m.linear_acceleration_covariance[0::4] = [self._acc_var] * 3
             self.pub_imu.publish(m)
-        for s in o.mocap:
-            m = PoseStamped()
-            ns_to_stamp(s.stamp_ns, m.header.stamp)
-            m.header.frame_id = "world"
-            _vec(s.position, m.pose.position)
-            _quat(s.quat_xyzw, m.pose.orientation)
-            self.pub_mocap.publish(m)
         st = ActuatorState()
         ns_to_stamp(o.stamp_ns, st.header.stamp)
         st.header.frame_id = "base_link"
