@@ -178,7 +178,7 @@ def test_bad_timestamps_and_values_are_dropped_and_counted(params):
             return type(s)(s.stamp_ns, s.position * np.nan, s.quat_xyzw)
         if ms == 1500:   # stale: far older than the buffer
             return type(s)(s.stamp_ns - 5_000_000_000, s.position, s.quat_xyzw)
-        if ms == 2000:   # from the future
+        if ms == 2000:   # from the future (beyond estimator.max_future)
             return type(s)(s.stamp_ns + 1_000_000_000, s.position, s.quat_xyzw)
         return s
 
@@ -204,3 +204,18 @@ def test_duplicates_before_the_filter_starts_do_not_enter_the_smoother(params):
         b.predict(s)
     assert np.array_equal(np.array(a.sg_acc.buf), np.array(b.sg_acc.buf))
     assert b.counters.drop_reasons == {"imu duplicate stamp": 2}
+
+
+def test_a_pose_ahead_of_its_imu_samples_waits_for_them(params):
+    """Real time: a pose may overtake the IMU samples of its own time; it is applied when they come."""
+    est = Estimator(params)
+    R = np.eye(3)
+    imu = lambda k: ImuMeasurement(k * 10_000_000, np.array([0.0, 0.0, 9.81]), np.zeros(3))  # noqa: E731
+    est.correct(PoseMeasurement(0, np.array([0.0, 0.0, 1.0]), R))
+    for k in range(5):
+        est.predict(imu(k))
+    est.correct(PoseMeasurement(100_000_000, np.array([0.0, 0.0, 1.0]), R))   # for t = 0.1 s; IMU is at 0.04 s
+    assert est.counters.messages_dropped_invalid == 0 and est._last_mocap_ns == 0
+    for k in range(5, 11):
+        est.predict(imu(k))
+    assert est._last_mocap_ns == 100_000_000 and est.counters.mocap_received == 2

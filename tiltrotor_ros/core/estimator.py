@@ -265,6 +265,7 @@ class Estimator:
         self.pose_tolerance_ns = int(2e9 / rate)   # a pose up to two IMU periods ahead of the newest sample
         self._future_drops = 0
         self._last_imu_ns = None
+        self._early_poses: list = []
         self.counters = Counters()
         self._consecutive_outliers = 0
         self._last_mocap_ns = None
@@ -314,6 +315,12 @@ class Estimator:
             return True
         self.ekf.predict(imu)
         self._decay_offset((imu.stamp_ns - last) * 1e-9 if last is not None else 0.0)
+        if self._early_poses:
+            due = [q for q in self._early_poses if q.stamp_ns <= imu.stamp_ns + self.pose_tolerance_ns]
+            self._early_poses = [q for q in self._early_poses if q.stamp_ns > imu.stamp_ns + self.pose_tolerance_ns]
+            for q in due:
+                self.counters.mocap_received -= 1      # counted when it first came
+                self.correct(q)
         return True
 
     def correct(self, pose: PoseMeasurement) -> bool:
@@ -326,8 +333,11 @@ class Estimator:
             self._pending_pose = pose
             return True
         newest = self.ekf.hist[-1].stamp_ns if self.ekf.hist else self.ekf.stamp_ns
-        if pose.stamp_ns > newest + self.pose_tolerance_ns:
+        if pose.stamp_ns > newest + self.max_future_ns:
             return self._drop("mocap stamp in the future")
+        if pose.stamp_ns > newest + self.pose_tolerance_ns:
+            self._early_poses.append(pose)        # the IMU samples of its time are still on their way
+            return True
         if not self.ekf.hist or pose.stamp_ns < self.ekf.hist[0].stamp_ns:
             return self._drop("mocap stale (older than the buffer)")
         if self._last_mocap_ns is not None and pose.stamp_ns <= self._last_mocap_ns:

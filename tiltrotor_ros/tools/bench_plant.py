@@ -16,7 +16,7 @@ import mujoco
 
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.sim.plant import Plant
-from tiltrotor_ros.tools.open_loop import fly
+from tiltrotor_ros.tools.fly import fly
 
 
 def bench_mujoco(params, steps: int) -> float:
@@ -39,7 +39,7 @@ def bench_core(params, ticks: int) -> float:
 
 
 def bench_node(params, sim_seconds: float) -> tuple[float, float]:
-    res = fly(sim_seconds)
+    res = fly(sim_seconds, closed_loop=False, progress=False)
     return res["real_time_factor"] * params["sim.physics_rate"], res["real_time_factor"]
 
 

@@ -1,0 +1,65 @@
+"""The estimator node as a process, fed by this test (real-time mode): bad messages are dropped and
+counted, the output stays finite, dropouts show in the status."""
+
+import math
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu
+
+from graph import Listener, Procs
+from tiltrotor_msgs.msg import EstimatorStatus
+from tiltrotor_ros.nodes.common import RELIABLE, ns_to_stamp
+
+
+@pytest.fixture
+def procs(tmp_path):
+    p = Procs(tmp_path)
+    yield p
+    p.stop_all()
+
+
+def test_estimator_node_drops_bad_messages_and_reports_coasting(procs):
+    listener = Listener({"/nuc/odometry": Odometry, "/nuc/estimator_status": EstimatorStatus})
+    imu_pub = listener.node.create_publisher(Imu, "/pixhawk/imu", RELIABLE)
+    pose_pub = listener.node.create_publisher(PoseStamped, "/vicon/omav/pose", RELIABLE)
+    try:
+        procs.start("estimator", "tiltrotor_ros.nodes.estimator", "-p", "sim.lockstep:=false")
+        listener.spin_until(lambda: listener.node.count_subscribers("/pixhawk/imu") >= 1, 30.0, "the estimator")
+        listener.spin_until(lambda: imu_pub.get_subscription_count() >= 1 and pose_pub.get_subscription_count() >= 1,
+                            30.0, "matching")
+        bad = {100: "nan_imu", 150: "nan_pose", 160: "inf_imu"}
+        for k in range(300):                      # 3 s at 100 Hz; poses at 20 Hz, none in 1.5 .. 2.5 s
+            t = k * 10_000_000
+            m = Imu()
+            ns_to_stamp(t, m.header.stamp)
+            m.linear_acceleration.z = 9.81
+            if bad.get(k) == "nan_imu":
+                m.linear_acceleration.x = math.nan
+            if bad.get(k) == "inf_imu":
+                m.angular_velocity.y = math.inf
+            imu_pub.publish(m)
+            j = k - 2                             # poses arrive 20 ms after they were measured
+            if j >= 0 and j % 5 == 0 and not (150 < j < 250):
+                p = PoseStamped()
+                ns_to_stamp(j * 10_000_000, p.header.stamp)
+                p.pose.position.z = 1.0
+                p.pose.orientation.w = 1.0
+                if bad.get(j) == "nan_pose":
+                    p.pose.position.x = math.nan
+                pose_pub.publish(p)
+            listener.drain(0.004)
+        listener.spin_until(lambda: any(s.imu_received >= 300 for s in listener.msgs["/nuc/estimator_status"]),
+                            30.0, "all samples processed")
+    finally:
+        listener.close()
+    status = listener.msgs["/nuc/estimator_status"]
+    assert status[-1].messages_dropped_invalid == 3
+    states = {s.header.stamp.sec * 1000 + s.header.stamp.nanosec // 1_000_000: s.state for s in status}
+    assert states[2400] == EstimatorStatus.STATE_COASTING and states[1000] == EstimatorStatus.STATE_VALID
+    odo = listener.msgs["/nuc/odometry"]
+    assert all(np.all(np.isfinite([o.pose.pose.position.x, o.pose.pose.position.y, o.pose.pose.position.z]))
+               for o in odo)
+    assert abs(odo[-1].pose.pose.position.z - 1.0) < 0.05

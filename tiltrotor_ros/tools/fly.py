@@ -1,0 +1,131 @@
+"""Fly the graph that exists: the plant node in lockstep with either the full NUC side (estimator,
+controller, allocator: closed loop, holding the initial pose) or the echo commander (open loop).
+
+    python -m tiltrotor_ros.tools.fly [--duration 5] [--open-loop] [--out DIR] [-- plant --ros-args]
+
+Every node is its own process. Shows progress, writes DIR/summary.json (tracking and estimation errors
+against the plant's ground truth). This is what scripts/run.sh flies until the trajectory publisher and
+the recorder exist.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+NUC_NODES = ("estimator", "controller", "allocator")
+
+
+def _pose(m):
+    p, q = m.pose.pose.position, m.pose.pose.orientation
+    return np.array([p.x, p.y, p.z]), Rotation.from_quat([q.x, q.y, q.z, q.w])
+
+
+def fly(duration: float, plant_args=(), *, closed_loop=True, progress=True) -> dict:
+    """Run the graph for ``duration`` s sim; return the summary figures."""
+    from tiltrotor_ros.rosenv import ensure_local_ros_env
+
+    ensure_local_ros_env()
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import Imu
+
+    from tiltrotor_msgs.msg import PlantStatus
+    from tiltrotor_ros.nodes.common import RELIABLE, stamp_to_ns
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("fly_listener", context=ctx)
+    status, truth, odom = [], [], []
+    node.create_subscription(PlantStatus, "/sim/plant_status", status.append, RELIABLE)
+    node.create_subscription(Odometry, "/sim/ground_truth", truth.append, RELIABLE)
+    node.create_subscription(Odometry, "/nuc/odometry", odom.append, RELIABLE)
+    # an IMU subscriber: the plant starts (sim.lockstep_min_subscribers) once this listener is matched
+    node.create_subscription(Imu, "/pixhawk/imu", lambda m: None, RELIABLE)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    modules = [f"tiltrotor_ros.nodes.{n}" for n in (NUC_NODES if closed_loop else ("echo_commander",))]
+    others = [subprocess.Popen([sys.executable, "-m", m]) for m in modules]
+    wall0 = time.monotonic()
+    plant = subprocess.Popen([sys.executable, "-m", "tiltrotor_ros.nodes.plant", "--ros-args",
+                              "-p", f"sim.duration:={duration}",
+                              "-p", f"sim.lockstep_min_subscribers:={2 if closed_loop else 1}", *plant_args])
+    next_report = wall0 + 2.0
+    try:
+        while plant.poll() is None:
+            ex.spin_once(timeout_sec=0.05)
+            if progress and time.monotonic() > next_report and truth:
+                p, _ = _pose(truth[-1])
+                print(f"  sim {stamp_to_ns(truth[-1].header.stamp) * 1e-9:6.2f} / {duration:g} s, "
+                      f"|p - p0| = {np.linalg.norm(p - _pose(truth[0])[0]) * 1e3:.2f} mm", flush=True)
+                next_report += 2.0
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        for p in others:
+            p.terminate()
+        for p in others:
+            p.wait(timeout=20)
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    wall = time.monotonic() - wall0
+    if plant.returncode != 0 or not status or not truth:
+        raise RuntimeError(f"the plant run failed (exit {plant.returncode}, {len(status)} status messages)")
+    s = status[-1]
+    t_end = s.header.stamp.sec + s.header.stamp.nanosec * 1e-9
+    p0, R0 = _pose(truth[0])
+    errs = np.array([_pose(m)[0] - p0 for m in truth])
+    att = np.array([(R0.inv() * _pose(m)[1]).as_rotvec() for m in truth])
+    res = {
+        "mode": "closed_loop_hold" if closed_loop else "open_loop_hover",
+        "completed": t_end >= duration - 1e-9, "sim_time_s": t_end, "wall_time_s": wall,
+        "real_time_factor": s.real_time_factor, "commands_accepted": s.commands_accepted,
+        "commands_rejected": s.commands_rejected, "commands_late": s.commands_late, "ticks_resent": s.ticks_resent,
+        "failsafe": s.failsafe,
+        "position_rmse_m": dict(zip("xyz", np.sqrt((errs ** 2).mean(0)).tolist())),
+        "attitude_rmse_rad": dict(zip("xyz", np.sqrt((att ** 2).mean(0)).tolist())),
+        "position_max_error_m": float(np.linalg.norm(errs, axis=1).max()),
+    }
+    if odom:
+        tmap = {stamp_to_ns(m.header.stamp): _pose(m)[0] for m in truth}
+        e = np.array([_pose(m)[0] - tmap[stamp_to_ns(m.header.stamp)] for m in odom
+                      if stamp_to_ns(m.header.stamp) in tmap])
+        res["estimator_position_rmse_m"] = float(np.sqrt((e ** 2).sum(1).mean()))
+    return res
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    extra = []
+    if "--" in argv:
+        i = argv.index("--")
+        argv, extra = argv[:i], argv[i + 1:]
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--duration", type=float, default=5.0, help="sim seconds")
+    ap.add_argument("--open-loop", action="store_true", help="echo commander instead of the NUC nodes")
+    ap.add_argument("--out", type=Path, help="directory for summary.json")
+    args = ap.parse_args(argv)
+    mode = "open loop (echo commander)" if args.open_loop else "closed loop (estimator, controller, allocator)"
+    print(f"flying {args.duration:g} s, {mode}, lockstep", flush=True)
+    res = fly(args.duration, extra, closed_loop=not args.open_loop)
+    print(f"done: {res['sim_time_s']:.2f} s sim in {res['wall_time_s']:.2f} s wall (RTF {res['real_time_factor']:.2f}), "
+          f"max position error {res['position_max_error_m'] * 1e3:.2f} mm")
+    if args.out:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "summary.json").write_text(json.dumps(res, indent=2))
+        print(f"wrote {args.out / 'summary.json'}")
+    return 0 if res["completed"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
