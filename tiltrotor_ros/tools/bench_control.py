@@ -9,7 +9,6 @@ and their ratio to the 3 ms per control iteration the paper's onboard NUC i7 nee
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -18,6 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import params as P
+from tiltrotor_ros.tools.common import write_json
 from tiltrotor_ros.core.allocation import DifferentialAllocator
 from tiltrotor_ros.core.control import Reference, State, make_controller
 from tiltrotor_ros.sim.plant import Plant
@@ -73,9 +73,7 @@ def main(argv=None) -> int:
               f"{us(r['allocator_p99_s']):>10s} {us(r['iteration_median_s'])} {us(r['iteration_p99_s'])} "
               f"{r['ratio_paper_over_median']:15.1f}x", flush=True)
     if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(rows, indent=2))
-        print(f"wrote {args.out}")
+        write_json(args.out, rows)
     return 0
 
 

@@ -7,7 +7,6 @@ in lockstep against the echo commander (separate processes), measured in one run
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -15,6 +14,7 @@ from pathlib import Path
 import mujoco
 
 from tiltrotor_ros.core import params as P
+from tiltrotor_ros.tools.common import write_json
 from tiltrotor_ros.sim.plant import Plant
 from tiltrotor_ros.tools.fly import fly
 
@@ -65,9 +65,7 @@ def main(argv=None) -> int:
     print(f"  ratios: core/MuJoCo {res['ratio_core_over_mujoco']:.3f}, node/core {res['ratio_node_over_core']:.3f}, "
           f"node/MuJoCo {res['ratio_node_over_mujoco']:.4f}")
     if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(res, indent=2))
-        print(f"wrote {args.out}")
+        write_json(args.out, res)
     return 0
 
 

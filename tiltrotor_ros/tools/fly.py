@@ -11,7 +11,6 @@ the recorder exist.
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import time
@@ -19,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+from tiltrotor_ros.tools.common import write_json
 
 NUC_NODES = ("estimator", "controller", "allocator")
 
@@ -121,9 +122,7 @@ def main(argv=None) -> int:
     print(f"done: {res['sim_time_s']:.2f} s sim in {res['wall_time_s']:.2f} s wall (RTF {res['real_time_factor']:.2f}), "
           f"max position error {res['position_max_error_m'] * 1e3:.2f} mm")
     if args.out:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "summary.json").write_text(json.dumps(res, indent=2))
-        print(f"wrote {args.out / 'summary.json'}")
+        write_json(args.out / "summary.json", res)
     return 0 if res["completed"] else 1
 
 

@@ -8,7 +8,6 @@ Prints the figures and writes DIR/vehicle.json. Used by scripts/run.sh until the
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import numpy as np
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.tools.common import write_json
 
 
 def report(vehicle: Vehicle) -> dict:
@@ -70,9 +70,7 @@ def main(argv=None) -> int:
           f"{np.rad2deg(sd['tilt_angle_rad'][0]):.1f} deg (arm 1), eta_f = {sd['force_efficiency']:.3f}, "
           f"kappa = {sd['condition_number']:.3g}")
     if args.out:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "vehicle.json").write_text(json.dumps(rep, indent=2))
-        print(f"wrote {args.out / 'vehicle.json'}")
+        write_json(args.out / "vehicle.json", rep)
     return 0
 
 

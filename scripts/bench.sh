@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Benchmarks, each measured in one run on this machine, printing ratios and writing JSON under
+# bags/bench/ (or --out FILE):
+#   scripts/bench.sh plant   [--sim-seconds 10]  MuJoCo alone, plant core, plant node in lockstep vs echo
+#   scripts/bench.sh control [--seconds 20]      controller and allocator step times vs the paper's 3 ms
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+what="${1:-}"
+case "$what" in
+  plant|control) shift ;;
+  -h|--help|"") sed -n '2,5p' "$0" | sed 's/^# \{0,1\}//'; [ -n "$what" ]; exit $? ;;
+  *) echo "bench.sh: unknown benchmark '$what' (plant | control)" >&2; exit 2 ;;
+esac
+"$root/scripts/setup.sh" >/dev/null
+# shellcheck disable=SC1091
+source "$root/scripts/env.sh"
+args=("$@")
+case " $* " in *" --out "*) ;; *) args+=(--out "$root/bags/bench/${what}_$(date +%Y%m%d-%H%M%S).json") ;; esac
+exec python -m "tiltrotor_ros.tools.bench_$what" "${args[@]}"
