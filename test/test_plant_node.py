@@ -51,17 +51,23 @@ def test_lockstep_run_rates_and_determinism(procs):
     a = run_lockstep(procs, "a", seed=0)
     b = run_lockstep(procs, "b", seed=0)
     c = run_lockstep(procs, "c", seed=5)
+    # The listener's subscriptions are matched one by one while the plant starts, so the first few
+    # messages of a topic may pass before its subscription is: compare the ticks seen, which must be
+    # a run of 100 Hz ticks ending at 2 s with at most a few missing at the start.
     ticks = sorted({stamp_to_ns(m.clock) for m in a["/clock"]})
-    assert ticks == [k * 10_000_000 for k in range(201)]            # 100 Hz over 0..2 s
+    all_ticks = [k * 10_000_000 for k in range(201)]
+    assert len(ticks) >= 195 and ticks == all_ticks[-len(ticks):]     # 100 Hz over 0..2 s
     imu = by_stamp(a["/pixhawk/imu"], lambda m: (m.linear_acceleration.x, m.linear_acceleration.y,
                                                   m.linear_acceleration.z, m.angular_velocity.x,
                                                   m.angular_velocity.y, m.angular_velocity.z))
-    assert sorted(imu) == ticks                                      # IMU at 100 Hz
+    assert len(imu) >= 195 and sorted(imu) == all_ticks[-len(imu):]   # IMU at 100 Hz, on the ticks
     mocap = by_stamp(a["/vicon/omav/pose"], lambda m: (m.pose.position.x, m.pose.position.y, m.pose.position.z,
                                                        m.pose.orientation.x, m.pose.orientation.w))
     # 20 Hz, stamped at measurement; the last one measured at 1.95 s (+20 ms latency <= 2 s)
-    assert sorted(mocap) == [k * 50_000_000 for k in range(40)]
-    assert sorted(by_stamp(a["/pixhawk/actuator_state"], lambda m: 0)) == ticks
+    all_mocap = [k * 50_000_000 for k in range(40)]
+    assert len(mocap) >= 38 and sorted(mocap) == all_mocap[-len(mocap):]
+    states = sorted(by_stamp(a["/pixhawk/actuator_state"], lambda m: 0))
+    assert len(states) >= 195 and states == all_ticks[-len(states):]
     # stamped at measurement: the pose matches the ground truth of its stamp within the noise
     truth = by_stamp(a["/sim/ground_truth"], lambda m: (m.pose.pose.position.x, m.pose.pose.position.y,
                                                         m.pose.pose.position.z))
@@ -70,8 +76,11 @@ def test_lockstep_run_rates_and_determinism(procs):
     # same seed -> identical streams, bit for bit; another seed -> other noise
     for topic, f in (("/pixhawk/imu", lambda m: (m.linear_acceleration.x, m.angular_velocity.z)),
                      ("/vicon/omav/pose", lambda m: (m.pose.position.x, m.pose.orientation.w))):
-        assert by_stamp(a[topic], f) == by_stamp(b[topic], f)
-        assert by_stamp(a[topic], f) != by_stamp(c[topic], f)
+        x, y, z = (by_stamp(r[topic], f) for r in (a, b, c))
+        common = set(x) & set(y) & set(z)
+        assert len(common) >= 0.95 * min(len(x), len(y))
+        assert all(x[s] == y[s] for s in common)
+        assert all(x[s] != z[s] for s in common)
     status = a["/sim/plant_status"][-1]
     assert status.commands_accepted == 201 and status.commands_rejected == 0 and status.failsafe == "off"
 
