@@ -11,7 +11,7 @@ from tiltrotor_ros.core.allocation import DifferentialAllocator, alpha_bias, dif
 from tiltrotor_ros.core.control import LQRI, PID, Reference, State, attitude_error, make_controller
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import NonFiniteError
-from tiltrotor_ros.sim.plant import Plant
+from tiltrotor_ros.sim import loop
 
 
 @pytest.fixture(scope="module")
@@ -223,23 +223,8 @@ def test_unstable_weights_are_refused(omav, params):
 
 # ---------------------------------------------------------------- closed loop with the plant core
 def fly(params, ref, seconds):
-    plant = Plant(params)
-    v = plant.vehicle
-    ctl, al = make_controller(v, params), DifferentialAllocator.from_params(v, params)
-    o = plant.observe()
-    al.reset(o.rotor_speed, o.tilt_angle)
-    pos, att = [], []
-    dt = 1.0 / params["sim.control_rate"]
-    for _ in range(int(round(seconds / dt))):
-        R = Rotation.from_quat(o.quat_xyzw).as_matrix()
-        c = ctl.update(o.t, State(o.position, o.velocity, o.acceleration, R, o.angular_velocity,
-                                  o.angular_acceleration), ref)
-        res = al.step(np.concatenate([c.force_rate, c.torque_rate]), dt)
-        plant.set_command(res.omega, res.alpha)
-        o = plant.advance()
-        pos.append(o.position - ref.p)
-        att.append((Rotation.from_matrix(ref.R).inv() * Rotation.from_quat(o.quat_xyzw)).as_rotvec())
-    return np.array(pos), np.array(att)
+    ticks, _ = loop.fly(params, seconds, lambda t: ref)
+    return loop.tracking_errors(ticks)
 
 
 @pytest.mark.parametrize("kind", ["lqri", "pid"])

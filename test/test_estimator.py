@@ -3,14 +3,11 @@ plant's ground truth (estimator in the loop); dropouts, outliers and bad timesta
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.core.allocation import DifferentialAllocator
-from tiltrotor_ros.core.control import Reference, State, make_controller
 from tiltrotor_ros.core.estimator import (STATE_COASTING, STATE_INVALID, STATE_VALID, Estimator, ImuMeasurement,
                                           PoseMeasurement, SavitzkyGolay)
-from tiltrotor_ros.sim.plant import Plant
+from tiltrotor_ros.sim.loop import Tick, estimation_errors, figure_eight, fly, hold
 
 
 @pytest.fixture(scope="module")
@@ -45,60 +42,18 @@ def test_savgol_first_order_is_exact_on_ramps_and_reports_its_delay():
 
 
 # ---------------------------------------------------------------- closed loop helpers
-def figure_eight(t, period=20.0):
-    w = 2 * np.pi / period
-    s, c = np.sin, np.cos
-    z = np.zeros(3)
-    return Reference(np.array([s(w * t), 0.5 * s(2 * w * t), 1.0]), np.array([w * c(w * t), w * c(2 * w * t), 0.0]),
-                     np.array([-w * w * s(w * t), -2 * w * w * s(2 * w * t), 0.0]),
-                     np.array([-w ** 3 * c(w * t), -4 * w ** 3 * c(2 * w * t), 0.0]), np.eye(3), z, z, z)
-
-
-def run(params, seconds, *, ref=lambda t: Reference.hold([0, 0, 1.0], np.eye(3)), fly_on_estimate=True,
-        mocap_hook=lambda k, s: s, imu_hook=lambda s: [s]):
-    """Plant + controller + allocator with the estimator; per control tick: (truth obs, estimator output)."""
-    plant = Plant(params)
-    v = plant.vehicle
-    ctl, al, est = make_controller(v, params), DifferentialAllocator.from_params(v, params), Estimator(params)
-    o = plant.observe()
-    al.reset(o.rotor_speed, o.tilt_angle)
-    log = []
-    for k in range(int(round(seconds * 100))):
-        for s in o.mocap:
-            s = mocap_hook(k, s)
-            if s is not None:
-                est.correct(PoseMeasurement(s.stamp_ns, s.position, Rotation.from_quat(s.quat_xyzw).as_matrix()))
-        for s in o.imu:
-            for m in imu_hook(s):
-                est.predict(ImuMeasurement(m.stamp_ns, m.accel, m.gyro))
-        e = est.output()
-        R = Rotation.from_quat(o.quat_xyzw).as_matrix()
-        if fly_on_estimate and e is not None:
-            st = State(e.p, e.v, e.accel_world, e.R, e.omega, e.psi)
-        else:
-            st = State(o.position, o.velocity, o.acceleration, R, o.angular_velocity, o.angular_acceleration)
-        c = ctl.update(o.t, st, ref(o.t))
-        res = al.step(np.concatenate([c.force_rate, c.torque_rate]), 0.01)
-        log.append((o, e))
-        plant.set_command(res.omega, res.alpha)
-        o = plant.advance()
-    return log, est
+def run(params, seconds, *, ref=hold(), **kw):
+    """Plant + estimator + controller + allocation; [(truth obs, estimator output)] per tick."""
+    ticks, est = fly(params, seconds, ref, estimator=True, **kw)
+    return [(t.obs, t.estimate) for t in ticks], est
 
 
 def errors(log, start=1.0):
-    rows = []
-    for o, e in log:
-        if e is None or o.t < start:
-            continue
-        dR = (Rotation.from_quat(o.quat_xyzw).inv() * Rotation.from_matrix(e.R)).as_rotvec()
-        rows.append(np.concatenate([e.p - o.position, dR, e.v - o.velocity]))
-    E = np.array(rows)
-    rms = lambda x: float(np.sqrt((x ** 2).sum(1).mean()))  # noqa: E731
-    return rms(E[:, 0:3]), np.rad2deg(rms(E[:, 3:6])), rms(E[:, 6:9])
+    pos, att, vel = estimation_errors([Tick(o, e, None) for o, e in log], start)
+    return pos, np.rad2deg(att), vel
 
 
-@pytest.mark.parametrize("name,ref,seconds", [("hover", lambda t: Reference.hold([0, 0, 1.0], np.eye(3)), 20.0),
-                                              ("figure-eight", figure_eight, 30.0)])
+@pytest.mark.parametrize("name,ref,seconds", [("hover", hold(), 20.0), ("figure-eight", figure_eight, 30.0)])
 def test_accuracy_with_the_estimator_in_the_loop(params, name, ref, seconds):
     log, est = run(params, seconds, ref=ref)
     pos, att, vel = errors(log)

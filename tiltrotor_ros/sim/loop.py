@@ -1,0 +1,105 @@
+"""The control loop without ROS: plant core, optional estimator, controller and allocator, tick by
+tick. Tests, tools and analyses use it to fly the same stack as the node graph, fast and in one process.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from tiltrotor_ros.core.allocation import DifferentialAllocator
+from tiltrotor_ros.core.control import Reference, State, make_controller
+from tiltrotor_ros.core.estimator import Estimator, ImuMeasurement, PoseMeasurement
+from tiltrotor_ros.sim.plant import Plant
+
+__all__ = ["Tick", "fly", "hold", "figure_eight"]
+
+
+def hold(p=(0.0, 0.0, 1.0)):
+    ref = Reference.hold(np.asarray(p, float), np.eye(3))
+    return lambda t: ref
+
+
+def figure_eight(t, period=20.0, size=(1.0, 0.5), height=1.0):
+    """A horizontal figure-eight at constant attitude, with analytic derivatives up to jerk."""
+    w = 2 * np.pi / period
+    ax, ay = size
+    s, c = np.sin, np.cos
+    z = np.zeros(3)
+    return Reference(np.array([ax * s(w * t), ay * s(2 * w * t), height]),
+                     np.array([ax * w * c(w * t), 2 * ay * w * c(2 * w * t), 0.0]),
+                     np.array([-ax * w * w * s(w * t), -4 * ay * w * w * s(2 * w * t), 0.0]),
+                     np.array([-ax * w ** 3 * c(w * t), -8 * ay * w ** 3 * c(2 * w * t), 0.0]), np.eye(3), z, z, z)
+
+
+@dataclass(frozen=True)
+class Tick:
+    obs: object          # plant Observation at this tick (ground truth and sensors)
+    estimate: object     # EstimatorOutput or None (no estimator, or not started yet)
+    reference: Reference
+
+
+def fly(params, seconds: float, reference: Callable[[float], Reference] = hold(), *, estimator: bool = False,
+        fly_on_estimate: bool = True, mocap_hook=None, imu_hook=None):
+    """Fly ``seconds`` of sim time; returns (ticks, estimator or None).
+
+    With ``estimator`` the estimator runs on the plant's sensors (``mocap_hook(k, sample)`` may alter or
+    drop (None) a pose, ``imu_hook(sample)`` returns the samples to feed instead of one); the controller
+    flies on its estimate once it exists (``fly_on_estimate``), else on ground truth.
+    """
+    plant = Plant(params)
+    v = plant.vehicle
+    ctl, alloc = make_controller(v, params), DifferentialAllocator.from_params(v, params)
+    est = Estimator(params) if estimator else None
+    o = plant.observe()
+    alloc.reset(o.rotor_speed, o.tilt_angle)
+    dt = 1.0 / params["sim.control_rate"]
+    ticks = []
+    for k in range(int(round(seconds / dt))):
+        e = None
+        if est is not None:
+            for s in o.mocap:
+                s = mocap_hook(k, s) if mocap_hook else s
+                if s is not None:
+                    est.correct(PoseMeasurement(s.stamp_ns, s.position, Rotation.from_quat(s.quat_xyzw).as_matrix()))
+            for s in o.imu:
+                for m in (imu_hook(s) if imu_hook else [s]):
+                    est.predict(ImuMeasurement(m.stamp_ns, m.accel, m.gyro))
+            e = est.output()
+        if e is not None and fly_on_estimate:
+            state = State(e.p, e.v, e.accel_world, e.R, e.omega, e.psi)
+        else:
+            state = State(o.position, o.velocity, o.acceleration, Rotation.from_quat(o.quat_xyzw).as_matrix(),
+                          o.angular_velocity, o.angular_acceleration)
+        ref = reference(o.t)
+        cmd = ctl.update(o.t, state, ref)
+        res = alloc.step(np.concatenate([cmd.force_rate, cmd.torque_rate]), dt)
+        ticks.append(Tick(o, e, ref))
+        plant.set_command(res.omega, res.alpha)
+        o = plant.advance()
+    return ticks, est
+
+
+def tracking_errors(ticks):
+    """(position errors (N, 3) world m, attitude errors (N, 3) rotation vectors rad) against the reference."""
+    pos = np.array([t.obs.position - t.reference.p for t in ticks])
+    att = np.array([(Rotation.from_matrix(t.reference.R).inv() * Rotation.from_quat(t.obs.quat_xyzw)).as_rotvec()
+                    for t in ticks])
+    return pos, att
+
+
+def estimation_errors(ticks, start=1.0):
+    """(position m, attitude rad, velocity m/s) RMSE of the estimate against ground truth after ``start``."""
+    rows = []
+    for t in ticks:
+        o, e = t.obs, t.estimate
+        if e is None or o.t < start:
+            continue
+        dR = (Rotation.from_quat(o.quat_xyzw).inv() * Rotation.from_matrix(e.R)).as_rotvec()
+        rows.append(np.concatenate([e.p - o.position, dR, e.v - o.velocity]))
+    E = np.array(rows)
+    rms = lambda x: float(np.sqrt((x ** 2).sum(1).mean()))  # noqa: E731
+    return rms(E[:, 0:3]), rms(E[:, 3:6]), rms(E[:, 6:9])
