@@ -61,8 +61,8 @@ class Listener:
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node(name, context=self.ctx)
         self.msgs: dict[str, list] = {t: [] for t in topics}
-        for topic, typ in topics.items():
-            self.node.create_subscription(typ, topic, self.msgs[topic].append, RELIABLE)
+        self.subs = {topic: self.node.create_subscription(typ, topic, self.msgs[topic].append, RELIABLE)
+                     for topic, typ in topics.items()}
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
 
@@ -72,6 +72,11 @@ class Listener:
             if time.monotonic() > deadline:
                 raise AssertionError(f"timed out after {timeout} s waiting for {what}")
             self.ex.spin_once(timeout_sec=0.02)
+
+    def wait_matched(self, topic: str, publishers=1, timeout=60.0):
+        """Until ``topic`` has ``publishers`` matched publishers (so no early message is missed)."""
+        self.spin_until(lambda: self.subs[topic].get_publisher_count() >= publishers, timeout,
+                        f"{publishers} publisher(s) on {topic}")
 
     def drain(self, seconds=0.3):
         end = time.monotonic() + seconds

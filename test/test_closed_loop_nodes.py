@@ -41,6 +41,7 @@ def fly(procs, kind, target_after_1s, seconds, source="ground_truth", seed=0, ta
         nodes = ["controller", "allocator"] + (["estimator"] if source == "estimator" else [])
         if source == "estimator":
             procs.start("estimator", "tiltrotor_ros.nodes.estimator", "-p", f"sim.seed:={seed}")
+            listener.wait_matched("/nuc/odometry")
         procs.start("controller", "tiltrotor_ros.nodes.controller", "-p", f"controller.type:={kind}",
                     "-p", f"controller.state_source:={source}")
         procs.start("allocator", "tiltrotor_ros.nodes.allocator")
@@ -115,6 +116,7 @@ def test_full_graph_is_deterministic(procs):
         try:
             for n, m in (("estimator", "estimator"), ("controller", "controller"), ("allocator", "allocator")):
                 procs.start(f"{n}{tag}", f"tiltrotor_ros.nodes.{m}")
+            listener.wait_matched("/nuc/odometry")
             plant = procs.start(f"plant{tag}", "tiltrotor_ros.nodes.plant", "-p", "sim.duration:=4.0",
                                 "-p", "sim.lockstep_min_subscribers:=2")
             listener.spin_until(lambda: plant.poll() is not None, 120.0, "hover to end")

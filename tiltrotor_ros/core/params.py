@@ -234,6 +234,9 @@ SCHEMA: dict[str, Spec] = {
                               "requested wrench rates (second-order drift of finite steps)", "1/s", lo=0.0),
     "allocation.singularity_bias_angle": _f("largest alternating tilt bias b of the singularity handling", "rad",
                                             lo=0.0, hi=1.5),
+    # --- recorder ---
+    "recorder.output": Spec(str, "bag directory to write (created; an existing bag there is never overwritten)"),
+    "recorder.discovery_period": _f("how often the recorder looks for new topics", "s", lo=0.01, hi=10.0),
 }
 
 
@@ -252,7 +255,7 @@ def params_dir() -> Path:
 
 
 #: The default files, in load order; together they set every key of SCHEMA exactly once.
-DEFAULT_FILES = ("vehicle.yaml", "sim.yaml", "estimator.yaml", "controller.yaml")
+DEFAULT_FILES = ("vehicle.yaml", "sim.yaml", "estimator.yaml", "controller.yaml", "recorder.yaml")
 
 
 def default_files() -> list[Path]:

@@ -1,0 +1,6 @@
+# Recorder (MCAP bag of every topic), ROS 2 parameter file.
+/**:
+  ros__parameters:
+    recorder:
+      output: ""                       # bag directory; scripts set it per run (-p recorder.output:=DIR).
+      discovery_period: 0.1            # s between looks for new topics.

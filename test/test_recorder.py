@@ -1,0 +1,141 @@
+"""MCAP bags: written from serialized messages, read back by independent readers (mcap_ros2's decoder
+and rosbags); a truncated file stays readable; the recorder node records a lockstep run."""
+
+import shutil
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from nav_msgs.msg import Odometry
+from rclpy.serialization import serialize_message
+from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import Imu
+
+from graph import Procs
+from tiltrotor_msgs.msg import ActuatorCommand
+from tiltrotor_ros.bag import BagWriter, message_definition, read_records
+
+QOS = [{"history": 1, "depth": 100, "reliability": 1, "durability": 2, "deadline": {"sec": 0, "nsec": 0},
+        "lifespan": {"sec": 0, "nsec": 0}, "liveliness": 1, "liveliness_lease_duration": {"sec": 0, "nsec": 0},
+        "avoid_ros_namespace_conventions": False}]
+
+
+def sample_messages(n=50):
+    rng = np.random.default_rng(0)
+    out = []
+    for k in range(n):
+        c = ActuatorCommand()
+        c.header.stamp.sec, c.header.stamp.nanosec = divmod(k * 10_000_000, 1_000_000_000)
+        c.rotor_speed = rng.uniform(200, 1250, 12)
+        c.tilt_angle = rng.uniform(-7, 7, 6)
+        o = Odometry()
+        o.pose.pose.position.x = float(k)
+        o.pose.covariance[7] = 0.5
+        out.append((k * 10_000_000, c, o))
+    return out
+
+
+def write_bag(directory, msgs, close=True):
+    bag = BagWriter(directory, chunk_size=4096)
+    bag.add_topic("/pixhawk/actuator_command", "tiltrotor_msgs/msg/ActuatorCommand", QOS)
+    bag.add_topic("/nuc/odometry", "nav_msgs/msg/Odometry", QOS)
+    for t, c, o in msgs:
+        bag.write("/pixhawk/actuator_command", serialize_message(c), t)
+        bag.write("/nuc/odometry", serialize_message(o), t)
+    if close:
+        bag.close()
+    return bag
+
+
+def test_definitions_are_complete_and_concatenated():
+    text = message_definition("nav_msgs/msg/Odometry")
+    names = [line for line in text.splitlines() if line.startswith("MSG: ")]
+    assert "MSG: std_msgs/msg/Header" in names and "MSG: builtin_interfaces/msg/Time" in names
+    assert "MSG: geometry_msgs/msg/TwistWithCovariance" in names and len(names) == len(set(names))
+    with pytest.raises(FileNotFoundError, match="AMENT_PREFIX_PATH"):
+        message_definition("no_such_msgs/msg/Thing")
+
+
+def test_bag_round_trip_through_two_independent_readers(tmp_path):
+    msgs = sample_messages()
+    write_bag(tmp_path / "bag", msgs)
+    path = tmp_path / "bag" / "bag.mcap"
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        header = reader.get_header()
+        assert header.profile == "ros2"
+        got = list(reader.iter_decoded_messages())
+    assert len(got) == 100
+    summary_channels = {c.topic: c for _, c, _, _ in [(s, c, m, d) for s, c, m, d in got]}
+    ch = summary_channels["/pixhawk/actuator_command"]
+    assert ch.message_encoding == "cdr" and "offered_qos_profiles" in ch.metadata
+    cmds = [d for s, c, m, d in got if c.topic == "/pixhawk/actuator_command"]
+    assert np.allclose([list(d.rotor_speed) for d in cmds], [list(c.rotor_speed) for _, c, _ in msgs])
+    assert got[0][0].encoding == "ros2msg"
+    # rosbags: reads the rosbag2 directory (metadata.yaml + mcap) with its own CDR decoder
+    with AnyReader([tmp_path / "bag"]) as r:
+        counts = {c.topic: c.msgcount for c in r.connections}
+        assert counts == {"/pixhawk/actuator_command": 50, "/nuc/odometry": 50}
+        xs = [r.deserialize(raw, conn.msgtype).pose.pose.position.x
+              for conn, _, raw in r.messages() if conn.topic == "/nuc/odometry"]
+    assert xs == [float(k) for k in range(50)]
+    meta = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["message_count"] == 100 and meta["storage_identifier"] == "mcap"
+
+
+def test_an_unfinished_bag_is_readable_up_to_its_last_chunk(tmp_path):
+    bag = write_bag(tmp_path / "bag", sample_messages(200), close=False)
+    bag._f.flush()                                     # what a killed process leaves on disk
+    cut = tmp_path / "cut.mcap"
+    shutil.copy(bag.path, cut)
+    schemas, channels, msgs, complete = read_records(cut)
+    assert not complete and 0 < len(msgs) <= 400        # the complete chunks, in order (no footer)
+    assert {c.topic for c in channels.values()} == {"/pixhawk/actuator_command", "/nuc/odometry"}
+    times = [m.log_time for m in msgs]
+    assert times == sorted(times)
+    bag.close()
+    assert read_records(bag.path)[3] and len(read_records(bag.path)[2]) == 400
+    (tmp_path / "junk.mcap").write_bytes(b"not an mcap file at all")
+    with pytest.raises(ValueError, match="junk.mcap: not a readable MCAP"):
+        read_records(tmp_path / "junk.mcap")
+
+
+def test_an_existing_bag_is_never_overwritten(tmp_path):
+    write_bag(tmp_path / "bag", sample_messages(3))
+    before = (tmp_path / "bag" / "bag.mcap").read_bytes()
+    with pytest.raises(FileExistsError, match="nothing was overwritten"):
+        BagWriter(tmp_path / "bag")
+    assert (tmp_path / "bag" / "bag.mcap").read_bytes() == before
+
+
+def test_recorder_node_records_a_lockstep_run(tmp_path):
+    procs = Procs(tmp_path)
+    out = tmp_path / "run"
+    try:
+        rec = procs.start("recorder", "tiltrotor_ros.nodes.recorder", "-p", f"recorder.output:={out}")
+        procs.start("echo", "tiltrotor_ros.nodes.echo_commander")
+        plant = procs.start("plant", "tiltrotor_ros.nodes.plant", "-p", "sim.duration:=1.0",
+                            "-p", "sim.lockstep_min_subscribers:=1")    # the recorder's IMU subscription
+        plant.wait(timeout=120)
+        assert plant.returncode == 0, procs.log("plant")
+        procs.stop("echo")
+        rec.send_signal(signal.SIGTERM)
+        rec.wait(timeout=30)
+        assert rec.returncode == 0, procs.log("recorder")
+    finally:
+        procs.stop_all()
+    meta = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    assert 95 <= counts["/clock"] and 95 <= counts["/pixhawk/imu"] and 95 <= counts["/pixhawk/actuator_command"]
+    assert 18 <= counts["/vicon/omav/pose"] <= 20
+    with open(out / "run.mcap", "rb") as f:
+        decoded = [(c.topic, m.log_time, d) for _, c, m, d in
+                   make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/pixhawk/imu"])]
+    # log time is sim time: each IMU sample is logged at the /clock of its own tick
+    assert all(abs(t - (d.header.stamp.sec * 1_000_000_000 + d.header.stamp.nanosec)) <= 10_000_000
+               for _, t, d in decoded)
+    assert isinstance(decoded[0][2].linear_acceleration.z, float) and Imu is not None

@@ -1,0 +1,104 @@
+"""Recorder node: every topic of the graph into an MCAP bag, from raw (serialized) subscriptions.
+
+    python -m tiltrotor_ros.nodes.recorder --ros-args -p recorder.output:=bags/run1
+
+Discovers topics every recorder.discovery_period (wall) and subscribes to each new one with raw=True,
+so messages are stored as received (CDR), never deserialised. Log and publish times are the sim time
+of the newest /clock (the plant's time; before the first /clock: 0), so a bag replays on the run's own
+timeline (the /clock time is read from its 12 CDR bytes; no message is deserialised). Each channel's metadata carries the publishers' offered QoS profiles. SIGINT/SIGTERM finish
+the file and write metadata.yaml; a recorder that is killed leaves the chunks written so far readable.
+"""
+
+from __future__ import annotations
+
+import importlib
+import struct
+import sys
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from tiltrotor_ros.bag import BagWriter
+from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.nodes.common import TOPICS, declare_params, load_params, run_node
+
+NAME = "recorder"
+_SKIP = {"/rosout", "/parameter_events"}
+
+#: keep everything: depth large enough for a burst of a lockstep graph
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
+
+def _qos_dict(q) -> dict:
+    def dur(d):
+        ns = d.nanoseconds if hasattr(d, "nanoseconds") else 0
+        return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+    return {"history": int(q.history), "depth": int(q.depth), "reliability": int(q.reliability),
+            "durability": int(q.durability), "deadline": dur(q.deadline), "lifespan": dur(q.lifespan),
+            "liveliness": int(q.liveliness), "liveliness_lease_duration": dur(q.liveliness_lease_duration),
+            "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions)}
+
+
+def _clock_ns(data: bytes) -> int:
+    """sec (int32) and nanosec (uint32) of a CDR-encoded rosgraph_msgs/Clock, read in place."""
+    order = "<" if data[1] == 1 else ">"          # CDR encapsulation header: 0x0001 little endian
+    sec, nsec = struct.unpack_from(order + "iI", data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+def _message_class(type_name: str):
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+class RecorderNode(Node):
+    def __init__(self, argv):
+        super().__init__(NAME)
+        params = declare_params(self, load_params(NAME, argv), ("recorder",))
+        out = params["recorder.output"]
+        if not out:
+            raise ParameterError("no output directory; pass -p recorder.output:=<dir>", key="recorder.output")
+        self.bag = BagWriter(out)
+        self.now_ns = 0
+        self._subs = {}
+        self.create_timer(params["recorder.discovery_period"], self._discover)
+        self._discover()
+        self.get_logger().info(f"recording every topic into {self.bag.path}")
+
+    def _discover(self):
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or topic in _SKIP or len(types) != 1:
+                continue
+            type_name = types[0]
+            try:
+                cls = _message_class(type_name)
+            except (ImportError, AttributeError, ValueError):
+                self.get_logger().warn(f"cannot record {topic}: type {type_name} is not installed")
+                self._subs[topic] = None
+                continue
+            qos = [_qos_dict(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
+            self.bag.add_topic(topic, type_name, qos)
+            clock = topic == TOPICS["clock"]
+            self._subs[topic] = self.create_subscription(
+                cls, topic, lambda data, t=topic, c=clock: self._on_message(t, data, c), RECORD_QOS, raw=True)
+
+    def _on_message(self, topic, data: bytes, is_clock: bool):
+        if is_clock:
+            self.now_ns = _clock_ns(data)
+        if not self.bag.closed:
+            self.bag.write(topic, data, self.now_ns)
+
+    def destroy_node(self):
+        self.bag.close()
+        self.get_logger().info(f"bag finished: {self.bag.message_count} messages in {self.bag.path}")
+        return super().destroy_node()
+
+
+def main(argv=None) -> int:
+    return run_node(NAME, RecorderNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
