@@ -107,3 +107,11 @@ def test_python_side_shares_the_pool(tmp_path):
 def test_this_test_process_runs_under_the_rule():
     assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert os.environ["ROS_DOMAIN_ID"].isdigit()
+
+
+def test_a_node_without_a_run_domain_refuses_to_start():
+    env = {k: v for k, v in os.environ.items() if k != "ROS_DOMAIN_ID"}
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"          # and would be forced back to LOCALHOST
+    r = subprocess.run([sys.executable, "-m", "tiltrotor_ros.nodes.allocator"], env=env, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and "ROS_DOMAIN_ID is not set" in r.stderr and "scripts/env.sh" in r.stderr

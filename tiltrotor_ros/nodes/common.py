@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from typing import Callable, Iterable
 
@@ -101,6 +102,13 @@ def run_node(name: str, make: Callable[[list[str]], "Node"], argv=None) -> int:
     clean shutdown. ``make(argv)`` builds the node; if it has ``run()``, that drives it, else it spins.
     Exit codes: 0 done or interrupted, 2 bad parameters, 3 node fault (its ``fault`` attribute)."""
     argv = list(sys.argv if argv is None else argv)
+    # The hard rule: discovery stays on this machine, on the run's own domain. A node is one process of
+    # a graph, so it must not pick a domain of its own: it needs the one its run reserved.
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if not os.environ.get("ROS_DOMAIN_ID"):
+        print(f"{name}: ROS_DOMAIN_ID is not set; start nodes from a shell that sourced scripts/env.sh "
+              "(it reserves a domain for the run), or set ROS_DOMAIN_ID yourself", file=sys.stderr, flush=True)
+        return 2
     rclpy.init(args=argv)
     node = None
     executor = None
