@@ -15,5 +15,5 @@ esac
 # shellcheck disable=SC1091
 source "$root/scripts/env.sh"
 args=("$@")
-case " $* " in *" --out "*) ;; *) args+=(--out "$root/bags/bench/${what}_$(date +%Y%m%d-%H%M%S).json") ;; esac
+case " $* " in *" --out "*|*" --out="*) ;; *) args+=(--out "$root/bags/bench/${what}_$(date +%Y%m%d-%H%M%S).json") ;; esac
 exec python -m "tiltrotor_ros.tools.bench_$what" "${args[@]}"

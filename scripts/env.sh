@@ -41,6 +41,16 @@ if [ -n "${ROS_DOMAIN_ID:-}" ]; then
     echo "env.sh: ROS_DOMAIN_ID=$ROS_DOMAIN_ID is above 101 (Fast DDS port range on Linux); use 0..101" >&2
     return 1 2>/dev/null || exit 1
   fi
+  # an explicit ID is the user's choice, but it is reserved like a pooled one, and sharing it is said
+  mkdir -p "$TILTROTOR_LOCK_DIR"
+  exec {_tr_fd}>>"$TILTROTOR_LOCK_DIR/domain-$ROS_DOMAIN_ID.lock"
+  if flock -n "$_tr_fd"; then
+    export TILTROTOR_DOMAIN_LOCK_FD=$_tr_fd
+  else
+    exec {_tr_fd}>&-
+    echo "env.sh: warning: another run on this machine holds ROS_DOMAIN_ID=$ROS_DOMAIN_ID; the two will see each other's topics (unset ROS_DOMAIN_ID to get a free one)" >&2
+  fi
+  unset _tr_fd
 else
   mkdir -p "$TILTROTOR_LOCK_DIR"
   # Pool 1..101 (0 is the ROS default that other software on the machine uses). Start at a

@@ -40,8 +40,8 @@ source "$root/scripts/env.sh"
 out="${out:-$root/bags/$(date +%Y%m%d-%H%M%S)_hold}"
 mkdir -p "$out"
 python -m tiltrotor_ros.tools.vehicle_report --out "$out" ${extra[@]+"${extra[@]}"}
-plant_args=()
-for ((i = 1; i < ${#extra[@]}; i += 2)); do plant_args+=(--params-file "${extra[$i]}"); done
+node_args=()   # every node gets the user's parameter files
+for ((i = 1; i < ${#extra[@]}; i += 2)); do node_args+=(--params-file "${extra[$i]}"); done
 export ROS_LOG_DIR="$out/ros_log"
 python -m tiltrotor_ros.tools.fly --duration "$duration" ${mode[@]+"${mode[@]}"} --out "$out" \
-  -- ${plant_args[@]+"${plant_args[@]}"}
+  -- ${node_args[@]+"${node_args[@]}"}

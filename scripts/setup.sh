@@ -58,6 +58,14 @@ if ! "$PYTHON" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
   exit 1
 fi
 
+# --- tools: what the message build needs from the system
+missing=()
+for tool in cmake make cc c++; do command -v "$tool" >/dev/null 2>&1 || missing+=("$tool"); done
+if [ ${#missing[@]} -gt 0 ]; then
+  log "step 'tools' FAILED: not found: ${missing[*]}. The message package (msg_defs/) is built with CMake and a C/C++ compiler: on Debian, apt-get install cmake make gcc g++ (as root), then re-run." >&2
+  exit 1
+fi
+
 # --- venv: (re)create when missing or broken
 make_venv() { rm -rf "$venv"; "$PYTHON" -m venv "$venv"; }
 if [ -n "${SETUP_FORCE:-}" ] || ! "$venv/bin/python" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then
@@ -76,29 +84,28 @@ run_step deps "$(fingerprint scripts/requirements.txt scripts/setup.sh)" install
 # --- msgs: the rosidl interface package, built against the venv (the venv is the ROS prefix)
 build_msgs() {
   local bdir="$venv/build/tiltrotor_msgs"
-  rm -rf "$bdir" "$venv/share/tiltrotor_msgs"
-  "$py" - <<'PY'
-import shutil, site, glob
+  rm -rf "$bdir" "$venv/share/tiltrotor_msgs" &&
+  "$py" -c 'import glob, shutil, site
 for d in site.getsitepackages():
     for p in glob.glob(d + "/tiltrotor_msgs*"):
-        shutil.rmtree(p, ignore_errors=True)
-PY
-  mkdir -p "$bdir"
+        shutil.rmtree(p, ignore_errors=True)' &&
+  mkdir -p "$bdir" &&
   AMENT_PREFIX_PATH="$venv" cmake -S "$root/msg_defs" -B "$bdir" \
     -DCMAKE_PREFIX_PATH="$venv" -DCMAKE_INSTALL_PREFIX="$venv" \
-    -DPython3_EXECUTABLE="$py" -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release
+    -DPython3_EXECUTABLE="$py" -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release &&
   AMENT_PREFIX_PATH="$venv" cmake --build "$bdir" --target install -- -j"$(nproc)"
 }
 run_step msgs "$(fingerprint msg_defs scripts/setup.sh "$state/deps")" build_msgs
 
 # --- package: tiltrotor_ros editable (code edits take effect without re-running setup)
 install_package() {
-  "$py" -m pip install --disable-pip-version-check --no-input --no-deps --no-build-isolation -e "$root"
+  # (steps run inside `if`, where set -e does not act: every command is chained)
+  "$py" -m pip install --disable-pip-version-check --no-input --no-deps --no-build-isolation -e "$root" &&
   # An editable (PEP 660) install skips setup.py's data_files; link them into the prefix as
   # `colcon build --symlink-install` would, so the ament index finds tiltrotor_ros and its params.
-  mkdir -p "$venv/share/ament_index/resource_index/packages" "$venv/share/tiltrotor_ros"
-  ln -sfn "$root/resource/tiltrotor_ros" "$venv/share/ament_index/resource_index/packages/tiltrotor_ros"
-  ln -sfn "$root/package.xml" "$venv/share/tiltrotor_ros/package.xml"
+  mkdir -p "$venv/share/ament_index/resource_index/packages" "$venv/share/tiltrotor_ros" &&
+  ln -sfn "$root/resource/tiltrotor_ros" "$venv/share/ament_index/resource_index/packages/tiltrotor_ros" &&
+  ln -sfn "$root/package.xml" "$venv/share/tiltrotor_ros/package.xml" &&
   ln -sfn "$root/params" "$venv/share/tiltrotor_ros/params"
 }
 run_step package "$(fingerprint setup.py setup.cfg package.xml resource scripts/setup.sh "$state/deps")" install_package

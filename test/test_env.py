@@ -115,3 +115,16 @@ def test_a_node_without_a_run_domain_refuses_to_start():
     r = subprocess.run([sys.executable, "-m", "tiltrotor_ros.nodes.allocator"], env=env, capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 2 and "ROS_DOMAIN_ID is not set" in r.stderr and "scripts/env.sh" in r.stderr
+
+
+def test_an_explicit_id_is_reserved_and_sharing_it_is_said(tmp_path):
+    held = hold(tmp_path, [42])
+    try:
+        r = source_and_run(SHOW, clean_env(tmp_path, ROS_DOMAIN_ID="42"))
+        assert r.returncode == 0 and r.stdout.split("|")[0] == "42"
+        assert "another run on this machine holds ROS_DOMAIN_ID=42" in r.stderr
+    finally:
+        for f in held:
+            f.close()
+    r = source_and_run(SHOW, clean_env(tmp_path, ROS_DOMAIN_ID="42"))
+    assert r.returncode == 0 and "warning" not in r.stderr

@@ -132,9 +132,11 @@ class BagWriter:
     def close(self) -> None:
         if self.closed:
             return
-        self.closed = True
-        self._w.finish()
-        self._f.close()
+        try:
+            self._w.finish()
+        finally:
+            self._f.close()
+            self.closed = True
         t0, t1 = self._t0 or 0, self._t1 or 0
         info = {"rosbag2_bagfile_information": {
             "version": 5, "storage_identifier": "mcap",

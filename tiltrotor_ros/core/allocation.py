@@ -118,6 +118,8 @@ class DifferentialAllocator:
         self.omega = None
         self.alpha = None
         self._unwinding = np.zeros(vehicle.n_arms, bool)
+        self._settled = True
+        self.settle_tol = 0.02 * vehicle.w_max                       # rad/s
 
     @classmethod
     def from_params(cls, vehicle, params):
@@ -161,8 +163,10 @@ class DifferentialAllocator:
             # the speeds that make the current wrench at the biased tilts (a consistent target)
             Omega = np.linalg.lstsq(v.A_alpha(a_target), wrench, rcond=None)[0]
             w_star = np.sqrt(np.clip(Omega, 0.0, None))
-        w_star = np.where(unwind[v.arm_rotor], v.w_min, w_star)
-        return np.clip(w_star, v.w_min, v.w_max), a_target, unwind, bias_on
+        w_star = np.clip(np.where(unwind[v.arm_rotor], v.w_min, w_star), v.w_min, v.w_max)
+        if not unwind.any():
+            self._settled = bool(np.abs(w_star - self.omega).max() < self.settle_tol)
+        return w_star, a_target, unwind, bias_on
 
     def _unwinding_arms(self) -> np.ndarray:
         """Arms to unwind now: the first wound arm (|alpha| > pi) and the arm opposite it if wound too.
@@ -177,7 +181,9 @@ class DifferentialAllocator:
             return self._unwinding.copy()
         if not self._unwinding.any():
             wound = np.abs(self.alpha) > np.pi
-            if wound.any():
+            # the next pair waits until the rotors are back at their efficient speeds (the pair just
+            # unwound comes back from w_min), so no more than one pair is unloaded at a time
+            if wound.any() and self._settled:
                 i = int(np.flatnonzero(wound)[0])
                 self._unwinding[i] = True
                 n = self.v.n_arms
@@ -223,7 +229,12 @@ class DifferentialAllocator:
         A_t = differential_matrix(v, self.omega, self.alpha)
         u_star, unwinding, bias_on = self.preferred_rates(dt)
         AW = A_t * self._W_inv
-        u = u_star + AW.T @ np.linalg.solve(AW @ A_t.T, wd - A_t @ u_star)
+        M, rhs = AW @ A_t.T, wd - A_t @ u_star
+        try:
+            lam = np.linalg.solve(M, rhs)
+        except np.linalg.LinAlgError:             # every rotor at rest: A_tilde has lost rank
+            lam = np.linalg.lstsq(M, rhs, rcond=None)[0]
+        u = u_star + AW.T @ lam
         # saturate the rates, then the speeds they integrate to
         n = v.n_rotors
         acc_sat = np.abs(u[:n]) > self.acc_max
@@ -240,7 +251,7 @@ class DifferentialAllocator:
             omega=self.omega.copy(), alpha=self.alpha.copy(), rates=u,
             rotor_speed_saturated=speed_sat, rotor_acceleration_saturated=acc_sat, tilt_rate_saturated=tilt_sat,
             efficient_active=self.efficient and not unwinding, unwinding_active=unwinding,
-            bias_active=bias_on, force_rate_error=float(np.linalg.norm(err[:3])),
+            bias_active=bias_on and self.efficient and not unwinding, force_rate_error=float(np.linalg.norm(err[:3])),
             torque_rate_error=float(np.linalg.norm(err[3:])),
             condition_number=v.condition_number(self.alpha),
             force_efficiency=v.force_efficiency(self.omega, self.alpha))

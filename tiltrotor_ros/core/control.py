@@ -33,7 +33,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solve_continuous_are
-from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core.vehicle import check_vector
 from tiltrotor_ros.errors import NonFiniteError
@@ -154,7 +153,7 @@ class _Base:
         e = np.concatenate([e_p, self.e_pi, e_v, e_a, e_R, self.e_Ri, e_w, e_psi])
         return e, dt
 
-    def wrench_rate(self, s: State, r: Reference, j_cmd_W, psi_dot):
+    def wrench_rate(self, s: State, j_cmd_W, psi_dot):
         R = s.R
         f_B = self.m * R.T @ (s.a - self.g_W)
         f_rate = self.m * R.T @ j_cmd_W - np.cross(s.omega, f_B)
@@ -179,7 +178,12 @@ class LQRI(_Base):
             raise ValueError("LQRI weights: Q needs 24 non-negative entries, R 6 positive ones")
         self.A, self.B = lqri_model()
         self.Q, self.Rw = np.diag(q), np.diag(r)
-        self.P = solve_continuous_are(self.A, self.B, self.Q, self.Rw)
+        try:
+            self.P = solve_continuous_are(self.A, self.B, self.Q, self.Rw)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise ValueError(f"LQRI: no stabilising Riccati solution for these weights ({exc}); every error "
+                             "state must be weighted directly or through the states it drives: check that "
+                             "lqri.k_p_i and lqri.k_R_i are positive") from None
         self.K = np.linalg.solve(self.Rw, self.B.T @ self.P)
         eig = np.linalg.eigvals(self.A - self.B @ self.K)
         if not np.all(eig.real < 0):
@@ -204,7 +208,7 @@ class LQRI(_Base):
         w_d, p_d = R.T @ r.omega, R.T @ r.psi
         psi_dot = (u[3:] - np.cross(s.psi, w_d) + np.cross(s.omega, np.cross(s.omega, w_d))
                    - 2.0 * np.cross(s.omega, p_d) + R.T @ r.zeta)
-        jb, zb, fr, tr = self.wrench_rate(s, r, j_cmd, psi_dot)
+        jb, zb, fr, tr = self.wrench_rate(s, j_cmd, psi_dot)
         return JerkCommand(jb, zb, fr, tr, e)
 
 
@@ -250,7 +254,7 @@ class PID(_Base):
         j_cmd = (a_cmd - self._prev[0]) / dt + k * (self._prev[0] - s.a)
         psi_dot = (psi_cmd - self._prev[1]) / dt + k * (self._prev[1] - s.psi)
         self._prev = (a_cmd, psi_cmd)
-        jb, zb, fr, tr = self.wrench_rate(s, r, j_cmd, psi_dot)
+        jb, zb, fr, tr = self.wrench_rate(s, j_cmd, psi_dot)
         return JerkCommand(jb, zb, fr, tr, e)
 
 

@@ -19,7 +19,8 @@ of its own stamp and the later IMU samples are propagated again (a delay-compens
 
 Robustness: a pose whose normalised innovation squared exceeds estimator.outlier_chi2_threshold is
 rejected and counted; estimator.outlier_reset_count consecutive rejections (a persistent offset) reset
-the filter to the mocap pose (counted in ``resets``). Without mocap the filter coasts on the IMU
+the filter to the mocap pose (counted in ``resets``). IMU samples beyond any sensor's range are
+dropped like non-finite ones. Without mocap the filter coasts on the IMU
 (state COASTING after coast_after, INVALID after invalid_after). When poses return after a dropout the
 *published* estimate blends from the coasted one into the corrected one over reentry_blend_time
 (exponentially), so it does not jump; the filter itself corrects at once.
@@ -27,8 +28,9 @@ the filter to the mocap pose (counted in ``resets``). Without mocap the filter c
 Savitzky-Golay (section 5.3)
 ----------------------------
 Over the last estimator.savgol_window IMU samples, scipy.signal.savgol_coeffs of the given order,
-evaluated at the newest sample (pos = window - 1: causal, one-sided): smoothed specific force and
-angular velocity, and the derivative of the angular velocity fit (angular acceleration).
+evaluated at the newest sample (pos = window - 1: causal, one-sided): the smoothed specific force
+(-> world acceleration) and the derivative of the angular-velocity fit (angular acceleration). The
+published angular velocity is the bias-corrected gyro itself (no smoothing lag).
 ``savgol_delay`` is the group delay of the smoother at low frequency, from its coefficients.
 """
 
@@ -262,6 +264,8 @@ class Estimator:
         self.blend_tau = e["reentry_blend_time"]
         self.max_future_ns = int(e["max_future"] * 1e9)
         self.max_jump = e["reentry_max_jump"]
+        # a finite sample beyond any IMU's range (an ADIS16448 measures +-18 g, +-1000 deg/s) is corrupt
+        self.accel_limit, self.gyro_limit = 50.0 * params["vehicle.gravity"] + 1.0, 40.0
         self.pose_tolerance_ns = int(2e9 / rate)   # a pose up to two IMU periods ahead of the newest sample
         self._future_drops = 0
         self._last_imu_ns = None
@@ -272,8 +276,6 @@ class Estimator:
         self._pending_pose = None        # first pose, waiting for an IMU sample to start the filter
         self._offset_p = np.zeros(3)      # published - filter, decays after a re-entry
         self._offset_theta = np.zeros(3)
-        self._last_out = None
-        self._was_coasting = False
 
     @property
     def savgol_delay(self) -> float:
@@ -290,6 +292,8 @@ class Estimator:
         self.counters.imu_received += 1
         if not (np.all(np.isfinite(imu.accel)) and np.all(np.isfinite(imu.gyro))):
             return self._drop("imu non-finite")
+        if np.abs(imu.accel).max() > self.accel_limit or np.abs(imu.gyro).max() > self.gyro_limit:
+            return self._drop("imu beyond the sensor range")
         last = self._last_imu_ns          # also before the filter starts: the SG buffers take every sample
         if last is not None and imu.stamp_ns == last:
             return self._drop("imu duplicate stamp")
@@ -299,9 +303,14 @@ class Estimator:
             self._future_drops += 1
             if self._future_drops < self.reset_count:
                 return self._drop("imu stamp too far in the future")
-            # time really moved on (an IMU gap): restart the propagation from this sample
+            # time really moved on (an IMU gap): restart the propagation and the smoothers from this
+            # sample (the Savitzky-Golay coefficients assume even spacing; the history spans the gap)
             self.ekf.last_imu = None
-            self.ekf.P[3:9, 3:9] += np.eye(6) * 1.0
+            self.ekf.hist.clear()
+            self.sg_acc.buf.clear()
+            self.sg_gyr.buf.clear()
+            if self.ekf.initialized:
+                self.ekf.P[3:9, 3:9] += np.eye(6) * 1.0
         self._future_drops = 0
         self._last_imu_ns = imu.stamp_ns
         self.sg_acc.push(imu.accel)
@@ -343,10 +352,7 @@ class Estimator:
         if self._last_mocap_ns is not None and pose.stamp_ns <= self._last_mocap_ns:
             return self._drop("mocap duplicate or out of order")
         before = self._filter_pose()
-        i = self.ekf.rewind_to(pose.stamp_ns)
-        if i is None:
-            self._restore_newest()
-            return self._drop("mocap stale (older than the buffer)")
+        i = self.ekf.rewind_to(pose.stamp_ns)        # found: the stale check above guarantees it
         r, S, nis = self.ekf.innovation(pose)
         self.counters.last_nis = nis
         if nis > self.gate:

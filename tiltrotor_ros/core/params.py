@@ -10,7 +10,7 @@ naming the file, the key, the value and what is allowed:
 - wrong types (ROS 2 parameters are typed: ``4`` is an integer, a double needs ``4.0``),
 - wrong array sizes, values out of range, choices not in the list,
 - missing keys (after all files are merged),
-- cross-field constraints (rate ratios, limits in order, hover within the rotor limits).
+- cross-field constraints (rate ratios, limits in order, total thrust above the weight, ...).
 
 Keys are dotted (``vehicle.mass``); in YAML they are nested mappings under ``ros__parameters``, which
 is how ROS 2 itself flattens parameter files.
@@ -170,7 +170,9 @@ SCHEMA: dict[str, Spec] = {
                                           lo=0.0, lo_open=True),
     "estimator.mocap_position_std": _f("assumed mocap position noise std", "m", lo=0.0, lo_open=True),
     "estimator.mocap_attitude_std": _f("assumed mocap attitude noise std", "rad", lo=0.0, lo_open=True),
-    "estimator.mocap_latency": _f("mocap latency compensated by re-propagation", "s", lo=0.0, hi=1.0),
+    "estimator.mocap_latency": _f("largest mocap latency the filter expects: poses up to this old are applied "
+                                  "at their measurement time and re-propagated (needs buffer_time above it)",
+                                  "s", lo=0.0, hi=1.0),
     "estimator.outlier_chi2_threshold": _f("innovation gate on the normalised innovation squared "
                                            "(chi-square, 6 dof)", lo=0.0, lo_open=True),
     "estimator.outlier_reset_count": Spec(int, "consecutive rejected mocap poses that trigger a filter "
@@ -228,7 +230,7 @@ SCHEMA: dict[str, Spec] = {
                                             "rad/s^2", lo=0.0, lo_open=True),
     "allocation.efficient_configuration": Spec(bool, "null-space task: move toward the pseudo-inverse "
                                                "optimum of the current wrench (eq. 36)"),
-    "allocation.unwinding": Spec(bool, "null-space task: unwind arms wound beyond a full turn"),
+    "allocation.unwinding": Spec(bool, "null-space task: turn arms wound beyond +-pi back into (-pi, pi]"),
     "allocation.singularity_bias": Spec(bool, "rank-reduction singularity handling with alpha_bias"),
     "allocation.k_wrench": _f("rate at which the commanded wrench is pulled back onto the integral of the "
                               "requested wrench rates (second-order drift of finite steps)", "1/s", lo=0.0),
@@ -415,7 +417,7 @@ def _check_cross(values: dict[str, Any], sources: dict[str, str]) -> None:
         values["vehicle.rotor_speed_max"] ** 2
     weight = values["vehicle.mass"] * values["vehicle.gravity"]
     if f_max <= weight:
-        fail(f"the rotors cannot lift the vehicle: 12 c_f w_max^2 = {f_max:.1f} N <= m g = {weight:.1f} N",
+        fail(f"the rotors cannot lift the vehicle: all rotors at w_max give {f_max:.1f} N <= m g = {weight:.1f} N",
              "vehicle.mass", "vehicle.rotor_thrust_coefficient", "vehicle.rotor_speed_max")
     physics = values["sim.physics_rate"]
     step_ns = 1e9 / physics
@@ -427,6 +429,13 @@ def _check_cross(values: dict[str, Any], sources: dict[str, str]) -> None:
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             fail(f"must divide the physics rate into a whole number of steps (ratio {ratio:g}); "
                  f"choose a rate of {physics:g} / N Hz", k, "sim.physics_rate")
+    ratio = values["sim.imu_rate"] / values["sim.control_rate"]
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        fail("the IMU rate must be a whole multiple of the control rate (the estimator answers each control "
+             "tick on an IMU sample)", "sim.imu_rate", "sim.control_rate")
+    if values["estimator.buffer_time"] <= values["estimator.mocap_latency"]:
+        fail("the estimator's IMU history must cover the mocap latency", "estimator.buffer_time",
+             "estimator.mocap_latency")
     tick = 1.0 / values["sim.control_rate"]
     lat_ticks = values["sim.mocap.latency"] / tick
     if abs(lat_ticks - round(lat_ticks)) > 1e-6:

@@ -98,9 +98,10 @@ def stamp_to_ns(stamp) -> int:
 
 
 def run_node(name: str, make: Callable[[list[str]], "Node"], argv=None) -> int:
-    """The main() of every node: validate parameters before rclpy starts, init, construct, run,
-    clean shutdown. ``make(argv)`` builds the node; if it has ``run()``, that drives it, else it spins.
-    Exit codes: 0 done or interrupted, 2 bad parameters, 3 node fault (its ``fault`` attribute)."""
+    """The main() of every node: check the environment (LOCALHOST, the run's domain), init, construct
+    (which loads and validates the parameters), run, clean shutdown. ``make(argv)`` builds the node; if
+    it has ``run()``, that drives it (its return value is the exit code), else it spins.
+    Exit codes: 0 done or interrupted, 2 bad parameters or no ROS_DOMAIN_ID, run()'s own codes."""
     argv = list(sys.argv if argv is None else argv)
     # The hard rule: discovery stays on this machine, on the run's own domain. A node is one process of
     # a graph, so it must not pick a domain of its own: it needs the one its run reserved.

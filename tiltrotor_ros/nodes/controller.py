@@ -6,7 +6,7 @@ State: /nuc/odometry + /nuc/acceleration (controller.state_source: estimator) or
 /sim/ground_truth_acceleration (ground_truth, for tests); a tick runs when both messages of one stamp
 are in. Reference: /nuc/reference, the newest one stamped at or before the state; in lockstep, once
 references flow, a tick on the reference schedule (sim.reference_rate) waits for the reference of
-its own stamp (up to sim.lockstep_resend_after of wall time), so runs are deterministic. Publishes
+its own stamp (up to sim.lockstep_wall_timeout of wall time), so runs are deterministic. Publishes
 /nuc/jerk_command (BodyJerk with the wrench rate for the allocator) and /nuc/controller_status, stamped
 with the state's time.
 
@@ -62,7 +62,7 @@ class ControllerNode(Node):
                                      RELIABLE)
         self.lockstep = params["sim.lockstep"]
         self.ref_period_ns = int(round(1e9 / params["sim.reference_rate"]))
-        self.wait_s = params["sim.lockstep_resend_after"]
+        self.wait_s = params["sim.lockstep_wall_timeout"]
         self._waiting = None
         self.create_timer(0.02, self._check_waiting)
         self._parts: dict[int, list] = {}
@@ -96,7 +96,8 @@ class ControllerNode(Node):
             for old in [s for s in self._parts if s < stamp]:
                 del self._parts[old]
             if self._reference_due(stamp):
-                self._waiting = (stamp, slot[0], slot[1], time.monotonic())
+                since = self._waiting[3] if self._waiting is not None and self._waiting[0] == stamp else time.monotonic()
+                self._waiting = (stamp, slot[0], slot[1], since)   # a re-sent tick keeps its first wait time
                 return
             self._tick(stamp, slot[0], slot[1])
 
@@ -122,7 +123,11 @@ class ControllerNode(Node):
         if msg.state != EstimatorStatus.STATE_INITIALIZING:
             return
         stamp = stamp_to_ns(msg.header.stamp)
-        if stamp <= self._last_stamp:
+        if stamp == self._last_stamp and self._last_out is not None:
+            self.pub_jerk.publish(self._last_out[0])      # the plant re-sent this tick: answer again
+            self.pub_status.publish(self._last_out[1])
+            return
+        if stamp < self._last_stamp:
             return
         out = BodyJerk(header=msg.header)          # zero wrench rate: the actuators keep their commands
         status = ControllerStatus(header=msg.header, controller=self.kind, mode=ControllerStatus.MODE_HOLDING,

@@ -24,7 +24,7 @@ NAME = "echo_commander"
 class EchoCommander(Node):
     def __init__(self, argv):
         super().__init__(NAME)
-        params = declare_params(self, load_params(NAME, argv), ("vehicle",))
+        params = declare_params(self, load_params(NAME, argv), ("vehicle", "sim"))
         R0 = Rotation.from_euler("xyz", params["sim.initial.rpy_deg"], degrees=True).as_matrix()
         self.omega, self.alpha = Vehicle.from_params(params).hover(R0)
         self.pub = self.create_publisher(ActuatorCommand, TOPICS["actuator_command"], RELIABLE)

@@ -7,7 +7,7 @@ Subscribes /vicon/omav/pose and /pixhawk/imu; for every IMU sample publishes /nu
 /nuc/acceleration (linear world, angular body) and /nuc/estimator_status, stamped with the sample.
 
 Lockstep: a pose is due with an IMU sample when its measurement time (sample time minus
-estimator.mocap_latency) falls on the mocap schedule (sim.mocap_rate). The node then waits for that
+sim.mocap.latency) falls on the mocap schedule (sim.mocap_rate). The node then waits for that
 pose before answering the sample, so that the output does not depend on which message the executor
 happened to see first; after sim.lockstep_wall_timeout of wall time it answers without it (counted as
 a missed pose, which the filter treats like any gap). Real time: every message is used as it comes.
@@ -47,7 +47,8 @@ class EstimatorNode(Node):
         self.est = Estimator(params)
         self.lockstep = params["sim.lockstep"]
         self.mocap_period_ns = int(round(1e9 / params["sim.mocap_rate"]))
-        self.latency_ns = int(round(params["estimator.mocap_latency"] * 1e9))
+        # the plant's publishing schedule decides which pose comes with which IMU sample
+        self.latency_ns = int(round(params["sim.mocap.latency"] * 1e9))
         # the plant re-sends a tick (pose included) after sim.lockstep_resend_after; give up only much later
         self.wait_s = params["sim.lockstep_wall_timeout"]
         rate = params["sim.imu_rate"]
@@ -84,6 +85,9 @@ class EstimatorNode(Node):
         return t_m
 
     def _on_imu(self, msg: Imu):
+        stamp = stamp_to_ns(msg.header.stamp)
+        if any(stamp_to_ns(m.header.stamp) == stamp for m in self._pending):
+            return                                   # a re-sent tick while its pose is still awaited
         self._pending.append(msg)
         if self._pending_since is None:
             self._pending_since = time.monotonic()

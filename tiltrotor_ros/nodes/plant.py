@@ -237,6 +237,7 @@ class PlantNode(Node):
                     self._publish(o)
                     prev = self._latest
                     self._spin_until(lambda: False, self._wall0 + (k + 1) * tick)
+                    self.executor_.spin_once(timeout_sec=0)   # even when behind schedule, read what came
                     if self._latest is not None and self._latest is not prev:
                         self._apply(self._latest)
                     else:

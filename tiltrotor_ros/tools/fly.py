@@ -1,7 +1,7 @@
 """Fly the graph that exists: the plant node in lockstep with either the full NUC side (estimator,
 controller, allocator: closed loop, holding the initial pose) or the echo commander (open loop).
 
-    python -m tiltrotor_ros.tools.fly [--duration 5] [--open-loop] [--out DIR] [-- plant --ros-args]
+    python -m tiltrotor_ros.tools.fly [--duration 5] [--open-loop] [--out DIR] [-- ROS args for every node]
 
 Every node is its own process. Shows progress, writes DIR/summary.json (tracking and estimation errors
 against the plant's ground truth). This is what scripts/run.sh flies until the trajectory publisher and
@@ -11,6 +11,8 @@ the recorder exist.
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -29,8 +31,9 @@ def _pose(m):
     return np.array([p.x, p.y, p.z]), Rotation.from_quat([q.x, q.y, q.z, q.w])
 
 
-def fly(duration: float, plant_args=(), *, closed_loop=True, progress=True) -> dict:
-    """Run the graph for ``duration`` s sim; return the summary figures."""
+def fly(duration: float, node_args=(), *, closed_loop=True, progress=True) -> dict:
+    """Run the graph for ``duration`` s sim; return the summary figures. ``node_args`` (ROS arguments such
+    as --params-file F) go to every node."""
     from tiltrotor_ros.rosenv import ensure_local_ros_env
 
     ensure_local_ros_env()
@@ -54,14 +57,30 @@ def fly(duration: float, plant_args=(), *, closed_loop=True, progress=True) -> d
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     modules = [f"tiltrotor_ros.nodes.{n}" for n in (NUC_NODES if closed_loop else ("echo_commander",))]
-    others = [subprocess.Popen([sys.executable, "-m", m]) for m in modules]
+    # the domain lock of the run (scripts/env.sh) stays held by the children too
+    lock_fd = os.environ.get("TILTROTOR_DOMAIN_LOCK_FD")
+    keep = ()
+    if lock_fd and lock_fd.isdigit():
+        try:
+            os.fstat(int(lock_fd))
+            keep = (int(lock_fd),)
+        except OSError:
+            pass                                          # not started from a shell that holds it
+
+    def start(module, *ros_args):
+        return subprocess.Popen([sys.executable, "-m", module, "--ros-args", *node_args, *ros_args], pass_fds=keep)
+
+    others = {m.rsplit(".", 1)[1]: start(m) for m in modules}
     wall0 = time.monotonic()
-    plant = subprocess.Popen([sys.executable, "-m", "tiltrotor_ros.nodes.plant", "--ros-args",
-                              "-p", f"sim.duration:={duration}",
-                              "-p", f"sim.lockstep_min_subscribers:={2 if closed_loop else 1}", *plant_args])
+    plant = start("tiltrotor_ros.nodes.plant", "-p", f"sim.duration:={duration}",
+                  "-p", f"sim.lockstep_min_subscribers:={2 if closed_loop else 1}")
     next_report = wall0 + 2.0
     try:
         while plant.poll() is None:
+            dead = [n for n, p in others.items() if p.poll() is not None]
+            if dead:
+                raise RuntimeError(f"node {dead[0]} exited with {others[dead[0]].returncode} during the run; "
+                                   "its messages are above")
             ex.spin_once(timeout_sec=0.05)
             if progress and time.monotonic() > next_report and truth:
                 p, _ = _pose(truth[-1])
@@ -72,10 +91,16 @@ def fly(duration: float, plant_args=(), *, closed_loop=True, progress=True) -> d
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
     finally:
-        for p in others:
-            p.terminate()
-        for p in others:
-            p.wait(timeout=20)
+        procs = [*others.values(), plant]
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=10)
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
@@ -106,6 +131,7 @@ def fly(duration: float, plant_args=(), *, closed_loop=True, progress=True) -> d
 
 
 def main(argv=None) -> int:
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # stop the nodes on the way out
     argv = list(sys.argv[1:] if argv is None else argv)
     extra = []
     if "--" in argv:
