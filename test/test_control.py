@@ -243,3 +243,18 @@ def test_closed_loop_one_metre_step_settles(params, kind):
     last = pos[-200:]                                           # the final 2 s
     assert np.abs(last).max() < 0.02
     assert np.rad2deg(np.abs(att[-200:]).max()) < 1.0
+
+
+def test_allocation_with_every_rotor_at_rest_does_not_fail(params):
+    p = params.with_overrides({"vehicle.rotor_speed_min": 0.0})
+    v = Vehicle.from_params(p)
+    al = DifferentialAllocator.from_params(v, p)
+    al.reset(np.zeros(12), np.zeros(6))
+    r = al.step(np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), 0.01)
+    assert np.all(np.isfinite(r.omega)) and np.all(np.isfinite(r.alpha))
+
+
+def test_weights_without_a_riccati_solution_are_refused_with_the_reason(omav, params):
+    bad = params.with_overrides({"lqri.k_p_i": (0.0, 0.0, 0.0), "lqri.k_p": (0.0, 0.0, 0.0)})
+    with pytest.raises(ValueError, match="LQRI"):
+        LQRI.from_params(omav, bad)

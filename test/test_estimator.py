@@ -174,3 +174,15 @@ def test_a_pose_ahead_of_its_imu_samples_waits_for_them(params):
     for k in range(5, 11):
         est.predict(imu(k))
     assert est._last_mocap_ns == 100_000_000 and est.counters.mocap_received == 2
+
+
+def test_gaps_and_absurd_samples_before_and_after_the_start(params):
+    est = Estimator(params)
+    imu = lambda ns, a=9.81: ImuMeasurement(ns, np.array([0.0, 0.0, a]), np.zeros(3))  # noqa: E731
+    est.predict(imu(0))
+    for k in range(12):                       # an IMU gap of 5 s before any pose: no crash, accepted at last
+        est.predict(imu(5_000_000_000 + k * 10_000_000))
+    assert est._last_imu_ns == 5_000_000_000 + 11 * 10_000_000
+    assert est.counters.drop_reasons["imu stamp too far in the future"] == params["estimator.outlier_reset_count"] - 1
+    assert not est.predict(imu(6_000_000_000, a=1e200))                      # finite but no IMU measures that
+    assert est.counters.drop_reasons["imu beyond the sensor range"] == 1
