@@ -24,6 +24,12 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
+            "plant = tiltrotor_ros.nodes.plant:main",
+            "estimator = tiltrotor_ros.nodes.estimator:main",
+            "controller = tiltrotor_ros.nodes.controller:main",
+            "allocator = tiltrotor_ros.nodes.allocator:main",
+            "recorder = tiltrotor_ros.nodes.recorder:main",
+            "echo_commander = tiltrotor_ros.nodes.echo_commander:main",
             "vehicle_report = tiltrotor_ros.tools.vehicle_report:main",
         ],
     },
