@@ -1,0 +1,250 @@
+"""Full-pose (SE(3)) reference trajectories through waypoints (paper sections 5.2, 6.1), pure numpy.
+
+Position: the minimum-snap spline per axis (7th-order pieces, min int snap^2 by its KKT system) through
+the waypoint positions, C4 at interior waypoints (the optimum is then C6), at rest (v = a = j = 0)
+at both ends and at waypoints marked ``stop: true``. Mark a waypoint where the vehicle should hold
+still (before a flip, a hover during a rotation): without it the spline keeps moving through it and
+rings (a 0 -> 1.9 -> 1.9 -> 0 m plateau overshoots to 3.0 m, which the flight-volume check refuses).
+
+Attitude: from one waypoint to the next the body turns about a fixed axis of its own frame,
+R(t) = R_k Exp(s(tau) phi_k), tau in [0, 1], with the 7th-order rest-to-rest profile s (s, s', s'', s'''
+zero at both ends). phi_k may be longer than pi: ``rotate_deg: [360, 0, 0]`` is a roll flip, two full
+turns about z_B are ``[0, 0, 720]``. Waypoints may instead give an absolute ``rpy_deg`` (roll, pitch,
+yaw, extrinsic x-y-z), reached the short way. Angular velocity, acceleration and jerk are then exact:
+omega_B = s' phi_k / T, psi_B = s'' phi_k / T^2, zeta_B = s''' phi_k / T^3 (body), rotated to the world.
+The attitude is at rest at every waypoint; its derivatives are continuous (zero) there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy.spatial.transform import Rotation
+
+from tiltrotor_ros.core.control import Reference
+from tiltrotor_ros.errors import ParameterError
+
+__all__ = ["Trajectory", "load_trajectory", "FLIGHT_VOLUME", "library", "check_feasible"]
+
+#: The lab's flight volume (section 5.2: ~4 x 4 m, 3 m high), world ENU, m.
+FLIGHT_VOLUME = (np.array([-2.0, -2.0, 0.0]), np.array([2.0, 2.0, 3.0]))
+
+
+def _septic_basis(tau, d):
+    """Row of d-th derivatives of [1, tau, ..., tau^7] at tau."""
+    row = np.zeros(8)
+    for i in range(d, 8):
+        row[i] = math.factorial(i) / math.factorial(i - d) * tau ** (i - d)
+    return row
+
+
+def _rest_to_rest(tau):
+    """s, s', s'', s''' of the 7th-order rest-to-rest profile 35 t^4 - 84 t^5 + 70 t^6 - 20 t^7."""
+    t = np.clip(tau, 0.0, 1.0)
+    c = np.array([0, 0, 0, 0, 35.0, -84.0, 70.0, -20.0])
+    return [float(_septic_basis(t, d) @ c) for d in range(4)]
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    name: str
+    times: np.ndarray            # (N+1,) waypoint times, s
+    coeffs: np.ndarray           # (N, 3, 8) position polynomials in normalised segment time
+    R_wp: list                   # attitudes at the waypoints (3x3)
+    phi: np.ndarray              # (N, 3) body rotation vector of each segment, rad
+    source: str = ""
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1] - self.times[0])
+
+    def _segment(self, t):
+        k = int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2))
+        T = self.times[k + 1] - self.times[k]
+        return k, T, float(np.clip((t - self.times[k]) / T, 0.0, 1.0))
+
+    def sample(self, t: float) -> Reference:
+        """The full-state reference at time t (held at the ends)."""
+        k, T, tau = self._segment(t)
+        der = [np.array([_septic_basis(tau, d) @ self.coeffs[k, ax] for ax in range(3)]) / T ** d for d in range(4)]
+        s = _rest_to_rest(tau)
+        R = self.R_wp[k] @ Rotation.from_rotvec(s[0] * self.phi[k]).as_matrix()
+        w_b, p_b, z_b = (s[d] * self.phi[k] / T ** d for d in (1, 2, 3))
+        if t <= self.times[0] or t >= self.times[-1]:
+            der[1:] = [np.zeros(3)] * 3
+            w_b = p_b = z_b = np.zeros(3)
+        return Reference(p=der[0], v=der[1], a=der[2], j=der[3], R=R, omega=R @ w_b, psi=R @ p_b, zeta=R @ z_b)
+
+
+def _snap_hessian(T):
+    """Q with c^T Q c = int_0^T (d^4 p / dt^4)^2 dt for p(t) = sum c_i (t/T)^i (analytic)."""
+    Q = np.zeros((8, 8))
+    for i in range(4, 8):
+        for j in range(4, 8):
+            ki = math.factorial(i) / math.factorial(i - 4)
+            kj = math.factorial(j) / math.factorial(j - 4)
+            Q[i, j] = ki * kj / (i + j - 7) / T ** 7
+    return Q
+
+
+def _spline(times, points, stops=()):
+    """(N, 3, 8) coefficients of the minimum-snap spline (normalised time per segment): through the points,
+    C4 at interior waypoints, at rest (v = a = j = 0) at both ends and at the waypoints in ``stops``.
+    Without stops the optimum is C6 (the Euler-Lagrange conditions of min int snap^2)."""
+    n = len(times) - 1
+    T = np.diff(times)
+    H = np.zeros((8 * n, 8 * n))
+    for k in range(n):
+        H[8 * k:8 * k + 8, 8 * k:8 * k + 8] = _snap_hessian(T[k])
+
+    def row(seg, tau, d):
+        r = np.zeros(8 * n)
+        r[8 * seg:8 * seg + 8] = _septic_basis(tau, d) / T[seg] ** d
+        return r
+
+    rows, tags = [], []
+    for k in range(n):
+        rows += [row(k, 0.0, 0), row(k, 1.0, 0)]
+        tags += [k, k + 1]
+    for k in range(n - 1):
+        if k + 1 in stops:                 # at a stop both sides come to rest; no continuity above that
+            for d in range(1, 4):
+                rows += [row(k, 1.0, d), row(k + 1, 0.0, d)]
+                tags += [None, None]
+            continue
+        for d in range(1, 5):
+            rows.append(row(k, 1.0, d) - row(k + 1, 0.0, d))
+            tags.append(None)
+    for d in range(1, 4):
+        rows += [row(0, 0.0, d), row(n - 1, 1.0, d)]
+        tags += [None, None]
+    A = np.array(rows)
+    # equality-constrained least squares by the null-space method: c = c0 + N z, z minimising the
+    # snap energy (SVD, so that dependent constraint rows do no harm)
+    U, s, Vt = np.linalg.svd(A)
+    rank = int((s > s[0] * 1e-10).sum())
+    N = Vt[rank:].T
+    coeffs = np.zeros((n, 3, 8))
+    for ax in range(3):
+        b = np.array([points[t, ax] if t is not None else 0.0 for t in tags])
+        c0 = Vt[:rank].T @ ((U[:, :rank].T @ b) / s[:rank])
+        if N.shape[1]:
+            z = -np.linalg.solve(N.T @ H @ N, N.T @ H @ c0)
+            c0 = c0 + N @ z
+        coeffs[:, ax, :] = c0.reshape(n, 8)
+    return coeffs
+
+
+def _fail(path, msg, i=None):
+    where = f"waypoint {i}: " if i is not None else ""
+    raise ParameterError(f"{where}{msg}", file=path)
+
+
+def load_trajectory(path) -> Trajectory:
+    """Read and validate a waypoint YAML file (errors name the file, the waypoint and the problem)."""
+    path = Path(path)
+    if not path.is_file():
+        _fail(path, "file not found; give a waypoint YAML file or a name from params/trajectories/")
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        _fail(path, f"not valid YAML: {exc}")
+    if not isinstance(doc, dict) or not isinstance(doc.get("waypoints"), list) or len(doc["waypoints"]) < 2:
+        _fail(path, "needs a mapping with a list 'waypoints' of at least two entries")
+    unknown = set(doc) - {"name", "description", "waypoints"}
+    if unknown:
+        _fail(path, f"unknown key(s) {sorted(unknown)}; allowed: name, description, waypoints")
+    times, points, R_wp, phis, stops = [], [], [], [], []
+    R = np.eye(3)
+    lo, hi = FLIGHT_VOLUME
+    for i, wp in enumerate(doc["waypoints"]):
+        if not isinstance(wp, dict):
+            _fail(path, "must be a mapping with t, position and optionally rpy_deg or rotate_deg", i)
+        extra = set(wp) - {"t", "position", "rpy_deg", "rotate_deg", "stop"}
+        if extra:
+            _fail(path, f"unknown field(s) {sorted(extra)}; allowed: t, position, rpy_deg, rotate_deg, stop", i)
+        if "stop" in wp and not isinstance(wp["stop"], bool):
+            _fail(path, f"stop must be true or false (got {wp['stop']!r})", i)
+        if wp.get("stop") and 0 < i < len(doc["waypoints"]) - 1:
+            stops.append(i)
+        for key in ("t", "position"):
+            if key not in wp:
+                _fail(path, f"missing field '{key}'", i)
+        if "rpy_deg" in wp and "rotate_deg" in wp:
+            _fail(path, "give either rpy_deg (absolute) or rotate_deg (turn from the previous waypoint), not both", i)
+        t = wp["t"]
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
+            _fail(path, f"t must be a finite number of seconds (got {t!r})", i)
+        if times and t <= times[-1]:
+            _fail(path, f"times must increase: t = {t} after t = {times[-1]}", i)
+        vecs = {}
+        for key in ("position", "rpy_deg", "rotate_deg"):
+            if key in wp:
+                v = wp[key]
+                ok = isinstance(v, list) and len(v) == 3 and all(
+                    isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+                if not ok:
+                    _fail(path, f"{key} must be a list of three finite numbers (got {v!r})", i)
+                vecs[key] = np.asarray(v, float)
+        p = vecs["position"]
+        if np.any(p < lo) or np.any(p > hi):
+            _fail(path, f"position {p.tolist()} is outside the flight volume {lo.tolist()} .. {hi.tolist()} m", i)
+        if i == 0:
+            if "rotate_deg" in vecs:
+                _fail(path, "the first waypoint gives the start attitude: use rpy_deg", i)
+            R = Rotation.from_euler("xyz", vecs.get("rpy_deg", np.zeros(3)), degrees=True).as_matrix()
+        else:
+            if "rotate_deg" in vecs:
+                phi = np.deg2rad(vecs["rotate_deg"])
+            elif "rpy_deg" in vecs:
+                target = Rotation.from_euler("xyz", vecs["rpy_deg"], degrees=True).as_matrix()
+                phi = Rotation.from_matrix(R.T @ target).as_rotvec()
+            else:
+                phi = np.zeros(3)
+            phis.append(phi)
+            R_wp.append(R)
+            R = R @ Rotation.from_rotvec(phi).as_matrix()
+        times.append(float(t))
+        points.append(p)
+    times = np.asarray(times)
+    traj = Trajectory(name=str(doc.get("name", path.stem)), times=times, coeffs=_spline(times, np.asarray(points), stops),
+                      R_wp=R_wp, phi=np.asarray(phis), source=str(path))
+    # the path between the waypoints must stay inside the volume too
+    for t in np.arange(times[0], times[-1], 0.01):
+        p = traj.sample(t).p
+        if np.any(p < lo) or np.any(p > hi):
+            k = int(np.searchsorted(times, t, side="right"))
+            _fail(path, f"the path between waypoints {k - 1} and {k} leaves the flight volume at t = {t:.2f} s "
+                        f"(position {np.round(p, 3).tolist()}); move or slow the waypoints")
+    return traj
+
+
+def library() -> dict[str, Path]:
+    """The shipped trajectories, by name (params/trajectories/*.yaml)."""
+    from tiltrotor_ros.core.params import params_dir
+
+    return {p.stem: p for p in sorted((params_dir() / "trajectories").glob("*.yaml"))}
+
+
+def check_feasible(traj: Trajectory, vehicle, dt: float = 0.01):
+    """Raise ParameterError if the wrench the trajectory needs (rigid body, eq. 4) cannot be allocated within
+    the rotor speed limit (pseudo-inverse allocation, eq. 15). Tilt rates are not checked: near level hover
+    the optimal tilts are undefined (a rank-reduction singularity) and jump, and the differential
+    allocation does not follow them there anyway."""
+    m, J = vehicle.mass, np.diag(vehicle.inertia)
+    g = np.array([0.0, 0.0, -vehicle.gravity])
+    for t in np.arange(traj.times[0], traj.times[-1] + dt / 2, dt):
+        r = traj.sample(t)
+        w_b, p_b = r.R.T @ r.omega, r.R.T @ r.psi
+        wrench = np.concatenate([m * r.R.T @ (r.a - g), J @ p_b + np.cross(w_b, J @ w_b)])
+        omega, _ = vehicle.allocate(wrench)
+        if np.any(omega > vehicle.w_max):
+            k = int(np.searchsorted(traj.times, t, side="right")) - 1
+            raise ParameterError(
+                f"waypoint {k} -> {k + 1}: at t = {t:.2f} s the trajectory needs a rotor speed of {omega.max():.0f} "
+                f"rad/s (limit {vehicle.w_max:g}): force {np.linalg.norm(wrench[:3]):.1f} N, torque "
+                f"{np.linalg.norm(wrench[3:]):.1f} N m; slow it down", file=traj.source)
