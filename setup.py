@@ -29,6 +29,7 @@ setup(
             "controller = tiltrotor_ros.nodes.controller:main",
             "allocator = tiltrotor_ros.nodes.allocator:main",
             "recorder = tiltrotor_ros.nodes.recorder:main",
+            "trajectory = tiltrotor_ros.nodes.trajectory:main",
             "echo_commander = tiltrotor_ros.nodes.echo_commander:main",
             "vehicle_report = tiltrotor_ros.tools.vehicle_report:main",
         ],

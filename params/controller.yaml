@@ -6,6 +6,7 @@
     controller:
       type: lqri                       # lqri | pid.
       state_source: estimator          # estimator | ground_truth (evaluation and tests only).
+      wait_for_reference: false        # true when a trajectory publisher runs (scripts/run.sh sets it).
       max_state_age: 0.05              # s: older state or reference is rejected (hold position).
       integrator_limit_position: 0.5   # m s, anti-windup bound per axis. ASSUMPTION (not in the paper).
       integrator_limit_attitude: 0.5   # rad s, anti-windup bound per axis. ASSUMPTION.

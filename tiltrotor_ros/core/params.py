@@ -195,6 +195,8 @@ SCHEMA: dict[str, Spec] = {
     "controller.state_source": Spec(str, "where the controller takes the state from: the estimator "
                                     "(/nuc/odometry, /nuc/acceleration) or the plant's ground truth (tests)",
                                     choices=("estimator", "ground_truth")),
+    "controller.wait_for_reference": Spec(bool, "lockstep: wait for the reference of every tick from the first "
+                                          "one on (a trajectory publisher runs); else hold until references flow"),
     "controller.max_state_age": _f("a state or reference older than this is rejected (hold position)",
                                    "s", lo=0.0, lo_open=True),
     "controller.integrator_limit_position": _f("anti-windup bound of each position-error integral",
@@ -236,6 +238,8 @@ SCHEMA: dict[str, Spec] = {
                               "requested wrench rates (second-order drift of finite steps)", "1/s", lo=0.0),
     "allocation.singularity_bias_angle": _f("largest alternating tilt bias b of the singularity handling", "rad",
                                             lo=0.0, hi=1.5),
+    # --- trajectory publisher ---
+    "trajectory.file": Spec(str, "waypoint file: a name from params/trajectories/ (e.g. a_figure_eight) or a path"),
     # --- recorder ---
     "recorder.output": Spec(str, "bag directory to write (created; an existing bag there is never overwritten)"),
     "recorder.discovery_period": _f("how often the recorder looks for new topics", "s", lo=0.01, hi=10.0),
@@ -257,7 +261,7 @@ def params_dir() -> Path:
 
 
 #: The default files, in load order; together they set every key of SCHEMA exactly once.
-DEFAULT_FILES = ("vehicle.yaml", "sim.yaml", "estimator.yaml", "controller.yaml", "recorder.yaml")
+DEFAULT_FILES = ("vehicle.yaml", "sim.yaml", "estimator.yaml", "controller.yaml", "recorder.yaml", "trajectory.yaml")
 
 
 def default_files() -> list[Path]:

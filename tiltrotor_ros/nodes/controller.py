@@ -61,6 +61,7 @@ class ControllerNode(Node):
             self.create_subscription(EstimatorStatus, TOPICS["estimator_status"], self._on_estimator_status,
                                      RELIABLE)
         self.lockstep = params["sim.lockstep"]
+        self.wait_first = params["controller.wait_for_reference"]
         self.ref_period_ns = int(round(1e9 / params["sim.reference_rate"]))
         self.wait_s = params["sim.lockstep_wall_timeout"]
         self._waiting = None
@@ -104,7 +105,7 @@ class ControllerNode(Node):
     def _reference_due(self, stamp) -> bool:
         """Lockstep, once references flow: the reference of this very tick is on its way (schedule
         sim.reference_rate) and not here yet; wait for it so the answer does not depend on arrival order."""
-        if not self.lockstep or not self._refs or stamp % self.ref_period_ns != 0:
+        if not self.lockstep or stamp % self.ref_period_ns != 0 or not (self._refs or self.wait_first):
             return False
         return not any(s == stamp for s, _ in reversed(self._refs))
 

@@ -92,7 +92,9 @@ class RecorderNode(Node):
 
     def destroy_node(self):
         self.bag.close()
-        self.get_logger().info(f"bag finished: {self.bag.message_count} messages in {self.bag.path}")
+        # (a signal may have shut the context down already: rosout would refuse the line)
+        print(f"[recorder] bag finished: {self.bag.message_count} messages in {self.bag.path}", file=sys.stderr,
+              flush=True)
         return super().destroy_node()
 
 

@@ -31,9 +31,12 @@ def _pose(m):
     return np.array([p.x, p.y, p.z]), Rotation.from_quat([q.x, q.y, q.z, q.w])
 
 
-def fly(duration: float, node_args=(), *, closed_loop=True, progress=True) -> dict:
-    """Run the graph for ``duration`` s sim; return the summary figures. ``node_args`` (ROS arguments such
-    as --params-file F) go to every node."""
+def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topics=None, progress=True,
+              min_subscribers=2, label=""):
+    """Start ``nodes`` ({name: extra ROS args}) and the plant (``duration`` s sim, lockstep) as processes,
+    listen to ``topics`` ({topic: type}) until the plant ends; return (messages by topic, wall time).
+    ``node_args`` go to every node. Any node that dies stops the run with an error; every process is
+    stopped on the way out."""
     from tiltrotor_ros.rosenv import ensure_local_ros_env
 
     ensure_local_ros_env()
@@ -45,18 +48,17 @@ def fly(duration: float, node_args=(), *, closed_loop=True, progress=True) -> di
     from tiltrotor_msgs.msg import PlantStatus
     from tiltrotor_ros.nodes.common import RELIABLE, stamp_to_ns
 
+    topics = {"/sim/plant_status": PlantStatus, "/sim/ground_truth": Odometry, **(topics or {})}
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    node = rclpy.create_node("fly_listener", context=ctx)
-    status, truth, odom = [], [], []
-    node.create_subscription(PlantStatus, "/sim/plant_status", status.append, RELIABLE)
-    node.create_subscription(Odometry, "/sim/ground_truth", truth.append, RELIABLE)
-    node.create_subscription(Odometry, "/nuc/odometry", odom.append, RELIABLE)
+    node = rclpy.create_node("run_listener", context=ctx)
+    msgs = {t: [] for t in topics}
+    for t, typ in topics.items():
+        node.create_subscription(typ, t, msgs[t].append, RELIABLE)
     # an IMU subscriber: the plant starts (sim.lockstep_min_subscribers) once this listener is matched
     node.create_subscription(Imu, "/pixhawk/imu", lambda m: None, RELIABLE)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    modules = [f"tiltrotor_ros.nodes.{n}" for n in (NUC_NODES if closed_loop else ("echo_commander",))]
     # the domain lock of the run (scripts/env.sh) stays held by the children too
     lock_fd = os.environ.get("TILTROTOR_DOMAIN_LOCK_FD")
     keep = ()
@@ -67,14 +69,16 @@ def fly(duration: float, node_args=(), *, closed_loop=True, progress=True) -> di
         except OSError:
             pass                                          # not started from a shell that holds it
 
-    def start(module, *ros_args):
-        return subprocess.Popen([sys.executable, "-m", module, "--ros-args", *node_args, *ros_args], pass_fds=keep)
+    def start(name, ros_args):
+        return subprocess.Popen([sys.executable, "-m", f"tiltrotor_ros.nodes.{name}", "--ros-args", *node_args,
+                                 *ros_args], pass_fds=keep)
 
-    others = {m.rsplit(".", 1)[1]: start(m) for m in modules}
+    others = {n: start(n, a) for n, a in nodes.items()}
     wall0 = time.monotonic()
-    plant = start("tiltrotor_ros.nodes.plant", "-p", f"sim.duration:={duration}",
-                  "-p", f"sim.lockstep_min_subscribers:={2 if closed_loop else 1}")
+    plant = start("plant", ["-p", f"sim.duration:={duration}", "-p", f"sim.lockstep_min_subscribers:={min_subscribers}",
+                            *plant_args])
     next_report = wall0 + 2.0
+    truth = msgs["/sim/ground_truth"]
     try:
         while plant.poll() is None:
             dead = [n for n, p in others.items() if p.poll() is not None]
@@ -83,9 +87,8 @@ def fly(duration: float, node_args=(), *, closed_loop=True, progress=True) -> di
                                    "its messages are above")
             ex.spin_once(timeout_sec=0.05)
             if progress and time.monotonic() > next_report and truth:
-                p, _ = _pose(truth[-1])
-                print(f"  sim {stamp_to_ns(truth[-1].header.stamp) * 1e-9:6.2f} / {duration:g} s, "
-                      f"|p - p0| = {np.linalg.norm(p - _pose(truth[0])[0]) * 1e3:.2f} mm", flush=True)
+                extra = label(msgs) if callable(label) else ""
+                print(f"  sim {stamp_to_ns(truth[-1].header.stamp) * 1e-9:6.2f} / {duration:g} s{extra}", flush=True)
                 next_report += 2.0
         end = time.monotonic() + 0.5
         while time.monotonic() < end:
@@ -104,24 +107,38 @@ def fly(duration: float, node_args=(), *, closed_loop=True, progress=True) -> di
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    wall = time.monotonic() - wall0
-    if plant.returncode != 0 or not status or not truth:
-        raise RuntimeError(f"the plant run failed (exit {plant.returncode}, {len(status)} status messages)")
-    s = status[-1]
+    if plant.returncode != 0 or not msgs["/sim/plant_status"] or not truth:
+        raise RuntimeError(f"the plant run failed (exit {plant.returncode}, "
+                           f"{len(msgs['/sim/plant_status'])} status messages)")
+    return msgs, time.monotonic() - wall0
+
+
+def plant_figures(msgs, wall, duration) -> dict:
+    s = msgs["/sim/plant_status"][-1]
     t_end = s.header.stamp.sec + s.header.stamp.nanosec * 1e-9
+    return {"completed": t_end >= duration - 1e-9, "sim_time_s": t_end, "wall_time_s": wall,
+            "real_time_factor": s.real_time_factor, "commands_accepted": s.commands_accepted,
+            "commands_rejected": s.commands_rejected, "commands_late": s.commands_late,
+            "ticks_resent": s.ticks_resent, "failsafe": s.failsafe}
+
+
+def fly(duration: float, node_args=(), *, closed_loop=True, progress=True) -> dict:
+    """Hold the initial pose for ``duration`` s sim (closed loop) or hover open loop; the summary figures."""
+    from nav_msgs.msg import Odometry
+
+    from tiltrotor_ros.nodes.common import stamp_to_ns
+
+    nodes = {n: [] for n in NUC_NODES} if closed_loop else {"echo_commander": []}
+    msgs, wall = run_graph(duration, nodes, node_args=node_args, topics={"/nuc/odometry": Odometry},
+                           progress=progress, min_subscribers=2 if closed_loop else 1)
+    truth, odom = msgs["/sim/ground_truth"], msgs["/nuc/odometry"]
     p0, R0 = _pose(truth[0])
     errs = np.array([_pose(m)[0] - p0 for m in truth])
     att = np.array([(R0.inv() * _pose(m)[1]).as_rotvec() for m in truth])
-    res = {
-        "mode": "closed_loop_hold" if closed_loop else "open_loop_hover",
-        "completed": t_end >= duration - 1e-9, "sim_time_s": t_end, "wall_time_s": wall,
-        "real_time_factor": s.real_time_factor, "commands_accepted": s.commands_accepted,
-        "commands_rejected": s.commands_rejected, "commands_late": s.commands_late, "ticks_resent": s.ticks_resent,
-        "failsafe": s.failsafe,
-        "position_rmse_m": dict(zip("xyz", np.sqrt((errs ** 2).mean(0)).tolist())),
-        "attitude_rmse_rad": dict(zip("xyz", np.sqrt((att ** 2).mean(0)).tolist())),
-        "position_max_error_m": float(np.linalg.norm(errs, axis=1).max()),
-    }
+    res = {"mode": "closed_loop_hold" if closed_loop else "open_loop_hover", **plant_figures(msgs, wall, duration),
+           "position_rmse_m": dict(zip("xyz", np.sqrt((errs ** 2).mean(0)).tolist())),
+           "attitude_rmse_rad": dict(zip("xyz", np.sqrt((att ** 2).mean(0)).tolist())),
+           "position_max_error_m": float(np.linalg.norm(errs, axis=1).max())}
     if odom:
         tmap = {stamp_to_ns(m.header.stamp): _pose(m)[0] for m in truth}
         e = np.array([_pose(m)[0] - tmap[stamp_to_ns(m.header.stamp)] for m in odom

@@ -1,0 +1,75 @@
+"""The main job end to end (headless): the whole graph flies a short trajectory; the tracking error is
+measured on the ground truth; the bag holds every topic at its rate and two independent readers decode
+it; a bad waypoint file stops the job before anything starts."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SHORT = {"name": "short", "description": "test: a 0.4 m hop with a 30 deg yaw",
+         "waypoints": [{"t": 0.0, "position": [0.0, 0.0, 1.0], "rpy_deg": [0, 0, 0]},
+                       {"t": 3.0, "position": [0.4, 0.0, 1.2], "rpy_deg": [0, 0, 30]},
+                       {"t": 5.0, "position": [0.4, 0.0, 1.2]}]}
+
+
+def mission(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "tiltrotor_ros.tools.mission", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_short_mission_end_to_end(tmp_path):
+    wp = tmp_path / "short.yaml"
+    wp.write_text(yaml.safe_dump(SHORT))
+    out = tmp_path / "run"
+    r = mission("--trajectory", str(wp), "--out", str(out))
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("trajectory", "controller", "seed", "completed", "sim_time_s", "wall_time_s", "real_time_factor",
+                "position_rmse_m", "attitude_rmse_rad", "position_max_error_m", "attitude_max_error_rad",
+                "eta_f_mean", "saturation_fraction", "bag"):
+        assert key in s
+    assert s["completed"] and s["sim_time_s"] == pytest.approx(5.0) and s["controller"] == "lqri"
+    assert np.linalg.norm(list(s["position_rmse_m"].values())) < 0.03
+    assert s["attitude_max_error_rad"] < np.deg2rad(5)
+    for png in ("tracking.png", "errors.png", "actuators.png"):
+        assert (out / png).stat().st_size > 10_000
+    # the bag: every topic, at its rate, decodable by mcap_ros2 and by rosbags
+    meta = yaml.safe_load((out / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    expected_rate = {"/clock": 100, "/pixhawk/imu": 100, "/pixhawk/actuator_state": 100, "/sim/ground_truth": 100,
+                     "/nuc/odometry": 100, "/nuc/acceleration": 100, "/nuc/jerk_command": 100,
+                     "/pixhawk/actuator_command": 100, "/nuc/allocation_status": 100, "/nuc/reference": 100,
+                     "/nuc/controller_status": 100, "/nuc/estimator_status": 100, "/vicon/omav/pose": 20,
+                     "/sim/plant_status": 10}
+    for topic, rate in expected_rate.items():
+        assert 0.95 * rate * 5.0 <= counts[topic] <= rate * 5.0 + 2, (topic, counts[topic])
+    with open(out / s["bag"], "rb") as f:
+        n = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+    assert n == meta["message_count"]
+    with AnyReader([out / "bag"]) as reader:
+        refs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
+                if c.topic == "/nuc/reference"]
+    assert refs[-1].position.x == pytest.approx(0.4)
+
+
+@pytest.mark.parametrize("problem,fragment", [
+    ({"t": 1.0, "position": [0.0, 0.0, 9.0]}, "outside the flight volume"),
+    ({"t": -1.0, "position": [0.0, 0.0, 1.0]}, "times must increase"),
+])
+def test_bad_waypoint_file_stops_before_anything_flies(tmp_path, problem, fragment):
+    doc = {"waypoints": [SHORT["waypoints"][0], problem]}
+    wp = tmp_path / "bad.yaml"
+    wp.write_text(yaml.safe_dump(doc))
+    r = mission("--trajectory", str(wp), "--out", str(tmp_path / "run"), timeout=60)
+    assert r.returncode == 2 and "bad.yaml" in r.stderr and "waypoint 1" in r.stderr and fragment in r.stderr
+    assert not (tmp_path / "run").exists()

@@ -1,0 +1,198 @@
+"""The main job: fly a trajectory with the whole graph, record every topic, write the summary and plots.
+
+    python -m tiltrotor_ros.tools.mission [--trajectory a_figure_eight] [--controller lqri|pid] [--seed 0]
+        [--out DIR] [--realtime] [--singularity on|off] [--unwinding on|off] [--params-file F ...]
+
+Every node runs as its own process (plant, estimator, controller, allocator, trajectory publisher,
+recorder), in lockstep unless --realtime. The waypoint file is validated before anything starts. Writes
+into DIR (default bags/<date-time>_<trajectory>_<controller>/): bag/ (MCAP + metadata.yaml),
+summary.json, tracking.png, errors.png, actuators.png. Exits 0 only if the run completed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from tiltrotor_ros.tools.common import write_json
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _fmt(v) -> str:
+    return "[" + ",".join(f"{float(x):.6f}" for x in v) + "]"
+
+
+def _stamp(m):
+    return m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+
+
+def summarise(msgs, wall, duration, meta):
+    from tiltrotor_ros.tools.fly import plant_figures
+
+    ref = {_stamp(m): m for m in msgs["/nuc/reference"]}
+    rows = []
+    for m in msgs["/sim/ground_truth"]:
+        r = ref.get(_stamp(m))
+        if r is None:
+            continue
+        p = m.pose.pose.position
+        q = m.pose.pose.orientation
+        R = Rotation.from_quat([q.x, q.y, q.z, q.w])
+        Rr = Rotation.from_quat([r.orientation.x, r.orientation.y, r.orientation.z, r.orientation.w])
+        rows.append((_stamp(m) * 1e-9, [p.x, p.y, p.z], [r.position.x, r.position.y, r.position.z],
+                     (Rr.inv() * R).as_rotvec(), R.as_euler("xyz"), Rr.as_euler("xyz")))
+    t = np.array([r[0] for r in rows])
+    pos, pref = np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
+    e_p, e_R = pos - pref, np.array([r[3] for r in rows])
+    alloc = msgs["/nuc/allocation_status"]
+    sat = [any(a.rotor_speed_saturated) or any(a.rotor_acceleration_saturated) or any(a.tilt_rate_saturated)
+           for a in alloc]
+    summary = {**meta, **plant_figures(msgs, wall, duration),
+               "position_rmse_m": dict(zip("xyz", np.sqrt((e_p ** 2).mean(0)).tolist())),
+               "attitude_rmse_rad": dict(zip("xyz", np.sqrt((e_R ** 2).mean(0)).tolist())),
+               "position_max_error_m": float(np.linalg.norm(e_p, axis=1).max()),
+               "attitude_max_error_rad": float(np.linalg.norm(e_R, axis=1).max()),
+               "eta_f_mean": float(np.mean([a.force_efficiency for a in alloc])) if alloc else float("nan"),
+               "saturation_fraction": float(np.mean(sat)) if sat else float("nan"),
+               "ticks_compared": len(rows)}
+    series = {"t": t, "pos": pos, "pref": pref, "e_p": e_p, "e_R": e_R,
+              "rpy": np.array([r[4] for r in rows]), "rpy_ref": np.array([r[5] for r in rows])}
+    return summary, series
+
+
+def plot(out: Path, series, msgs, title):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = series["t"]
+    fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for i, c in enumerate("xyz"):
+        ax[0].plot(t, series["pos"][:, i], label=c)
+        ax[0].plot(t, series["pref"][:, i], "k--", lw=0.8)
+        ax[1].plot(t, np.rad2deg(np.unwrap(series["rpy"][:, i])), label="rpy"[i])
+        ax[1].plot(t, np.rad2deg(np.unwrap(series["rpy_ref"][:, i])), "k--", lw=0.8)
+    ax[0].set_ylabel("position [m]")
+    ax[1].set_ylabel("attitude (roll, pitch, yaw) [deg]")
+    ax[1].set_xlabel("t [s]")
+    ax[0].legend(loc="upper right")
+    ax[1].legend(loc="upper right")
+    ax[0].set_title(f"{title}: ground truth (solid) and reference (dashed)")
+    fig.tight_layout()
+    fig.savefig(out / "tracking.png", dpi=100)
+    plt.close(fig)
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    ax[0].boxplot([series["e_p"][:, i] * 1e2 for i in range(3)], tick_labels=["x", "y", "z"])
+    ax[0].set_ylabel("position error [cm]")
+    ax[1].boxplot([np.rad2deg(series["e_R"][:, i]) for i in range(3)], tick_labels=["x", "y", "z"])
+    ax[1].set_ylabel("attitude error [deg]")
+    fig.suptitle(f"{title}: tracking errors per axis")
+    fig.tight_layout()
+    fig.savefig(out / "errors.png", dpi=100)
+    plt.close(fig)
+    cmd = msgs["/pixhawk/actuator_command"]
+    tc = np.array([_stamp(m) * 1e-9 for m in cmd])
+    fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    ax[0].plot(tc, np.array([m.rotor_speed for m in cmd]), lw=0.8)
+    ax[0].set_ylabel("rotor speed commands [rad/s]")
+    ax[1].plot(tc, np.rad2deg(np.array([m.tilt_angle for m in cmd])), lw=0.8)
+    ax[1].set_ylabel("tilt angle commands [deg]")
+    ax[1].set_xlabel("t [s]")
+    ax[0].set_title(f"{title}: actuator commands (rotors 1-12, arms 1-6)")
+    fig.tight_layout()
+    fig.savefig(out / "actuators.png", dpi=100)
+    plt.close(fig)
+
+
+def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = None, realtime=False,
+                singularity=True, unwinding=True, params_files=(), progress=True) -> dict:
+    from geometry_msgs.msg import Point  # noqa: F401  (message package present)
+    from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus, FullStateReference
+    from tiltrotor_ros.core import params as P
+    from tiltrotor_ros.core.trajectory import check_feasible, load_trajectory
+    from tiltrotor_ros.core.vehicle import Vehicle
+    from tiltrotor_ros.nodes.trajectory import resolve
+    from tiltrotor_ros.tools.fly import run_graph
+
+    params = P.load(extra_files=params_files)
+    path = resolve(trajectory)
+    traj = load_trajectory(path)                           # ParameterError names file, waypoint, problem
+    check_feasible(traj, Vehicle.from_params(params))
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    out = Path(out) if out else ROOT / "bags" / f"{stamp}_{path.stem}_{controller}"
+    if (out / "bag").exists():
+        raise FileExistsError(f"{out / 'bag'} exists; choose another --out (nothing was overwritten)")
+    out.mkdir(parents=True, exist_ok=True)
+    r0 = traj.sample(traj.times[0])
+    rpy0 = Rotation.from_matrix(r0.R).as_euler("xyz", degrees=True)
+    common = [a for f in params_files for a in ("--params-file", str(f))]
+    common += ["-p", f"sim.seed:={seed}", "-p", f"sim.initial.position:={_fmt(r0.p)}",
+               "-p", f"sim.initial.rpy_deg:={_fmt(rpy0)}", "-p", f"sim.lockstep:={'false' if realtime else 'true'}"]
+    nodes = {"recorder": ["-p", f"recorder.output:={out / 'bag'}"],
+             "estimator": [],
+             "controller": ["-p", f"controller.type:={controller}", "-p", "controller.wait_for_reference:=true"],
+             "allocator": ["-p", f"allocation.singularity_bias:={'true' if singularity else 'false'}",
+                           "-p", f"allocation.unwinding:={'true' if unwinding else 'false'}"],
+             "trajectory": ["-p", f"trajectory.file:={path}"]}
+    topics = {"/nuc/reference": FullStateReference, "/nuc/allocation_status": AllocationStatus,
+              "/pixhawk/actuator_command": ActuatorCommand}
+
+    def label(msgs):
+        ref = {_stamp(m): m for m in msgs["/nuc/reference"][-50:]}
+        for m in reversed(msgs["/sim/ground_truth"][-50:]):
+            r = ref.get(_stamp(m))
+            if r is not None:
+                p = m.pose.pose.position
+                e = np.linalg.norm([p.x - r.position.x, p.y - r.position.y, p.z - r.position.z])
+                return f", tracking error {e * 1e3:.1f} mm"
+        return ""
+
+    msgs, wall = run_graph(traj.duration, nodes, node_args=common, topics=topics, progress=progress,
+                           min_subscribers=3, label=label)      # estimator, recorder, this listener
+    meta = {"trajectory": path.stem, "trajectory_file": str(path), "controller": controller, "seed": seed,
+            "realtime": realtime, "singularity_handling": singularity, "unwinding": unwinding,
+            "bag": str(Path("bag") / "bag.mcap")}
+    summary, series = summarise(msgs, wall, traj.duration, meta)
+    write_json(out / "summary.json", summary)
+    plot(out, series, msgs, f"{path.stem} ({controller})")
+    summary["out"] = str(out)
+    return summary
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--trajectory", default="a_figure_eight", help="name in params/trajectories/ or a waypoint file")
+    ap.add_argument("--controller", choices=("lqri", "pid"), default="lqri")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, help="run directory (default bags/<date-time>_<trajectory>_<controller>/)")
+    ap.add_argument("--realtime", action="store_true", help="pace to the wall clock instead of lockstep")
+    ap.add_argument("--singularity", choices=("on", "off"), default="on", help="rank-reduction singularity handling")
+    ap.add_argument("--unwinding", choices=("on", "off"), default="on", help="arm unwinding null-space task")
+    ap.add_argument("--params-file", action="append", default=[], type=Path,
+                    help="ROS 2 parameter file overriding params/*.yaml for every node (repeatable)")
+    args = ap.parse_args(argv)
+    from tiltrotor_ros.errors import ParameterError
+
+    try:
+        s = fly_mission(args.trajectory, args.controller, args.seed, args.out, args.realtime,
+                        args.singularity == "on", args.unwinding == "on", args.params_file)
+    except (ParameterError, FileExistsError) as exc:
+        print(f"run: {exc}", file=sys.stderr)
+        return 2
+    print(f"done: {s['trajectory']} with {s['controller']}: {s['sim_time_s']:.2f} s sim in {s['wall_time_s']:.1f} s "
+          f"(RTF {s['real_time_factor']:.2f}); position RMSE "
+          f"{np.linalg.norm(list(s['position_rmse_m'].values())) * 1e3:.1f} mm, max {s['position_max_error_m'] * 1e3:.1f} mm;"
+          f" attitude max {np.rad2deg(s['attitude_max_error_rad']):.2f} deg; eta_f {s['eta_f_mean']:.3f}; "
+          f"output in {s['out']}")
+    return 0 if s["completed"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
