@@ -52,7 +52,8 @@ def test_short_mission_end_to_end(tmp_path):
                      "/nuc/controller_status": 100, "/nuc/estimator_status": 100, "/vicon/omav/pose": 20,
                      "/sim/plant_status": 10}
     for topic, rate in expected_rate.items():
-        assert 0.95 * rate * 5.0 <= counts[topic] <= rate * 5.0 + 2, (topic, counts[topic])
+        # a tick the plant had to send again (start-up discovery) is recorded again: up to ticks_resent more
+        assert 0.95 * rate * 5.0 <= counts[topic] <= rate * 5.0 + 2 + s["ticks_resent"], (topic, counts[topic])
     with open(out / s["bag"], "rb") as f:
         n = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
     assert n == meta["message_count"]

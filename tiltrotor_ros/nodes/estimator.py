@@ -63,6 +63,7 @@ class EstimatorNode(Node):
         self._pending_since = None
         self._poses_seen: set[int] = set()
         self.missed_poses = 0
+        self._dropped_logged = 0
         self.create_timer(0.02, self._check_waiting)
         self.get_logger().info(f"estimator: Savitzky-Golay window {params['estimator.savgol_window']}, order "
                                f"{params['estimator.savgol_order']}, delay {self.est.savgol_delay * 1e3:.2f} ms")
@@ -120,6 +121,9 @@ class EstimatorNode(Node):
         self.est.predict(ImuMeasurement(stamp, vec(msg.linear_acceleration), vec(msg.angular_velocity)))
         out = self.est.output()
         c = self.est.counters
+        if c.messages_dropped_invalid != self._dropped_logged:
+            self._dropped_logged = c.messages_dropped_invalid
+            self.get_logger().warn(f"inputs dropped so far: {c.drop_reasons}", throttle_duration_sec=1.0)
         st = EstimatorStatus()
         ns_to_stamp(stamp, st.header.stamp)
         st.header.frame_id = "world"
@@ -136,7 +140,9 @@ class EstimatorNode(Node):
         st.position_std = float(np.sqrt(np.linalg.eigvalsh(out.P[0:3, 0:3]).max()))
         st.attitude_std = float(np.sqrt(np.linalg.eigvalsh(out.P[6:9, 6:9]).max()))
         od = Odometry()
-        ns_to_stamp(out.stamp_ns, od.header.stamp)
+        # stamped with the sample, also when the sample itself was dropped (then this is the estimate at the
+        # previous sample): every tick gets an answer, so a lockstep graph never waits on a bad sample
+        ns_to_stamp(stamp, od.header.stamp)
         od.header.frame_id, od.child_frame_id = "world", "base_link"
         set_vec(out.p, od.pose.pose.position)
         q = Rotation.from_matrix(out.R).as_quat()

@@ -32,7 +32,7 @@ def _pose(m):
 
 
 def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topics=None, progress=True,
-              min_subscribers=2, label=""):
+              min_subscribers=2, label="", stall_timeout=60.0):
     """Start ``nodes`` ({name: extra ROS args}) and the plant (``duration`` s sim, lockstep) as processes,
     listen to ``topics`` ({topic: type}) until the plant ends; return (messages by topic, wall time).
     ``node_args`` go to every node. Any node that dies stops the run with an error; every process is
@@ -49,8 +49,12 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
     from tiltrotor_ros.nodes.common import RELIABLE, stamp_to_ns
 
     topics = {"/sim/plant_status": PlantStatus, "/sim/ground_truth": Odometry, **(topics or {})}
+    from rclpy.signals import SignalHandlerOptions
+
     ctx = rclpy.Context()
-    rclpy.init(context=ctx)
+    # no rclpy signal handlers here: SIGINT / SIGTERM must unwind through the finally below, which
+    # stops every node (rclpy's own handlers would only shut the context down)
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("run_listener", context=ctx)
     msgs = {t: [] for t in topics}
     for t, typ in topics.items():
@@ -79,8 +83,15 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
                             *plant_args])
     next_report = wall0 + 2.0
     truth = msgs["/sim/ground_truth"]
+    last_count, last_progress = 0, time.monotonic()
     try:
         while plant.poll() is None:
+            if len(truth) != last_count:
+                last_count, last_progress = len(truth), time.monotonic()
+            elif time.monotonic() - last_progress > stall_timeout:
+                t = stamp_to_ns(truth[-1].header.stamp) * 1e-9 if truth else 0.0
+                raise RuntimeError(f"the graph stalled at t = {t:.2f} s: no tick for {stall_timeout:g} s of wall time "
+                                   "(the plant's log above says which topic it waits for)")
             dead = [n for n, p in others.items() if p.poll() is not None]
             if dead:
                 raise RuntimeError(f"node {dead[0]} exited with {others[dead[0]].returncode} during the run; "
@@ -107,16 +118,17 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    if plant.returncode != 0 or not msgs["/sim/plant_status"] or not truth:
-        raise RuntimeError(f"the plant run failed (exit {plant.returncode}, "
-                           f"{len(msgs['/sim/plant_status'])} status messages)")
+    if not msgs["/sim/plant_status"] or not truth:
+        raise RuntimeError(f"the plant run failed (exit {plant.returncode}) before it published anything")
+    msgs["plant_exit_code"] = plant.returncode       # 3: the simulation diverged (the plant's log says why)
     return msgs, time.monotonic() - wall0
 
 
 def plant_figures(msgs, wall, duration) -> dict:
     s = msgs["/sim/plant_status"][-1]
     t_end = s.header.stamp.sec + s.header.stamp.nanosec * 1e-9
-    return {"completed": t_end >= duration - 1e-9, "sim_time_s": t_end, "wall_time_s": wall,
+    return {"completed": t_end >= duration - 1e-9 and msgs.get("plant_exit_code", 0) == 0,
+            "plant_exit_code": msgs.get("plant_exit_code", 0), "sim_time_s": t_end, "wall_time_s": wall,
             "real_time_factor": s.real_time_factor, "commands_accepted": s.commands_accepted,
             "commands_rejected": s.commands_rejected, "commands_late": s.commands_late,
             "ticks_resent": s.ticks_resent, "failsafe": s.failsafe}

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import signal
 import sys
 from pathlib import Path
 
@@ -35,6 +36,9 @@ def _stamp(m):
 def summarise(msgs, wall, duration, meta):
     from tiltrotor_ros.tools.fly import plant_figures
 
+    import warnings
+
+    warnings.filterwarnings("ignore", message="Gimbal lock detected")   # roll-pitch-yaw for the plot only
     ref = {_stamp(m): m for m in msgs["/nuc/reference"]}
     rows = []
     for m in msgs["/sim/ground_truth"]:
@@ -180,12 +184,16 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from tiltrotor_ros.errors import ParameterError
 
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # stop the nodes on the way out
     try:
         s = fly_mission(args.trajectory, args.controller, args.seed, args.out, args.realtime,
                         args.singularity == "on", args.unwinding == "on", args.params_file)
     except (ParameterError, FileExistsError) as exc:
         print(f"run: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:                  # a node died or the graph stalled: the run did not complete
+        print(f"run: {exc}", file=sys.stderr)
+        return 1
     print(f"done: {s['trajectory']} with {s['controller']}: {s['sim_time_s']:.2f} s sim in {s['wall_time_s']:.1f} s "
           f"(RTF {s['real_time_factor']:.2f}); position RMSE "
           f"{np.linalg.norm(list(s['position_rmse_m'].values())) * 1e3:.1f} mm, max {s['position_max_error_m'] * 1e3:.1f} mm;"
