@@ -8,16 +8,14 @@ and their ratio to the 3 ms per control iteration the paper's onboard NUC i7 nee
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.tools.common import write_json
+from tiltrotor_ros.tools.common import finish, seconds_and_out
 from tiltrotor_ros.core.allocation import DifferentialAllocator
 from tiltrotor_ros.core.control import Reference, State, make_controller
 from tiltrotor_ros.sim.plant import Plant
@@ -58,10 +56,7 @@ def measure(kind: str, seconds: float) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seconds", type=float, default=20.0, help="sim seconds per controller")
-    ap.add_argument("--out", type=Path, help="JSON file for the figures")
-    args = ap.parse_args(argv)
+    args = seconds_and_out(__doc__, 20.0, "sim seconds per controller", argv, name="--seconds")
     rows = []
     print(f"{'controller':10s} {'ctl med':>9s} {'ctl p99':>9s} {'alloc med':>10s} {'alloc p99':>10s} "
           f"{'iter med':>9s} {'iter p99':>9s} {'3 ms / iter med':>16s}")
@@ -72,9 +67,7 @@ def main(argv=None) -> int:
         print(f"{kind:10s} {us(r['controller_median_s'])} {us(r['controller_p99_s'])} {us(r['allocator_median_s']):>10s} "
               f"{us(r['allocator_p99_s']):>10s} {us(r['iteration_median_s'])} {us(r['iteration_p99_s'])} "
               f"{r['ratio_paper_over_median']:15.1f}x", flush=True)
-    if args.out:
-        write_json(args.out, rows)
-    return 0
+    return finish(args, rows)
 
 
 if __name__ == "__main__":

@@ -6,15 +6,13 @@ in lockstep against the echo commander (separate processes), measured in one run
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
-from pathlib import Path
 
 import mujoco
 
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.tools.common import write_json
+from tiltrotor_ros.tools.common import finish, seconds_and_out
 from tiltrotor_ros.sim.plant import Plant
 from tiltrotor_ros.tools.fly import fly
 
@@ -44,10 +42,7 @@ def bench_node(params, sim_seconds: float) -> tuple[float, float]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--sim-seconds", type=float, default=10.0, help="simulated time per measurement")
-    ap.add_argument("--out", type=Path, help="JSON file for the figures")
-    args = ap.parse_args(argv)
+    args = seconds_and_out(__doc__, 10.0, "simulated time per measurement", argv, name="--sim-seconds")
     params = P.load()
     rate = params["sim.physics_rate"]
     steps = int(args.sim_seconds * rate)
@@ -64,9 +59,7 @@ def main(argv=None) -> int:
            "ratio_core_over_mujoco": core / mj, "ratio_node_over_core": node / core, "ratio_node_over_mujoco": node / mj}
     print(f"  ratios: core/MuJoCo {res['ratio_core_over_mujoco']:.3f}, node/core {res['ratio_node_over_core']:.3f}, "
           f"node/MuJoCo {res['ratio_node_over_mujoco']:.4f}")
-    if args.out:
-        write_json(args.out, res)
-    return 0
+    return finish(args, res)
 
 
 if __name__ == "__main__":

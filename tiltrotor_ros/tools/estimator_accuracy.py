@@ -6,22 +6,17 @@ sensor noise, RMSE against the plant's ground truth, bias errors, and the Savitz
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
 
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.sim.loop import estimation_errors, figure_eight, fly, hold
-from tiltrotor_ros.tools.common import write_json
+from tiltrotor_ros.tools.common import finish, seconds_and_out
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seconds", type=float, default=30.0, help="sim seconds per case")
-    ap.add_argument("--out", type=Path, help="JSON file for the figures")
-    args = ap.parse_args(argv)
+    args = seconds_and_out(__doc__, 30.0, "sim seconds per case", argv, name="--seconds")
     params = P.load()
     rows = []
     for name, ref in (("hover", hold()), ("figure_eight", figure_eight)):
@@ -37,9 +32,7 @@ def main(argv=None) -> int:
         print(f"{name:13s} position {pos * 1e3:.2f} mm, attitude {row['attitude_rmse_deg']:.3f} deg, velocity "
               f"{vel * 1e2:.2f} cm/s; bias errors accel {row['accel_bias_error_max']:.1e} m/s^2, gyro "
               f"{row['gyro_bias_error_max']:.1e} rad/s; SG delay {est.savgol_delay * 1e3:.2f} ms", flush=True)
-    if args.out:
-        write_json(args.out, rows)
-    return 0
+    return finish(args, rows)
 
 
 if __name__ == "__main__":

@@ -6,22 +6,17 @@ the controller issue allows), no ROS.
 
 from __future__ import annotations
 
-import argparse
 import sys
-from pathlib import Path
 
 import numpy as np
 
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.sim.loop import fly, hold, tracking_errors
-from tiltrotor_ros.tools.common import write_json
+from tiltrotor_ros.tools.common import finish, seconds_and_out
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seconds", type=float, default=20.0, help="sim seconds of the step case (hover: 10 s)")
-    ap.add_argument("--out", type=Path, help="JSON file for the figures")
-    args = ap.parse_args(argv)
+    args = seconds_and_out(__doc__, 20.0, "sim seconds of the step case (hover: 10 s)", argv, name="--seconds")
     rows = []
     for kind in ("lqri", "pid"):
         params = P.load().with_overrides({"controller.type": kind})
@@ -42,9 +37,7 @@ def main(argv=None) -> int:
               f"{row['step_overshoot_m'] * 1e2:.1f} cm, settles (2 cm) at {settle:.2f} s, final error "
               f"{row['step_final_error_m'] * 1e3:.2f} mm, max attitude error {row['step_max_attitude_error_deg']:.2f} deg",
               flush=True)
-    if args.out:
-        write_json(args.out, rows)
-    return 0
+    return finish(args, rows)
 
 
 if __name__ == "__main__":
