@@ -99,13 +99,14 @@ def test_controller_holds_without_reference(procs):
 
 def test_full_graph_with_the_estimator_tracks(procs):
     """Plant, estimator, controller, allocator: a 0.5 m step flown on the estimate."""
-    t, pos, att, msgs = fly(procs, "lqri", (0.5, 0.0, 1.0), 8.0, source="estimator")
-    assert np.abs(pos[t > 7.0] - [0.5, 0.0, 1.0]).max() < 0.05
+    t, pos, att, msgs = fly(procs, "lqri", (0.5, 0.0, 1.0), 10.0, source="estimator")
+    # LQRI with Table 5 weights overshoots a step by ~15% and is within 2 cm about 7 s after it
+    assert np.abs(pos[t > 9.0] - [0.5, 0.0, 1.0]).max() < 0.03
     truth = {stamp_to_ns(m.header.stamp): m.pose.pose.position for m in msgs["/sim/ground_truth"]}
     err = [(m.pose.pose.position.x - truth[s].x, m.pose.pose.position.y - truth[s].y,
             m.pose.pose.position.z - truth[s].z)
            for m in msgs["/nuc/odometry"] for s in [stamp_to_ns(m.header.stamp)] if s in truth and s > 1e9]
-    assert len(err) > 600 and np.sqrt((np.array(err) ** 2).sum(1).mean()) < 5e-3
+    assert len(err) > 800 and np.sqrt((np.array(err) ** 2).sum(1).mean()) < 5e-3
 
 
 def test_full_graph_is_deterministic(procs):
