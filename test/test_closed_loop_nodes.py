@@ -45,6 +45,7 @@ def fly(procs, kind, target_after_1s, seconds, source="ground_truth", seed=0, ta
         procs.start("controller", "tiltrotor_ros.nodes.controller", "-p", f"controller.type:={kind}",
                     "-p", f"controller.state_source:={source}")
         procs.start("allocator", "tiltrotor_ros.nodes.allocator")
+        listener.wait_matched("/nuc/controller_status")
         plant = procs.start("plant", "tiltrotor_ros.nodes.plant", "-p", f"sim.duration:={seconds}",
                             "-p", f"sim.lockstep_min_subscribers:={2 if source == 'estimator' else 1}",
                             "-p", f"sim.seed:={seed}")
@@ -85,12 +86,14 @@ def test_controller_holds_without_reference(procs):
     try:
         procs.start("controller", "tiltrotor_ros.nodes.controller", "-p", "controller.state_source:=ground_truth")
         procs.start("allocator", "tiltrotor_ros.nodes.allocator")
+        listener.wait_matched("/nuc/controller_status")          # or a short run may pass unheard
         plant = procs.start("plant", "tiltrotor_ros.nodes.plant", "-p", "sim.duration:=3.0",
                             "-p", "sim.lockstep_min_subscribers:=1")
         listener.spin_until(lambda: plant.poll() is not None, 120.0, "flight to end")
         listener.drain()
     finally:
         listener.close()
+    assert plant.returncode == 0, procs.log("plant")
     st = listener.msgs["/nuc/controller_status"][-1]
     assert st.mode == ControllerStatus.MODE_HOLDING and st.reason == "no reference yet"
     p = listener.msgs["/sim/ground_truth"][-1].pose.pose.position
