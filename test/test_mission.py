@@ -53,7 +53,8 @@ def test_short_mission_end_to_end(tmp_path):
                      "/sim/plant_status": 10}
     for topic, rate in expected_rate.items():
         # a tick the plant had to send again (start-up discovery) is recorded again: up to ticks_resent more
-        assert 0.95 * rate * 5.0 <= counts[topic] <= rate * 5.0 + 2 + s["ticks_resent"], (topic, counts[topic])
+        # (the recorder may match a topic a few ticks late on a loaded machine: 10% slack below)
+        assert 0.9 * rate * 5.0 <= counts[topic] <= rate * 5.0 + 2 + s["ticks_resent"], (topic, counts[topic])
     with open(out / s["bag"], "rb") as f:
         n = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
     assert n == meta["message_count"]

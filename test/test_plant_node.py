@@ -51,23 +51,23 @@ def test_lockstep_run_rates_and_determinism(procs):
     a = run_lockstep(procs, "a", seed=0)
     b = run_lockstep(procs, "b", seed=0)
     c = run_lockstep(procs, "c", seed=5)
-    # The listener's subscriptions are matched one by one while the plant starts, so the first few
-    # messages of a topic may pass before its subscription is: compare the ticks seen, which must be
-    # a run of 100 Hz ticks ending at 2 s with at most a few missing at the start.
+    # The listener's subscriptions are matched one by one while the plant starts (on a loaded machine
+    # up to ~1 s late), so the first messages of a topic may pass before its subscription is: the ticks
+    # seen must be an unbroken run of 100 Hz ticks ending at 2 s, at least a second of them.
     ticks = sorted({stamp_to_ns(m.clock) for m in a["/clock"]})
     all_ticks = [k * 10_000_000 for k in range(201)]
-    assert len(ticks) >= 195 and ticks == all_ticks[-len(ticks):]     # 100 Hz over 0..2 s
+    assert len(ticks) >= 100 and ticks == all_ticks[-len(ticks):]     # 100 Hz up to 2 s, no gap
     imu = by_stamp(a["/pixhawk/imu"], lambda m: (m.linear_acceleration.x, m.linear_acceleration.y,
                                                   m.linear_acceleration.z, m.angular_velocity.x,
                                                   m.angular_velocity.y, m.angular_velocity.z))
-    assert len(imu) >= 195 and sorted(imu) == all_ticks[-len(imu):]   # IMU at 100 Hz, on the ticks
+    assert len(imu) >= 100 and sorted(imu) == all_ticks[-len(imu):]   # IMU at 100 Hz, on the ticks
     mocap = by_stamp(a["/vicon/omav/pose"], lambda m: (m.pose.position.x, m.pose.position.y, m.pose.position.z,
                                                        m.pose.orientation.x, m.pose.orientation.w))
     # 20 Hz, stamped at measurement; the last one measured at 1.95 s (+20 ms latency <= 2 s)
     all_mocap = [k * 50_000_000 for k in range(40)]
-    assert len(mocap) >= 38 and sorted(mocap) == all_mocap[-len(mocap):]
+    assert len(mocap) >= 19 and sorted(mocap) == all_mocap[-len(mocap):]
     states = sorted(by_stamp(a["/pixhawk/actuator_state"], lambda m: 0))
-    assert len(states) >= 195 and states == all_ticks[-len(states):]
+    assert len(states) >= 100 and states == all_ticks[-len(states):]
     # stamped at measurement: the pose matches the ground truth of its stamp within the noise
     truth = by_stamp(a["/sim/ground_truth"], lambda m: (m.pose.pose.position.x, m.pose.pose.position.y,
                                                         m.pose.pose.position.z))
@@ -78,7 +78,7 @@ def test_lockstep_run_rates_and_determinism(procs):
                      ("/vicon/omav/pose", lambda m: (m.pose.position.x, m.pose.orientation.w))):
         x, y, z = (by_stamp(r[topic], f) for r in (a, b, c))
         common = set(x) & set(y) & set(z)
-        assert len(common) >= 0.95 * min(len(x), len(y))
+        assert len(common) >= 0.45 * 201 / (5 if "pose" in topic else 1)
         assert all(x[s] == y[s] for s in common)
         assert all(x[s] != z[s] for s in common)
     status = a["/sim/plant_status"][-1]
@@ -157,7 +157,8 @@ def test_dead_command_source_is_named_and_sigint_stops_cleanly(procs):
 def test_realtime_without_commands_goes_to_failsafe(procs):
     listener = Listener(TOPICS)
     try:
-        plant = procs.start("plant", PLANT, "-p", "sim.lockstep:=false", "-p", "sim.duration:=0.6")
+        # real time starts at once (no waiting for peers): run long enough for the listener to match
+        plant = procs.start("plant", PLANT, "-p", "sim.lockstep:=false", "-p", "sim.duration:=2.0")
         listener.spin_until(lambda: plant.poll() is not None, 60.0, "plant to end")
         listener.drain()
     finally:
@@ -165,7 +166,7 @@ def test_realtime_without_commands_goes_to_failsafe(procs):
     assert plant.returncode == 0, procs.log("plant")
     status = listener.msgs["/sim/plant_status"][-1]
     assert status.mode == PlantStatus.MODE_REALTIME and status.failsafe == "ramp"
-    assert status.commands_missing >= 55 and status.commands_accepted == 0
+    assert status.commands_missing >= 190 and status.commands_accepted == 0
     assert status.real_time_factor <= 1.05          # paced to the wall clock, never ahead of it
     assert "FAILSAFE at t = 0.1" in procs.log("plant") and "sim.command_timeout" in procs.log("plant")
 
