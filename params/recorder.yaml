@@ -4,3 +4,4 @@
     recorder:
       output: ""                       # bag directory; scripts set it per run (-p recorder.output:=DIR).
       discovery_period: 0.1            # s between looks for new topics.
+      wait_for: ""                     # e.g. "/nuc/odometry,/pixhawk/actuator_command" (scripts/run.sh sets it).

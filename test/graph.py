@@ -78,6 +78,12 @@ class Listener:
         self.spin_until(lambda: self.subs[topic].get_publisher_count() >= publishers, timeout,
                         f"{publishers} publisher(s) on {topic}")
 
+    def follow(self, proc, timeout: float, what: str) -> int:
+        """Record until ``proc`` exits (deadline ``timeout``), then take what is still in flight; its exit code."""
+        self.spin_until(lambda: proc.poll() is not None, timeout, what)
+        self.drain()
+        return proc.returncode
+
     def drain(self, seconds=0.3):
         end = time.monotonic() + seconds
         while time.monotonic() < end:

@@ -49,8 +49,7 @@ def fly(procs, kind, target_after_1s, seconds, source="ground_truth", seed=0, ta
         plant = procs.start("plant", "tiltrotor_ros.nodes.plant", "-p", f"sim.duration:={seconds}",
                             "-p", f"sim.lockstep_min_subscribers:={2 if source == 'estimator' else 1}",
                             "-p", f"sim.seed:={seed}")
-        listener.spin_until(lambda: plant.poll() is not None, 240.0, f"{kind} flight to end")
-        listener.drain()
+        listener.follow(plant, 240.0, f"{kind} flight to end")
         assert plant.returncode == 0, procs.log("plant")
         for n in nodes:
             assert procs.stop(n) == 0, procs.log(n)
@@ -89,8 +88,7 @@ def test_controller_holds_without_reference(procs):
         listener.wait_matched("/nuc/controller_status")          # or a short run may pass unheard
         plant = procs.start("plant", "tiltrotor_ros.nodes.plant", "-p", "sim.duration:=3.0",
                             "-p", "sim.lockstep_min_subscribers:=1")
-        listener.spin_until(lambda: plant.poll() is not None, 120.0, "flight to end")
-        listener.drain()
+        listener.follow(plant, 120.0, "flight to end")
     finally:
         listener.close()
     assert plant.returncode == 0, procs.log("plant")
@@ -123,8 +121,7 @@ def test_full_graph_is_deterministic(procs):
             listener.wait_matched("/nuc/odometry")
             plant = procs.start(f"plant{tag}", "tiltrotor_ros.nodes.plant", "-p", "sim.duration:=4.0",
                                 "-p", "sim.lockstep_min_subscribers:=2")
-            listener.spin_until(lambda: plant.poll() is not None, 120.0, "hover to end")
-            listener.drain()
+            listener.follow(plant, 120.0, "hover to end")
             for n in ("estimator", "controller", "allocator"):
                 assert procs.stop(f"{n}{tag}") == 0
         finally:

@@ -38,8 +38,7 @@ def run_lockstep(procs, name, seed, duration=2.0):
         procs.start(f"echo_{name}", ECHO)
         plant = procs.start(f"plant_{name}", PLANT, "-p", f"sim.seed:={seed}", "-p", f"sim.duration:={duration}",
                             "-p", "sim.lockstep_min_subscribers:=1")
-        listener.spin_until(lambda: plant.poll() is not None, 90.0, f"plant run {name} to end")
-        listener.drain()
+        listener.follow(plant, 90.0, f"plant run {name} to end")
         assert plant.returncode == 0, procs.log(f"plant_{name}")
         procs.stop(f"echo_{name}")
         return listener.msgs
@@ -125,8 +124,7 @@ def test_bad_commands_are_rejected_counted_and_logged_once_a_second(procs):
     try:
         ScriptedCommander(listener, command)
         plant = procs.start("plant", PLANT, "-p", "sim.duration:=0.3")
-        listener.spin_until(lambda: plant.poll() is not None, 60.0, "plant to end")
-        listener.drain()
+        listener.follow(plant, 60.0, "plant to end")
     finally:
         listener.close()
     assert plant.returncode == 0
@@ -159,8 +157,7 @@ def test_realtime_without_commands_goes_to_failsafe(procs):
     try:
         # real time starts at once (no waiting for peers): run long enough for the listener to match
         plant = procs.start("plant", PLANT, "-p", "sim.lockstep:=false", "-p", "sim.duration:=2.0")
-        listener.spin_until(lambda: plant.poll() is not None, 60.0, "plant to end")
-        listener.drain()
+        listener.follow(plant, 60.0, "plant to end")
     finally:
         listener.close()
     assert plant.returncode == 0, procs.log("plant")

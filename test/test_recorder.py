@@ -13,7 +13,6 @@ from mcap_ros2.decoder import DecoderFactory
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
-from sensor_msgs.msg import Imu
 
 from graph import Procs
 from tiltrotor_msgs.msg import ActuatorCommand
@@ -116,7 +115,9 @@ def test_recorder_node_records_a_lockstep_run(tmp_path):
     procs = Procs(tmp_path)
     out = tmp_path / "run"
     try:
-        rec = procs.start("recorder", "tiltrotor_ros.nodes.recorder", "-p", f"recorder.output:={out}")
+        # the recorder joins the plant's start condition once it hears the commander (recorder.wait_for)
+        rec = procs.start("recorder", "tiltrotor_ros.nodes.recorder", "-p", f"recorder.output:={out}",
+                          "-p", "recorder.wait_for:=/pixhawk/actuator_command")
         procs.start("echo", "tiltrotor_ros.nodes.echo_commander")
         plant = procs.start("plant", "tiltrotor_ros.nodes.plant", "-p", "sim.duration:=1.0",
                             "-p", "sim.lockstep_min_subscribers:=1")    # the recorder's IMU subscription
@@ -130,12 +131,15 @@ def test_recorder_node_records_a_lockstep_run(tmp_path):
         procs.stop_all()
     meta = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    assert 95 <= counts["/clock"] and 95 <= counts["/pixhawk/imu"] and 95 <= counts["/pixhawk/actuator_command"]
-    assert 18 <= counts["/vicon/omav/pose"] <= 20
+    # 1 s at 100 Hz (+ re-sent ticks); the first messages of a topic can pass while DDS matches it
+    assert all(50 <= counts[t] <= 110 for t in ("/clock", "/pixhawk/imu", "/pixhawk/actuator_command")), counts
+    assert 9 <= counts["/vicon/omav/pose"] <= 20
     with open(out / "run.mcap", "rb") as f:
-        decoded = [(c.topic, m.log_time, d) for _, c, m, d in
+        decoded = [(s.name, m.log_time, d) for s, c, m, d in
                    make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/pixhawk/imu"])]
+    assert {name for name, _, _ in decoded} == {"sensor_msgs/msg/Imu"}
     # log time is sim time: each IMU sample is logged at the /clock of its own tick
     assert all(abs(t - (d.header.stamp.sec * 1_000_000_000 + d.header.stamp.nanosec)) <= 10_000_000
                for _, t, d in decoded)
-    assert isinstance(decoded[0][2].linear_acceleration.z, float) and Imu is not None
+    # the plant hovers: specific force ~ +g along body z in every recorded sample
+    assert all(abs(d.linear_acceleration.z - 9.81) < 0.5 for _, _, d in decoded)

@@ -115,6 +115,9 @@ class BagWriter:
                                "offered_qos_profiles": qos}
         self._count[topic] = 0
 
+    def has_topic(self, topic: str) -> bool:
+        return topic in self._channels
+
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         ch = self._channels[topic]
         self._w.add_message(channel_id=ch, log_time=int(log_time_ns),

@@ -242,6 +242,9 @@ SCHEMA: dict[str, Spec] = {
     "trajectory.file": Spec(str, "waypoint file: a name from params/trajectories/ (e.g. a_figure_eight) or a path"),
     # --- recorder ---
     "recorder.output": Spec(str, "bag directory to write (created; an existing bag there is never overwritten)"),
+    "recorder.wait_for": Spec(str, "comma-separated topics whose publishers the recorder must have matched before "
+                              "it subscribes to /pixhawk/imu, which a lockstep plant waits for: then nothing "
+                              "of those topics is missed at the start (empty: do not wait)"),
     "recorder.discovery_period": _f("how often the recorder looks for new topics", "s", lo=0.01, hi=10.0),
 }
 

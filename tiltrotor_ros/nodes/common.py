@@ -35,6 +35,19 @@ TOPICS = {
     "allocation_status": "/nuc/allocation_status",
 }
 
+#: Message type of each topic of the graph (the recorder subscribes to these at once, before their
+#: publishers exist, so that no early message is lost to discovery).
+TOPIC_TYPES = {
+    "clock": "rosgraph_msgs/msg/Clock", "imu": "sensor_msgs/msg/Imu", "mocap": "geometry_msgs/msg/PoseStamped",
+    "actuator_state": "tiltrotor_msgs/msg/ActuatorState", "actuator_command": "tiltrotor_msgs/msg/ActuatorCommand",
+    "ground_truth": "nav_msgs/msg/Odometry", "ground_truth_accel": "tiltrotor_msgs/msg/AccelerationEstimate",
+    "imu_bias": "sensor_msgs/msg/Imu", "plant_status": "tiltrotor_msgs/msg/PlantStatus",
+    "odometry": "nav_msgs/msg/Odometry", "acceleration": "tiltrotor_msgs/msg/AccelerationEstimate",
+    "estimator_status": "tiltrotor_msgs/msg/EstimatorStatus", "reference": "tiltrotor_msgs/msg/FullStateReference",
+    "jerk_command": "tiltrotor_msgs/msg/BodyJerk", "controller_status": "tiltrotor_msgs/msg/ControllerStatus",
+    "allocation_status": "tiltrotor_msgs/msg/AllocationStatus",
+}
+
 #: Reliable, volatile, depth 100: nothing is lost between processes on one machine in lockstep.
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)

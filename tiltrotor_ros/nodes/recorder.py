@@ -2,8 +2,13 @@
 
     python -m tiltrotor_ros.nodes.recorder --ros-args -p recorder.output:=bags/run1
 
-Discovers topics every recorder.discovery_period (wall) and subscribes to each new one with raw=True,
-so messages are stored as received (CDR), never deserialised. Log and publish times are the sim time
+Subscribes at once to the graph's own topics (nodes/common.py TOPICS, before their publishers exist,
+so no early message is lost to discovery) and to any other topic it discovers every
+recorder.discovery_period (wall), all with raw=True: messages are stored as received (CDR), never
+deserialised. A topic's channel is written on its first message, with the publishers' offered QoS.
+With recorder.wait_for the /pixhawk/imu subscription, which a lockstep plant counts before it starts,
+is made only once those topics' publishers are matched: the run cannot start before the recorder hears
+them. Log and publish times are the sim time
 of the newest /clock (the plant's time; before the first /clock: 0), so a bag replays on the run's own
 timeline (the /clock time is read from its 12 CDR bytes; no message is deserialised). Each channel's metadata carries the publishers' offered QoS profiles. SIGINT/SIGTERM finish
 the file and write metadata.yaml; a recorder that is killed leaves the chunks written so far readable.
@@ -20,7 +25,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from tiltrotor_ros.bag import BagWriter
 from tiltrotor_ros.errors import ParameterError
-from tiltrotor_ros.nodes.common import TOPICS, declare_params, load_params, run_node
+from tiltrotor_ros.nodes.common import TOPIC_TYPES, TOPICS, declare_params, load_params, run_node
 
 NAME = "recorder"
 _SKIP = {"/rosout", "/parameter_events"}
@@ -63,32 +68,53 @@ class RecorderNode(Node):
         self.bag = BagWriter(out)
         self.now_ns = 0
         self._subs = {}
+        self._types = {}
+        self._wait_for = [t.strip() for t in params["recorder.wait_for"].split(",") if t.strip()]
+        for key, topic in TOPICS.items():          # the graph's own topics: subscribed before they exist
+            if topic == TOPICS["imu"] and self._wait_for:
+                continue                           # a lockstep plant starts on it: held back, see _discover
+            self._subscribe(topic, TOPIC_TYPES[key])
         self.create_timer(params["recorder.discovery_period"], self._discover)
         self._discover()
         self.get_logger().info(f"recording every topic into {self.bag.path}")
 
+    def _subscribe(self, topic, type_name):
+        try:
+            cls = _message_class(type_name)
+        except (ImportError, AttributeError, ValueError):
+            self.get_logger().warn(f"cannot record {topic}: type {type_name} is not installed")
+            self._subs[topic] = None
+            return
+        self._types[topic] = type_name
+        clock = topic == TOPICS["clock"]
+        self._subs[topic] = self.create_subscription(
+            cls, topic, lambda data, t=topic, c=clock: self._on_message(t, data, c), RECORD_QOS, raw=True)
+
     def _discover(self):
+        imu = TOPICS["imu"]
+        if imu not in self._subs:
+            pending = [t for t in self._wait_for if t not in self._subs or self._subs[t] is None
+                       or self._subs[t].get_publisher_count() == 0]
+            if pending:
+                return
+            self.get_logger().info("every awaited publisher is matched; recording /pixhawk/imu (the plant may start)")
+            self._subscribe(imu, TOPIC_TYPES["imu"])
         for topic, types in self.get_topic_names_and_types():
-            if topic in self._subs or topic in _SKIP or len(types) != 1:
-                continue
-            type_name = types[0]
-            try:
-                cls = _message_class(type_name)
-            except (ImportError, AttributeError, ValueError):
-                self.get_logger().warn(f"cannot record {topic}: type {type_name} is not installed")
-                self._subs[topic] = None
-                continue
-            qos = [_qos_dict(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
-            self.bag.add_topic(topic, type_name, qos)
-            clock = topic == TOPICS["clock"]
-            self._subs[topic] = self.create_subscription(
-                cls, topic, lambda data, t=topic, c=clock: self._on_message(t, data, c), RECORD_QOS, raw=True)
+            if topic not in self._subs and topic not in _SKIP and len(types) == 1:
+                self._subscribe(topic, types[0])
 
     def _on_message(self, topic, data: bytes, is_clock: bool):
         if is_clock:
             self.now_ns = _clock_ns(data)
-        if not self.bag.closed:
-            self.bag.write(topic, data, self.now_ns)
+        if self.bag.closed:
+            return
+        if not self.bag.has_topic(topic):          # the channel is made with the publishers' offered QoS
+            try:
+                qos = [_qos_dict(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
+            except Exception:                      # the context is going down (a signal): no QoS to say
+                qos = []
+            self.bag.add_topic(topic, self._types[topic], qos)
+        self.bag.write(topic, data, self.now_ns)
 
     def destroy_node(self):
         self.bag.close()

@@ -139,7 +139,12 @@ def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = N
     common = [a for f in params_files for a in ("--params-file", str(f))]
     common += ["-p", f"sim.seed:={seed}", "-p", f"sim.initial.position:={_fmt(r0.p)}",
                "-p", f"sim.initial.rpy_deg:={_fmt(rpy0)}", "-p", f"sim.lockstep:={'false' if realtime else 'true'}"]
-    nodes = {"recorder": ["-p", f"recorder.output:={out / 'bag'}"],
+    nuc = ["odometry", "acceleration", "estimator_status", "reference", "jerk_command", "controller_status",
+           "allocation_status", "actuator_command"]
+    from tiltrotor_ros.nodes.common import TOPICS
+
+    nodes = {"recorder": ["-p", f"recorder.output:={out / 'bag'}",
+                          "-p", "recorder.wait_for:=" + ",".join(TOPICS[k] for k in nuc)],
              "estimator": [],
              "controller": ["-p", f"controller.type:={controller}", "-p", "controller.wait_for_reference:=true"],
              "allocator": ["-p", f"allocation.singularity_bias:={'true' if singularity else 'false'}",
