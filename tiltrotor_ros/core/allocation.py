@@ -136,7 +136,7 @@ class DifferentialAllocator:
         self._unwinding[:] = False
         self.wrench_intended = self.v.wrench(self.omega, self.alpha)
 
-    def target(self):
+    def target(self, wrench=None):
         """Null-space targets at the current command: (w* (12,), alpha* (6,), unwinding mask (6,), bias on).
 
         Arms wound beyond +-pi (with unwinding on) take alpha* in (-pi, pi] and their rotors w_min, so
@@ -144,7 +144,7 @@ class DifferentialAllocator:
         section 6.4); the others take the optimum on the turn they are on.
         """
         v = self.v
-        wrench = v.wrench(self.omega, self.alpha)
+        wrench = v.wrench(self.omega, self.alpha) if wrench is None else wrench
         w_star, a_star = v.allocate(wrench)
         bias_on = False
         if self.bias:
@@ -199,13 +199,13 @@ class DifferentialAllocator:
             return np.zeros_like(delta)
         return delta * (speed / max(big, speed * dt))
 
-    def preferred_rates(self, dt):
+    def preferred_rates(self, dt, wrench=None):
         """u* of eq. (36): toward the targets at v_omega / v_alpha. The direction of (x* - x) is kept
         (scaled so that its largest entry moves at v) rather than taking the sign of each entry: a
         per-entry sign can point straight out of the null space and stall (measured: four wound arms
         stopped at 6.2 rad)."""
         v = self.v
-        w_t, a_t, unwind, bias_on = self.target()
+        w_t, a_t, unwind, bias_on = self.target(wrench)
         u = np.zeros(v.n_rotors + v.n_arms)
         # while arms unwind, only they move in the null space: the efficient-configuration targets of
         # the others belong to the configuration after the unwinding and would fight it
@@ -223,11 +223,12 @@ class DifferentialAllocator:
         v = self.v
         # the intended wrench integrates the requests; a finite step along the (linear) rates misses it
         # at second order, and k_wrench pulls the commanded wrench back so that the misses do not add up
-        correction = self.k_wrench * (self.wrench_intended - v.wrench(self.omega, self.alpha))
+        current = v.wrench(self.omega, self.alpha)       # once per tick: also the null-space tasks' input
+        correction = self.k_wrench * (self.wrench_intended - current)
         self.wrench_intended = self.wrench_intended + wd * dt
         wd = wd + correction
         A_t = differential_matrix(v, self.omega, self.alpha)
-        u_star, unwinding, bias_on = self.preferred_rates(dt)
+        u_star, unwinding, bias_on = self.preferred_rates(dt, current)
         AW = A_t * self._W_inv
         M, rhs = AW @ A_t.T, wd - A_t @ u_star
         try:

@@ -111,9 +111,9 @@ class EstimatorNode(Node):
 
     def _check_waiting(self):
         if self._pending_since is not None and time.monotonic() - self._pending_since > self.wait_s:
-            self.get_logger().warn("lockstep: the mocap pose due with this IMU sample did not come; going on "
-                                   "without it", throttle_duration_sec=1.0)
             self._drain(force=True)
+            self.get_logger().warn(f"lockstep: the mocap pose due with an IMU sample did not come; went on without "
+                                   f"it ({self.missed_poses} so far)", throttle_duration_sec=1.0)
 
     # ------------------------------------------------------------------ output
     def _process(self, msg: Imu):

@@ -117,7 +117,6 @@ def plot(out: Path, series, msgs, title):
 
 def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = None, realtime=False,
                 singularity=True, unwinding=True, params_files=(), progress=True) -> dict:
-    from geometry_msgs.msg import Point  # noqa: F401  (message package present)
     from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus, FullStateReference
     from tiltrotor_ros.core import params as P
     from tiltrotor_ros.core.trajectory import check_feasible, load_trajectory
