@@ -1,6 +1,9 @@
 """Problem (19) by pseudospectral collocation (tiltrotor_ros/core/fasthex_ocp.py), checked independently.
 
 - LGL nodes, weights and differentiation matrix against numpy's Legendre module and exact polynomials;
+  Radau nodes by the degree of exactness that defines them;
+- the multi-segment Radau transcription: per-segment defects with numpy, the input integrated segment by
+  segment and across the whole run, adaptive refinement of the paper's flight down to micrometres;
 - collocation defects recomputed with the numpy dynamics (FastHex.dynamics), not the CasADi graph;
 - the optimal input integrated with scipy's DOP853 reproduces the collocated states and the end state;
 - the NLP cost against the energy (15) of the interpolated rotor-speed history (numpy e i);
@@ -9,6 +12,7 @@
 """
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -41,6 +45,35 @@ def test_lgl_nodes_weights_and_differentiation(n):
     np.testing.assert_allclose(ocp.interpolate(x, np.cos(x), xi), np.cos(xi), atol=1e-12 if n > 15 else 1e-4)
 
 
+@pytest.mark.parametrize("n", [1, 3, 8, 12])
+def test_lgr_nodes_are_the_radau_rule(n):
+    """n nodes with +1 fixed and a rule exact to degree 2n - 2: the 2n - 1 moment conditions on n - 1
+    free nodes and n weights determine the (flipped) Gauss-Radau rule uniquely."""
+    x, w = ocp.lgr_nodes(n)
+    assert x.size == n and x[-1] == 1.0 and np.all(np.diff(x) > 0) and x[0] > -1.0
+    for k in range(2 * n - 1):
+        exact = (1 - (-1) ** (k + 1)) / (k + 1)
+        assert np.sum(w * x ** k) == pytest.approx(exact, abs=1e-12)
+    D = ocp.differentiation_matrix(np.concatenate([[-1.0], x]))
+    xs = np.concatenate([[-1.0], x])
+    np.testing.assert_allclose(D @ xs ** n, n * xs ** (n - 1), atol=1e-9 * n ** 2)
+
+
+def test_radau_mesh_validation_and_split():
+    m = ocp.RadauMesh((0.0, 0.5, 1.0), 4)
+    assert m.segments == 2 and m.n == 8
+    assert m.split([1]).edges == (0.0, 0.5, 0.75, 1.0)
+    g = ocp.RadauMesh.graded(15.0, first=0.005, ratio=2.0, uniform=8)
+    d = np.diff(np.asarray(g.edges) * 15.0)
+    assert d[0] == pytest.approx(0.005) and d[-1] == pytest.approx(0.005) and d.max() < 1.0
+    with pytest.raises(ParameterError, match="increase strictly from 0 to 1"):
+        ocp.RadauMesh((0.0, 0.6, 0.4, 1.0))
+    with pytest.raises(ParameterError, match="degree"):
+        ocp.RadauMesh((0.0, 1.0), 0)
+    with pytest.raises(ValueError, match="RadauMesh"):
+        ocp.solve(FastHex(load_params()), ocp.OcpProblem.paper(FastHex(load_params()), 0.0, 0.0), 20, scheme="radau")
+
+
 # ---------------------------------------------------------------------------------- solutions
 def numpy_defects(model, sol):
     """D X - T/2 f(X, U) with the numpy model (independent of the CasADi expressions)."""
@@ -50,7 +83,7 @@ def numpy_defects(model, sol):
     return D @ sol.X - sol.duration / 2 * f
 
 
-@pytest.fixture(scope="module", params=ocp.SCHEMES)
+@pytest.fixture(scope="module", params=("lgl", "lg"))
 def hover_to_target(hexa, request):
     """Section IV's flight (origin -> [4, 6, 8] m, 45 deg yaw, 15 s) starting and ending at the hover
     speed: a smooth optimum that 30 nodes resolve."""
@@ -118,6 +151,97 @@ def test_paper_boundary_states_solution_integrates_to_the_target(hexa):
     assert np.abs(end[[1, 3, 5]]).max() < 0.05                             # m/s (0.02 here)
 
 
+def numpy_segment_defects(model, sol):
+    """Per segment: D X_support - h/2 f(X, U) at the collocation points, with the numpy model."""
+    F = model.allocation(sol.alpha, sol.beta)
+    out = []
+    for k in range(len(sol.edges) - 1):
+        sup, Xk, Uk = sol.segment(k)
+        h = sol.edges[k + 1] - sol.edges[k]
+        f = np.array([model.dynamics(x, u, F[:3], F[3:]) for x, u in zip(Xk[1:], Uk)])
+        out.append(ocp.differentiation_matrix(sup)[1:] @ Xk - h / 2 * f)
+    return np.concatenate(out)
+
+
+def test_radau_solution_satisfies_dynamics_and_reaches_the_target(hexa):
+    """The hover-to-target flight on a graded Radau mesh: numpy defects, the ODE segment by segment and
+    over the whole run (the state carried across the segments' edges), the energy of the history."""
+    wh = hexa.hover_speed_level()
+    pb = ocp.OcpProblem.paper(hexa, 0.0, 0.0)
+    pb.x0[12:] = wh
+    pb.xf[12:] = wh
+    mesh = ocp.RadauMesh.graded(pb.duration, uniform=3, degree=6)     # even this flight's ends are steep
+    s = ocp.solve(hexa, pb, mesh)
+    n = mesh.segments * 6
+    assert s.converged and s.scheme == "radau" and s.n == n and s.X.shape == (n + 1, 18) and s.U.shape == (n + 1, 6)
+    assert np.abs(numpy_segment_defects(hexa, s) / ocp.STATE_SCALE).max() < 1e-7
+    np.testing.assert_allclose(s.X[[0, -1]], np.stack([pb.x0, pb.xf]), atol=1e-12)
+    assert ocp.segment_errors(hexa, s).max() < 1e-7
+    tm = np.linspace(0.0, pb.duration, 97)
+    _, Xode = ocp.simulate(hexa, s, tm)
+    Xpoly, _ = s.at(tm)
+    assert np.max(np.linalg.norm(Xode[:, [0, 2, 4]] - Xpoly[:, [0, 2, 4]], axis=1)) < 1e-3        # m
+    assert np.linalg.norm(Xode[-1, [0, 2, 4]] - pb.xf[[0, 2, 4]]) < 1e-3
+    tf = np.linspace(0, pb.duration, 20001)
+    Xf, Uf = s.at(tf)
+    assert s.energy_J == pytest.approx(hexa.energy(tf, Xf[:, 12:], Uf), rel=2e-4)
+    # the Radau optimum and the global Legendre-Gauss one are the same flight
+    lg = ocp.solve_mesh(hexa, pb, (20, 30), scheme="lg")[-1]
+    assert s.energy_J == pytest.approx(lg.energy_J, rel=1e-4)
+
+
+def test_refinement_resolves_the_paper_flight(hexa, tmp_path):
+    """The paper's (0, 0) flight (20 ms spin-down from 356 rad/s at both ends): adaptive Radau
+    refinement from the 20-node Gauss solution ends with every segment within 1e-6 and the optimal input,
+    flown open loop for 15 s, reaching the target to a millimetre. The converged energy lies above the
+    60-node global polynomial's (which under-resolves the ends)."""
+    pb = ocp.OcpProblem.paper(hexa, 0.0, 0.0)
+    lg = ocp.solve_mesh(hexa, pb, (20,))[-1]
+    coarse = ocp.RadauMesh.graded(pb.duration, first=0.04, uniform=3, degree=5)   # 40 ms: too coarse at the ends
+    sols = ocp.refine(hexa, pb, lg, coarse, tol=1e-6)
+    s = sols[-1]
+    assert len(sols) >= 2 and s.converged and s.max_segment_error <= 1e-6 < sols[0].max_segment_error
+    assert np.abs(numpy_segment_defects(hexa, s) / ocp.STATE_SCALE).max() < 1e-6
+    # each refined level bisects exactly the segments that were out of tolerance (the ends' here)
+    for prev, nxt in zip(sols, sols[1:]):
+        bad = np.flatnonzero(ocp.segment_errors(hexa, prev) > 1e-6)
+        assert bad.size
+        np.testing.assert_allclose(nxt.mesh.edges, prev.mesh.split(bad).edges, rtol=0, atol=1e-12)
+    assert min(sols[1].mesh.edges[1], 1 - sols[1].mesh.edges[-2]) * pb.duration < 0.04
+    _, (end,) = ocp.simulate(hexa, s, [pb.duration])
+    assert np.linalg.norm(end[[0, 2, 4]] - pb.xf[[0, 2, 4]]) < 1e-3 and np.abs(end[[1, 3, 5]]).max() < 1e-3
+    assert abs(end[10] - math.pi / 4) < 1e-4 and np.abs(end[12:] - pb.xf[12:]).max() < 1e-2
+    tf = np.linspace(0, pb.duration, 150001)
+    Xf, Uf = s.at(tf)
+    assert s.energy_J == pytest.approx(hexa.energy(tf, Xf[:, 12:], Uf), rel=1e-4)
+    lg60 = ocp.solve_mesh(hexa, pb, (20, 40, 60))[-1]
+    assert lg60.energy_J < s.energy_J
+    s.save_npz(tmp_path / "s.npz")
+    back = ocp.Solution.load_npz(tmp_path / "s.npz")
+    np.testing.assert_array_equal(back.at(tf[::1000])[1], s.at(tf[::1000])[1])
+
+
+def test_refinement_drops_a_level_that_leaves_the_basin(hexa, monkeypatch):
+    """A refined level that costs 1 % more than its parent went to another local optimum: refine reports
+    it, drops it and answers with the parent (the solver is made to do so on the second level here)."""
+    pb = ocp.OcpProblem.paper(hexa, 0.0, 0.0)
+    lg = ocp.solve_mesh(hexa, pb, (20,))[-1]
+    real, calls, seen = ocp.solve, [], []
+
+    def solve_then_jump(*a, **k):
+        s = real(*a, **k)
+        calls.append(s)
+        if len(calls) == 2:
+            s.energy_J *= 1.01
+        return s
+
+    monkeypatch.setattr(ocp, "solve", solve_then_jump)
+    coarse = ocp.RadauMesh.graded(pb.duration, first=0.04, uniform=3, degree=5)
+    sols = ocp.refine(hexa, pb, lg, coarse, tol=1e-6, progress=seen.append)
+    assert len(calls) == 2 and sols == [calls[0]] and seen[-1] is calls[1]
+    assert "left the previous level's optimum" in calls[1].message and calls[0].max_segment_error > 1e-6
+
+
 # ---------------------------------------------------------------------------------- no solution
 def test_boundary_speeds_outside_the_bounds_are_infeasible_without_a_solve(hexa):
     pb = ocp.OcpProblem.paper(hexa, 0.0, 0.0, w_max=300.0)     # w(t0) = 356 rad/s > w_max
@@ -179,3 +303,60 @@ def test_sweep_writes_one_line_per_solve_and_resumes(tmp_path):
     assert redone[0]["start"] == "warm" and redone[0]["energy_kJ"] == pytest.approx(first[1.0]["energy_kJ"], rel=1e-6)
     summary = json.loads((out / "sweep.json").read_text())
     assert summary["figures"]["n_converged"] == 3
+    # every optimum was flown open loop; its end error is in the summary and decides "flyable"
+    checks = [json.loads(x) for x in (out / "checks.jsonl").read_text().splitlines()]
+    assert {c["alpha_deg"] for c in checks} == {-1.0, 0.0, 1.0} and summary["figures"]["n_checked"] == 3
+    errs = {p["alpha_deg"]: p["ode_end_position_error_m"] for p in summary["points"]}
+    assert all(math.isfinite(e) for e in errs.values())
+    assert summary["figures"]["n_flyable"] == sum(e <= tool.FLYABLE_M for e in errs.values())
+
+
+def _children(pid: int) -> list[int]:
+    """The multiprocessing workers among pid's children (not its resource tracker)."""
+    kids = [int(c) for c in open(f"/proc/{pid}/task/{pid}/children").read().split()]
+    return [k for k in kids if b"spawn_main" in open(f"/proc/{k}/cmdline", "rb").read()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
+def test_sweep_workers_do_not_outlive_their_parent(tmp_path, how):
+    """A sweep killed mid-solve (kill PID, or kill -9) leaves no worker solving on as an orphan (each
+    worker's chain of 60-node solves takes longer than the 8 s of this test); after SIGTERM it says how to
+    resume."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "tiltrotor_ros.tools.fasthex", "sweep", "--out", str(out), "--alpha-min", "-50",
+           "--alpha-max", "50", "--step-deg", "25", "--n", "60", "--no-critical", "--no-plot", "--no-polish",
+           "--no-check"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and len(_children(p.pid)) < 2:
+            assert p.poll() is None, p.communicate()
+            time.sleep(0.1)
+        time.sleep(4.0)                                   # the workers are building or solving now
+        workers = _children(p.pid)
+        assert len(workers) == 2 and all(_alive(w) for w in workers)
+        p.send_signal(getattr(signal, how))
+        _, err = p.communicate(timeout=30)
+        deadline = time.monotonic() + 4
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.1)
+        assert not any(_alive(w) for w in workers), f"{how}: workers still running after their parent ended"
+    finally:
+        if p.poll() is None:
+            p.kill()
+        for w in _children(p.pid) if p.poll() is None else []:
+            os.kill(w, 9)
+    if how == "SIGTERM":
+        assert p.returncode == 130 and "to resume" in err

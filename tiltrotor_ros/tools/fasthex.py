@@ -220,32 +220,83 @@ def energy(args) -> int:
 
         levels = ocp.solve_mesh(model, problem, meshes, scheme=args.scheme, progress=progress)
         final = levels[-1]
-        tag = f"alpha{a_deg:+08.4f}_beta{b_deg:+08.4f}_{args.scheme}"
+        tag = f"alpha{a_deg:+08.4f}_beta{b_deg:+08.4f}"
         for s in levels:
             if np.all(np.isfinite(s.X)):
-                s.save_npz(out / f"trajectory_{tag}_n{s.n}.npz")
+                s.save_npz(out / f"trajectory_{tag}_{args.scheme}_n{s.n}.npz")
         if np.all(np.isfinite(final.X)):
-            final.save_csv(out / f"trajectory_{tag}_n{final.n}.csv")
+            final.save_csv(out / f"trajectory_{tag}_{args.scheme}_n{final.n}.csv")
         checks = _check_solution(model, final, problem) if final.converged else {}
         if checks:
             print(f"  check: ODE from the optimal input: end position error {checks['ode_end_position_error_m']:.3g} m, "
                   f"max position error at the nodes {checks['ode_max_position_error_m']:.3g} m; energy (15) on a fine "
                   f"grid {checks['energy_eq15_fine_J'] / 1000:.4f} kJ")
+        refined = None
+        if args.refine:
+            refined = _refine_case(model, problem, levels, args, out, tag, target)
         results.append(dict(alpha_deg=a_deg, beta_deg=b_deg, paper_energy_kJ=target,
                             energy_kJ=final.energy_J / 1000.0, n_collocation=final.n, solve_time_s=final.solve_time_s,
                             converged=final.converged, status=final.status,
                             difference_to_paper_percent=(100.0 * (final.energy_J / 1000.0 - target) / target
                                                          if target and final.converged else None),
-                            levels=[s.summary() for s in levels], checks=checks))
+                            levels=[s.summary() for s in levels], checks=checks,
+                            refined=refined[0] if refined else None))
+        if refined and refined[1].converged:
+            final = refined[1]
         sols[(a_deg, b_deg)] = final
     rep = dict(convention=p.coefficient_speed_unit, params_file=p.source, mesh=list(meshes),
+               refine=dict(tol=args.tol, rounds=args.rounds, scheme="radau", transcription="multi-segment "
+                           "Legendre-Gauss-Radau collocation, segments bisected until each segment's input, integrated "
+                           "by DOP853 from the segment's start state, ends within tol of the collocated end state "
+                           "(scaled variables)") if args.refine else None,
                scheme=args.scheme, transcription={"lgl": "Legendre-Gauss-Lobatto", "lg": "Legendre-Gauss"}[args.scheme]
                + " pseudospectral collocation, CasADi + IPOPT (MUMPS)",
                hover=hover, cases=results, machine=dict(cpus=os.cpu_count()))
     write_json(out / "energy.json", _clean(rep))
     if not args.no_plot:
         _plot_fig6_abc(out, sols)
-    return 0 if all(r["converged"] for r in results) else 1
+    ok = all(r["converged"] and (r["refined"] is None or r["refined"]["converged"]) for r in results)
+    return 0 if ok else 1
+
+
+def _refine_case(model, problem, levels, args, out: Path, tag: str, target):
+    """The converged solve of one case: adaptive Radau refinement started from the first converged
+    level (the coarse global polynomial is a smooth guess; a finer one's end oscillations are not)."""
+    guess = next((s for s in levels if s.converged), None)
+    print(f"  refine (radau, tol {args.tol:g}) from the {guess.n if guess else 'paper'}"
+          f"{'-node solution' if guess else ' guess'}:", flush=True)
+    t_start = time.perf_counter()
+
+    def progress(s):
+        print(f"    {s.mesh.segments:3d} segments x {s.degree} = {s.n:4d} points: {s.status:15s} "
+              f"E = {s.energy_J / 1000:.5f} kJ, max segment error {s.max_segment_error:.2g}, {s.iterations:4d} "
+              f"iterations, solve {s.solve_time_s:.1f} s (+ build {s.build_time_s:.1f} s)"
+              + (f"\n      {s.message}" if s.message else ""), flush=True)
+
+    rounds = ocp.refine(model, problem, guess, tol=args.tol, rounds=args.rounds, progress=progress)
+    best = rounds[-1]
+    within = best.converged and best.max_segment_error <= args.tol
+    if np.all(np.isfinite(best.X)):
+        best.save_npz(out / f"trajectory_{tag}_radau_n{best.n}.npz")
+        best.save_csv(out / f"trajectory_{tag}_radau_n{best.n}.csv")
+    checks = _check_solution(model, best, problem) if best.converged else {}
+    if checks:
+        print(f"    check: ODE from the optimal input: end position error {checks['ode_end_position_error_m']:.3g} m; "
+              f"energy (15) on a fine grid {checks['energy_eq15_fine_J'] / 1000:.5f} kJ", flush=True)
+    X = best.X
+    motion = dict(max_abs_roll_deg=float(np.degrees(np.abs(X[:, 6]).max())),
+                  max_abs_pitch_deg=float(np.degrees(np.abs(X[:, 8]).max())),
+                  yaw_range_deg=[float(np.degrees(X[:, 10].min())), float(np.degrees(X[:, 10].max()))]) \
+        if np.all(np.isfinite(X)) else {}
+    rep = dict(energy_kJ=best.energy_J / 1000.0, converged=bool(best.converged and within), status=best.status
+               if within or not best.converged else "not_within_tol", segments=best.mesh.segments, degree=best.degree,
+               n_collocation=best.n, max_segment_error=best.max_segment_error,
+               solve_time_s=sum(s.solve_time_s for s in rounds), build_time_s=sum(s.build_time_s for s in rounds),
+               wall_time_s=time.perf_counter() - t_start,
+               difference_to_paper_percent=(100.0 * (best.energy_J / 1000.0 - target) / target
+                                            if target and best.converged else None),
+               rounds=[s.summary() for s in rounds], checks=checks, motion=motion)
+    return rep, best
 
 
 def _plot_fig6_abc(out: Path, sols: dict):
@@ -299,9 +350,26 @@ def _key(alpha_deg: float) -> str:
     return f"{alpha_deg:+09.4f}"
 
 
+def _exit_with_parent() -> None:
+    """In a worker: end this process when the sweep's parent is gone (killed with SIGKILL, say), instead
+    of solving on as an orphan. A daemon thread polls the parent PID every second."""
+    import threading
+
+    parent = os.getppid()
+
+    def watch():
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(3)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def _sweep_worker(wid: int, chain: list, done: dict, params_file, speed_unit, n: int, beta_deg: float, out: str,
                   cold_mesh: tuple, scheme: str, queue):
     """Walk ``chain`` (alpha in deg, ordered outward), warm-starting each solve from the last converged one."""
+    _exit_with_parent()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
         model = FastHex(load_params(params_file, **({"coefficient_speed_unit": speed_unit} if speed_unit else {})))
@@ -319,14 +387,14 @@ def _sweep_worker(wid: int, chain: list, done: dict, params_file, speed_unit, n:
             t0 = time.perf_counter()
             start, warm_from = "cold", None
             if last is not None:
-                sol = ocp.solve(model, problem, n, last, scheme=scheme, ipopt=ocp.WARM_IPOPT)
+                sol = _warm_solve(model, problem, n, last, scheme)
                 start, warm_from = "warm", math.degrees(last.alpha)
                 if not sol.converged:              # try again from the paper's guess with mesh refinement
-                    retry = ocp.solve_mesh(model, problem, tuple(m for m in cold_mesh if m < n) + (n,), scheme=scheme)[-1]
+                    retry = _cold_solve(model, problem, n, cold_mesh, scheme)
                     if retry.converged or not math.isfinite(sol.energy_J):
                         sol, start, warm_from = retry, "cold_retry", None
             else:
-                sol = ocp.solve_mesh(model, problem, tuple(m for m in cold_mesh if m < n) + (n,), scheme=scheme)[-1]
+                sol = _cold_solve(model, problem, n, cold_mesh, scheme)
             wall = time.perf_counter() - t0
             f = traj / f"alpha{k}.npz"
             if np.all(np.isfinite(sol.X)):
@@ -344,6 +412,29 @@ def _sweep_worker(wid: int, chain: list, done: dict, params_file, speed_unit, n:
     queue.put(("done", wid))
 
 
+#: The sweep's "radau" scheme: refinement tolerance (the energy command's default) and IPOPT's wall-time
+#: limit per solve (a tumbling optimum can take minutes; a solve past the limit is "iteration_limit").
+SWEEP_TOL = 1e-6
+SWEEP_RADAU_IPOPT = {"max_wall_time": 900.0}
+
+
+def _cold_solve(model, problem, n, cold_mesh, scheme):
+    """A solve from the paper's guess: node counts cold_mesh then n; "radau": refinement from the
+    20-node Gauss solution."""
+    if scheme == "radau":
+        lg = ocp.solve_mesh(model, problem, (20,), scheme="lg")[-1]
+        return ocp.refine(model, problem, lg if lg.converged else None, tol=SWEEP_TOL, ipopt=SWEEP_RADAU_IPOPT)[-1]
+    return ocp.solve_mesh(model, problem, tuple(m for m in cold_mesh if m < n) + (n,), scheme=scheme)[-1]
+
+
+def _warm_solve(model, problem, n, guess: ocp.Solution, scheme):
+    """A solve from a neighbouring optimum ("radau": refinement starting on the neighbour's mesh)."""
+    if scheme == "radau":
+        return ocp.refine(model, problem, guess, guess.mesh, tol=SWEEP_TOL,
+                          ipopt={**SWEEP_RADAU_IPOPT, **ocp.WARM_IPOPT})[-1]
+    return ocp.solve(model, problem, n, guess, scheme=scheme, ipopt=ocp.WARM_IPOPT)
+
+
 def _save_atomic(sol: ocp.Solution, f: Path) -> None:
     tmp = f.with_name(f".{f.stem}.tmp.npz")
     sol.save_npz(tmp)
@@ -355,6 +446,7 @@ def _polish_worker(wid: int, chain: list, done: dict, polished: set, params_file
     """Second pass over ``chain`` (outward): re-solve each alpha warm-started from its mirror -alpha and from
     its (already polished) inner neighbour, and keep the lowest-energy converged solution. The problem is
     not convex: a chain of warm starts can stay on a family of local optima that the other side left."""
+    _exit_with_parent()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
         model = FastHex(load_params(params_file, **({"coefficient_speed_unit": speed_unit} if speed_unit else {})))
@@ -380,7 +472,7 @@ def _polish_worker(wid: int, chain: list, done: dict, polished: set, params_file
                 guess = ocp.Solution.load_npz(g)
                 if not guess.converged:
                     continue
-                sol = ocp.solve(model, problem, n, guess, scheme=scheme, ipopt=ocp.WARM_IPOPT)
+                sol = _warm_solve(model, problem, n, guess, scheme)
                 tried.append(dict(from_deg=guess_deg(src), status=sol.status,
                                   energy_kJ=sol.energy_J / 1000.0 if sol.converged else None,
                                   solve_time_s=sol.solve_time_s))
@@ -435,8 +527,15 @@ def _run_phase(label: str, target, worker_args: list, jsonl: Path, done: dict, n
     line each, flushed), print progress. Returns 0, 1 on a worker error, 130 when interrupted."""
     import multiprocessing as mp
 
+    import signal
+
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
+
+    def _terminated(signum, frame):     # kill PID / a CI timeout: the same clean stop as Ctrl-C
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, _terminated)
     procs = [ctx.Process(target=target, args=tuple(a) + (queue,), daemon=True) for a in worker_args]
     for p_ in procs:
         p_.start()
@@ -477,6 +576,8 @@ def _run_phase(label: str, target, worker_args: list, jsonl: Path, done: dict, n
         for p_ in procs:
             p_.terminate()
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     for p_ in procs:
         p_.join()
     if errors:
@@ -538,7 +639,8 @@ def sweep(args) -> int:
                 return rc
     wall = time.perf_counter() - t_start
     first, _ = _read_passes(jsonl)
-    rep = _sweep_summary(model, alphas, done, args)
+    checks = _check_sweep(out, alphas, done, args) if args.check else {}
+    rep = _sweep_summary(model, alphas, done, args, checks)
     rep["figures_pass1"] = _sweep_summary(model, alphas, first, args)["figures"]
     rep.update(wall_time_s_this_run=wall, wall_time_s_pass1_this_run=t_pass1,
                wall_time_s_pass1_solves_sum=sum(r.get("wall_time_s", 0.0) for r in first.values()),
@@ -550,12 +652,79 @@ def sweep(args) -> int:
           f"mean |dE| per 1 deg step {s['mean_abs_step_J_per_deg']:.1f} J (paper 70.5); E(3.4785 deg) = "
           f"{s['case4_energy_kJ']} kJ (paper 1.7191); alpha = -86.5215 deg: {s['case31_status']}"
           f"{'' if s['case31_energy_kJ'] is None else ', %.4f kJ' % s['case31_energy_kJ']}")
+    if checks:
+        fl = s["flyable"]
+        print(f"open-loop check: {s['n_flyable']} of {s['n_checked']} optima end within {FLYABLE_M} m of the target"
+              + (f"; on those: minimum {fl['min_energy_kJ']:.4f} kJ at {fl['min_alpha_deg']:g} deg, mean |dE| per "
+                 f"1 deg step {fl['mean_abs_step_J_per_deg']} J over {fl['n_steps']} steps" if s["n_flyable"] else ""))
     if not args.no_plot:
-        _plot_sweep(out, alphas, done, model, first)
+        _plot_sweep(out, alphas, done, model, first, args.step_deg)
     return 0
 
 
-def _sweep_summary(model, alphas, done, args) -> dict:
+#: An optimum counts as flyable when its input, integrated open loop (DOP853) for the whole flight, ends
+#: within this distance of the target (about 1 % of the 11.7 m flight).
+FLYABLE_M = 0.1
+
+
+def _check_one(job):
+    """Worker: integrate one sweep optimum's input; (key, check dict)."""
+    key, file, params_file, speed_unit = job
+    model = FastHex(load_params(params_file, **({"coefficient_speed_unit": speed_unit} if speed_unit else {})))
+    sol = ocp.Solution.load_npz(file)
+    x0, xf = model.p.mission.boundary_states()
+    t0 = time.perf_counter()
+    try:
+        _, (end,) = ocp.simulate(model, sol, [sol.tf])
+        err = float(np.linalg.norm(end[[0, 2, 4]] - xf[[0, 2, 4]]))
+    except RuntimeError as e:          # the integration itself failed (blew up): not flyable
+        err, end = float("inf"), None
+        print(f"  alpha = {key}: {e}", flush=True)
+    tf = np.linspace(sol.t0, sol.tf, 30001)
+    X, U = sol.at(tf)
+    return key, dict(ode_end_position_error_m=err, energy_eq15_fine_kJ=model.energy(tf, X[:, 12:], U) / 1000.0,
+                     check_time_s=time.perf_counter() - t0)
+
+
+def _check_sweep(out: Path, alphas, done, args) -> dict:
+    """Fly every converged optimum open loop (resumable: checks.jsonl, one line per optimum and file)."""
+    from multiprocessing import get_context
+
+    path = out / "checks.jsonl"
+    checks = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError:
+                continue                 # a line cut by an interruption
+            checks[(r["key"], r["file"], r["energy_kJ"])] = r
+    jobs, have = [], {}
+    for a in alphas:
+        r = done.get(_key(a))
+        if not (r and r.get("converged") and r.get("file")):
+            continue
+        ident = (_key(a), r["file"], r["energy_kJ"])
+        if ident in checks:
+            have[_key(a)] = checks[ident]
+        else:
+            jobs.append((_key(a), str(out / r["file"]), args.params, args.speed_unit))
+    if jobs:
+        print(f"open-loop check: {len(jobs)} optima to integrate ({len(have)} already checked)", flush=True)
+        t0 = time.perf_counter()
+        with get_context("spawn").Pool(args.workers) as pool, path.open("a") as f:
+            for i, (key, c) in enumerate(pool.imap_unordered(_check_one, jobs), 1):
+                r = done[key]
+                rec = dict(key=key, file=r["file"], energy_kJ=r["energy_kJ"], alpha_deg=r["alpha_deg"], **c)
+                f.write(json.dumps(_clean(rec)) + "\n")
+                f.flush()
+                have[key] = rec
+                if i % 10 == 0 or i == len(jobs):
+                    print(f"  checked {i}/{len(jobs)} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    return have
+
+
+def _sweep_summary(model, alphas, done, args, checks=None) -> dict:
     rows = [done[_key(a)] for a in alphas if _key(a) in done]
     conv = [r for r in rows if r.get("converged")]
     ints = sorted([r for r in conv if abs(r["alpha_deg"] - round(r["alpha_deg"])) < 1e-9], key=lambda r: r["alpha_deg"])
@@ -588,19 +757,38 @@ def _sweep_summary(model, alphas, done, args) -> dict:
         d = np.array([abs(a - b) / min(a, b) for _, a, b in sym])
         fig["symmetry_max_relative_difference"] = float(d.max())
         fig["symmetry_median_relative_difference"] = float(np.median(d))
+    if checks:
+        for r in rows:
+            c = checks.get(_key(r["alpha_deg"]))
+            if c:
+                r.update(ode_end_position_error_m=c["ode_end_position_error_m"],
+                         energy_eq15_fine_kJ=c["energy_eq15_fine_kJ"])
+        fly = {r["alpha_deg"]: r for r in conv if r.get("ode_end_position_error_m", math.inf) <= FLYABLE_M}
+        fint = sorted((r for r in fly.values() if abs(r["alpha_deg"] - round(r["alpha_deg"])) < 1e-9),
+                      key=lambda r: r["alpha_deg"])
+        fsteps = [abs(b["energy_kJ"] - a["energy_kJ"]) * 1000.0 for a, b in zip(fint, fint[1:])
+                  if abs(b["alpha_deg"] - a["alpha_deg"] - args.step_deg) < 1e-9]
+        fbest = min(fly.values(), key=lambda r: r["energy_kJ"]) if fly else None
+        fig.update(n_checked=len(checks), n_flyable=len(fly), flyable_threshold_m=FLYABLE_M,
+                   flyable=dict(min_energy_kJ=fbest["energy_kJ"] if fbest else None,
+                                min_alpha_deg=fbest["alpha_deg"] if fbest else None,
+                                mean_abs_step_J_per_deg=float(np.mean(fsteps)) / args.step_deg if fsteps else None,
+                                n_steps=len(fsteps),
+                                alpha_deg=sorted(fly)))
     times = [r["solve_time_s"] for r in rows]
     fig.update(n_points=len(alphas), n_done=len(rows), n_converged=len(conv),
                not_converged=[dict(alpha_deg=r["alpha_deg"], status=r["status"]) for r in rows if not r.get("converged")],
                solve_time_s_median=float(np.median(times)) if times else None,
                solve_time_s_max=float(np.max(times)) if times else None)
-    return dict(n_collocation=args.n, scheme=args.scheme, beta_deg=args.beta_deg, step_deg=args.step_deg,
+    return dict(n_collocation=args.n if args.scheme != "radau" else "adaptive", scheme=args.scheme,
+                beta_deg=args.beta_deg, step_deg=args.step_deg,
                 convention=model.p.coefficient_speed_unit,
                 paper=dict(min_energy_kJ=PAPER["sweep_min_kJ"], min_alpha_deg=0.0, J_per_deg=PAPER["sweep_J_per_deg"],
                            case4_energy_kJ=PAPER["sweep_case4_kJ"], case31="no feasible solution (iteration limit)"),
                 figures=fig, points=rows)
 
 
-def _plot_sweep(out: Path, alphas, done, model, first=None):
+def _plot_sweep(out: Path, alphas, done, model, first=None, step: float = 1.0):
     plt = _plt()
     rows = [done[_key(a)] for a in alphas if _key(a) in done]
     ok = [r for r in rows if r.get("converged")]
@@ -610,7 +798,15 @@ def _plot_sweep(out: Path, alphas, done, model, first=None):
         f1 = [first[_key(a)] for a in alphas if _key(a) in first and first[_key(a)].get("converged")]
         ax.plot([r["alpha_deg"] for r in f1], [r["energy_kJ"] for r in f1], ".", color="0.65", ms=4,
                 label="first pass (warm starts outward from 0)")
-    ax.plot([r["alpha_deg"] for r in ok], [r["energy_kJ"] for r in ok], "k.-", lw=1, ms=4, label="converged (best)")
+    # the line joins neighbours only (a partial sweep or the critical angles leave gaps)
+    xs, ys = [], []
+    for r in ok:
+        if xs and r["alpha_deg"] - xs[-1] > 1.5 * step:
+            xs.append(np.nan)
+            ys.append(np.nan)
+        xs.append(r["alpha_deg"])
+        ys.append(r["energy_kJ"])
+    ax.plot(xs, ys, "k.-", lw=1, ms=4, label="converged (best)")
     if bad:
         ax.plot([r["alpha_deg"] for r in bad], [0.0] * len(bad), "rx", label="no solution (status in sweep.json)")
     if ok:                                   # keep the curve readable: mark points far above it at the top
@@ -637,12 +833,11 @@ def _plot_sweep(out: Path, alphas, done, model, first=None):
     # (e) ten of the optimal trajectories
     fig = plt.figure(figsize=(8, 6))
     ax3 = fig.add_subplot(projection="3d")
-    picks = [a for a in np.linspace(-80, 80, 10).round()]
+    have = [r for r in ok if r.get("file") and abs(r["alpha_deg"] - round(r["alpha_deg"])) < 1e-9]
+    picks = [have[int(i)] for i in np.unique(np.linspace(0, len(have) - 1, 10).round())] if have else []
     cmap = plt.get_cmap("viridis")
-    for i, a in enumerate(picks):
-        r = done.get(_key(float(a)))
-        if not r or not r.get("converged") or not r.get("file"):
-            continue
+    for i, r in enumerate(picks):
+        a = r["alpha_deg"]
         s = ocp.Solution.load_npz(out / r["file"])
         tf = np.linspace(s.t0, s.tf, 600)
         X, _ = s.at(tf)
@@ -704,8 +899,14 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--case", type=_parse_case, action="append",
                    help="ALPHA,BETA in deg (repeatable; default: 0,0 and 55,15, the paper's two cases)")
     e.add_argument("--mesh", type=_mesh, default=[20, 40, 60], help="node counts of the mesh refinement (default 20,40,60)")
-    e.add_argument("--scheme", choices=ocp.SCHEMES, default="lg",
-                   help="collocation: lg = Legendre-Gauss nodes (default), lgl = Legendre-Gauss-Lobatto")
+    e.add_argument("--scheme", choices=("lg", "lgl"), default="lg",
+                   help="collocation of the --mesh levels: lg = Legendre-Gauss nodes (default), lgl = "
+                   "Legendre-Gauss-Lobatto")
+    e.add_argument("--no-refine", dest="refine", action="store_false",
+                   help="skip the converged solve (adaptive multi-segment Radau refinement from the first level)")
+    e.add_argument("--tol", type=_finite, default=1e-6,
+                   help="refinement tolerance: every segment's ODE end-state error, scaled (default 1e-6)")
+    e.add_argument("--rounds", type=int, default=6, help="at most this many refinements (default 6)")
     w = sub.add_parser("sweep", help="minimum energy over alpha, beta = 0; Fig. 6 (d)-(e); resumable",
                        description="Problem (19) for alpha from --alpha-min to --alpha-max in --step-deg steps (plus "
                        "the critical angles 3.4785 and -86.5215 deg), beta = --beta-deg, on --n nodes; two worker "
@@ -720,8 +921,13 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--no-critical", dest="critical", action="store_false",
                    help="do not add the critical angles of cases 4 and 3.1")
     w.add_argument("--scheme", choices=ocp.SCHEMES, default="lg",
-                   help="collocation: lg = Legendre-Gauss nodes (default), lgl = Legendre-Gauss-Lobatto")
+                   help="collocation: lg = Legendre-Gauss nodes (default, on --n nodes as the paper), lgl = "
+                   "Legendre-Gauss-Lobatto, radau = adaptive multi-segment Radau refined to every segment's ODE "
+                   f"error <= {SWEEP_TOL:g} (--n ignored; minutes per tumbling optimum)")
     w.add_argument("--workers", type=int, default=2, choices=(1, 2), help="worker processes (default 2)")
+    w.add_argument("--no-check", dest="check", action="store_false",
+                   help=f"skip flying every optimum open loop (DOP853; flyable = ends within {FLYABLE_M} m of the "
+                   "target; resumable in checks.jsonl)")
     w.add_argument("--no-polish", dest="polish", action="store_false",
                    help="skip the second pass (re-solve each alpha from its mirror and inner neighbour, keep the best)")
     w.add_argument("--resume", action="store_true",
@@ -743,6 +949,8 @@ def main(argv=None) -> int:
             ap.error("--step-deg must be positive")
         if args.n < 3:
             ap.error("--n must be >= 3")
+    if args.cmd == "energy" and not (args.tol > 0 and args.rounds >= 0):
+        ap.error("--tol must be positive and --rounds >= 0")
     if args.cmd == "singularities" and args.step_deg <= 0:
         ap.error("--step-deg must be positive")
     try:
