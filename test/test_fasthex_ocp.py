@@ -360,3 +360,33 @@ def test_sweep_workers_do_not_outlive_their_parent(tmp_path, how):
             os.kill(w, 9)
     if how == "SIGTERM":
         assert p.returncode == 130 and "to resume" in err
+
+
+def test_energy_command_reports_paper_levels_and_the_refined_optimum(tmp_path, capsys):
+    """`fasthex energy` on the hover-to-target flight: the paper-mesh levels, then a refined optimum within
+    tol that flies to the target; files for both; bad input is refused with exit 2."""
+    import json
+
+    from tiltrotor_ros.core.fasthex import default_params_file
+    from tiltrotor_ros.tools import fasthex as tool
+
+    params = tmp_path / "hover.yaml"
+    params.write_text(default_params_file().read_text().replace("boundary_rotor_speed: 356.047",
+                                                                "boundary_rotor_speed: 62.9401"))
+    out = tmp_path / "energy"
+    assert tool.main(["energy", "--case", "0,0", "--mesh", "12,16", "--params", str(params), "--out", str(out),
+                      "--no-plot"]) == 0
+    case = json.loads((out / "energy.json").read_text())["cases"][0]
+    assert [lv["n_collocation"] for lv in case["levels"]] == [12, 16] and case["converged"]
+    r = case["refined"]
+    assert r["converged"] and r["status"] == "optimal" and r["max_segment_error"] <= 1e-6
+    assert r["checks"]["ode_end_position_error_m"] < 1e-3
+    assert r["energy_kJ"] == pytest.approx(r["checks"]["energy_eq15_fine_J"] / 1000, rel=1e-3)
+    assert (out / f"trajectory_alpha+00.0000_beta+00.0000_radau_n{r['n_collocation']}.npz").is_file()
+    assert (out / "trajectory_alpha+00.0000_beta+00.0000_lg_n16.csv").is_file()
+    with pytest.raises(SystemExit) as e:
+        tool.main(["energy", "--case", "55", "--out", str(out)])
+    assert e.value.code == 2 and "ALPHA,BETA" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        tool.main(["energy", "--tol", "-1", "--out", str(out)])
+    assert e.value.code == 2

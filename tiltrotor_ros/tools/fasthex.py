@@ -276,6 +276,10 @@ def _refine_case(model, problem, levels, args, out: Path, tag: str, target):
     rounds = ocp.refine(model, problem, guess, tol=args.tol, rounds=args.rounds, progress=progress)
     best = rounds[-1]
     within = best.converged and best.max_segment_error <= args.tol
+    if not within:
+        why = (f"the solve ended {best.status}" if not best.converged else
+               f"max segment error {best.max_segment_error:.2g} > tol {args.tol:g} after {len(rounds) - 1} refinement(s)")
+        print(f"    not refined to tol: {why} (energy.json: refined.status; more --rounds, or a larger --tol)", flush=True)
     if np.all(np.isfinite(best.X)):
         best.save_npz(out / f"trajectory_{tag}_radau_n{best.n}.npz")
         best.save_csv(out / f"trajectory_{tag}_radau_n{best.n}.csv")
