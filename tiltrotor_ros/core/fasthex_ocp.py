@@ -707,7 +707,7 @@ def _input_function(sol: Solution, k: int | None = None):
     return eta
 
 
-def _integrate(model, sol, F, eta, t_span, x_start, t_eval, rtol, atol, max_step, dense=False):
+def _integrate(model, F, eta, t_span, x_start, t_eval, rtol, atol, max_step, dense=False):
     from scipy.integrate import solve_ivp
 
     res = solve_ivp(lambda t, x: model.dynamics(x, eta(t), F[:3], F[3:]), t_span, x_start, method="DOP853",
@@ -728,7 +728,7 @@ def simulate(model: FastHex, sol: Solution, t_eval=None, *, rtol=1e-10, atol=1e-
     x = sol.at(np.array([sol.t0]))[0][0]
     if sol.scheme != "radau":
         # max_step: a steep start or end of the input is resolved by the step-size control, not skipped
-        res = _integrate(model, sol, F, _input_function(sol), (sol.t0, sol.tf), x, t_eval, rtol, atol,
+        res = _integrate(model, F, _input_function(sol), (sol.t0, sol.tf), x, t_eval, rtol, atol,
                          sol.duration / (4 * sol.n))
         return res.t, res.y.T
     e = np.asarray(sol.edges)
@@ -736,7 +736,7 @@ def simulate(model: FastHex, sol: Solution, t_eval=None, *, rtol=1e-10, atol=1e-
     seg = np.clip(np.searchsorted(e, t_eval, side="right") - 1, 0, e.size - 2)
     for k in range(e.size - 1):
         m = seg == k
-        res = _integrate(model, sol, F, _input_function(sol, k), (e[k], e[k + 1]), x, None, rtol, atol, np.inf,
+        res = _integrate(model, F, _input_function(sol, k), (e[k], e[k + 1]), x, None, rtol, atol, np.inf,
                          dense=True)
         if np.any(m):
             out[m] = res.sol(t_eval[m]).T
@@ -745,18 +745,17 @@ def simulate(model: FastHex, sol: Solution, t_eval=None, *, rtol=1e-10, atol=1e-
 
 
 def segment_errors(model: FastHex, sol: Solution, *, rtol=1e-10, atol=1e-10) -> np.ndarray:
-    """Per segment ("radau"; the whole run as one segment for the global schemes): the input integrated
-    by DOP853 from the segment's start state, max over the states of |end state - collocated end
-    state| / STATE_SCALE. A measure of how well the mesh resolves the solution."""
-    F = model.allocation(sol.alpha, sol.beta)
+    """Per segment of a "radau" solution: the input integrated by DOP853 from the segment's start state,
+    max over the states of |end state - collocated end state| / STATE_SCALE. A measure of how well the
+    mesh resolves the solution (for a global scheme, :func:`simulate` the whole flight instead)."""
     if sol.scheme != "radau":
-        end = simulate(model, sol, [sol.tf], rtol=rtol, atol=atol)[1][0]
-        return np.array([np.max(np.abs(end - sol.at(np.array([sol.tf]))[0][0]) / STATE_SCALE)])
+        raise ValueError(f"segment_errors needs a radau solution (segments), got scheme {sol.scheme!r}: "
+                         "use simulate() for a global polynomial")
+    F = model.allocation(sol.alpha, sol.beta)
     e = np.asarray(sol.edges)
     N = sol.degree
     err = np.empty(e.size - 1)
     for k in range(e.size - 1):
-        res = _integrate(model, sol, F, _input_function(sol, k), (e[k], e[k + 1]), sol.X[k * N], None, rtol, atol,
-                         np.inf)
+        res = _integrate(model, F, _input_function(sol, k), (e[k], e[k + 1]), sol.X[k * N], None, rtol, atol, np.inf)
         err[k] = np.max(np.abs(res.y[:, -1] - sol.X[k * N + N]) / STATE_SCALE)
     return err

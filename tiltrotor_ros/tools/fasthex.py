@@ -37,10 +37,15 @@ PAPER = {"energy_kJ": {(0.0, 0.0): 1.6933, (55.0, 15.0): 2.6404}, "sweep_min_kJ"
 
 
 # ---------------------------------------------------------------------------------- helpers
+def _load_model(params_file, speed_unit=None, **overrides) -> FastHex:
+    """The FAST-Hex model of a parameter file (None: the default), with --speed-unit applied if given."""
+    if speed_unit:
+        overrides.setdefault("coefficient_speed_unit", speed_unit)
+    return FastHex(load_params(params_file, **overrides))
+
+
 def _model(args, **overrides) -> FastHex:
-    if getattr(args, "speed_unit", None):
-        overrides.setdefault("coefficient_speed_unit", args.speed_unit)
-    return FastHex(load_params(args.params, **overrides))
+    return _load_model(args.params, getattr(args, "speed_unit", None), **overrides)
 
 
 def _out_dir(args, what: str) -> Path:
@@ -260,8 +265,8 @@ def energy(args) -> int:
 
 
 def _refine_case(model, problem, levels, args, out: Path, tag: str, target):
-    """The converged solve of one case: adaptive Radau refinement started from the first converged
-    level (the coarse global polynomial is a smooth guess; a finer one's end oscillations are not)."""
+    """The refined solve of one case: adaptive Radau refinement started from the first converged level
+    (the 20-node one: the guess with which the (0, 0) and (55, 15) refinements were measured)."""
     guess = next((s for s in levels if s.converged), None)
     print(f"  refine (radau, tol {args.tol:g}) from the {guess.n if guess else 'paper'}"
           f"{'-node solution' if guess else ' guess'}:", flush=True)
@@ -354,6 +359,14 @@ def _key(alpha_deg: float) -> str:
     return f"{alpha_deg:+09.4f}"
 
 
+def _worker_model(params_file, speed_unit) -> FastHex:
+    """Start of a sweep worker process: exit with the parent (:func:`_exit_with_parent`), one BLAS
+    thread, the model."""
+    _exit_with_parent()
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    return _load_model(params_file, speed_unit)
+
+
 def _exit_with_parent() -> None:
     """In a worker: end this process when the sweep's parent is gone (killed with SIGKILL, say), instead
     of solving on as an orphan. A daemon thread polls the parent PID every second."""
@@ -373,10 +386,8 @@ def _exit_with_parent() -> None:
 def _sweep_worker(wid: int, chain: list, done: dict, params_file, speed_unit, n: int, beta_deg: float, out: str,
                   cold_mesh: tuple, scheme: str, queue):
     """Walk ``chain`` (alpha in deg, ordered outward), warm-starting each solve from the last converged one."""
-    _exit_with_parent()
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
-        model = FastHex(load_params(params_file, **({"coefficient_speed_unit": speed_unit} if speed_unit else {})))
+        model = _worker_model(params_file, speed_unit)
         traj = Path(out) / "trajectories"
         last = None
         for a in chain:
@@ -450,10 +461,8 @@ def _polish_worker(wid: int, chain: list, done: dict, polished: set, params_file
     """Second pass over ``chain`` (outward): re-solve each alpha warm-started from its mirror -alpha and from
     its (already polished) inner neighbour, and keep the lowest-energy converged solution. The problem is
     not convex: a chain of warm starts can stay on a family of local optima that the other side left."""
-    _exit_with_parent()
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
-        model = FastHex(load_params(params_file, **({"coefficient_speed_unit": speed_unit} if speed_unit else {})))
+        model = _worker_model(params_file, speed_unit)
         traj = Path(out) / "trajectories"
         inner = None
         for a in chain:
@@ -674,15 +683,15 @@ FLYABLE_M = 0.1
 def _check_one(job):
     """Worker: integrate one sweep optimum's input; (key, check dict)."""
     key, file, params_file, speed_unit = job
-    model = FastHex(load_params(params_file, **({"coefficient_speed_unit": speed_unit} if speed_unit else {})))
+    model = _load_model(params_file, speed_unit)
     sol = ocp.Solution.load_npz(file)
-    x0, xf = model.p.mission.boundary_states()
+    _, xf = model.p.mission.boundary_states()
     t0 = time.perf_counter()
     try:
         _, (end,) = ocp.simulate(model, sol, [sol.tf])
         err = float(np.linalg.norm(end[[0, 2, 4]] - xf[[0, 2, 4]]))
     except RuntimeError as e:          # the integration itself failed (blew up): not flyable
-        err, end = float("inf"), None
+        err = float("inf")
         print(f"  alpha = {key}: {e}", flush=True)
     tf = np.linspace(sol.t0, sol.tf, 30001)
     X, U = sol.at(tf)
