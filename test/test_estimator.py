@@ -3,6 +3,7 @@ plant's ground truth (estimator in the loop); dropouts, outliers and bad timesta
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.estimator import (STATE_COASTING, STATE_INVALID, STATE_VALID, Estimator, ImuMeasurement,
@@ -186,3 +187,110 @@ def test_gaps_and_absurd_samples_before_and_after_the_start(params):
     assert est.counters.drop_reasons["imu stamp too far in the future"] == params["estimator.outlier_reset_count"] - 1
     assert not est.predict(imu(6_000_000_000, a=1e200))                      # finite but no IMU measures that
     assert est.counters.drop_reasons["imu beyond the sensor range"] == 1
+
+
+# ---------------------------------------------------------------- fast and aggressive flight
+def _trajectory_params(params, name):
+    from tiltrotor_ros.core.trajectory import library, load_trajectory
+    traj = load_trajectory(library()[name])
+    return params.with_overrides({"sim.initial.position": [float(x) for x in traj.sample(0.0).p]}), traj
+
+
+@pytest.fixture(scope="module")
+def fast_flight(params):
+    """Trajectory (c), the fast figure-eight (1.56 m/s, 2.8 m/s^2, body rates to 1.2 rad/s), flown on ground
+    truth: the plant's sensor streams, for feeding estimators offline."""
+    p, traj = _trajectory_params(params, "c_fast_figure_eight")
+    ticks, _ = fly(p, traj.duration + 0.5, traj.sample)
+    return p, ticks
+
+
+def feed(params, ticks, *, mocap=lambda s: s, before_tick=None):
+    """Feed the plant's samples of ``ticks`` to a new estimator as the loop does; [(obs, output)] per tick."""
+    est = Estimator(params)
+    log = []
+    for t in ticks:
+        if before_tick:
+            before_tick(t.obs, est)
+        for s in t.obs.mocap:
+            s = mocap(s)
+            est.correct(PoseMeasurement(s.stamp_ns, s.position, Rotation.from_quat(s.quat_xyzw).as_matrix()))
+        for s in t.obs.imu:
+            est.predict(ImuMeasurement(s.stamp_ns, s.accel, s.gyro))
+        log.append((t.obs, est.output()))
+    return log, est
+
+
+@pytest.mark.parametrize("name", ["c_fast_figure_eight", "f_roll_flip"])
+def test_accuracy_in_fast_and_aggressive_flight(params, name):
+    """Millimetres at speed and through a flip (before the propagation rotated each sample's force with its own
+    attitude: 109 mm and 0.37 m/s RMSE on (c), every pose gated out from 4.8 s)."""
+    p, traj = _trajectory_params(params, name)
+    log, est = run(p, traj.duration + 0.5, ref=traj.sample, fly_on_estimate=False)
+    pos, att, vel = errors(log)
+    assert pos < 2e-3 and att < 0.2 and vel < 0.01, (name, pos, att, vel)
+    assert est.counters.mocap_rejected_outliers == 0 and est.counters.resets == 0
+
+
+def test_covariance_propagation_matches_a_numerical_jacobian(params):
+    """P' = F P F^T (no process noise) with F from finite differences of the nominal propagation, perturbing
+    the error state (dp, dv, dtheta (R = R_hat Exp(dtheta)), dba, dbg) one entry at a time."""
+    from tiltrotor_ros.core.estimator import ErrorStateEKF, _exp, _log
+    rng = np.random.default_rng(3)
+    ekf = ErrorStateEKF(accel_noise=0.0, gyro_noise=0.0, accel_bias_rw=0.0, gyro_bias_rw=0.0, pos_std=1e-3,
+                        att_std=1e-3)
+    x0 = dict(p=rng.normal(size=3), v=rng.normal(size=3), R=_exp(rng.normal(size=3)), ba=0.1 * rng.normal(size=3),
+              bg=0.05 * rng.normal(size=3))
+    prev = ImuMeasurement(0, np.array([1.5, -2.0, 9.0]), np.array([0.8, -1.1, 0.6]))
+    cur = ImuMeasurement(10_000_000, np.array([2.5, -1.0, 10.5]), np.array([1.2, -0.7, 0.9]))
+
+    def step(dx):
+        ekf.p, ekf.v, ekf.R = x0["p"] + dx[0:3], x0["v"] + dx[3:6], x0["R"] @ _exp(dx[6:9])
+        ekf.ba, ekf.bg = x0["ba"] + dx[9:12], x0["bg"] + dx[12:15]
+        ekf.P = np.eye(15)
+        ekf._propagate(prev, cur)
+        return ekf.p.copy(), ekf.v.copy(), ekf.R.copy(), ekf.ba.copy(), ekf.bg.copy(), ekf.P.copy()
+
+    p1, v1, R1, ba1, bg1, P1 = step(np.zeros(15))
+    h = 1e-6
+    F = np.zeros((15, 15))
+    for i in range(15):
+        d = np.zeros(15)
+        d[i] = h
+        p, v, R, ba, bg, _ = step(d)
+        F[:, i] = np.concatenate([p - p1, v - v1, _log(R1.T @ R), ba - ba1, bg - bg1]) / h
+    assert np.allclose(P1, F @ F.T, atol=1e-6), np.abs(P1 - F @ F.T).max()
+
+
+def test_reset_in_motion_keeps_the_velocity_and_accepts_the_next_poses(fast_flight):
+    """A persistent mocap offset at 4.5 s of (c), at 0.7-1 m/s: one reset, after which the filter follows the
+    shifted poses (before: the reset set v = 0, the next pose was 45 mm off and gated out, five resets)."""
+    p, ticks = fast_flight
+    t0, off = 4.5, np.array([0.1, -0.08, 0.05])
+    shift = lambda s: type(s)(s.stamp_ns, s.position + off, s.quat_xyzw) if s.stamp_ns * 1e-9 >= t0 else s  # noqa: E731
+    log, est = feed(p, ticks, mocap=shift)
+    assert est.counters.resets == 1
+    assert est.counters.mocap_rejected_outliers == p["estimator.outlier_reset_count"]
+    after = [(o, e) for o, e in log if o.t > t0 + 0.6]
+    assert max(np.abs(e.p - (o.position + off)).max() for o, e in after) < 3e-3
+    assert max(np.abs(e.v - o.velocity).max() for o, e in after) < 0.03
+
+
+def test_reset_re_estimates_a_wrong_velocity_from_the_rejected_poses(fast_flight):
+    """The filter's own velocity goes wrong by 0.5 m/s at 4.5 s (poses then gated out one after another); the
+    reset takes the velocity error from the growth of the rejected poses' innovations, at the pose's time,
+    and re-propagates the samples after it."""
+    p, ticks = fast_flight
+    t0, dv = 4.5, np.array([0.5, -0.3, 0.0])
+
+    def corrupt(o, est):
+        if abs(o.t - t0) < 1e-9:
+            est.ekf.v = est.ekf.v + dv
+    log, est = feed(p, ticks, before_tick=corrupt)
+    assert est.counters.resets == 1
+    reset_at = t0 + 0.05 * p["estimator.outlier_reset_count"]
+    first = [(o, e) for o, e in log if reset_at < o.t < reset_at + 0.1]
+    assert max(np.abs(e.v - o.velocity).max() for o, e in first) < 0.05     # right at once, not 0 (or 0.5 off)
+    later = [(o, e) for o, e in log if o.t > reset_at + 0.5]
+    assert max(np.abs(e.p - o.position).max() for o, e in later) < 3e-3
+    assert est.counters.mocap_rejected_outliers == p["estimator.outlier_reset_count"]

@@ -9,8 +9,10 @@ EKF
 Nominal state: position p and velocity v (world ENU), attitude R_WB, accelerometer bias b_a and
 gyroscope bias b_g (body). Error state (15): dp, dv, dtheta (body, R = R_hat Exp(dtheta)), db_a, db_g.
 IMU model: f_m = R^T (a - g_W) + b_a + n_a, w_m = omega + b_g + n_g; biases are random walks.
-Propagation between two samples uses their mean (trapezoid); the error covariance with
-F = I + F_c dt and Q = G Q_c G^T dt from the noise densities.
+Propagation between two samples: the attitude turns by their mean rate; each sample's specific force is
+rotated with the attitude at its own time and the world acceleration taken linear between them; the
+error covariance with the step's Jacobian F (checked against finite differences in the tests) and
+Q = G Q_c G^T dt from the noise densities.
 Mocap: z = (p + n_p, R Exp(n_theta)); innovation (z_p - p, Log(R^T z_R)), Joseph-form update.
 
 Latency: a pose is stamped when it was measured and arrives later. The filter keeps the states and
@@ -19,7 +21,9 @@ of its own stamp and the later IMU samples are propagated again (a delay-compens
 
 Robustness: a pose whose normalised innovation squared exceeds estimator.outlier_chi2_threshold is
 rejected and counted; estimator.outlier_reset_count consecutive rejections (a persistent offset) reset
-the filter to the mocap pose (counted in ``resets``). IMU samples beyond any sensor's range are
+the filter to the mocap pose at the pose's own time, in motion: the velocity is kept and corrected by the
+growth of the rejected poses' innovations, the covariance opened, the later IMU samples propagated again
+(counted in ``resets``). IMU samples beyond any sensor's range are
 dropped like non-finite ones. Without mocap the filter coasts on the IMU
 (state COASTING after coast_after, INVALID after invalid_after). When poses return after a dropout the
 *published* estimate blends from the coasted one into the corrected one over reentry_blend_time
@@ -144,22 +148,43 @@ class ErrorStateEKF:
         self.initialized = True
 
     def _propagate(self, prev: ImuMeasurement, cur: ImuMeasurement):
+        """Propagate the nominal state and the error covariance from sample ``prev`` to ``cur``.
+
+        The attitude turns by the mean bias-corrected rate; each sample's specific force is rotated into
+        the world with the attitude *at its own time* (R at the start for ``prev``, R Exp(w dt) for
+        ``cur``) and the world acceleration is taken linear over the interval (trapezoid for v, the exact
+        double integral of a linear ramp for p). Rotating the interval's mean force with the start attitude
+        instead leaves an error of about |f| |w| dt / 2 (0.05 m/s^2 at 1.2 rad/s on trajectory (c)) that
+        is systematic over a turn; the filter, confident in its model, then gates every pose out.
+        """
         dt = (cur.stamp_ns - prev.stamp_ns) * 1e-9
-        f = 0.5 * (prev.accel + cur.accel) - self.ba
+        f0 = prev.accel - self.ba
+        f1 = cur.accel - self.ba
         w = 0.5 * (prev.gyro + cur.gyro) - self.bg
         R = self.R
-        a = R @ f + self.g
-        self.p = self.p + self.v * dt + 0.5 * a * dt * dt
-        self.v = self.v + a * dt
-        self.R = R @ _exp(w * dt)
+        E = _exp(w * dt)
+        R1 = R @ E
+        a0 = R @ f0 + self.g
+        a1 = R1 @ f1 + self.g
+        self.p = self.p + self.v * dt + (a0 / 3.0 + a1 / 6.0) * dt * dt
+        self.v = self.v + 0.5 * (a0 + a1) * dt
+        self.R = R1
+        # error-state Jacobian of that step (right perturbations R = R_hat Exp(dtheta) at the start)
+        S0, S1 = _skew(f0), _skew(E @ f1)
         F = np.eye(15)
         F[0:3, 3:6] = np.eye(3) * dt
-        F[3:6, 6:9] = -R @ _skew(f) * dt
-        F[3:6, 9:12] = -R * dt
-        F[6:9, 6:9] = _exp(-w * dt)
-        F[6:9, 12:15] = -np.eye(3) * dt
+        F[0:3, 6:9] = -R @ (S0 / 3.0 + S1 / 6.0) * dt * dt
+        F[0:3, 9:12] = -(R / 3.0 + R1 / 6.0) * dt * dt
+        F[3:6, 6:9] = -0.5 * R @ (S0 + S1) * dt
+        F[3:6, 9:12] = -0.5 * (R + R1) * dt
+        Jr = np.eye(3) - 0.5 * _skew(w * dt)           # right Jacobian of Exp(w dt), to first order
+        RfJ = R1 @ _skew(f1) @ Jr * dt                 # d a1 / d bg (a1 through R1 = R Exp((w - bg) dt))
+        F[0:3, 12:15] = RfJ * dt * dt / 6.0
+        F[3:6, 12:15] = 0.5 * RfJ * dt
+        F[6:9, 6:9] = E.T
+        F[6:9, 12:15] = -Jr * dt
         G = np.zeros((15, 12))
-        G[3:6, 0:3] = -R
+        G[3:6, 0:3] = -0.5 * (R + R1)
         G[6:9, 3:6] = -np.eye(3)
         G[9:12, 6:9] = np.eye(3)
         G[12:15, 9:12] = np.eye(3)
@@ -272,6 +297,7 @@ class Estimator:
         self._early_poses: list = []
         self.counters = Counters()
         self._consecutive_outliers = 0
+        self._rejected: list = []          # (stamp, position innovation) of the consecutive rejected poses
         self._last_mocap_ns = None
         self._pending_pose = None        # first pose, waiting for an IMU sample to start the filter
         self._offset_p = np.zeros(3)      # published - filter, decays after a re-entry
@@ -358,12 +384,14 @@ class Estimator:
         if nis > self.gate:
             self.counters.mocap_rejected_outliers += 1
             self._consecutive_outliers += 1
+            self._rejected.append((pose.stamp_ns, r[0:3].copy()))
             if self._consecutive_outliers >= self.reset_count:
-                self._reset_to(pose)
+                self._reset_to(pose, i)
                 return True
             self._restore_newest()
             return False
         self._consecutive_outliers = 0
+        self._rejected.clear()
         coasted = self._last_mocap_ns is not None and pose.stamp_ns - self._last_mocap_ns > self.coast_ns
         self.ekf._update(r, S)
         self.ekf.replay_from(i)
@@ -381,14 +409,37 @@ class Estimator:
             s.ba.copy(), s.bg.copy(), s.P.copy()
         self.ekf.stamp_ns = s.stamp_ns
 
-    def _reset_to(self, pose):
-        last_imu = self.ekf.last_imu
-        self.ekf.initialize(pose, None)
-        if last_imu is not None:
-            self.ekf.last_imu = None
-            self.ekf.predict(last_imu)
+    def _reset_to(self, pose, i):
+        """Re-start the filter on ``pose`` after a run of rejected poses, at the pose's own time (snapshot i,
+        to which the filter is rewound), keeping it in motion, then propagate through the later samples.
+
+        The rejected poses' position innovations z_k - p_hat(t_k) are the evidence: against a filter that
+        was not corrected meanwhile they grow as dp + dv (t - t_k) (+ a dt^2 / 2), so their slope at the newest
+        pose is the filter's velocity error (quadratic fit over three or more poses, linear over two, none
+        over one: a jump of the mocap itself leaves the filter's velocity right). The velocity becomes
+        v_hat + dv, the biases are kept, and the covariance opens to the start-up values, with a velocity
+        sigma of at least 0.1 m/s and the size of the correction, so the next poses pass the gate.
+        """
+        ekf = self.ekf
+        t = np.array([(s - pose.stamp_ns) * 1e-9 for s, _ in self._rejected])
+        r = np.array([x for _, x in self._rejected])
+        dv = np.zeros(3)
+        if len(t) >= 2 and np.ptp(t) > 0:
+            deg = 2 if len(t) >= 3 else 1
+            coef = np.polynomial.polynomial.polyfit(t, r, deg)      # (deg + 1, 3), lowest power first
+            dv = coef[1]                                             # slope at the newest pose (t = 0)
+        ba, bg, v = ekf.ba.copy(), ekf.bg.copy(), ekf.v + dv
+        imu = ekf.hist[i].imu
+        hist = list(ekf.hist)
+        ekf.initialize(pose, imu)
+        ekf.hist.extend(hist)
+        ekf.v, ekf.ba, ekf.bg = v, ba, bg
+        sv = max(0.1, float(np.abs(dv).max()))
+        ekf.P[3:6, 3:6] = np.eye(3) * sv ** 2
+        ekf.replay_from(i)
         self.counters.resets += 1
         self._consecutive_outliers = 0
+        self._rejected.clear()
         self._last_mocap_ns = pose.stamp_ns
         self._offset_p[:] = 0.0
         self._offset_theta[:] = 0.0
