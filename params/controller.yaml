@@ -39,5 +39,15 @@
       efficient_configuration: true
       unwinding: true
       singularity_bias: true
+      unwinding_max_force_rate: 10.0   # N/s. Not in the paper (core/allocation.py): unwind in quiet flight
+                                       # only (hover ~1, figure-eight (a) 3-15, cartwheel ~20 mean, flips 40-200).
+      unwinding_quiet_time: 1.0        # s, low-pass time constant of that force rate.
+      target_feed_forward: true        # Not in the paper (core/allocation.py): u* also follows the motion
+                                       # of the optimum (alpha*, w*) with the requested wrench rate.
+      transit_angle: 1.0               # rad. Not in the paper (core/allocation.py): an arm whose efficient
+                                       # tilt jumps by more (its thrust share passed zero) is unloaded and
+      transit_rate: 5.0                # rad/s  turned there at this rate, then takes its load again.
+      lag_compensation: true           # Not in the paper (core/allocation.py): lead the commands by the
+                                       # rotor and servo lags of vehicle.yaml so the actuators reach them.
       singularity_bias_angle: 0.1      # rad. This project's alpha_bias (core/allocation.py); the paper
                                        # gives no value. Chosen from the kappa envelope (closing note).

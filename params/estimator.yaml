@@ -19,5 +19,7 @@
                                        # dropout (converged to 1% within 1 s).
       reentry_max_jump: 0.002          # m per IMU sample at most while blending (0.2 m/s at 100 Hz).
       max_future: 0.5                  # s: an IMU stamp this far past the previous one is dropped.
-      savgol_window: 11                # IMU samples (0.1 s at 100 Hz). Section 5.3: first-order SG.
+      savgol_window: 7                 # IMU samples (0.06 s at 100 Hz). ASSUMPTION: section 5.3 gives the
+                                       # order (first) but no window; 11 (50 ms derivative lag) left
+                                       # 2.35 deg attitude RMSE on the pitch flip (g) with PID, 7 gives 1.25.
       savgol_order: 1                  # Section 5.3: first-order Savitzky-Golay filter.

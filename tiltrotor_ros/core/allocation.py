@@ -26,7 +26,27 @@ its largest entry moves at v (see preferred_rates for why).
   (alpha_c + wrap(alpha* - alpha_c)): no arm is unwound;
 - unwinding: arms with |alpha_c| > pi take alpha* in (-pi, pi] itself and their rotors w_min, so they
   turn back through whole turns with little thrust while the primary task holds the wrench; one arm
-  and the arm opposite it at a time (see _unwinding_arms).
+  and the arm opposite it at a time, and in quiet flight only (see _unwinding_arms).
+
+Additions to the paper's allocation, each a parameter (params/controller.yaml) and each found by
+flying the paper's aggressive trajectories (cartwheel (e), roll flip (f), pitch flip (g); docs/fidelity.md
+has the before/after figures):
+- target feed-forward (allocation.target_feed_forward): u* also contains the rate at which the optimum
+  itself moves with the requested wrench rate, d(w*, alpha*)/dt, from the optimum one tick ahead. Without
+  it the efficient configuration trails any manoeuvre faster than v_alpha = 1 rad/s (pitch flip: tilts
+  0.5 rad behind alpha*, then every servo at its rate limit where the force passes -z_B). Where an arm's
+  share of the load vanishes its optimal tilt is ill-defined and its feed-forward fades out (SHARE_LO).
+- transit (allocation.transit_angle, transit_rate): when an arm's share passes zero its optimal tilt jumps
+  by ~pi (arms 2 and 5 at 90 deg roll: their thrust can only act in the x_B-z_B plane). Such an arm (and
+  the arm opposite it) is unloaded (rotors to w_min, removed from the optimum of the others) and turned to
+  its new tilt at transit_rate, its tilt rate imposed rather than preferred (the primary task would
+  otherwise hold it), then takes its load again: one pair at a time, only when the others can hold the
+  wrench, never together with an unwinding.
+- quiet unwinding (allocation.unwinding_max_force_rate, unwinding_quiet_time): a pair is unloaded for
+  unwinding only while the low-pass filtered requested force rate is small (and gives up above twice it).
+- lag compensation (allocation.lag_compensation): the commands sent lead the integrated ones by the
+  first-order lags of the rotors and servos (vehicle.*_time_constant), so that the actuators, not only
+  the commands, follow the allocation (:meth:`DifferentialAllocator.lead_time`).
 
 Rank-reduction singularity handling (alpha_bias, section 4.4 and Fig. 9). A_alpha loses rank when the
 thrust axes of all groups lose their spread: (1) all thrusts parallel to z_B (hover force along z_B:
@@ -50,6 +70,9 @@ import numpy as np
 
 from tiltrotor_ros.core.vehicle import Vehicle, check_vector
 
+#: an arm's share of the load (its squared speed over the carrying arms' mean) below which its tilt
+#: feed-forward is zero, and the span over which it grows to full
+SHARE_LO, SHARE_SPAN = 0.2, 0.3
 __all__ = ["DifferentialAllocator", "AllocationResult", "differential_matrix", "wrap_angle", "alpha_bias"]
 
 
@@ -84,8 +107,8 @@ def alpha_bias(vehicle: Vehicle, force_body, angle: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class AllocationResult:
-    omega: np.ndarray               # new rotor speed commands (12,), rad/s
-    alpha: np.ndarray               # new tilt commands (6,), rad (unwrapped)
+    omega: np.ndarray               # rotor speed commands to send (12,), rad/s (led by the lag compensation)
+    alpha: np.ndarray               # tilt commands to send (6,), rad (unwrapped; led likewise)
     rates: np.ndarray               # applied actuator rates (18,) after saturation
     rotor_speed_saturated: np.ndarray
     rotor_acceleration_saturated: np.ndarray
@@ -104,7 +127,9 @@ class DifferentialAllocator:
 
     def __init__(self, vehicle: Vehicle, *, k_alpha: float, v_alpha: float, v_omega: float,
                  rotor_acceleration_max: float, tilt_rate_max: float, efficient_configuration=True,
-                 unwinding=True, singularity_bias=True, bias_angle=0.1, k_wrench=10.0):
+                 unwinding=True, singularity_bias=True, bias_angle=0.1, k_wrench=10.0,
+                 lag_compensation=(0.0, 0.0), unwinding_max_force_rate=float("inf"), unwinding_quiet_time=0.2,
+                 feed_forward=True, transit_angle=1.0, transit_rate=5.0):
         self.v = vehicle
         # cost weights of eq. (34); the solution uses their inverse (see the module doc)
         self.W = np.concatenate([np.ones(vehicle.n_rotors), np.full(vehicle.n_arms, k_alpha)])
@@ -120,6 +145,17 @@ class DifferentialAllocator:
         self._unwinding = np.zeros(vehicle.n_arms, bool)
         self._settled = True
         self.settle_tol = 0.02 * vehicle.w_max                       # rad/s
+        self.lag = tuple(float(x) for x in lag_compensation)         # (rotor, tilt) time constants, s
+        self.unwind_rate_max = float(unwinding_max_force_rate)       # N/s
+        self.quiet_time = float(unwinding_quiet_time)                # s
+        self.force_rate_filtered = 0.0                               # N/s, low-pass of |requested d f/dt|
+        self.feed_forward = bool(feed_forward) and efficient_configuration
+        self._pinv_cache: dict = {}
+        self.transit_angle, self.transit_rate = float(transit_angle), float(transit_rate)
+        self._transit = np.zeros(vehicle.n_arms, bool)
+        self._transit_goal = np.zeros(vehicle.n_arms)
+        self.transit = self._transit.copy()
+        self.share = np.ones(vehicle.n_arms)
 
     @classmethod
     def from_params(cls, vehicle, params):
@@ -128,45 +164,145 @@ class DifferentialAllocator:
                    rotor_acceleration_max=a["rotor_acceleration_max"], tilt_rate_max=params["vehicle.tilt_rate_max"],
                    efficient_configuration=a["efficient_configuration"], unwinding=a["unwinding"],
                    singularity_bias=a["singularity_bias"], bias_angle=a["singularity_bias_angle"],
-                   k_wrench=a["k_wrench"])
+                   k_wrench=a["k_wrench"],
+                   lag_compensation=((params["vehicle.rotor_time_constant"], params["vehicle.tilt_time_constant"])
+                                     if a["lag_compensation"] else (0.0, 0.0)),
+                   unwinding_max_force_rate=a["unwinding_max_force_rate"], unwinding_quiet_time=a["unwinding_quiet_time"],
+                   feed_forward=a["target_feed_forward"], transit_angle=a["transit_angle"],
+                   transit_rate=a["transit_rate"])
 
     def reset(self, omega, alpha):
         self.omega = check_vector(omega, self.v.n_rotors, "omega").copy()
         self.alpha = check_vector(alpha, self.v.n_arms, "alpha").copy()
         self._unwinding[:] = False
+        self._transit[:] = False
+        self.force_rate_filtered = 0.0
         self.wrench_intended = self.v.wrench(self.omega, self.alpha)
 
-    def target(self, wrench=None):
-        """Null-space targets at the current command: (w* (12,), alpha* (6,), unwinding mask (6,), bias on).
+    def optimum(self, wrench, arms=None):
+        """The pseudo-inverse optimum (eq. 15) of ``wrench`` over the arms in the mask ``arms`` (all by
+        default): (w* (12,), alpha* (6,)) with alpha* in (-pi, pi]; excluded arms get alpha* = their current
+        tilt and w* = 0. Over all arms the singularity bias is added (and w* re-solved at the biased tilts)."""
+        v = self.v
+        if arms is None or arms.all():
+            w_star, a_star = v.allocate(wrench)
+            if self.bias:
+                a_star = a_star + alpha_bias(v, wrench[:3], self.bias_angle)
+                Omega = np.linalg.lstsq(v.A_alpha(a_star), wrench, rcond=None)[0]
+                w_star = np.sqrt(np.clip(Omega, 0.0, None))
+            return w_star, a_star
+        key = tuple(bool(x) for x in arms)
+        if key not in self._pinv_cache:
+            cols = np.repeat(arms, 2)
+            self._pinv_cache[key] = (cols, np.linalg.pinv(v.A[:, cols]))
+        cols, pinv = self._pinv_cache[key]
+        u = np.zeros(2 * v.n_arms)
+        u[cols] = pinv @ wrench
+        u = u.reshape(v.n_arms, 2)
+        a_star = np.where(arms, np.arctan2(u[:, 0], u[:, 1]), self.alpha)
+        w_star = np.sqrt(np.hypot(u[:, 0], u[:, 1]) / v.rotors_per_arm)[v.arm_rotor]
+        return w_star, a_star
+
+    def target(self, wrench=None, wrench_rate=None, dt=0.0):
+        """Null-space targets at the current command: (w* (12,), alpha* (6,), unwinding mask (6,), bias on,
+        feed-forward rates (18,): how fast those targets move with ``wrench_rate``, zero without it).
 
         Arms wound beyond +-pi (with unwinding on) take alpha* in (-pi, pi] and their rotors w_min, so
         they turn back with little thrust ("rotor speeds are ramped down to avoid force inversion",
-        section 6.4); the others take the optimum on the turn they are on.
+        section 6.4); the others take the optimum of the arms that carry the load (all, or all but the
+        unwinding ones) on the turn each is on.
         """
         v = self.v
         wrench = v.wrench(self.omega, self.alpha) if wrench is None else wrench
-        w_star, a_star = v.allocate(wrench)
-        bias_on = False
-        if self.bias:
-            b = alpha_bias(v, wrench[:3], self.bias_angle)
-            a_star = a_star + b
-            bias_on = bool(np.any(b != 0.0))
-        near = self.alpha + wrap_angle(a_star - self.alpha)       # same turn as the arm is on
         unwind = self._unwinding_arms()
-        a_target = np.where(unwind, wrap_angle(a_star), near)
+        w_full, a_full = self.optimum(wrench)                     # every arm, with the singularity bias
+        near_full = self.alpha + wrap_angle(a_full - self.alpha)  # same turn as the arm is on
+        if self.transit_angle > 0.0:
+            # an arm in transit keeps the goal it chose on entering (on the turn nearest then), following the
+            # optimum's motion from there: re-choosing the nearest turn every tick flips its direction as the
+            # gap passes pi, and the arm chatters between +-tilt_rate_max
+            goal = np.where(self._transit, self._transit_goal + wrap_angle(a_full - self._transit_goal), near_full)
+            gap = np.abs(goal - self.alpha)
+            self._transit &= ~unwind & (gap > self.arrived_tol * 4.0)
+            self._transit_goal = goal
+            if not unwind.any():
+                self._start_transit(gap, wrench)
+        else:
+            self._transit[:] = False
+            self._transit_goal = near_full
+        transit = self._transit.copy()
+        carry = ~transit                   # unwinding arms stay in the optimum: only they move meanwhile
+        if carry.all():
+            w_star, a_star = w_full, a_full
+        else:
+            w_star, a_star = self.optimum(wrench, carry)
+        share = self._share(w_star, carry)
+        ff = np.zeros(v.n_rotors + v.n_arms)
+        if wrench_rate is not None and dt > 0.0 and self.feed_forward:
+            ff = self._target_rates(wrench, wrench_rate, dt, carry, w_star, a_star, share)
+        bias_on = self.bias and bool(carry.all())
+        a_target = np.where(carry, self.alpha + wrap_angle(a_star - self.alpha), self._transit_goal)
+        a_target = np.where(unwind, wrap_angle(a_full), a_target)
         # an arm stays in the unwinding task until it has arrived (not merely until |alpha| < pi)
         done = unwind & (np.abs(a_target - self.alpha) < self.arrived_tol)
         if done.any():
             self._unwinding[done] = False
             unwind = unwind & ~done
-        if bias_on:
-            # the speeds that make the current wrench at the biased tilts (a consistent target)
-            Omega = np.linalg.lstsq(v.A_alpha(a_target), wrench, rcond=None)[0]
-            w_star = np.sqrt(np.clip(Omega, 0.0, None))
-        w_star = np.clip(np.where(unwind[v.arm_rotor], v.w_min, w_star), v.w_min, v.w_max)
+        unloaded = unwind | transit
+        w_star = np.clip(np.where(unloaded[v.arm_rotor], v.w_min, w_star), v.w_min, v.w_max)
         if not unwind.any():
             self._settled = bool(np.abs(w_star - self.omega).max() < self.settle_tol)
-        return w_star, a_target, unwind, bias_on
+        self.share = share
+        self.transit = transit
+        return w_star, a_target, unwind, bias_on, ff
+
+    def _start_transit(self, gap, wrench):
+        """Put the arm whose efficient tilt jumped furthest (beyond transit_angle), and the arm opposite it if
+        its tilt jumped too, into transit, when the other arms can hold the wrench alone (their optimum within
+        0.95 w_max): one pair at a time, like the unwinding, for the same reason (measured: four arms in
+        transit at once in the cartwheel left two to carry 42 N, and the vehicle was lost)."""
+        v, n = self.v, self.v.n_arms
+        jumped = (gap > self.transit_angle) & ~self._transit
+        if self._transit.any():
+            # a pair is in transit: only its other arm may join it
+            k = int(np.flatnonzero(self._transit)[0])
+            jumped &= np.isin(np.arange(n), [k, (k + n // 2) % n])
+        if not jumped.any():
+            return
+        i = int(np.argmax(np.where(jumped, gap, -1.0)))
+        pair = self._transit.copy()
+        pair[i] = True
+        if n % 2 == 0 and jumped[(i + n // 2) % n]:
+            pair[(i + n // 2) % n] = True
+        w_rest, _ = self.optimum(wrench, ~pair)
+        if np.max(w_rest[~pair[v.arm_rotor]]) <= 0.95 * v.w_max:
+            self._transit = pair
+
+    def _share(self, w_star, arms):
+        """How much of the load each arm carries in the optimum, as 0..1: 0 below SHARE_LO of the mean
+        squared speed of the carrying arms, 1 above SHARE_LO + SHARE_SPAN (0 for the others)."""
+        v = self.v
+        T = np.zeros(v.n_arms)
+        np.add.at(T, v.arm_rotor, w_star ** 2)
+        if not arms.any():
+            return T * 0.0
+        return np.where(arms, np.clip((T / max(T[arms].mean(), 1e-12) - SHARE_LO) / SHARE_SPAN, 0.0, 1.0), 0.0)
+
+    def _target_rates(self, wrench, wrench_rate, dt, arms, w_star, a_star, share):
+        """Rates at which the optimum of the carrying arms moves when the wrench changes at ``wrench_rate``
+        (finite difference over one tick). An arm's tilt feed-forward fades out as its share of the thrust
+        vanishes (below 0.5 of the mean, to zero at 0.2): there its optimal tilt is ill-defined (its whole
+        force projects to nothing, e.g. arms 2 and 5 at 90 deg roll) and jumps by up to pi."""
+        v = self.v
+        w1, a1 = self.optimum(wrench + wrench_rate * dt, arms if not arms.all() else None)
+        ff = np.zeros(v.n_rotors + v.n_arms)
+        ff[v.n_rotors:] = np.where(arms, np.clip(wrap_angle(a1 - a_star) / dt * share, -self.tilt_rate_max,
+                                                 self.tilt_rate_max), 0.0)
+        # rotors: only where the optimum lies inside the speed limits at both ends (a clamped target does not move)
+        inside = (np.minimum(w1, w_star) > v.w_min) & (np.maximum(w1, w_star) < v.w_max)
+        ff[:v.n_rotors] = np.where(arms[v.arm_rotor] & inside, np.clip((w1 - w_star) / dt, -self.acc_max, self.acc_max),
+                                   0.0)
+        return ff
 
     def _unwinding_arms(self) -> np.ndarray:
         """Arms to unwind now: the first wound arm (|alpha| > pi) and the arm opposite it if wound too.
@@ -175,11 +311,20 @@ class DifferentialAllocator:
         (four arms of 2 x 11 N cannot be unloaded at once with m g = 41.9 N), and the projection onto the
         null space then stalls every arm half-way (measured: four arms stuck at 6.25 rad). The paper saw
         sequential unwinding emerge (section 6.4); here it is the rule.
+
+        In quiet flight only: a pair starts when the low-pass filtered (time constant unwinding_quiet_time)
+        magnitude of the requested force rate is below unwinding_max_force_rate, and gives up (takes its
+        load again, on the turn it is on) when it exceeds twice that. Unloading a third of the thrust in the
+        middle of a flip, where the force turns at ~150 N/s in the body frame, lost the pitch flip (g)
+        (0.29 m off, 21 deg); the paper's roll flip also unwinds only after the flip (section 6.4).
         """
         if not self.unwinding:
             self._unwinding[:] = False
             return self._unwinding.copy()
-        if not self._unwinding.any():
+        if self._unwinding.any() and self.force_rate_filtered > 2.0 * self.unwind_rate_max:
+            self._unwinding[:] = False          # a manoeuvre began: the pair takes its load again
+        quiet = self.force_rate_filtered < self.unwind_rate_max and not self._transit.any()
+        if not self._unwinding.any() and quiet:
             wound = np.abs(self.alpha) > np.pi
             # the next pair waits until the rotors are back at their efficient speeds (the pair just
             # unwound comes back from w_min), so no more than one pair is unloaded at a time
@@ -199,21 +344,46 @@ class DifferentialAllocator:
             return np.zeros_like(delta)
         return delta * (speed / max(big, speed * dt))
 
-    def preferred_rates(self, dt, wrench=None):
-        """u* of eq. (36): toward the targets at v_omega / v_alpha. The direction of (x* - x) is kept
-        (scaled so that its largest entry moves at v) rather than taking the sign of each entry: a
-        per-entry sign can point straight out of the null space and stall (measured: four wound arms
-        stopped at 6.2 rad)."""
+    def preferred_rates(self, dt, wrench=None, wrench_rate=None):
+        """u* of eq. (36): toward the targets at v_omega / v_alpha, plus the rates at which the targets
+        themselves move (the feed-forward of :meth:`target`; eq. (36) has no such term, and without it the
+        efficient configuration falls behind any manoeuvre faster than v_alpha: in the pitch flip (g) the
+        tilts lagged alpha* by 0.5 rad and saturated at the rate limit where the force passes -z_B). The
+        direction of (x* - x) is kept (scaled so that its largest entry moves at v) rather than taking the
+        sign of each entry: a per-entry sign can point straight out of the null space and stall (measured:
+        four wound arms stopped at 6.2 rad)."""
         v = self.v
-        w_t, a_t, unwind, bias_on = self.target(wrench)
-        u = np.zeros(v.n_rotors + v.n_arms)
-        # while arms unwind, only they move in the null space: the efficient-configuration targets of
-        # the others belong to the configuration after the unwinding and would fight it
-        arms = unwind if unwind.any() else np.full(v.n_arms, self.efficient)
-        rotors = arms[v.arm_rotor]
-        u[v.n_rotors:] = self._toward(np.where(arms, a_t - self.alpha, 0.0), self.v_alpha, dt)
-        u[:v.n_rotors] = self._toward(np.where(rotors, w_t - self.omega, 0.0), self.v_omega, dt)
+        w_t, a_t, unwind, bias_on, ff = self.target(wrench, wrench_rate, dt)
+        transit = self.transit
+        if unwind.any():
+            # while a pair unwinds only it moves in the null space: the efficient-configuration targets of the
+            # others belong to the configuration after the unwinding and would fight it
+            u, arms = np.zeros_like(ff), unwind
+        else:
+            u, arms = ff.copy(), ~transit & np.full(v.n_arms, self.efficient)
+        rotors = (arms | transit)[v.arm_rotor]
+        d = a_t - self.alpha
+        u[v.n_rotors:] += self._toward(np.where(arms, d, 0.0), self.v_alpha, dt)
+        # an arm in transit carries (almost) nothing: it turns at the transit rate, arm by arm
+        u[v.n_rotors:] += np.where(transit, np.sign(d) * np.minimum(self.transit_rate, np.abs(d) / dt), 0.0)
+        u[:v.n_rotors] += self._toward(np.where(rotors, w_t - self.omega, 0.0), self.v_omega, dt)
         return u, bool(np.any(unwind)), bias_on
+
+    @staticmethod
+    def lead_time(tau: float, dt: float) -> float:
+        """How far ahead of the integrated command a first-order actuator (time constant tau) must be
+        commanded over a tick of dt for it to arrive at that command at the tick's end, having started on
+        the previous one while the command ramps: the held command c = x_k + L u with L = dt / (1 - e^-dt/tau),
+        i.e. x_(k+1) + (L - dt) u (the exact step of the actuator's discrete model; 0 for tau = 0)."""
+        return dt / -np.expm1(-dt / tau) - dt if tau > 0.0 else 0.0
+
+    def commands(self, rates, dt):
+        """The commands to send for the integrated (w_c, alpha_c) and the rates that led there: with lag
+        compensation each is led by its actuator's lead time (rotor commands kept in [w_min, w_max])."""
+        n, (tau_w, tau_a) = self.v.n_rotors, self.lag
+        omega = self.omega + self.lead_time(tau_w, dt) * rates[:n] if tau_w > 0.0 else self.omega
+        alpha = self.alpha + self.lead_time(tau_a, dt) * rates[n:] if tau_a > 0.0 else self.alpha
+        return np.clip(omega, self.v.w_min, self.v.w_max), alpha
 
     def step(self, wrench_rate, dt: float) -> AllocationResult:
         """One control tick: rates for ``wrench_rate`` (6,: N/s, N m/s), saturated, integrated over dt."""
@@ -221,6 +391,11 @@ class DifferentialAllocator:
             raise RuntimeError("DifferentialAllocator.step before reset(omega, alpha)")
         wd = check_vector(wrench_rate, 6, "wrench_rate")
         v = self.v
+        if self.quiet_time > 0.0:
+            k = np.exp(-dt / self.quiet_time)
+            self.force_rate_filtered = k * self.force_rate_filtered + (1.0 - k) * float(np.linalg.norm(wd[:3]))
+        else:
+            self.force_rate_filtered = float(np.linalg.norm(wd[:3]))
         # the intended wrench integrates the requests; a finite step along the (linear) rates misses it
         # at second order, and k_wrench pulls the commanded wrench back so that the misses do not add up
         current = v.wrench(self.omega, self.alpha)       # once per tick: also the null-space tasks' input
@@ -228,14 +403,20 @@ class DifferentialAllocator:
         self.wrench_intended = self.wrench_intended + wd * dt
         wd = wd + correction
         A_t = differential_matrix(v, self.omega, self.alpha)
-        u_star, unwinding, bias_on = self.preferred_rates(dt, current)
-        AW = A_t * self._W_inv
-        M, rhs = AW @ A_t.T, wd - A_t @ u_star
+        u_star, unwinding, bias_on = self.preferred_rates(dt, current, wd)
+        # the tilts of arms in transit are not free: they turn at their preferred rate (the primary task would
+        # otherwise hold them to make the force its rotors at w_min can hardly make), the rest realises wd
+        free = np.ones(v.n_rotors + v.n_arms, bool)
+        free[v.n_rotors:] = ~self.transit
+        A_f = A_t[:, free]
+        AW = A_f * self._W_inv[free]
+        M, rhs = AW @ A_f.T, wd - A_t @ u_star
         try:
             lam = np.linalg.solve(M, rhs)
         except np.linalg.LinAlgError:             # every rotor at rest: A_tilde has lost rank
             lam = np.linalg.lstsq(M, rhs, rcond=None)[0]
-        u = u_star + AW.T @ lam
+        u = u_star.copy()
+        u[free] += AW.T @ lam
         # saturate the rates, then the speeds they integrate to
         n = v.n_rotors
         acc_sat = np.abs(u[:n]) > self.acc_max
@@ -248,8 +429,9 @@ class DifferentialAllocator:
         u[:n] = (omega - self.omega) / dt
         self.omega, self.alpha = omega, self.alpha + u[n:] * dt
         err = wd - A_t @ u
+        cmd_omega, cmd_alpha = self.commands(u, dt)
         return AllocationResult(
-            omega=self.omega.copy(), alpha=self.alpha.copy(), rates=u,
+            omega=cmd_omega, alpha=cmd_alpha.copy(), rates=u,
             rotor_speed_saturated=speed_sat, rotor_acceleration_saturated=acc_sat, tilt_rate_saturated=tilt_sat,
             efficient_active=self.efficient and not unwinding, unwinding_active=unwinding,
             bias_active=bias_on and self.efficient and not unwinding, force_rate_error=float(np.linalg.norm(err[:3])),

@@ -234,6 +234,19 @@ SCHEMA: dict[str, Spec] = {
                                                "optimum of the current wrench (eq. 36)"),
     "allocation.unwinding": Spec(bool, "null-space task: turn arms wound beyond +-pi back into (-pi, pi]"),
     "allocation.singularity_bias": Spec(bool, "rank-reduction singularity handling with alpha_bias"),
+    "allocation.unwinding_max_force_rate": _f("unwinding starts a pair only while the filtered requested force "
+                                              "rate is below this (quiet flight), and gives up above twice it",
+                                              "N/s", lo=0.0, lo_open=True),
+    "allocation.unwinding_quiet_time": _f("time constant of the low-pass filter of the requested force rate", "s",
+                                          lo=0.0),
+    "allocation.target_feed_forward": Spec(bool, "null-space tasks also follow the rate at which their optimum moves "
+                                           "with the requested wrench rate (not in eq. 36)"),
+    "allocation.transit_angle": _f("an arm whose efficient tilt jumps this far from its own is unloaded and turned "
+                                   "there at transit_rate (0: never)", "rad", lo=0.0),
+    "allocation.transit_rate": _f("tilt rate of an unloaded arm in transit", "rad/s", lo=0.0, lo_open=True),
+    "allocation.lag_compensation": Spec(bool, "lead the commands by the first-order lags of the rotors and tilt "
+                                        "servos (vehicle.rotor_time_constant, vehicle.tilt_time_constant), so that "
+                                        "the actuators reach the integrated commands"),
     "allocation.k_wrench": _f("rate at which the commanded wrench is pulled back onto the integral of the "
                               "requested wrench rates (second-order drift of finite steps)", "1/s", lo=0.0),
     "allocation.singularity_bias_angle": _f("largest alternating tilt bias b of the singularity handling", "rad",
