@@ -42,6 +42,7 @@
       unwinding_max_force_rate: 10.0   # N/s. Not in the paper (core/allocation.py): unwind in quiet flight
                                        # only (hover ~1, figure-eight (a) 3-15, cartwheel ~20 mean, flips 40-200).
       unwinding_quiet_time: 1.0        # s, low-pass time constant of that force rate.
+      null_space: project              # project | eq36 (eq. 36 as printed, for comparison; core/allocation.py).
       target_feed_forward: true        # Not in the paper (core/allocation.py): u* also follows the motion
                                        # of the optimum (alpha*, w*) with the requested wrench rate.
       transit_angle: 1.0               # rad. Not in the paper (core/allocation.py): an arm whose efficient

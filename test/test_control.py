@@ -95,32 +95,54 @@ def test_without_unwinding_wound_arms_stay_wound(omav, params):
     assert abs(al.alpha[0] - 2 * np.pi) < 0.5
 
 
-def sphere_grid(n=40):
-    lat, lon = np.linspace(-np.pi / 2, np.pi / 2, n + 1), np.linspace(-np.pi, np.pi, 2 * n + 1)
-    return np.array([[np.cos(a) * np.cos(o), np.cos(a) * np.sin(o), np.sin(a)] for a in lat for o in lon])
+def log_kappa(omav, a):
+    s = np.linalg.svd(omav.A_alpha(a), compute_uv=False)
+    return float(np.log(s[0] / s[-1]))
 
 
-def max_log_kappa(omav, hover_dir, bias_angle):
-    worst = 0.0
-    for u in sphere_grid():
-        f = omav.weight * (np.asarray(hover_dir, float) + u)
-        _, a = omav.allocate(np.concatenate([f, np.zeros(3)]))
-        if bias_angle:
-            a = a + alpha_bias(omav, f, bias_angle)
-        s = np.linalg.svd(omav.A_alpha(a), compute_uv=False)
-        worst = max(worst, np.log(s[0] / s[-1]))
-    return worst
+def biased_tilts(omav, f, b):
+    _, a = omav.allocate(np.concatenate([f, np.zeros(3)]))
+    return a + alpha_bias(omav, f, b) if b else a
 
 
-@pytest.mark.parametrize("hover", [(0, 1, 0), (0, 0, 1)])
-def test_singularity_bias_lowers_the_condition_number_envelope(omav, params, hover):
-    """Fig. 9: kappa(A_alpha) over a force envelope of magnitude m g around a hover force along y_B or
-    z_B. Paper: max ln kappa 34.2 -> 4.19 (y_B), 33.6 -> 5.77 (z_B). Measured here: 38.1 -> 6.4 (y_B),
-    38.1 -> 7.0 (z_B) with b = 0.1 rad (the grid meets the exact singular directions, as the paper's)."""
-    without = max_log_kappa(omav, hover, 0.0)
-    with_bias = max_log_kappa(omav, hover, params["allocation.singularity_bias_angle"])
-    assert without > 30.0            # numerically singular somewhere on the envelope
-    assert with_bias < 8.0           # bounded everywhere once biased
+def test_singularity_bias_removes_the_nominal_singular_configurations(omav, params):
+    """Fig. 9's singular families: every thrust in the x_B-y_B plane (a force exactly in the plane) or along z_B.
+    There A_alpha (6 x 12, eq. 37, natural log) is singular to round-off (ln kappa 38.1 and 34.1); with the bias
+    b = 0.1 rad it is better conditioned (3.38) than a generic configuration (the drag floor, ~4.2)."""
+    b = params["allocation.singularity_bias_angle"]
+    for f in ([1.0, 0.3, 0.0], [0.0, 0.0, 1.0], [-0.2, 1.0, 0.0]):
+        f = omav.weight * np.asarray(f)
+        assert log_kappa(omav, biased_tilts(omav, f, 0.0)) > 30.0
+        assert log_kappa(omav, biased_tilts(omav, f, b)) < 4.0
+    generic = omav.weight * np.array([0.4, 0.3, 0.8])
+    assert log_kappa(omav, biased_tilts(omav, generic, 0.0)) > 4.0
+
+
+def test_singularity_bias_leaves_a_singular_curve_on_the_envelope(omav, params):
+    """What the bias does not do (and why Fig. 9's 4.19 / 5.77 are not reproduced): for a pure force the
+    pseudo-inverse makes opposite arms' thrust axes parallel (alpha*_(i+3) = -alpha*_i), and the alternating
+    bias keeps them parallel, so A_alpha still loses a force direction wherever the three independent axes are
+    coplanar, det[n1 n2 n3] = 0: one equation on the 2-D envelope, a curve. Found here by root-finding along one
+    meridian of the y_B-hover envelope (m g (y_B + u), |u| = 1), where ln kappa is again at round-off level.
+    Grid maxima (38.1 -> 6.4 / 7.0 on a 40-point latitude-longitude grid) depend on whether the grid meets that
+    curve: on randomly rotated grids the biased maximum is no lower than the unbiased one."""
+    from scipy.optimize import brentq
+    b = params["allocation.singularity_bias_angle"]
+    rng = np.random.default_rng(5)
+    f = rng.normal(size=3)
+    _, a = omav.allocate(np.concatenate([f, np.zeros(3)]))
+    assert np.allclose(a[3:], -a[:3], atol=1e-12)
+    n = omav.thrust_axes(biased_tilts(omav, f, b))
+    assert np.allclose(n[:3], n[3:6], atol=1e-12)
+
+    def u_at(lat, lon=2.9):
+        return np.array([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)])
+
+    def det(lat):
+        return np.linalg.det(omav.thrust_axes(biased_tilts(omav, omav.weight * (np.array([0, 1, 0]) + u_at(lat)), b))[:3])
+    assert det(0.2) * det(0.4) < 0
+    lat0 = brentq(det, 0.2, 0.4, xtol=1e-15)
+    assert log_kappa(omav, biased_tilts(omav, omav.weight * (np.array([0, 1, 0]) + u_at(lat0)), b)) > 30.0
 
 
 def test_wrap_angle():

@@ -8,14 +8,12 @@ Before the additions (this project's previous allocator and estimator) (c) was l
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.allocation import DifferentialAllocator, differential_matrix
-from tiltrotor_ros.core.trajectory import library, load_trajectory
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.sim import loop
 from tiltrotor_ros.sim.plant import Plant
+from tiltrotor_ros.tools import fidelity
 
 
 @pytest.fixture(scope="module")
@@ -150,25 +148,12 @@ def test_unwinding_waits_for_quiet_flight(omav, params):
 
 
 # ---------------------------------------------------------------- flights
-BOUNDS = {"axis_rmse_m": 0.02, "max_m": 0.10, "attitude_rmse_deg": 2.0}
-
-
 @pytest.mark.parametrize("controller", ["lqri", "pid"])
 @pytest.mark.parametrize("name", ["c_fast_figure_eight", "e_cartwheel", "f_roll_flip", "g_pitch_flip"])
 def test_aggressive_trajectories_are_tracked(params, name, controller):
-    traj = load_trajectory(library()[name])
-    p = params.with_overrides({"sim.initial.position": [float(x) for x in traj.sample(0.0).p],
-                               "controller.type": controller})
-    ticks, est = loop.fly(p, traj.duration + 1.0, traj.sample, estimator=True)
-    pos, att = loop.tracking_errors(ticks)
-    axis_rmse = np.sqrt((pos ** 2).mean(0))
-    worst = np.abs(pos).max()
-    att_rmse = np.rad2deg(np.sqrt((att ** 2).sum(1).mean()))
-    assert np.all(axis_rmse < BOUNDS["axis_rmse_m"]), (name, controller, axis_rmse)
-    assert worst < BOUNDS["max_m"], (name, controller, worst)
-    assert att_rmse < BOUNDS["attitude_rmse_deg"], (name, controller, att_rmse)
-    assert est.counters.resets == 0
-    # the vehicle also ended where the trajectory ends, level
-    end = ticks[-1]
-    assert np.linalg.norm(end.obs.position - traj.sample(traj.duration).p) < 0.02
-    assert np.rad2deg(Rotation.from_quat(end.obs.quat_xyzw).magnitude()) < 2.0
+    row = fidelity.fly_one(params, name, controller)
+    assert "diverged" not in row, row
+    assert max(row["position_rmse_axis_m"]) < fidelity.BOUNDS["axis_rmse_m"], row
+    assert row["position_max_m"] < fidelity.BOUNDS["max_m"], row
+    assert row["attitude_rmse_deg"] < fidelity.BOUNDS["attitude_rmse_deg"], row
+    assert row["within"] and row["estimator_resets"] == 0 and row["mocap_rejected"] == 0, row

@@ -59,7 +59,13 @@ sum, so the wrench is unchanged to first order and the cost is internal force (e
 bias is scaled by how close the desired force direction f_hat (body) is to either family,
 s = |2 (f_hat . z_B)^2 - 1| (1 at f_hat = +-z_B and in the x-y plane, 0 at 45 deg elevation), so
 alpha_bias_i = (-1)^i b s, added to alpha* (this project's derivation; the paper refers to Bodie et
-al. 2018 for its own).
+al. 2018 for its own). It removes the two nominal singular families (ln kappa 38.1 and 34.1, round-off,
+-> 3.38 at b = 0.1 rad, below the ~4.2 of a generic configuration) but not every singular configuration:
+for a pure force the pseudo-inverse makes opposite arms' thrust axes parallel (alpha*_(i+3) = -alpha*_i),
+the alternating bias keeps them so, and A_alpha still loses a force direction on a curve of force
+directions where the three independent axes are coplanar (tests; docs/fidelity.md). Envelope maxima on a
+grid (Fig. 9's 34.2 -> 4.19 and 33.6 -> 5.77; 38.1 -> 6.4 and 7.0 here) depend on how close the grid
+comes to that curve and to the exact singular directions.
 """
 
 from __future__ import annotations
@@ -129,7 +135,7 @@ class DifferentialAllocator:
                  rotor_acceleration_max: float, tilt_rate_max: float, efficient_configuration=True,
                  unwinding=True, singularity_bias=True, bias_angle=0.1, k_wrench=10.0,
                  lag_compensation=(0.0, 0.0), unwinding_max_force_rate=float("inf"), unwinding_quiet_time=0.2,
-                 feed_forward=True, transit_angle=1.0, transit_rate=5.0):
+                 feed_forward=True, transit_angle=1.0, transit_rate=5.0, null_space="project"):
         self.v = vehicle
         # cost weights of eq. (34); the solution uses their inverse (see the module doc)
         self.W = np.concatenate([np.ones(vehicle.n_rotors), np.full(vehicle.n_arms, k_alpha)])
@@ -156,6 +162,9 @@ class DifferentialAllocator:
         self._transit_goal = np.zeros(vehicle.n_arms)
         self.transit = self._transit.copy()
         self.share = np.ones(vehicle.n_arms)
+        if null_space not in ("project", "eq36"):
+            raise ValueError(f"null_space must be 'project' or 'eq36', got {null_space!r}")
+        self.eq36 = null_space == "eq36"
 
     @classmethod
     def from_params(cls, vehicle, params):
@@ -169,7 +178,7 @@ class DifferentialAllocator:
                                      if a["lag_compensation"] else (0.0, 0.0)),
                    unwinding_max_force_rate=a["unwinding_max_force_rate"], unwinding_quiet_time=a["unwinding_quiet_time"],
                    feed_forward=a["target_feed_forward"], transit_angle=a["transit_angle"],
-                   transit_rate=a["transit_rate"])
+                   transit_rate=a["transit_rate"], null_space=a["null_space"])
 
     def reset(self, omega, alpha):
         self.omega = check_vector(omega, self.v.n_rotors, "omega").copy()
@@ -214,6 +223,8 @@ class DifferentialAllocator:
         """
         v = self.v
         wrench = v.wrench(self.omega, self.alpha) if wrench is None else wrench
+        if self.eq36:
+            return self._target_eq36(wrench)
         unwind = self._unwinding_arms()
         w_full, a_full = self.optimum(wrench)                     # every arm, with the singularity bias
         near_full = self.alpha + wrap_angle(a_full - self.alpha)  # same turn as the arm is on
@@ -255,6 +266,20 @@ class DifferentialAllocator:
         self.share = share
         self.transit = transit
         return w_star, a_target, unwind, bias_on, ff
+
+    def _target_eq36(self, wrench):
+        """Eq. (36) as printed (allocation.null_space: eq36), for comparison: one task for every arm, its target
+        the pseudo-inverse optimum itself, alpha* in (-pi, pi] (so a wound arm is pulled back: unwinding is
+        this same task, with unwinding on), w* the optimum's speeds; no sequential rule, no unloading, no
+        transit, no feed-forward."""
+        v = self.v
+        w_star, a_star = self.optimum(wrench)
+        a_target = wrap_angle(a_star) if self.unwinding else self.alpha + wrap_angle(a_star - self.alpha)
+        unwind = (np.abs(self.alpha) > np.pi) if self.unwinding else np.zeros(v.n_arms, bool)
+        self.transit = np.zeros(v.n_arms, bool)
+        self.share = np.ones(v.n_arms)
+        return (np.clip(w_star, v.w_min, v.w_max), a_target, unwind, self.bias,
+                np.zeros(v.n_rotors + v.n_arms))
 
     def _start_transit(self, gap, wrench):
         """Put the arm whose efficient tilt jumped furthest (beyond transit_angle), and the arm opposite it if
@@ -354,6 +379,14 @@ class DifferentialAllocator:
         four wound arms stopped at 6.2 rad)."""
         v = self.v
         w_t, a_t, unwind, bias_on, ff = self.target(wrench, wrench_rate, dt)
+        if self.eq36:
+            # sign(x* - x) v entry by entry (the last step closes the gap rather than overshooting it)
+            u = np.zeros(v.n_rotors + v.n_arms)
+            if self.efficient or self.unwinding:
+                d_a, d_w = a_t - self.alpha, w_t - self.omega
+                u[v.n_rotors:] = np.sign(d_a) * np.minimum(self.v_alpha, np.abs(d_a) / dt)
+                u[:v.n_rotors] = np.sign(d_w) * np.minimum(self.v_omega, np.abs(d_w) / dt)
+            return u, bool(np.any(unwind)), bias_on
         transit = self.transit
         if unwind.any():
             # while a pair unwinds only it moves in the null space: the efficient-configuration targets of the

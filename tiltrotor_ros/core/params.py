@@ -244,6 +244,9 @@ SCHEMA: dict[str, Spec] = {
     "allocation.transit_angle": _f("an arm whose efficient tilt jumps this far from its own is unloaded and turned "
                                    "there at transit_rate (0: never)", "rad", lo=0.0),
     "allocation.transit_rate": _f("tilt rate of an unloaded arm in transit", "rad/s", lo=0.0, lo_open=True),
+    "allocation.null_space": Spec(str, "null-space tasks: project (efficient configuration with feed-forward, transit, "
+                                  "sequential quiet unwinding) or eq36 (eq. 36 as printed: one task, targets in "
+                                  "(-pi, pi], sign per entry; for comparison)", choices=("project", "eq36")),
     "allocation.lag_compensation": Spec(bool, "lead the commands by the first-order lags of the rotors and tilt "
                                         "servos (vehicle.rotor_time_constant, vehicle.tilt_time_constant), so that "
                                         "the actuators reach the integrated commands"),

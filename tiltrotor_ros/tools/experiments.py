@@ -45,6 +45,7 @@ class Run:
     unwinding: bool = True
     wound: bool = False                    # four arms start at alpha = 2 pi
     what: str = ""
+    null_space: str = "project"            # allocation.null_space (eq36: eq. 36 as printed)
 
 
 RUNS = (
@@ -57,13 +58,22 @@ RUNS = (
     Run("d_lqri", "d_singular_translation", "lqri", what="Fig. 16"),
     Run("d_pid", "d_singular_translation", "pid", what="Figs. 16, 19, 20 (with singularity handling)"),
     Run("d_pid_nosing", "d_singular_translation", "pid", singularity=False, what="Figs. 19, 20 (without)"),
+    Run("e_lqri", "e_cartwheel", "lqri", what="Fig. 21 (tracking)"),
     Run("e_pid", "e_cartwheel", "pid", what="Fig. 21"),
     Run("a_pid_wound_unwind", "a_figure_eight", "pid", wound=True, what="Fig. 22 (unwinding four arms)"),
     Run("a_pid_wound_stay", "a_figure_eight", "pid", wound=True, unwinding=False,
         what="Fig. 22 (four arms wound, unwinding off)"),
+    Run("a_pid_wound_eq36", "a_figure_eight", "pid", wound=True, null_space="eq36",
+        what="Fig. 22 with eq. 36 as printed"),
+    Run("f_lqri", "f_roll_flip", "lqri", what="Fig. 23 (tracking)"),
     Run("f_pid", "f_roll_flip", "pid", what="Fig. 23"),
+    Run("f_pid_eq36", "f_roll_flip", "pid", null_space="eq36", what="Fig. 23 with eq. 36 as printed"),
+    Run("g_lqri", "g_pitch_flip", "lqri", what="Fig. 24 (tracking)"),
     Run("g_pid", "g_pitch_flip", "pid", what="Fig. 24"),
+    Run("g_pid_eq36", "g_pitch_flip", "pid", null_space="eq36", what="Fig. 24 with eq. 36 as printed"),
 )
+
+from tiltrotor_ros.tools.fidelity import BOUNDS  # noqa: E402  (the tracking bounds, one definition)
 
 
 # ---------------------------------------------------------------------------------------------- flying
@@ -77,6 +87,15 @@ def _wound_params(directory: Path) -> Path:
     return f
 
 
+def _null_space_params(directory: Path, mode: str) -> Path:
+    import yaml
+
+    f = directory / f"null_space_{mode}.yaml"
+    f.parent.mkdir(parents=True, exist_ok=True)
+    f.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"allocation": {"null_space": mode}}}}))
+    return f
+
+
 def fly_all(out: Path, runs, reuse=False) -> dict:
     """Fly ``runs`` one after the other into out/runs/<id>/; their summaries (failed runs say why)."""
     from tiltrotor_ros.tools.mission import fly_mission
@@ -87,7 +106,8 @@ def fly_all(out: Path, runs, reuse=False) -> dict:
         d = out / "runs" / r.id
         head = f"[{i + 1}/{len(runs)}] {r.id}: {r.trajectory} with {r.controller}" \
                + ("" if r.singularity else ", no singularity handling") + (", four arms wound" if r.wound else "") \
-               + ("" if r.unwinding else ", unwinding off")
+               + ("" if r.unwinding else ", unwinding off") \
+               + ("" if r.null_space == "project" else f", null space {r.null_space}")
         if reuse and (d / "summary.json").is_file():
             results[r.id] = json.loads((d / "summary.json").read_text())
             print(f"{head}: reused", flush=True)
@@ -95,7 +115,8 @@ def fly_all(out: Path, runs, reuse=False) -> dict:
         if (d / "bag").exists():
             raise FileExistsError(f"{d / 'bag'} exists; pass --reuse to keep it or choose another --out")
         print(f"{head} ({time.monotonic() - t_start:.0f} s into the sweep)", flush=True)
-        files = [_wound_params(out)] if r.wound else []
+        files = ([_wound_params(out)] if r.wound else []) \
+            + ([_null_space_params(out, r.null_space)] if r.null_space != "project" else [])
         try:
             s = fly_mission(r.trajectory, r.controller, 0, d, False, r.singularity, r.unwinding, files, progress=True)
         except RuntimeError as exc:                          # a node died or the graph stalled
@@ -182,6 +203,29 @@ def lqri_vs_pid(summaries) -> list[dict]:
     return rows
 
 
+def tracking_bounds(summaries) -> list[dict]:
+    """Every standard run (the paper's seven trajectories, both controllers) against BOUNDS."""
+    rows = []
+    for r in RUNS:
+        if r.wound or not r.singularity or r.null_space != "project" or r.id not in summaries:
+            continue
+        s = summaries[r.id]
+        row = {"run": r.id, "trajectory": r.trajectory, "controller": r.controller,
+               "completed": bool(s.get("completed"))}
+        if "position_rmse_m" in s:
+            axis = [s["position_rmse_m"][c] for c in "xyz"]
+            att = math.degrees(_norm(s["attitude_rmse_rad"]))
+            row |= {"position_rmse_axis_m": axis, "position_max_m": s["position_max_error_m"],
+                    "attitude_rmse_deg": att,
+                    "within": bool(row["completed"] and max(axis) < BOUNDS["axis_rmse_m"]
+                                   and s["position_max_error_m"] < BOUNDS["max_m"]
+                                   and att < BOUNDS["attitude_rmse_deg"])}
+        else:
+            row["within"] = False
+        rows.append(row)
+    return rows
+
+
 def singularity(summaries, series) -> dict | None:
     w, wo = series.get("d_pid"), series.get("d_pid_nosing")
     if w is None or wo is None:
@@ -214,11 +258,11 @@ def singularity(summaries, series) -> dict | None:
             "completed_with": bool(sw.get("completed")), "completed_without": bool(so.get("completed"))}
 
 
-def unwinding(summaries, series, tol=0.2) -> dict | None:
+def unwinding(summaries, series, tol=0.2, run_id="a_pid_wound_unwind") -> dict | None:
     """When each wound arm made its unwinding turn, in the run with unwinding: from a quarter turn done
     (alpha < 3 pi / 2) to a quarter turn left (alpha < pi / 2); the tracking tilts of (a) stay well within
     a quarter turn, so this is the unwinding itself. Then whether the opposite pairs took turns."""
-    s = series.get("a_pid_wound_unwind")
+    s = series.get(run_id)
     if s is None:
         return None
     t, tilt = s["t_cmd"], s["tilt"]
@@ -273,6 +317,21 @@ def flip(series, run_id, tol=0.3) -> dict | None:
             "unwinding_active_after_flip": bool(active[ta > w1].any()),
             "all_unwound_at_end": all(abs(v["final_rad"]) < tol for v in arms.values()),
             "full_turn_arms": [a for a, v in arms.items() if abs(v["change_in_flip_rad"]) > 2 * math.pi - 1.0]}
+
+
+def y_arms_pitch_torque() -> dict:
+    """The pitch torque arms 2 and 5 (on y_B) can make, relative to the other arms' (from the allocation matrix
+    A), and the largest the pitch flip's reference needs (J_yy |psi_y| of the trajectory)."""
+    from tiltrotor_ros.core import params as P
+    from tiltrotor_ros.core.trajectory import library, load_trajectory
+    from tiltrotor_ros.core.vehicle import Vehicle
+
+    v = Vehicle.from_params(P.load())
+    y_arms = np.repeat(np.isin(np.arange(v.n_arms), [1, 4]), 2)
+    traj = load_trajectory(library()["g_pitch_flip"])
+    psi = max(abs((r.R.T @ r.psi)[1]) for r in (traj.sample(t) for t in np.arange(0.0, traj.duration, 0.01)))
+    return {"relative": float(np.abs(v.A[4, y_arms]).max() / np.abs(v.A[4, ~y_arms]).max()),
+            "needed_Nm": float(v.inertia[1] * psi)}
 
 
 # ---------------------------------------------------------------------------------------------- figures
@@ -436,6 +495,25 @@ def report(out: Path, summaries, findings, figures) -> str:
                  f"{_mm(p['x'])}/{_mm(p['y'])}/{_mm(p['z'])} | {_mm(s['position_max_error_m'])} | "
                  f"{_deg(a['x'])}/{_deg(a['y'])}/{_deg(a['z'])} | {_deg(s['attitude_max_error_rad'])} | "
                  f"{s['eta_f_mean']:.3f} | {s['saturation_fraction']:.3f} | {s['real_time_factor']:.2f} |")
+    tb = findings.get("tracking_bounds") or []
+    L += ["", "## Every trajectory, both controllers: tracking bounds", "",
+          f"Bounds: position RMSE below {BOUNDS['axis_rmse_m'] * 1e3:.0f} mm on every axis, largest position error "
+          f"below {BOUNDS['max_m'] * 1e3:.0f} mm, attitude RMSE below {BOUNDS['attitude_rmse_deg']:g} deg, and the run "
+          "completed. The paper's figures show no larger errors on hardware for these trajectories, so the bounds "
+          "are not loosened anywhere.", "",
+          "| trajectory | controller | pos RMSE x/y/z [mm] | pos max [mm] | att RMSE [deg] | within |",
+          "|---|---|---|---|---|---|"]
+    for row in tb:
+        if "position_rmse_axis_m" not in row:
+            L.append(f"| {row['trajectory']} | {row['controller']} | | | | no (no figures) |")
+            continue
+        L.append(f"| {row['trajectory']} | {row['controller']} | "
+                 + "/".join(_mm(x) for x in row["position_rmse_axis_m"])
+                 + f" | {_mm(row['position_max_m'])} | {row['attitude_rmse_deg']:.2f} | "
+                 + ("yes" if row["within"] else "**no**") + " |")
+    if tb:
+        n_ok = sum(r["within"] for r in tb)
+        L += ["", f"{n_ok} of {len(tb)} runs within the bounds."]
     L += ["", "## LQRI vs PID (section 6.2, Figs. 13-16)", ""]
     if figures.get("boxes"):
         L += [f"![LQRI vs PID]({figures['boxes']})", ""]
@@ -499,8 +577,8 @@ def report(out: Path, summaries, findings, figures) -> str:
         L += [f"![cartwheel]({figures['cartwheel']})", "",
               f"PID {'completed' if s.get('completed') else 'did not complete'} the cartwheel; saturated ticks "
               f"{s.get('saturation_fraction', float('nan')):.3f} (any rotor-speed, rotor-acceleration or tilt-rate "
-              "limit, including rotors at w_min). The paper shows the commands without a quantitative claim; the "
-              "LQRI run of the main-job issue diverged on this trajectory (not repeated here).", ""]
+              "limit, including rotors at w_min). The paper shows the commands without a quantitative claim; "
+              "both controllers' tracking is in the bounds table above.", ""]
     uw = findings.get("unwinding")
     L += ["## Unwinding (section 6.4, Fig. 22)", ""]
     if uw:
@@ -521,6 +599,13 @@ def report(out: Path, summaries, findings, figures) -> str:
                      f"not unwinding {_mm(uw.get('a_pid_wound_stay_position_rmse_m', float('nan')))} mm, standard "
                      f"{_mm(uw['a_pid_position_rmse_m'])} mm (ratio {ratio:.2f}). Fig. 22 (tracking only slightly "
                      f"affected): {_yes(ratio < 1.5)} (criterion: less than 1.5 times the standard run's RMSE).")
+        eq = findings.get("unwinding_eq36")
+        if eq:
+            finals = ", ".join(f"{a} {v['final_rad']:.2f}" for a, v in eq["arms"].items())
+            L.append(f"- With eq. (36) as printed (`allocation.null_space: eq36`: every arm's target is alpha* in "
+                     f"(-pi, pi], sign per entry, no unloading): final tilts {finals} rad; all four unwound: "
+                     f"{eq['all_unwound_at_end']}. A wound arm pulled back with its thrust on is not a null-space "
+                     "motion, and the primary task cancels the pull.")
         L.append("")
     else:
         L += ["Not run.", ""]
@@ -551,6 +636,23 @@ def report(out: Path, summaries, findings, figures) -> str:
             ok = set(f["full_turn_arms"]) == {"arm2", "arm5"} and f["unwinding_active_in_second_half"]
             L.append(f"- Paper: {paper}. Here: {_yes(ok)} (criterion: exactly arms 2 and 5, the arms on y_B, turn "
                      "by more than 2 pi - 1 rad during the flip, and the unwinding task is active in its second half).")
+        e36 = findings.get(f"{key}_eq36")
+        if key == "pitch_flip" and findings.get("y_arms_pitch_torque"):
+            an = findings["y_arms_pitch_torque"]
+            L.append(f"- Why not with this allocation: arms 2 and 5 alone make no pitch torque (their columns of A "
+                     f"give at most {an['relative']:.1e} of the others' tau_y: r x f with r along y_B has no y "
+                     f"component), and the flip needs up to {an['needed_Nm']:.2f} N m of it (J_yy times the "
+                     "reference's largest pitch acceleration). The other four arms therefore cannot be unloaded "
+                     "for unwinding during the flip, and unwound with their thrust on they would have to stay "
+                     "in the null space, which the eq. (36) run below shows they do not.")
+        if e36:
+            run36 = {"roll_flip": "f_pid_eq36", "pitch_flip": "g_pid_eq36"}[key]
+            L.append(f"- With eq. (36) as printed (run {run36}): arms with a full turn in the flip: "
+                     f"{e36['full_turn_arms'] or 'none'}; final tilts "
+                     + ", ".join(f"{a} {v['final_rad']:.2f}" for a, v in e36["arms"].items())
+                     + f" rad; all back within 0.3 rad of 0 at the end: {e36['all_unwound_at_end']}. Taken literally the "
+                     "printed equations turn every arm with the force and never unwind it, so the paper's behaviour "
+                     "needs something the paper does not print (it mentions rotor speeds ramped down for unwinding).")
         L.append("")
     L += ["## What differs from the paper, and why", "",
           "- The trajectories are designed here from section 6.1's descriptions (the paper prints no waypoints), so "
@@ -559,7 +661,9 @@ def report(out: Path, summaries, findings, figures) -> str:
           "no aerodynamic interference, flexible arms or battery sag: tracking errors are smaller than on hardware "
           "wherever the controllers are not saturated.",
           "- Gains are the paper's Table 5 values unchanged; allocation weights and v_alpha are this project's "
-          "(params/controller.yaml).", ""]
+          "(params/controller.yaml), and so are the allocation's additions that the aggressive trajectories need "
+          "(target feed-forward, transit of arms whose optimal tilt jumps, quiet unwinding, lag compensation: "
+          "core/allocation.py) and the Savitzky-Golay window (7 samples; the paper gives none).", ""]
     text = "\n".join(L)
     (out / "report.md").write_text(text)
     return text
@@ -602,9 +706,13 @@ def main(argv=None) -> int:
             s = read_run(d)
             if s is not None:
                 series[r.id] = s
-    findings = {"lqri_vs_pid": lqri_vs_pid(summaries), "singularity": singularity(summaries, series),
-                "unwinding": unwinding(summaries, series), "roll_flip": flip(series, "f_pid"),
-                "pitch_flip": flip(series, "g_pid")}
+    findings = {"tracking_bounds": tracking_bounds(summaries), "lqri_vs_pid": lqri_vs_pid(summaries),
+                "singularity": singularity(summaries, series),
+                "unwinding": unwinding(summaries, series),
+                "unwinding_eq36": unwinding(summaries, series, run_id="a_pid_wound_eq36"),
+                "roll_flip": flip(series, "f_pid"), "pitch_flip": flip(series, "g_pid"),
+                "roll_flip_eq36": flip(series, "f_pid_eq36"), "pitch_flip_eq36": flip(series, "g_pid_eq36")}
+    findings["y_arms_pitch_torque"] = y_arms_pitch_torque()
     figures = {"boxes": fig_boxes(out, series), "cartwheel": fig_actuators(out, series.get("e_pid"),
                                                                            "fig21_cartwheel_actuators.png",
                                                                            "(e) cartwheel, PID: actuator commands"),
