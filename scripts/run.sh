@@ -2,8 +2,9 @@
 # The main job: set everything up (scripts/setup.sh), then fly a trajectory with the whole graph, one
 # process per node (MuJoCo plant, estimator, controller, allocator, trajectory publisher, recorder),
 # in lockstep, and write the run directory: bag/ (MCAP of every topic + metadata.yaml), summary.json,
-# tracking.png, errors.png, actuators.png. Default: trajectory (a) with LQRI. Exits 0 only if the run
-# completed.
+# tracking.png, errors.png, actuators.png. Default: trajectory (a) with LQRI. The last line is the verdict
+# (TRACKED, DEGRADED or LOST and why; params/verdict.yaml). Exit: 0 completed (tracked or degraded), 4 lost,
+# 1 did not complete otherwise, 2 bad input.
 #   scripts/run.sh [--trajectory NAME|FILE] [--controller lqri|pid] [--seed N] [--out DIR] [--realtime]
 #                  [--singularity on|off] [--unwinding on|off] [--params-file FILE ...]   (--help for more)
 set -euo pipefail

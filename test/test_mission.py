@@ -39,6 +39,9 @@ def test_short_mission_end_to_end(tmp_path):
                 "eta_f_mean", "saturation_fraction", "bag"):
         assert key in s
     assert s["completed"] and s["sim_time_s"] == pytest.approx(5.0) and s["controller"] == "lqri"
+    assert s["verdict"] == "tracked" and s["verdict_reasons"] == [] and s["failsafe_episodes"] == []
+    assert s["flight_volume_exit"] is None
+    assert r.stdout.strip().splitlines()[-1].startswith("TRACKED")
     assert np.linalg.norm(list(s["position_rmse_m"].values())) < 0.03
     assert s["attitude_max_error_rad"] < np.deg2rad(5)
     for png in ("tracking.png", "errors.png", "actuators.png"):
@@ -86,3 +89,29 @@ def test_bad_waypoint_file_stops_before_anything_flies(tmp_path, problem, fragme
     r = mission("--trajectory", str(wp), "--out", str(tmp_path / "run"), timeout=60)
     assert r.returncode == 2 and "bad.yaml" in r.stderr and "waypoint 1" in r.stderr and fragment in r.stderr
     assert not (tmp_path / "run").exists()
+
+
+DASH = {"name": "dash", "description": "test: 3 m sideways in 1.4 s, then hold",
+        "waypoints": [{"t": 0.0, "position": [-1.5, 0.0, 1.0]},
+                      {"t": 1.4, "position": [1.5, 0.0, 1.0], "stop": True},
+                      {"t": 3.0, "position": [1.5, 0.0, 1.0]}]}
+
+
+def test_a_run_beyond_the_bounds_is_degraded_and_a_lost_one_exits_4(tmp_path):
+    """The same aggressive dash (0.25 m off at its stop) judged by the shipped criteria (degraded: exit 0, last
+    line DEGRADED) and by a parameter file whose lost threshold is 0.2 m (lost: exit 4, last line LOST with the
+    figure); completed keeps its meaning in both."""
+    wp = tmp_path / "dash.yaml"
+    wp.write_text(yaml.safe_dump(DASH))
+    strict = tmp_path / "strict.yaml"
+    strict.write_text("/**:\n  ros__parameters:\n    verdict:\n      lost_position_error: 0.2\n"
+                      "      degraded_position_max_error: 0.1\n")
+    for extra, code, verdict in (([], 0, "degraded"), (["--params-file", str(strict)], 4, "lost")):
+        out = tmp_path / verdict
+        r = mission("--trajectory", str(wp), "--out", str(out), *extra)
+        last = r.stdout.strip().splitlines()[-1]
+        assert r.returncode == code, r.stdout[-2000:] + r.stderr[-3000:]
+        s = json.loads((out / "summary.json").read_text())
+        assert s["completed"] and s["verdict"] == verdict
+        assert 0.2 < s["position_max_error_m"] < 0.5
+        assert last.startswith(verdict.upper() + ": ") and "position error" in last

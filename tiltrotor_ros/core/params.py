@@ -254,6 +254,15 @@ SCHEMA: dict[str, Spec] = {
                               "requested wrench rates (second-order drift of finite steps)", "1/s", lo=0.0),
     "allocation.singularity_bias_angle": _f("largest alternating tilt bias b of the singularity handling", "rad",
                                             lo=0.0, hi=1.5),
+    # --- verdict of a run (tools/mission.py) ---
+    "verdict.lost_position_error": _f("a run whose largest position error exceeds this is lost", "m", lo=0.0,
+                                      lo_open=True),
+    "verdict.lost_outside_flight_volume": Spec(bool, "a run whose vehicle leaves the flight volume is lost"),
+    "verdict.lost_on_failsafe": Spec(bool, "a run with a failsafe episode (rotor ramp-down) is lost"),
+    "verdict.degraded_position_rmse": _f("position RMSE on any axis above this: degraded", "m", lo=0.0, lo_open=True),
+    "verdict.degraded_position_max_error": _f("largest position error above this: degraded", "m", lo=0.0,
+                                              lo_open=True),
+    "verdict.degraded_attitude_rmse_deg": _f("attitude RMSE above this: degraded", "deg", lo=0.0, lo_open=True),
     # --- trajectory publisher ---
     "trajectory.file": Spec(str, "waypoint file: a name from params/trajectories/ (e.g. a_figure_eight) or a path"),
     # --- recorder ---
@@ -288,7 +297,7 @@ def params_dir() -> Path:
 
 #: The default files, in load order; together they set every key of SCHEMA exactly once.
 DEFAULT_FILES = ("vehicle.yaml", "sim.yaml", "estimator.yaml", "controller.yaml", "recorder.yaml", "trajectory.yaml",
-                 "graph.yaml")
+                 "graph.yaml", "verdict.yaml")
 
 
 def default_files() -> list[Path]:
@@ -464,6 +473,9 @@ def _check_cross(values: dict[str, Any], sources: dict[str, str]) -> None:
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         fail("the IMU rate must be a whole multiple of the control rate (the estimator answers each control "
              "tick on an IMU sample)", "sim.imu_rate", "sim.control_rate")
+    if values["verdict.degraded_position_max_error"] >= values["verdict.lost_position_error"]:
+        fail("a degraded run's largest error must be below a lost run's", "verdict.degraded_position_max_error",
+             "verdict.lost_position_error")
     if values["estimator.buffer_time"] <= values["estimator.mocap_latency"]:
         fail("the estimator's IMU history must cover the mocap latency", "estimator.buffer_time",
              "estimator.mocap_latency")

@@ -21,15 +21,23 @@ import numpy as np
 import yaml
 
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.core.trajectory import library, load_trajectory
+from tiltrotor_ros.core.trajectory import FLIGHT_VOLUME, library, load_trajectory
+from tiltrotor_ros.core.verdict import TRACKED, Criteria, judge, outside_volume
 from tiltrotor_ros.errors import TiltrotorError
 from tiltrotor_ros.sim.loop import fly, tracking_errors
 from tiltrotor_ros.sim.plant import PlantFault
 from tiltrotor_ros.tools.common import write_json
 
-#: per-axis position RMSE, largest position error, attitude RMSE (the issue's bounds; the paper's figures
-#: show no larger errors for these trajectories)
-BOUNDS = {"axis_rmse_m": 0.02, "max_m": 0.10, "attitude_rmse_deg": 2.0}
+def bounds(params) -> dict:
+    """The tracking bounds of params/verdict.yaml (a run beyond them is degraded): per-axis position RMSE,
+    largest position error, attitude RMSE."""
+    c = Criteria.from_params(params)
+    return {"axis_rmse_m": c.degraded_position_rmse, "max_m": c.degraded_position_max_error,
+            "attitude_rmse_deg": c.degraded_attitude_rmse_deg}
+
+
+#: the default bounds (params/verdict.yaml as shipped)
+BOUNDS = bounds(P.load())
 
 
 def fly_one(params, name: str, controller: str) -> dict:
@@ -41,16 +49,21 @@ def fly_one(params, name: str, controller: str) -> dict:
     try:
         ticks, est = fly(p, traj.duration + 1.0, traj.sample, estimator=True)
     except PlantFault as exc:
-        return row | {"diverged": str(exc), "within": False, "wall_s": time.monotonic() - t0}
+        return row | {"diverged": str(exc), "verdict": "lost", "within": False, "wall_s": time.monotonic() - t0}
     pos, att = tracking_errors(ticks)
     axis = np.sqrt((pos ** 2).mean(0))
-    row |= {"position_rmse_axis_m": axis.tolist(), "position_max_m": float(np.abs(pos).max()),
+    row |= {"position_rmse_axis_m": axis.tolist(), "position_max_m": float(np.linalg.norm(pos, axis=1).max()),
             "attitude_rmse_deg": float(np.rad2deg(np.sqrt((att ** 2).sum(1).mean()))),
             "attitude_max_deg": float(np.rad2deg(np.linalg.norm(att, axis=1).max())),
             "estimator_resets": est.counters.resets, "mocap_rejected": est.counters.mocap_rejected_outliers,
             "wall_s": time.monotonic() - t0}
-    row["within"] = bool(axis.max() < BOUNDS["axis_rmse_m"] and row["position_max_m"] < BOUNDS["max_m"]
-                         and row["attitude_rmse_deg"] < BOUNDS["attitude_rmse_deg"])
+    left = outside_volume([t.obs.t for t in ticks], [t.obs.position for t in ticks], FLIGHT_VOLUME)
+    row["verdict"], row["verdict_reasons"] = judge(
+        Criteria.from_params(params), position_rmse_axis=axis, position_max_error=row["position_max_m"],
+        attitude_rmse_deg=row["attitude_rmse_deg"], left_volume=left,
+        failsafe_episodes=[] if all(t.obs.failsafe != "ramp" for t in ticks) else [{"start_s": next(
+            t.obs.t for t in ticks if t.obs.failsafe == "ramp"), "cause": "rotor ramp-down"}])
+    row["within"] = row["verdict"] == TRACKED
     return row
 
 
@@ -61,10 +74,10 @@ def _line(r: dict) -> str:
     ax = "/".join(f"{x * 1e3:.1f}" for x in r["position_rmse_axis_m"])
     return (f"{head} pos RMSE x/y/z {ax} mm, max {r['position_max_m'] * 1e3:.0f} mm, attitude RMSE "
             f"{r['attitude_rmse_deg']:.2f} deg (max {r['attitude_max_deg']:.1f})  "
-            + ("within" if r["within"] else "OUTSIDE the bounds"))
+            + ("within" if r["within"] else f"OUTSIDE the bounds ({r['verdict']}: {'; '.join(r['verdict_reasons'])})"))
 
 
-def _plot(path: Path, rows) -> None:
+def _plot(path: Path, rows, b) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -76,11 +89,11 @@ def _plot(path: Path, rows) -> None:
     fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     x = np.arange(len(rows))
     ax[0].bar(x, np.nan_to_num(big, nan=0.0), color=["#4c72b0" if r["within"] else "#c44e52" for r in rows])
-    ax[0].axhline(BOUNDS["max_m"] * 1e3, color="k", ls="--", lw=1)
+    ax[0].axhline(b["max_m"] * 1e3, color="k", ls="--", lw=1)
     ax[0].set_ylabel("largest position error [mm]")
     ax[0].set_yscale("symlog", linthresh=10)
     ax[1].bar(x, np.nan_to_num(att, nan=0.0), color=["#4c72b0" if r["within"] else "#c44e52" for r in rows])
-    ax[1].axhline(BOUNDS["attitude_rmse_deg"], color="k", ls="--", lw=1)
+    ax[1].axhline(b["attitude_rmse_deg"], color="k", ls="--", lw=1)
     ax[1].set_ylabel("attitude RMSE [deg]")
     ax[1].set_xticks(x, labels, rotation=45, ha="right")
     ax[0].set_title("paper trajectories, loop without ROS (red: outside the bounds, missing bar: diverged)")
@@ -125,11 +138,12 @@ def main(argv=None) -> int:
             rows.append(fly_one(params, name, c))
             print(f"[{len(rows)}/{len(names) * len(controllers)}] " + _line(rows[-1]), flush=True)
     n_ok = sum(r["within"] for r in rows)
-    print(f"{n_ok} of {len(rows)} runs within the bounds (per-axis position RMSE < {BOUNDS['axis_rmse_m'] * 1e3:.0f} "
-          f"mm, largest error < {BOUNDS['max_m'] * 1e3:.0f} mm, attitude RMSE < {BOUNDS['attitude_rmse_deg']:g} deg)")
+    b = bounds(params)
+    print(f"{n_ok} of {len(rows)} runs within the bounds (per-axis position RMSE < {b['axis_rmse_m'] * 1e3:.0f} "
+          f"mm, largest error < {b['max_m'] * 1e3:.0f} mm, attitude RMSE < {b['attitude_rmse_deg']:g} deg)")
     if args.out:
-        write_json(args.out / "fidelity.json", {"bounds": BOUNDS, "overrides": _overrides(args.set), "runs": rows})
-        _plot(args.out / "fidelity.png", rows)
+        write_json(args.out / "fidelity.json", {"bounds": b, "overrides": _overrides(args.set), "runs": rows})
+        _plot(args.out / "fidelity.png", rows, b)
         print(f"wrote {args.out / 'fidelity.png'}")
     return 0 if n_ok == len(rows) else 1
 

@@ -7,7 +7,10 @@ Every node runs as its own process (plant, estimator, controller, allocator, tra
 recorder), in lockstep unless --realtime. The waypoint file is validated before anything starts. Writes
 into DIR (default bags/<date-time>_<trajectory>_<controller>/): bag/ (MCAP + metadata.yaml),
 run.json (every node's arguments, for scripts/replay.sh), summary.json, tracking.png, errors.png,
-actuators.png. Exits 0 only if the run completed.
+actuators.png. summary.json has "verdict": tracked | degraded | lost and "verdict_reasons" (criteria:
+params/verdict.yaml, core/verdict.py), the failsafe episodes and where the vehicle left the flight volume;
+the last line printed is the verdict and why. Exit codes: 0 completed and tracked or degraded, 4 lost
+(whether or not it completed), 1 did not complete otherwise (a node died, the graph stalled), 2 bad input.
 """
 
 from __future__ import annotations
@@ -24,6 +27,9 @@ from scipy.spatial.transform import Rotation
 from tiltrotor_ros.tools.common import write_json
 
 ROOT = Path(__file__).resolve().parents[2]
+#: exit code of a run whose flight was lost (summary.json "verdict": "lost"); 0 tracked or degraded (and
+#: completed), 1 did not complete for another reason (a node died, the graph stalled), 2 bad input
+EXIT_LOST = 4
 
 
 def _fmt(v) -> str:
@@ -34,7 +40,25 @@ def _stamp(m):
     return m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
 
 
-def summarise(msgs, wall, duration, meta):
+def failsafe_episodes(statuses) -> list[dict]:
+    """Failsafe episodes (rotor ramp-down) from the plant's status messages (every 10 ticks): start, end
+    (None if still on at the last status) and cause."""
+    episodes, cur = [], None
+    for m in statuses:
+        t = _stamp(m) * 1e-9
+        if m.failsafe == "ramp" and cur is None:
+            cur = {"start_s": t, "end_s": None, "cause": "no valid actuator command for longer than "
+                                                        "sim.command_timeout: rotor speeds ramped down"}
+            episodes.append(cur)
+        elif m.failsafe != "ramp" and cur is not None:
+            cur["end_s"] = t
+            cur = None
+    return episodes
+
+
+def summarise(msgs, wall, duration, meta, criteria=None):
+    from tiltrotor_ros.core.trajectory import FLIGHT_VOLUME
+    from tiltrotor_ros.core.verdict import Criteria, judge, outside_volume
     from tiltrotor_ros.tools.fly import plant_figures
 
     import warnings
@@ -66,6 +90,18 @@ def summarise(msgs, wall, duration, meta):
                "eta_f_mean": float(np.mean([a.force_efficiency for a in alloc])) if alloc else float("nan"),
                "saturation_fraction": float(np.mean(sat)) if sat else float("nan"),
                "ticks_compared": len(rows)}
+    truth = msgs["/sim/ground_truth"]
+    left = outside_volume([_stamp(m) * 1e-9 for m in truth],
+                          [[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for m in truth],
+                          FLIGHT_VOLUME)
+    episodes = failsafe_episodes(msgs["/sim/plant_status"])
+    verdict, reasons = judge(criteria or Criteria(), position_rmse_axis=np.sqrt((e_p ** 2).mean(0)),
+                             position_max_error=summary["position_max_error_m"],
+                             attitude_rmse_deg=float(np.rad2deg(np.sqrt((e_R ** 2).sum(1).mean()))),
+                             left_volume=left, failsafe_episodes=episodes, diverged=summary["plant_exit_code"] == 3,
+                             completed=summary["completed"])
+    summary |= {"verdict": verdict, "verdict_reasons": reasons, "flight_volume_exit": left,
+                "failsafe_episodes": episodes}
     series = {"t": t, "pos": pos, "pref": pref, "e_p": e_p, "e_R": e_R,
               "rpy": np.array([r[4] for r in rows]), "rpy_ref": np.array([r[5] for r in rows])}
     return summary, series
@@ -179,7 +215,9 @@ def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = N
     meta = {"trajectory": path.stem, "trajectory_file": str(path), "controller": controller, "seed": seed,
             "realtime": realtime, "singularity_handling": singularity, "unwinding": unwinding,
             "bag": str(Path("bag") / "bag.mcap")}
-    summary, series = summarise(msgs, wall, traj.duration, meta)
+    from tiltrotor_ros.core.verdict import Criteria
+
+    summary, series = summarise(msgs, wall, traj.duration, meta, Criteria.from_params(params))
     write_json(out / "summary.json", summary)
     plot(out, series, msgs, f"{path.stem} ({controller})")
     summary["out"] = str(out)
@@ -210,11 +248,16 @@ def main(argv=None) -> int:
     except RuntimeError as exc:                  # a node died or the graph stalled: the run did not complete
         print(f"run: {exc}", file=sys.stderr)
         return 1
-    print(f"done: {s['trajectory']} with {s['controller']}: {s['sim_time_s']:.2f} s sim in {s['wall_time_s']:.1f} s "
+    print(f"{'done' if s['completed'] else 'stopped early'}: {s['trajectory']} with {s['controller']}: "
+          f"{s['sim_time_s']:.2f} s sim in {s['wall_time_s']:.1f} s "
           f"(RTF {s['real_time_factor']:.2f}); position RMSE "
           f"{np.linalg.norm(list(s['position_rmse_m'].values())) * 1e3:.1f} mm, max {s['position_max_error_m'] * 1e3:.1f} mm;"
           f" attitude max {np.rad2deg(s['attitude_max_error_rad']):.2f} deg; eta_f {s['eta_f_mean']:.3f}; "
           f"output in {s['out']}")
+    why = "; ".join(s["verdict_reasons"])
+    print(f"{s['verdict'].upper()}" + (f": {why}" if why else ": within every bound of params/verdict.yaml"))
+    if s["verdict"] == "lost":
+        return EXIT_LOST
     return 0 if s["completed"] else 1
 
 

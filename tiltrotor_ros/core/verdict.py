@@ -1,0 +1,79 @@
+"""The verdict of a flight: tracked, degraded or lost, with the reasons (pure Python; params/verdict.yaml).
+
+- lost: the largest position error above verdict.lost_position_error, or (if enabled) the vehicle left the
+  flight volume (core/trajectory.FLIGHT_VOLUME), or a failsafe episode, or the plant diverged;
+- degraded: not lost, but a per-axis position RMSE, the largest position error or the attitude RMSE beyond
+  the verdict.degraded_* bounds;
+- tracked: otherwise.
+
+A run that did not reach its end (``completed`` false) is judged on what was flown, and says so in its
+reasons; ``completed`` keeps its own meaning.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Criteria", "judge", "outside_volume", "TRACKED", "DEGRADED", "LOST"]
+
+TRACKED, DEGRADED, LOST = "tracked", "degraded", "lost"
+
+
+@dataclass(frozen=True)
+class Criteria:
+    lost_position_error: float = 0.5
+    lost_outside_flight_volume: bool = True
+    lost_on_failsafe: bool = True
+    degraded_position_rmse: float = 0.02
+    degraded_position_max_error: float = 0.10
+    degraded_attitude_rmse_deg: float = 2.0
+
+    @classmethod
+    def from_params(cls, params) -> "Criteria":
+        return cls(**params.section("verdict"))
+
+
+def outside_volume(t, positions, volume):
+    """(time, position) where the positions (N, 3) first leave the box volume = (lo, hi), or None."""
+    lo, hi = (np.asarray(v, float) for v in volume)
+    p = np.asarray(positions, float)
+    if p.size == 0:
+        return None
+    out = np.flatnonzero(np.any((p < lo) | (p > hi), axis=1))
+    if not out.size:
+        return None
+    k = int(out[0])
+    return float(t[k]), [float(x) for x in p[k]]
+
+
+def judge(c: Criteria, *, position_rmse_axis, position_max_error, attitude_rmse_deg, left_volume=None,
+          failsafe_episodes=(), diverged=False, completed=True) -> tuple[str, list[str]]:
+    """(verdict, reasons); a reason is one short sentence with the figure and its bound."""
+    lost, degraded = [], []
+    if diverged:
+        lost.append("the plant diverged")
+    if position_max_error > c.lost_position_error:
+        lost.append(f"position error {position_max_error:.3f} m > {c.lost_position_error:g} m")
+    if left_volume is not None and c.lost_outside_flight_volume:
+        t, p = left_volume
+        lost.append(f"left the flight volume at t = {t:.2f} s (position {np.round(p, 2).tolist()} m)")
+    if failsafe_episodes and c.lost_on_failsafe:
+        first = failsafe_episodes[0]
+        lost.append(f"{len(failsafe_episodes)} failsafe episode(s), the first from t = {first['start_s']:.2f} s "
+                    f"({first['cause']})")
+    axis = np.asarray(position_rmse_axis, float)
+    if np.any(axis > c.degraded_position_rmse):
+        i = int(np.argmax(axis))
+        degraded.append(f"position RMSE {'xyz'[i]} {axis[i] * 1e3:.1f} mm > {c.degraded_position_rmse * 1e3:g} mm")
+    if position_max_error > c.degraded_position_max_error and position_max_error <= c.lost_position_error:
+        degraded.append(f"position error {position_max_error * 1e3:.0f} mm > {c.degraded_position_max_error * 1e3:g} mm")
+    if attitude_rmse_deg > c.degraded_attitude_rmse_deg:
+        degraded.append(f"attitude RMSE {attitude_rmse_deg:.2f} deg > {c.degraded_attitude_rmse_deg:g} deg")
+    tail = [] if completed else ["the run did not reach its end (judged on what was flown)"]
+    if lost:
+        return LOST, lost + degraded + tail
+    if degraded:
+        return DEGRADED, degraded + tail
+    return TRACKED, tail
