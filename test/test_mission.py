@@ -91,6 +91,25 @@ def test_bad_waypoint_file_stops_before_anything_flies(tmp_path, problem, fragme
     assert not (tmp_path / "run").exists()
 
 
+def test_bad_arguments_stop_before_anything_starts(tmp_path):
+    """--seed out of range, a binary waypoint file, an --out that cannot be created: one line naming the
+    argument and what is allowed, exit 2, no traceback, nothing written."""
+    wp = tmp_path / "short.yaml"
+    wp.write_text(yaml.safe_dump(SHORT))
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(bytes(range(256)) * 4)
+    cases = ((["--trajectory", str(wp), "--seed", "-1", "--out", str(tmp_path / "a")], "--seed -1", tmp_path / "a"),
+             (["--trajectory", str(binary), "--out", str(tmp_path / "b")], "not a text file", tmp_path / "b"),
+             (["--trajectory", str(wp), "--out", "/proc/tiltrotor_test/run"], "--out /proc/tiltrotor_test/run", None))
+    for args, fragment, out in cases:
+        r = mission(*args, timeout=60)
+        assert r.returncode == 2, (args, r.stderr)
+        assert fragment in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+        if out is not None:
+            assert not out.exists()
+
+
 DASH = {"name": "dash", "description": "test: 3 m sideways in 1.4 s, then hold",
         "waypoints": [{"t": 0.0, "position": [-1.5, 0.0, 1.0]},
                       {"t": 1.4, "position": [1.5, 0.0, 1.0], "stop": True},

@@ -150,7 +150,11 @@ def load_trajectory(path) -> Trajectory:
     if not path.is_file():
         _fail(path, "file not found; give a waypoint YAML file or a name from params/trajectories/")
     try:
-        doc = yaml.safe_load(path.read_text())
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        _fail(path, f"not a text file (byte {exc.start} is not UTF-8); give a waypoint YAML file")
+    except OSError as exc:
+        _fail(path, f"cannot be read ({exc.strerror}); check the path and its permissions")
     except yaml.YAMLError as exc:
         _fail(path, f"not valid YAML: {exc}")
     if not isinstance(doc, dict) or not isinstance(doc.get("waypoints"), list) or len(doc["waypoints"]) < 2:

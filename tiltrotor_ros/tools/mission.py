@@ -182,6 +182,7 @@ def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = N
     from tiltrotor_ros.core import params as P
     from tiltrotor_ros.core.trajectory import check_feasible, load_trajectory
     from tiltrotor_ros.core.vehicle import Vehicle
+    from tiltrotor_ros.errors import ParameterError
     from tiltrotor_ros.nodes.trajectory import resolve
     from tiltrotor_ros.tools.fly import run_graph
 
@@ -193,7 +194,11 @@ def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = N
     out = Path(out) if out else ROOT / "bags" / f"{stamp}_{path.stem}_{controller}"
     if (out / "bag").exists():
         raise FileExistsError(f"{out / 'bag'} exists; choose another --out (nothing was overwritten)")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"--out {out}: cannot create the run directory ({exc.strerror}); choose a writable "
+                             "directory") from None
     common, nodes = graph_args(traj, path, out, controller, seed, realtime, singularity, unwinding, params_files)
     # how every node was started, for a replay of the NUC side with the same parameters (tools/replay.py)
     write_json(out / "run.json", {"node_args": common, "nodes": nodes})
@@ -237,6 +242,10 @@ def main(argv=None) -> int:
                     help="ROS 2 parameter file overriding params/*.yaml for every node (repeatable)")
     args = ap.parse_args(argv)
     from tiltrotor_ros.errors import ParameterError
+
+    if not 0 <= args.seed <= 2 ** 32 - 1:
+        print(f"run: --seed {args.seed}: the seed must be an integer in 0 .. {2 ** 32 - 1}", file=sys.stderr)
+        return 2
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # stop the nodes on the way out
     try:
