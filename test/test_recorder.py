@@ -98,6 +98,14 @@ def test_an_unfinished_bag_is_readable_up_to_its_last_chunk(tmp_path):
     assert times == sorted(times)
     bag.close()
     assert read_records(bag.path)[3] and len(read_records(bag.path)[2]) == 400
+    # cut anywhere, even inside a record's length or a chunk's header fields (the mcap reader's own stream
+    # failed there in struct): the messages read are a prefix of the file's, never a partial one
+    full = bag.path.read_bytes()
+    whole = [(m.channel_id, m.log_time, m.data) for m in read_records(bag.path)[2]]
+    for n in range(len(full) // 2, len(full) // 2 + 1100, 7):
+        cut.write_bytes(full[:n])
+        got = [(m.channel_id, m.log_time, m.data) for m in read_records(cut)[2]]
+        assert got == whole[:len(got)] and len(got) < len(whole)
     (tmp_path / "junk.mcap").write_bytes(b"not an mcap file at all")
     with pytest.raises(ValueError, match="junk.mcap: not a readable MCAP"):
         read_records(tmp_path / "junk.mcap")
@@ -157,6 +165,55 @@ def test_recorder_node_records_a_lockstep_run(tmp_path):
                for _, t, d in decoded)
     # the plant hovers: specific force ~ +g along body z in every recorded sample
     assert all(abs(d.linear_acceleration.z - 9.81) < 0.5 for _, _, d in decoded)
+
+
+def test_a_recorder_killed_with_sigkill_leaves_a_bag_that_repair_completes(tmp_path, capsys):
+    from io import BytesIO
+
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+
+    from tiltrotor_ros.tools.bag_tool import main as bag_main
+
+    procs = Procs(tmp_path)
+    out = tmp_path / "run"
+    try:
+        rec = procs.start("recorder", "tiltrotor_ros.nodes.recorder", "-p", f"recorder.output:={out}",
+                          "-p", f"recorder.wait_for:={','.join(AWAITED)}")
+        procs.start("echo", "tiltrotor_ros.nodes.echo_commander", "-p", "graph.await_readers:=recorder")
+        plant = procs.start("plant", "tiltrotor_ros.nodes.plant", "-p", "sim.duration:=4.0",
+                            "-p", "graph.await_readers:=recorder", "-p", "graph.await_ready:=recorder,echo_commander",
+                            "-p", "sim.lockstep_min_subscribers:=1")
+        plant.wait(timeout=120)
+        assert plant.returncode == 0, procs.log("plant")
+        rec.send_signal(signal.SIGKILL)
+        rec.wait(timeout=30)
+    finally:
+        procs.stop_all()
+    assert not (out / "metadata.yaml").exists()
+    killed = (out / "run.mcap").read_bytes()
+    # what mcap's own streaming reader gets out of it before it stops (no footer)
+    streamed, old_topic = [], {}
+    with pytest.raises(Exception):
+        for r in StreamReader(BytesIO(killed)).records:
+            if isinstance(r, Channel):
+                old_topic[r.id] = r.topic
+            elif isinstance(r, Message):
+                streamed.append((r.channel_id, r.log_time, r.sequence, r.data))
+    assert len(streamed) > 500                         # 4 s at 100 Hz, ~7 topics: some chunks reached the file
+    assert bag_main(["repair", str(out)]) == 0
+    report = capsys.readouterr().out
+    assert f"recovered {len(streamed)} messages" in report, report
+    assert (out / "run.mcap.truncated").read_bytes() == killed
+    with open(out / "run.mcap", "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert len(summary.chunk_indexes) > 0 and summary.statistics.message_count == len(streamed)
+        topic_of = {c.id: c.topic for c in summary.channels.values()}
+        got = sorted((topic_of[m.channel_id], m.log_time, m.sequence, m.data) for _, _, m in reader.iter_messages())
+    assert got == sorted((old_topic[c], t, q, d) for c, t, q, d in streamed)     # bit-identical, none lost
+    with AnyReader([out]) as r:
+        assert sum(1 for _ in r.messages()) == len(streamed)
 
 
 def test_recorder_refuses_to_await_a_topic_it_cannot_know(tmp_path):

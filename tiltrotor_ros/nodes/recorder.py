@@ -12,7 +12,9 @@ publishers check their side (graph.await_readers: recorder), and a plant told to
 (graph.await_ready) starts only then, so no first message is lost to discovery. Log and publish times are the sim time
 of the newest /clock (the plant's time; before the first /clock: 0), so a bag replays on the run's own
 timeline (the /clock time is read from its 12 CDR bytes; no message is deserialised). Each channel's metadata carries the publishers' offered QoS profiles. SIGINT/SIGTERM finish
-the file and write metadata.yaml; a recorder that is killed leaves the chunks written so far readable.
+the file (with the ``rosbag2`` metadata record and a summary that MCAP validators accept, tiltrotor_ros/bag.py)
+and write metadata.yaml; a recorder that is killed leaves the chunks written so far readable, and
+``scripts/bag.sh repair BAG`` rewrites them into a complete bag (docs/bags.md).
 """
 
 from __future__ import annotations

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Bag maintenance (set-up first, like every script):
+#   scripts/bag.sh repair BAG [--dry-run]    rewrite a truncated bag (a killed recorder: no footer, summary or
+#                                             metadata.yaml) into a complete one; the original is kept as
+#                                             <name>.mcap.truncated. Exit 0 repaired / nothing to do,
+#                                             1 writing failed, 2 bad input.
+# BAG: a run directory of scripts/run.sh, its bag/ directory or the .mcap file. docs/bags.md; --help for more.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+"$root/scripts/setup.sh" >/dev/null
+# shellcheck disable=SC1091
+source "$root/scripts/env.sh"
+exec python -m tiltrotor_ros.tools.bag_tool "$@"
