@@ -1,9 +1,11 @@
 """Aggressive flight (issue: fly every trajectory the real OMAV flew): the allocator's additions checked
-against independent formulations, then the fast figure-eight (c), the cartwheel (e) and the pitch flip (g)
-flown with both controllers on the estimator (and the roll flip (f)), in the loop without ROS, against the tracking bounds.
+against independent formulations, then the fast figure-eight (c), the cartwheel (e), the roll flip (f) and
+the pitch flip (g) flown with both controllers on the estimator, in the loop without ROS, against the
+tracking bounds of params/verdict.yaml.
 
-Before the additions (this project's previous allocator and estimator) (c) was lost by both controllers
-(2.7 m), the cartwheel diverged with LQRI and the pitch flip missed by 0.23-0.29 m."""
+Before (commit 03c9c5a, same loop): (c) was lost by both controllers (2.2 m and 6.4 m off), the cartwheel
+diverged with both, the roll flip was 164 mm (LQRI) and 95 mm (PID) off, the pitch flip 1.85 m (LQRI) and
+0.26 m (PID); docs/fidelity.md."""
 
 import numpy as np
 import pytest
