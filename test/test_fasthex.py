@@ -275,3 +275,116 @@ def test_non_finite_angles_are_refused(hexa):
         hexa.allocation(float("nan"), 0.0)
     with pytest.raises(NonFiniteError, match="beta"):
         hexa.rank(0.0, float("inf"))
+
+
+# ---------------------------------------------------------------------------------- attitude kinematics
+from tiltrotor_ros.core import fasthex as fh  # noqa: E402
+
+
+def _zyx(phi, theta, psi) -> Rotation:
+    """scipy's R = Rz(psi) Ry(theta) Rx(phi) (intrinsic z-y'-x'')."""
+    return Rotation.from_euler("ZYX", [psi, theta, phi])
+
+
+def test_conversions_against_scipy():
+    rng = np.random.default_rng(7)
+    for phi, theta, psi in rng.uniform([-3, -1.5, -3], [3, 1.5, 3], (50, 3)):
+        R = _zyx(phi, theta, psi)
+        np.testing.assert_allclose(fh.euler_to_R(phi, theta, psi), R.as_matrix(), atol=1e-14)
+        q = fh.euler_to_quat(phi, theta, psi)
+        x, y, z, w = R.as_quat()                       # scipy: scalar last
+        assert np.allclose(q, [w, x, y, z], atol=1e-14) or np.allclose(q, [-w, -x, -y, -z], atol=1e-14)
+        np.testing.assert_allclose(fh.quat_to_R(q), R.as_matrix(), atol=1e-14)
+        np.testing.assert_allclose(fh.quat_to_euler(q), [phi, theta, psi], atol=1e-9)
+        a, b = Rotation.random(2, random_state=int(rng.integers(1 << 30)))
+        qa, qb = (np.roll(r.as_quat(), 1) for r in (a, b))
+        np.testing.assert_allclose(fh.quat_to_R(fh.quat_multiply(qa, qb)), (a * b).as_matrix(), atol=1e-14)
+
+
+def test_euler_rate_matrix_against_finite_differences_of_scipy_rotations():
+    """omega_B from a central difference of scipy rotations along a straight line in (phi, theta, psi):
+    R(-h)^-1 R(h) = exp(2 h [omega_B]x) + O(h^3); T maps it back onto the angle rates, W = T^-1."""
+    rng = np.random.default_rng(8)
+    h = 1e-5
+    for _ in range(50):
+        ang = rng.uniform([-3, -1.4, -3], [3, 1.4, 3])      # |theta| < 80 deg
+        rates = rng.uniform(-2, 2, 3)
+        Rm, Rp = (_zyx(*(ang + s * h * rates)) for s in (-1, 1))
+        omega = (Rm.inv() * Rp).as_rotvec() / (2 * h)
+        T = fh.euler_rates_matrix(ang[0], ang[1])
+        np.testing.assert_allclose(T @ omega, rates, rtol=0, atol=1e-7)
+        np.testing.assert_allclose(fh.body_rates_matrix(ang[0], ang[1]) @ rates, omega, rtol=0, atol=1e-7)
+        np.testing.assert_allclose(T @ fh.body_rates_matrix(ang[0], ang[1]), np.eye(3), atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def tumble(hexa):
+    """2 s with constant, unequal rotor speeds at alpha = 30, beta = 10 deg: a constant body torque spins
+    the FAST-Hex up to two roll turns, 63 deg of pitch and 120 deg of yaw. Integrated with the 18-state
+    model under both kinematics and with the quaternion model; the reference attitude is scipy's
+    Rotation integrated step by step with the body rates: R_{k+1} = R_k exp(omega(t_k + dt/2) dt)."""
+    from scipy.integrate import solve_ivp
+
+    a, b = math.radians(30), math.radians(10)
+    F = hexa.allocation(a, b)
+    wh = hexa.hover_speed_level(a, b)
+    w = wh * np.array([1.036, 0.982, 1.0, 1.018, 0.97, 1.0])
+    x0 = np.zeros(18)
+    x0[6], x0[8], x0[10] = 0.2, -0.1, 0.3
+    x0[[7, 9, 11]] = [0.5, -0.3, 0.8]
+    x0[12:] = w
+    T = 2.0
+    kw = dict(method="DOP853", rtol=1e-11, atol=1e-11, dense_output=True)
+    run = {k: solve_ivp(lambda t, x: hexa.dynamics(x, np.zeros(6), F[:3], F[3:], k), (0, T), x0, **kw)
+           for k in ("paper", "euler")}
+    quat = solve_ivp(lambda t, s: hexa.dynamics_quaternion(s, np.zeros(6), F[:3], F[3:]), (0, T),
+                     fh.to_quaternion_state(x0), **kw)
+    dt = 2e-4
+    R = _zyx(*x0[[6, 8, 10]])
+    for t in np.arange(0, T - 1e-12, dt):
+        R = R * Rotation.from_rotvec(run["euler"].sol(t + dt / 2)[[7, 9, 11]] * dt)
+    return run, quat, R, T
+
+
+def test_body_rates_do_not_depend_on_the_kinematics(tumble):
+    run, quat, _, T = tumble
+    np.testing.assert_allclose(run["paper"].y[[7, 9, 11], -1], run["euler"].y[[7, 9, 11], -1], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(quat.y[10:13, -1], run["euler"].y[[7, 9, 11], -1], rtol=0, atol=1e-8)
+    assert np.abs(run["euler"].y[[7, 9, 11], -1]).max() > 2.0        # rad/s: it does spin up
+
+
+def test_euler_and_quaternion_models_follow_scipy_rotation_integration(tumble):
+    run, quat, R_ref, T = tumble
+    e = run["euler"].y[:, -1]
+    assert np.abs(run["euler"].y[8]).max() < math.radians(80)
+    assert np.ptp(run["euler"].y[10]) > math.radians(90) and np.abs(run["euler"].y[6]).max() > math.radians(45)
+    ang = lambda R: np.linalg.norm((R.inv() * R_ref).as_rotvec())      # noqa: E731
+    assert ang(_zyx(*e[[6, 8, 10]])) < 1e-6
+    q = quat.y[6:10, -1]
+    assert ang(Rotation.from_quat(np.roll(q, -1))) < 1e-6
+    assert abs(np.linalg.norm(q) - 1.0) < 1e-9
+    # the same rigid body: positions and velocities of the Euler-angle and quaternion models agree
+    np.testing.assert_allclose(quat.y[0:6, -1], e[[0, 2, 4, 1, 3, 5]], rtol=0, atol=1e-7)
+    # eq. (18) as printed integrates the body rates as angle rates: far off at these angles
+    p = run["paper"].y[:, -1]
+    tt = np.linspace(0, T, 20001)
+    np.testing.assert_allclose(p[[6, 8, 10]], run["paper"].y[[6, 8, 10], 0] + np.trapezoid(
+        run["paper"].sol(tt)[[7, 9, 11]], tt, axis=1), atol=1e-6)
+    assert math.degrees(ang(_zyx(*p[[6, 8, 10]]))) > 20.0
+    assert np.linalg.norm(p[[0, 2, 4]] - e[[0, 2, 4]]) > 0.1
+
+
+def test_quaternion_norm_is_pulled_back_to_one(hexa):
+    """A quaternion started off the unit sphere decays back to it; R_B uses q / |q| all along."""
+    from scipy.integrate import solve_ivp
+
+    F = hexa.allocation(0.0, 0.0)
+    s0 = fh.to_quaternion_state(np.r_[np.zeros(12), np.full(6, hexa.hover_speed_level())])
+    s0[6:10] *= 1.05
+    s0[10:13] = [0.3, -0.2, 1.0]
+    res = solve_ivp(lambda t, s: hexa.dynamics_quaternion(s, np.zeros(6), F[:3], F[3:]), (0, 5), s0,
+                    method="DOP853", rtol=1e-10, atol=1e-10)
+    n = np.linalg.norm(res.y[6:10], axis=0)
+    assert n[0] == pytest.approx(1.05) and abs(n[-1] - 1.0) < 1e-3 and np.all(np.diff(n) <= 1e-12)
+    with pytest.raises(ValueError, match="kinematics"):
+        hexa.dynamics(np.zeros(18), np.zeros(6), F[:3], F[3:], "quaternions")

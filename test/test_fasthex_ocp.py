@@ -75,11 +75,11 @@ def test_radau_mesh_validation_and_split():
 
 
 # ---------------------------------------------------------------------------------- solutions
-def numpy_defects(model, sol):
+def numpy_defects(model, sol, kinematics="paper"):
     """D X - T/2 f(X, U) with the numpy model (independent of the CasADi expressions)."""
     D = ocp.differentiation_matrix(sol.tau)
     F = model.allocation(sol.alpha, sol.beta)
-    f = np.array([model.dynamics(x, u, F[:3], F[3:]) for x, u in zip(sol.X, sol.U)])
+    f = np.array([model.dynamics(x, u, F[:3], F[3:], kinematics) for x, u in zip(sol.X, sol.U)])
     return D @ sol.X - sol.duration / 2 * f
 
 
@@ -221,12 +221,12 @@ def test_refinement_resolves_the_paper_flight(hexa, tmp_path):
     np.testing.assert_array_equal(back.at(tf[::1000])[1], s.at(tf[::1000])[1])
 
 
-def test_refinement_drops_a_level_that_leaves_the_basin(hexa, monkeypatch):
-    """A refined level that costs 1 % more than its parent went to another local optimum: refine reports
-    it, drops it and answers with the parent (the solver is made to do so on the second level here)."""
+def _second_level_costs_more(hexa, monkeypatch):
+    """(problem, 20-node Gauss solution, coarse Radau mesh, the solves made): ocp.solve patched so that
+    its second call (the second refined level) reports 1 % more energy than it found."""
     pb = ocp.OcpProblem.paper(hexa, 0.0, 0.0)
     lg = ocp.solve_mesh(hexa, pb, (20,))[-1]
-    real, calls, seen = ocp.solve, [], []
+    real, calls = ocp.solve, []
 
     def solve_then_jump(*a, **k):
         s = real(*a, **k)
@@ -236,10 +236,99 @@ def test_refinement_drops_a_level_that_leaves_the_basin(hexa, monkeypatch):
         return s
 
     monkeypatch.setattr(ocp, "solve", solve_then_jump)
-    coarse = ocp.RadauMesh.graded(pb.duration, first=0.04, uniform=3, degree=5)
+    return pb, lg, ocp.RadauMesh.graded(pb.duration, first=0.04, uniform=3, degree=5), calls
+
+
+def test_refinement_drops_a_level_that_leaves_the_basin(hexa, monkeypatch):
+    """A refined level that costs 1 % more than its parent went to another local optimum: refine reports
+    it, drops it and answers with the parent (the solver is made to do so on the second level here)."""
+    pb, lg, coarse, calls = _second_level_costs_more(hexa, monkeypatch)
+    seen = []
     sols = ocp.refine(hexa, pb, lg, coarse, tol=1e-6, progress=seen.append)
     assert len(calls) == 2 and sols == [calls[0]] and seen[-1] is calls[1]
     assert "left the previous level's optimum" in calls[1].message and calls[0].max_segment_error > 1e-6
+
+
+def test_refinement_keeps_a_costlier_level_of_an_unresolved_parent(hexa, monkeypatch):
+    """The basin check compares with a parent only when the parent is resolved (max segment error <=
+    jump_after): a parent far from the ODE is not an optimum of it, and its cost says nothing."""
+    pb, lg, coarse, calls = _second_level_costs_more(hexa, monkeypatch)
+    sols = ocp.refine(hexa, pb, lg, coarse, tol=1e-6, jump_after=1e-5)
+    assert sols.dropped is None and len(sols) >= 2 and sols[1] is calls[1] and calls[0].max_segment_error > 1e-5
+
+
+def test_dual_warm_start_carries_the_multipliers(hexa):
+    """_map_duals onto the solution's own mesh gives back its multipliers (rotor-speed bounds and defects);
+    refining with the primal-dual warm start ends at the same optimum as with a primal one, in fewer
+    iterations."""
+    pb = ocp.OcpProblem.paper(hexa, 0.0, 0.0)
+    lg = ocp.solve_mesh(hexa, pb, (20,))[-1]
+    coarse = ocp.RadauMesh.graded(pb.duration, first=0.04, uniform=3, degree=5)
+    s = ocp.solve(hexa, pb, coarse, lg)
+    lam_x, lam_g = ocp._map_duals(s, coarse, pb.duration)
+    np.testing.assert_allclose(lam_g, s.lam_g, rtol=1e-9, atol=1e-12 * np.abs(s.lam_g).max())
+    nX = s.X.size
+    LX, LX0 = s.lam_x[:nX].reshape(s.X.shape), lam_x[:nX].reshape(s.X.shape)
+    np.testing.assert_allclose(LX0[:-2, 12:], LX[:-2, 12:], rtol=1e-9, atol=1e-12 * np.abs(LX[1:-1]).max())
+    np.testing.assert_array_equal(LX0[[0, -1]], LX[[0, -1]])
+    assert np.abs(LX[1:-2, 12:]).max() > 0 and np.all(LX0[1:-1, :12] == 0) and np.all(lam_x[nX:] == 0)
+    dual = ocp.refine(hexa, pb, lg, coarse, tol=1e-6)
+    primal = ocp.refine(hexa, pb, lg, coarse, tol=1e-6, warm_ipopt=ocp.WARM_IPOPT)
+    assert [d.mesh.edges for d in dual] == [p.mesh.edges for p in primal] and len(dual) >= 3
+    assert dual[-1].energy_J == pytest.approx(primal[-1].energy_J, rel=1e-8)
+    assert sum(d.iterations for d in dual[1:]) < sum(p.iterations for p in primal[1:])
+
+
+# ---------------------------------------------------------------------------------- attitude kinematics
+def _hover_problem(model, a_deg, b_deg, pos, angles_deg, duration=3.0):
+    wh = model.hover_speed_level(math.radians(a_deg), math.radians(b_deg))
+    x0 = np.zeros(18)
+    x0[12:] = wh
+    xf = x0.copy()
+    xf[[0, 2, 4]] = pos
+    xf[[6, 8, 10]] = np.radians(angles_deg)
+    return ocp.OcpProblem(alpha=math.radians(a_deg), beta=math.radians(b_deg), x0=x0, xf=xf, duration=duration)
+
+
+def test_paper_and_euler_kinematics_agree_at_small_angles(hexa):
+    """A 3 s hop of 0.6 m without yaw: roll and pitch stay below 3 deg, where T(phi, theta) is the
+    identity to first order. Both models' optima (16 -> 24 Gauss nodes) are the same flight, and the
+    paper model's optimum also flies with the physical (quaternion) rigid body."""
+    pb = _hover_problem(hexa, 0, 0, [0.5, 0.3, 0.2], [0, 0, 0])
+    s = {k: ocp.solve_mesh(hexa, pb, (16, 24), kinematics=k)[-1] for k in ocp.KINEMATICS}
+    assert all(v.converged and v.kinematics == k for k, v in s.items())
+    mo = ocp.attitude_excursion(s["euler"].X)
+    assert 0.5 < max(mo["max_abs_roll_deg"], mo["max_abs_pitch_deg"]) < 3.0
+    assert s["paper"].energy_J == pytest.approx(s["euler"].energy_J, rel=1e-7)
+    d = np.abs(s["paper"].X - s["euler"].X)
+    assert d[:, [0, 2, 4]].max() < 1e-4 and d[:, [6, 8, 10]].max() < 2e-3 and d[:, 12:].max() < 0.02
+    for k in ocp.KINEMATICS:
+        ph = ocp.fly_physical(hexa, s[k], pb)
+        assert ph["end_position_error_m"] < 1e-3 and ph["end_attitude_error_deg"] < 0.01
+    assert np.abs(numpy_defects(hexa, s["euler"], "euler") / ocp.STATE_SCALE).max() < 1e-7
+
+
+def test_paper_and_euler_kinematics_differ_at_large_angles(hexa):
+    """A 3 s reorientation to roll 30, pitch 20, yaw 120 deg while moving 1 m (alpha = 30, beta = 10 deg,
+    fully actuated). The two models' optima differ; flown by the physical rigid body the euler one reaches
+    the target, the paper one misses it (its angles are integrals of the body rates, not attitudes)."""
+    pb = _hover_problem(hexa, 30, 10, [1.0, 0.0, 0.0], [30, 20, 120])
+    s = {k: ocp.solve_mesh(hexa, pb, (16, 24), kinematics=k)[-1] for k in ocp.KINEMATICS}
+    assert all(v.converged for v in s.values())
+    assert np.abs(numpy_defects(hexa, s["euler"], "euler") / ocp.STATE_SCALE).max() < 1e-7
+    assert np.abs(s["paper"].X[:, [7, 9, 11]] - s["euler"].X[:, [7, 9, 11]]).max() > 0.05       # rad/s
+    ph = {k: ocp.fly_physical(hexa, v, pb) for k, v in s.items()}
+    assert ph["euler"]["end_position_error_m"] < 0.01 and ph["euler"]["end_attitude_error_deg"] < 0.1
+    assert ph["paper"]["end_position_error_m"] > 0.1 and ph["paper"]["end_attitude_error_deg"] > 1.0
+    # each flies with its own model: the collocation is not what differs
+    for k, v in s.items():
+        _, (end,) = ocp.simulate(hexa, v, [pb.duration])
+        assert np.linalg.norm(end[[0, 2, 4]] - pb.xf[[0, 2, 4]]) < 0.01
+    # and the quaternion flight of the euler optimum is its Euler-angle flight
+    t = np.linspace(0, pb.duration, 7)
+    _, Xe = ocp.simulate(hexa, s["euler"], t)
+    _, Xq = ocp.simulate(hexa, s["euler"], t, kinematics="quaternion")
+    np.testing.assert_allclose(Xq, Xe, atol=1e-7)
 
 
 # ---------------------------------------------------------------------------------- no solution
@@ -272,7 +361,7 @@ def test_bad_problem_input(hexa):
 
 
 # ---------------------------------------------------------------------------------- the sweep tool
-def test_sweep_writes_one_line_per_solve_and_resumes(tmp_path):
+def test_sweep_writes_one_line_per_solve_and_resumes(tmp_path, capsys):
     """A tiny sweep (two workers), then a rerun after losing a result: only the lost point is solved."""
     import json
 
@@ -309,6 +398,24 @@ def test_sweep_writes_one_line_per_solve_and_resumes(tmp_path):
     errs = {p["alpha_deg"]: p["ode_end_position_error_m"] for p in summary["points"]}
     assert all(math.isfinite(e) for e in errs.values())
     assert summary["figures"]["n_flyable"] == sum(e <= tool.FLYABLE_M for e in errs.values())
+    phys = {p["alpha_deg"]: p["physical_end_position_error_m"] for p in summary["points"]}
+    assert summary["kinematics"] == "paper" and all(math.isfinite(e) for e in phys.values())
+    assert summary["figures"]["n_flyable_physical"] == sum(e <= tool.FLYABLE_M for e in phys.values())
+    # a resume with other kinematics is refused (it would mix two models in one sweep)
+    capsys.readouterr()
+    assert tool.main(argv + ["--kinematics", "euler"]) == 2
+    assert "--kinematics paper" in capsys.readouterr().err
+    # the euler kinematics reach the workers (each record says which model it solved)
+    out_e = tmp_path / "sweep_euler"
+    assert tool.main(["sweep", "--out", str(out_e), "--params", str(params), "--alpha-min", "0", "--alpha-max", "1",
+                      "--n", "12", "--no-critical", "--no-plot", "--no-polish", "--kinematics", "euler"]) == 0
+    s_e = json.loads((out_e / "sweep.json").read_text())
+    assert s_e["kinematics"] == "euler" and s_e["figures"]["n_converged"] == 2
+    assert all(p["kinematics"] == "euler" for p in s_e["points"])
+    # under the euler kinematics the model's own ODE flight is the physical one (12 nodes miss by ~1 m here)
+    for p in s_e["points"]:
+        assert p["physical_end_position_error_m"] == pytest.approx(p["ode_end_position_error_m"], rel=1e-6)
+    assert s_e["figures"]["n_flyable_physical"] == s_e["figures"]["n_flyable"]
 
 
 def _children(pid: int) -> list[int]:
@@ -362,9 +469,10 @@ def test_sweep_workers_do_not_outlive_their_parent(tmp_path, how):
         assert p.returncode == 130 and "to resume" in err
 
 
-def test_energy_command_reports_paper_levels_and_the_refined_optimum(tmp_path, capsys):
-    """`fasthex energy` on the hover-to-target flight: the paper-mesh levels, then a refined optimum within
-    tol that flies to the target; files for both; bad input is refused with exit 2."""
+def test_energy_command_reports_both_kinematics_side_by_side(tmp_path, capsys):
+    """`fasthex energy` on the hover-to-target flight: for each kinematics the paper-mesh levels, then a
+    refined optimum within tol, flown open loop with its own kinematics and by the physical rigid body;
+    one summary row per model (energy.json and the printed table); bad input is refused with exit 2."""
     import json
 
     from tiltrotor_ros.core.fasthex import default_params_file
@@ -376,17 +484,32 @@ def test_energy_command_reports_paper_levels_and_the_refined_optimum(tmp_path, c
     out = tmp_path / "energy"
     assert tool.main(["energy", "--case", "0,0", "--mesh", "12,16", "--params", str(params), "--out", str(out),
                       "--no-plot"]) == 0
-    case = json.loads((out / "energy.json").read_text())["cases"][0]
-    assert [lv["n_collocation"] for lv in case["levels"]] == [12, 16] and case["converged"]
-    r = case["refined"]
-    assert r["converged"] and r["status"] == "optimal" and r["max_segment_error"] <= 1e-6
-    assert r["checks"]["ode_end_position_error_m"] < 1e-3
-    assert r["energy_kJ"] == pytest.approx(r["checks"]["energy_eq15_fine_J"] / 1000, rel=1e-3)
-    assert (out / f"trajectory_alpha+00.0000_beta+00.0000_radau_n{r['n_collocation']}.npz").is_file()
-    assert (out / "trajectory_alpha+00.0000_beta+00.0000_lg_n16.csv").is_file()
-    with pytest.raises(SystemExit) as e:
-        tool.main(["energy", "--case", "55", "--out", str(out)])
-    assert e.value.code == 2 and "ALPHA,BETA" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as e:
-        tool.main(["energy", "--tol", "-1", "--out", str(out)])
-    assert e.value.code == 2
+    printed = capsys.readouterr().out
+    rep = json.loads((out / "energy.json").read_text())
+    assert rep["kinematics"] == ["paper", "euler"] and rep["outcome"] == "ok"
+    case = rep["cases"][0]
+    for kin in ("paper", "euler"):
+        m = case["models"][kin]
+        assert [lv["n_collocation"] for lv in m["levels"]] == [12, 16] and m["converged"]
+        assert all(lv["kinematics"] == kin for lv in m["levels"])
+        r = m["refined"]
+        assert r["converged"] and r["within_tol"] and r["status"] in ("optimal", "acceptable") and r["max_segment_error"] <= 1e-6
+        assert r["checks"]["ode_kinematics"] == kin and r["checks"]["ode_end_position_error_m"] < 1e-3
+        assert r["energy_kJ"] == pytest.approx(r["checks"]["energy_eq15_fine_J"] / 1000, rel=1e-3)
+        assert (out / f"trajectory_alpha+00.0000_beta+00.0000_{kin}_radau_n{r['n_collocation']}.npz").is_file()
+        assert (out / f"trajectory_alpha+00.0000_beta+00.0000_{kin}_lg_n16.csv").is_file()
+    rows = {r["kinematics"]: r for r in rep["summary"]}
+    assert sorted(rows) == ["euler", "paper"]
+    e = rows["euler"]
+    assert e["flyable"] and e["physical_end_position_error_m"] < 1e-3 and e["segments"] >= 1
+    assert e["energy_kJ"] == case["models"]["euler"]["refined"]["energy_kJ"]
+    assert e["max_abs_roll_deg"] < 5 and e["yaw_range_deg"][1] == pytest.approx(45.0, abs=0.01)
+    # the two models give the same energy here (small roll and pitch); the table prints both rows
+    assert rows["paper"]["energy_kJ"] == pytest.approx(e["energy_kJ"], rel=1e-5)
+    table = printed[printed.index("summary"):]
+    assert "paper" in table and "euler" in table and f"{e['energy_kJ']:.5f}" in table
+    for bad, msg in ((["--case", "55"], "ALPHA,BETA"), (["--kinematics", "quat"], "--kinematics"),
+                     (["--kinematics", "euler,euler"], "--kinematics"), (["--tol", "-1"], "--tol")):
+        with pytest.raises(SystemExit) as ex:
+            tool.main(["energy", *bad, "--out", str(out)])
+        assert ex.value.code == 2 and msg in capsys.readouterr().err

@@ -44,12 +44,24 @@ the optimal flight 8.4185 kJ, five times every printed energy. Only "rad/s" repr
 energies (1.6637 kJ against 1.6933 on 60 nodes; measured figures in the README); the 2 pi in the
 paper's hover formula is inconsistent with the numbers it reports.
 
-Dynamics (eq. 18)
------------------
+Dynamics (eq. 18) and attitude kinematics
+-----------------------------------------
 State x = [x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi, w_1..w_6] (m, m/s, rad, rad/s,
-rad/s), input eta = dw/dt (rad/s^2). As printed, the Euler-angle rates stand in for the body angular
-velocity in Euler's equation (the paper's model; exact for small angles and rates) and
-R_B = Rz(psi) Ry(theta) Rx(phi).
+rad/s), input eta = dw/dt (rad/s^2), R_B = Rz(psi) Ry(theta) Rx(phi) (below eq. 18: ZYX, i.e. yaw psi
+about z_W, then pitch theta about the new y, then roll phi about the new x). Two kinematics
+(:data:`KINEMATICS`, argument ``kinematics`` of :meth:`FastHex.dynamics`):
+
+- "paper": eq. (18) as printed. x8, x10, x12 enter Euler's equation J dw/dt = -w x J w + tau as the body
+  angular velocity omega_B of eq. (1) *and* are integrated as the Euler-angle rates (dphi/dt = x8, ...).
+  That is exact only while roll and pitch stay small; nothing in it couples the three angles, so a
+  rotation about z_B always changes psi alone, whatever the roll and pitch.
+- "euler": physically consistent. x8, x10, x12 are omega_B = [p, q, r] (body frame, eq. 1), Euler's
+  equation unchanged, and the angles follow d[phi, theta, psi]/dt = T(phi, theta) omega_B with the ZYX
+  matrix :func:`euler_rates_matrix` (singular at theta = +-90 deg). The boundary states mean the same
+  in both (all rates zero <=> omega_B = 0).
+
+:meth:`FastHex.dynamics_quaternion` is the same rigid body with a unit quaternion (19 states, no
+singularity): the open-loop "physical" flight of any optimum (fasthex_ocp.fly_physical) uses it.
 """
 
 from __future__ import annotations
@@ -65,7 +77,9 @@ from tiltrotor_ros.core.vehicle import Vehicle, check_vector, rot_x, rot_y, rot_
 from tiltrotor_ros.errors import NonFiniteError, ParameterError, ShapeError
 
 __all__ = ["FastHexParams", "FastHex", "load_params", "default_params_file", "check_angle",
-           "STATE_NAMES", "N_STATES", "N_INPUTS", "euler_to_R"]
+           "STATE_NAMES", "N_STATES", "N_INPUTS", "euler_to_R", "KINEMATICS", "check_kinematics",
+           "euler_rates_matrix", "body_rates_matrix", "quat_multiply", "quat_to_R", "euler_to_quat",
+           "quat_to_euler", "N_STATES_QUAT", "to_quaternion_state", "from_quaternion_state"]
 
 STATE_NAMES = ("x", "vx", "y", "vy", "z", "vz", "phi", "dphi", "theta", "dtheta", "psi", "dpsi",
                "w1", "w2", "w3", "w4", "w5", "w6")
@@ -91,6 +105,87 @@ def check_angle(value, name: str) -> float:
 def euler_to_R(phi: float, theta: float, psi: float) -> np.ndarray:
     """R_B = Rz(psi) Ry(theta) Rx(phi) (eq. 18): body-to-world rotation from roll, pitch, yaw (rad)."""
     return rot_z(psi) @ rot_y(theta) @ rot_x(phi)
+
+
+#: Attitude kinematics of the 18-state model (module docstring): the paper's eq. (18) as printed, or ZYX
+#: Euler angles driven by the body angular velocity.
+KINEMATICS = ("paper", "euler")
+#: Quaternion state: [x, y, z, vx, vy, vz, q_w, q_x, q_y, q_z, p, q, r, w_1..w_6].
+N_STATES_QUAT = 19
+
+
+def check_kinematics(kinematics: str) -> str:
+    if kinematics not in KINEMATICS:
+        raise ValueError(f"unknown attitude kinematics {kinematics!r}: use one of {', '.join(KINEMATICS)}")
+    return kinematics
+
+
+def euler_rates_matrix(phi: float, theta: float) -> np.ndarray:
+    """T(phi, theta) (3, 3): d[phi, theta, psi]/dt = T omega_B for R_B = Rz(psi) Ry(theta) Rx(phi) and
+    omega_B the body-frame angular velocity (R_B^T dR_B/dt = [omega_B]x). Singular at cos(theta) = 0."""
+    cph, sph, cth, tth = math.cos(phi), math.sin(phi), math.cos(theta), math.tan(theta)
+    return np.array([[1.0, sph * tth, cph * tth],
+                     [0.0, cph, -sph],
+                     [0.0, sph / cth, cph / cth]])
+
+
+def body_rates_matrix(phi: float, theta: float) -> np.ndarray:
+    """W(phi, theta) (3, 3) = T^-1: omega_B = W d[phi, theta, psi]/dt (ZYX)."""
+    cph, sph, cth, sth = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    return np.array([[1.0, 0.0, -sth],
+                     [0.0, cph, sph * cth],
+                     [0.0, -sph, cph * cth]])
+
+
+def quat_multiply(a, b) -> np.ndarray:
+    """Hamilton product a b of quaternions [w, x, y, z]."""
+    aw, av = a[0], np.asarray(a[1:], float)
+    bw, bv = b[0], np.asarray(b[1:], float)
+    return np.concatenate([[aw * bw - av @ bv], aw * bv + bw * av + np.cross(av, bv)])
+
+
+def quat_to_R(q) -> np.ndarray:
+    """Body-to-world rotation of the quaternion q = [w, x, y, z] (normalised here)."""
+    q = np.asarray(q, float)
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def euler_to_quat(phi: float, theta: float, psi: float) -> np.ndarray:
+    """The unit quaternion [w, x, y, z] of Rz(psi) Ry(theta) Rx(phi)."""
+    def half(axis, a):
+        q = np.zeros(4)
+        q[0] = math.cos(a / 2.0)
+        q[axis] = math.sin(a / 2.0)
+        return q
+    return quat_multiply(quat_multiply(half(3, psi), half(2, theta)), half(1, phi))
+
+
+def quat_to_euler(q) -> np.ndarray:
+    """ZYX angles [phi, theta, psi] (rad; theta in [-90, 90] deg, phi, psi in (-180, 180]) of q."""
+    R = quat_to_R(q)
+    return np.array([math.atan2(R[2, 1], R[2, 2]), math.asin(max(-1.0, min(1.0, -R[2, 0]))),
+                     math.atan2(R[1, 0], R[0, 0])])
+
+
+def to_quaternion_state(x) -> np.ndarray:
+    """18-state x (Euler angles, rates read as omega_B) -> 19-state quaternion state."""
+    x = np.asarray(x, float)
+    return np.concatenate([x[[0, 2, 4]], x[[1, 3, 5]], euler_to_quat(x[6], x[8], x[10]), x[[7, 9, 11]], x[12:]])
+
+
+def from_quaternion_state(s) -> np.ndarray:
+    """19-state quaternion state -> 18-state x with the ZYX angles of the quaternion and omega_B as rates."""
+    s = np.asarray(s, float)
+    x = np.empty(N_STATES)
+    x[[0, 2, 4]] = s[0:3]
+    x[[1, 3, 5]] = s[3:6]
+    x[[6, 8, 10]] = quat_to_euler(s[6:10])
+    x[[7, 9, 11]] = s[10:13]
+    x[12:] = s[13:]
+    return x
 
 
 # ---------------------------------------------------------------------------------- parameters
@@ -584,9 +679,10 @@ class FastHex:
         return 6.0 * float(duration) * float(b[0] + b[1] * w + b[2] * w ** 2 + b[3] * w ** 3 + b[4] * w ** 4)
 
     # ------------------------------------------------------------------ dynamics (eq. 18)
-    def dynamics(self, x, eta, F1, F2) -> np.ndarray:
+    def dynamics(self, x, eta, F1, F2, kinematics: str = "paper") -> np.ndarray:
         """dx/dt of eq. (18) for state x (18,) and input eta (6,) rad/s^2, with F1, F2 (3, 6) of the
-        fixed (alpha, beta). Returns (18,)."""
+        fixed (alpha, beta). ``kinematics``: "paper" (eq. 18 as printed: the angle rates are x8, x10,
+        x12) or "euler" (x8, x10, x12 = omega_B, angle rates T(phi, theta) omega_B). Returns (18,)."""
         x = np.asarray(x, float)
         eta = np.asarray(eta, float)
         p = self.p
@@ -598,7 +694,28 @@ class FastHex:
         dx = np.empty(N_STATES)
         dx[[0, 2, 4]] = x[[1, 3, 5]]
         dx[[1, 3, 5]] = acc
-        dx[[6, 8, 10]] = om
+        if check_kinematics(kinematics) == "paper":
+            dx[[6, 8, 10]] = om
+        else:
+            dx[[6, 8, 10]] = euler_rates_matrix(x[6], x[8]) @ om
         dx[[7, 9, 11]] = domega
         dx[12:] = eta
         return dx
+
+    def dynamics_quaternion(self, s, eta, F1, F2, *, gain: float = 1.0) -> np.ndarray:
+        """The rigid body of eq. (1) with rotor speeds, attitude as a quaternion: s (19,) =
+        [position (3), velocity (3), q = [w, x, y, z] (4), omega_B (3), w_1..w_6], ds/dt (19,).
+        dq/dt = q (x) [0, omega_B] / 2 + gain (1 - |q|^2) q: the second term (zero on the unit sphere)
+        pulls an integrated q back to unit norm; R_B is that of q / |q|."""
+        s = np.asarray(s, float)
+        p = self.p
+        w2 = s[13:] ** 2
+        q = s[6:10]
+        om = s[10:13]
+        ds = np.empty(N_STATES_QUAT)
+        ds[0:3] = s[3:6]
+        ds[3:6] = p.c_f / p.mass * (quat_to_R(q) @ (F1 @ w2)) - np.array([0.0, 0.0, p.gravity])
+        ds[6:10] = 0.5 * quat_multiply(q, np.concatenate([[0.0], om])) + gain * (1.0 - q @ q) * q
+        ds[10:13] = self.inertia_inv @ (-np.cross(om, self.inertia @ om) + p.c_f * (F2 @ w2))
+        ds[13:] = eta
+        return ds

@@ -25,6 +25,19 @@ through the differentiation matrix D (D X = T/2 f(X, U)), the cost by the nodes'
   speed in the rad/s convention) makes every optimum spin down and up again within ~20 ms at the ends,
   which one global polynomial of 60 nodes does not resolve.
 
+Attitude kinematics (``kinematics`` of :func:`solve`, :func:`solve_mesh`, :func:`refine`; stored on the
+Solution): "paper" is eq. (18) as printed (the body rates integrated as Euler-angle rates), "euler" the
+physically consistent ZYX kinematics (:meth:`FastHex.dynamics`). :func:`simulate` and
+:func:`segment_errors` integrate with the solution's own kinematics; :func:`fly_physical` flies any
+optimum with the quaternion rigid body (:meth:`FastHex.dynamics_quaternion`), which is what the vehicle
+would do with that input, and reports the end errors and the attitude excursion.
+
+Refined levels start primal-dual (:data:`REFINE_WARM_IPOPT`, :func:`_map_duals`): the multipliers of
+the coarser mesh are carried over as costate and path-multiplier densities, with a small initial barrier
+parameter, so that IPOPT stays at the optimum it is refining instead of re-entering the interior from
+mu = 0.1 (which, with primal warm starts only, left a (55, 15) optimum for a costlier one and, with the
+"euler" kinematics, hit the 3000-iteration limit on the second level).
+
 Mesh refinement as the paper did it (:func:`solve_mesh`): N = 20, then 40 and 60, each started from the
 previous solution interpolated onto the new nodes (the warm levels with IPOPT's adaptive barrier update,
 :data:`WARM_IPOPT`). The NLP is built with CasADi (SX, exact Hessian) and solved with IPOPT (MUMPS),
@@ -48,12 +61,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tiltrotor_ros.core.fasthex import N_INPUTS, N_STATES, STATE_NAMES, FastHex, check_angle
+from tiltrotor_ros.core.fasthex import (KINEMATICS, N_INPUTS, N_STATES, STATE_NAMES, FastHex, check_angle,
+                                        check_kinematics, from_quaternion_state, to_quaternion_state)
 from tiltrotor_ros.errors import NonFiniteError, ParameterError, ShapeError
 
 __all__ = ["lgl_nodes", "lgr_nodes", "nodes", "SCHEMES", "barycentric_weights", "differentiation_matrix", "interpolate",
-           "RadauMesh", "OcpProblem", "Solution", "solve", "solve_mesh", "refine", "simulate", "segment_errors",
-           "STATE_SCALE", "INPUT_SCALE", "WARM_IPOPT"]
+           "RadauMesh", "OcpProblem", "Solution", "solve", "solve_mesh", "refine", "Refinement", "simulate",
+           "segment_errors",
+           "fly_physical", "attitude_excursion", "KINEMATICS", "STATE_SCALE", "INPUT_SCALE", "WARM_IPOPT",
+           "WARM_DUAL_IPOPT", "REFINE_WARM_IPOPT"]
 
 #: Variable scaling (physical = scale * NLP variable).
 STATE_SCALE = np.array([5.0, 2.0, 5.0, 2.0, 5.0, 2.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0] + [400.0] * 6)
@@ -300,6 +316,7 @@ class Solution:
     edges: np.ndarray | None = None
     degree: int = 0
     max_segment_error: float = float("nan")
+    kinematics: str = "paper"
 
     def __post_init__(self):
         if self.tf is None:
@@ -347,7 +364,8 @@ class Solution:
 
     def summary(self) -> dict:
         d = dict(alpha_deg=math.degrees(self.alpha), beta_deg=math.degrees(self.beta),
-                 n_collocation=self.n, scheme=self.scheme, energy_kJ=self.energy_J / 1000.0, converged=self.converged,
+                 n_collocation=self.n, scheme=self.scheme, kinematics=self.kinematics,
+                 energy_kJ=self.energy_J / 1000.0, converged=self.converged,
                  status=self.status, ipopt_status=self.ipopt_status, iterations=self.iterations,
                  solve_time_s=self.solve_time_s, build_time_s=self.build_time_s,
                  max_defect=self.max_defect, message=self.message)
@@ -360,7 +378,8 @@ class Solution:
         extra = dict(edges=np.asarray(self.edges), degree=self.degree) if self.scheme == "radau" else {}
         np.savez_compressed(path, t=self.t, X=self.X, U=self.U, alpha=self.alpha, beta=self.beta, n=self.n,
                             energy_J=self.energy_J, status=self.status, converged=self.converged,
-                            scheme=self.scheme, t0=self.t0, tf=self.tf, state_names=np.array(STATE_NAMES), **extra)
+                            scheme=self.scheme, t0=self.t0, tf=self.tf, state_names=np.array(STATE_NAMES),
+                            kinematics=self.kinematics, **extra)
 
     def save_csv(self, path) -> None:
         header = ",".join(["t"] + list(STATE_NAMES) + [f"eta{i}" for i in range(1, 7)])
@@ -373,12 +392,14 @@ class Solution:
         return cls(alpha=float(d["alpha"]), beta=float(d["beta"]), n=int(d["n"]), t=d["t"], X=d["X"], U=d["U"],
                    energy_J=float(d["energy_J"]), status=str(d["status"]), converged=bool(d["converged"]),
                    ipopt_status="", iterations=0, solve_time_s=0.0, scheme=str(d["scheme"]), t0=float(d["t0"]),
-                   tf=float(d["tf"]), **extra)
+                   tf=float(d["tf"]), kinematics=str(d["kinematics"]) if "kinematics" in d.files else "paper",
+                   **extra)
 
 
 # ---------------------------------------------------------------------------------- NLP
-def _dynamics_function(model: FastHex):
-    """CasADi function (x, u, F1, F2) -> (dx/dt, Lagrangian of (17)) of eq. (18), in scaled variables."""
+def _dynamics_function(model: FastHex, kinematics: str = "paper"):
+    """CasADi function (x, u, F1, F2) -> (dx/dt, Lagrangian of (17)) of eq. (18), in scaled variables,
+    with the attitude ``kinematics`` of :meth:`FastHex.dynamics`."""
     import casadi as ca
 
     p = model.p
@@ -402,7 +423,15 @@ def _dynamics_function(model: FastHex):
     om = ca.vertcat(X[7], X[9], X[11])
     J = ca.DM(model.inertia)
     dom = ca.mtimes(ca.DM(model.inertia_inv), -ca.cross(om, ca.mtimes(J, om)) + p.c_f * ca.mtimes(F2, w2))
-    xdot = ca.vertcat(X[1], acc[0], X[3], acc[1], X[5], acc[2], X[7], dom[0], X[9], dom[1], X[11], dom[2], eta)
+    if check_kinematics(kinematics) == "paper":
+        rates = om
+    else:      # ZYX: d[phi, theta, psi]/dt = T(phi, theta) omega_B (fasthex.euler_rates_matrix)
+        T = ca.vertcat(ca.horzcat(1.0, sph * sth / cth, cph * sth / cth),
+                       ca.horzcat(0.0, cph, -sph),
+                       ca.horzcat(0.0, sph / cth, cph / cth))
+        rates = ca.mtimes(T, om)
+    xdot = ca.vertcat(X[1], acc[0], X[3], acc[1], X[5], acc[2], rates[0], dom[0], rates[1], dom[1], rates[2], dom[2],
+                      eta)
     lag = ca.sum1(b[0] + b[1] * w + b[2] * w ** 2 + b[3] * w ** 3 + b[4] * w ** 4) + b[6] * ca.sumsqr(eta)
     return ca.Function("f", [x, u, F1, F2], [xdot / sx, lag])
 
@@ -412,12 +441,12 @@ class _Nlp:
     once: F1, F2 and the boundary states are parameters. ``t_x``, ``t_u``: the times (from t0) of the
     state and input variables."""
 
-    def __init__(self, model: FastHex, n, duration: float, scheme: str, ipopt: dict):
+    def __init__(self, model: FastHex, n, duration: float, scheme: str, ipopt: dict, kinematics: str = "paper"):
         import casadi as ca
 
         t0 = time.perf_counter()
-        self.n, self.duration, self.scheme = n, duration, scheme
-        f = _dynamics_function(model)
+        self.n, self.duration, self.scheme, self.kinematics = n, duration, scheme, kinematics
+        f = _dynamics_function(model, kinematics)
         P = ca.SX.sym("p", 36 + 2 * N_STATES)
         F1p = ca.reshape(P[:18], 3, 6)
         F2p = ca.reshape(P[18:36], 3, 6)
@@ -489,12 +518,12 @@ def nodes(scheme: str, n: int) -> tuple[np.ndarray, np.ndarray]:
     raise ValueError(f"unknown collocation scheme {scheme!r}: use one of {', '.join(SCHEMES)}")
 
 
-def _nlp(model: FastHex, n, duration: float, scheme: str, ipopt: dict) -> _Nlp:
-    key = (id(model), n, duration, scheme, tuple(sorted(ipopt.items())))
+def _nlp(model: FastHex, n, duration: float, scheme: str, ipopt: dict, kinematics: str) -> _Nlp:
+    key = (id(model), n, duration, scheme, tuple(sorted(ipopt.items())), kinematics)
     if key not in _CACHE:
         if len(_CACHE) > 64:          # refinement builds one NLP per mesh: keep memory bounded
             _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = (_Nlp(model, n, duration, scheme, ipopt), model)   # keep the model alive with its id
+        _CACHE[key] = (_Nlp(model, n, duration, scheme, ipopt, kinematics), model)   # keep the model alive with its id
     return _CACHE[key][0]
 
 
@@ -515,9 +544,10 @@ def _status(ipopt_status: str, primal_inf: float) -> str:
 
 
 def solve(model: FastHex, problem: OcpProblem, n, guess: Solution | tuple | None = None,
-          *, scheme: str = "lg", ipopt: dict | None = None) -> Solution:
+          *, scheme: str = "lg", ipopt: dict | None = None, kinematics: str = "paper") -> Solution:
     """Solve problem (19) on n nodes of the global ``scheme`` (:func:`nodes`), or on a :class:`RadauMesh`
-    ``n`` (then the scheme is "radau").
+    ``n`` (then the scheme is "radau"), with the attitude ``kinematics`` ("paper": eq. 18 as printed,
+    "euler": ZYX angles driven by omega_B; :meth:`FastHex.dynamics`).
 
     guess: a previous Solution (any mesh or scheme: interpolated onto the new points), a tuple (X, U)
     on this NLP's state and input points, or None for the paper's starting guess (x = x(t0)
@@ -525,6 +555,7 @@ def solve(model: FastHex, problem: OcpProblem, n, guess: Solution | tuple | None
     ``status``.
     """
     ipopt = dict(ipopt or {})
+    check_kinematics(kinematics)
     radau = isinstance(n, RadauMesh)
     if radau:
         scheme = "radau"
@@ -532,13 +563,13 @@ def solve(model: FastHex, problem: OcpProblem, n, guess: Solution | tuple | None
         raise ValueError("scheme 'radau' needs a RadauMesh as n (e.g. RadauMesh.graded(duration))")
     else:
         n = int(n)
-    nlp = _nlp(model, n, problem.duration, scheme, ipopt)
+    nlp = _nlp(model, n, problem.duration, scheme, ipopt, kinematics)
     build = nlp.build_time_s
     nlp.build_time_s = 0.0       # reported once
     t_x, t_u = nlp.t_x, nlp.t_u
     n_x, n_u = t_x.size, t_u.size
     empty = dict(alpha=problem.alpha, beta=problem.beta, n=n.n if radau else n, t=t_x, build_time_s=build,
-                 scheme=scheme, t0=0.0, tf=problem.duration)
+                 scheme=scheme, t0=0.0, tf=problem.duration, kinematics=kinematics)
     if radau:
         empty.update(edges=np.asarray(n.edges) * problem.duration, degree=n.degree)
     why = problem.boundary_violation()
@@ -580,6 +611,10 @@ def solve(model: FastHex, problem: OcpProblem, n, guess: Solution | tuple | None
     P = np.concatenate([F[:3].ravel(order="F"), F[3:].ravel(order="F"), problem.x0 / STATE_SCALE,
                         problem.xf / STATE_SCALE])
     args = dict(x0=_pack(X0, U0), p=P, lbx=_pack(lbX, lbU), ubx=_pack(ubX, ubU), lbg=0.0, ubg=0.0)
+    if radau and isinstance(guess, Solution) and ipopt.get("warm_start_init_point") == "yes":
+        duals = _map_duals(guess, n, problem.duration)
+        if duals is not None:
+            args.update(lam_x0=duals[0], lam_g0=duals[1])
     t0 = time.perf_counter()
     try:
         res = nlp.solver(**args)
@@ -613,14 +648,67 @@ def solve(model: FastHex, problem: OcpProblem, n, guess: Solution | tuple | None
                     message=message, lam_g=lam_g, lam_x=lam_x, **empty)
 
 
+def _map_duals(guess: Solution, mesh: RadauMesh, duration: float):
+    """The multipliers of a "radau" solution carried onto another Radau mesh of the same degree (None when
+    there are none to carry), for IPOPT's primal-dual warm start. A defect multiplier is the costate
+    times the point's LGR weight (the defects are per unit of tau, the cost per unit of time: the
+    Lagrangian's sum_k Lambda_k (D X - h/2 f)_k is the quadrature of int lambda (dx/dt - f) dt), and a
+    rotor-speed bound multiplier is the path multiplier times h/2 times that weight; both densities are
+    interpolated in time on the old segments' collocation points and weighed again on the new points.
+    The fixed boundary states keep their multipliers, the inputs (unbounded) get none."""
+    if guess.scheme != "radau" or guess.lam_g is None or guess.lam_x is None or guess.degree != mesh.degree:
+        return None
+    N = mesh.degree
+    tau_c, wq = lgr_nodes(N)
+    e_old = np.asarray(guess.edges) - guess.t0
+    K_old = e_old.size - 1
+    n_x_old = 1 + K_old * N
+    h_old = np.repeat(np.diff(e_old), N)
+    lam_g = guess.lam_g.reshape(K_old * N, N_STATES) / np.tile(wq, K_old)[:, None]           # costates
+    lam_X = guess.lam_x[: n_x_old * N_STATES].reshape(n_x_old, N_STATES)
+    mu = lam_X[1:] / (h_old / 2.0 * np.tile(wq, K_old))[:, None]                                 # path densities
+    mu[:, :12] = 0.0                     # only the rotor speeds have bounds (the fixed end state aside)
+    mu[-1] = mu[-2] if mu.shape[0] > 1 else 0.0
+    e_new = np.asarray(mesh.edges) * duration
+    K = e_new.size - 1
+    h_new = np.diff(e_new)
+    t_new = np.concatenate([e_new[k] + (tau_c + 1.0) * h_new[k] / 2.0 for k in range(K)])
+    seg = np.clip(np.searchsorted(e_old, t_new, side="right") - 1, 0, K_old - 1)
+    seg[np.isclose(t_new, e_old[np.minimum(seg, K_old - 1)]) & (seg > 0)] -= 1     # an old edge: its left segment
+    g_new = np.empty((t_new.size, N_STATES))
+    mu_new = np.empty((t_new.size, N_STATES))
+    for k in np.unique(seg):
+        m = seg == k
+        tau = 2.0 * (t_new[m] - e_old[k]) / (e_old[k + 1] - e_old[k]) - 1.0
+        g_new[m] = interpolate(tau_c, lam_g[k * N:(k + 1) * N], tau)
+        mu_new[m] = interpolate(tau_c, mu[k * N:(k + 1) * N], tau)
+    w_new = np.tile(wq, K)
+    lam_g0 = (g_new * w_new[:, None]).ravel()
+    lam_X0 = np.vstack([lam_X[:1], mu_new * (np.repeat(h_new, N) / 2.0 * w_new)[:, None]])
+    lam_X0[-1] = lam_X[-1]
+    lam_x0 = np.concatenate([lam_X0.ravel(), np.zeros(K * N * N_INPUTS)])
+    if not (np.all(np.isfinite(lam_g0)) and np.all(np.isfinite(lam_x0))):
+        return None
+    return lam_x0, lam_g0
+
+
+#: IPOPT options of a primal-dual warm start from a solution on a nearby mesh (:func:`refine`): the
+#: multipliers carried over (:func:`_map_duals`), a small initial barrier parameter and no push of the
+#: start point off the bounds (rotor speeds sit at 0 during the ballistic phases).
+WARM_DUAL_IPOPT = {"warm_start_init_point": "yes", "mu_init": 1e-5, "warm_start_bound_push": 1e-9,
+                   "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_frac": 1e-9,
+                   "warm_start_slack_bound_push": 1e-9, "warm_start_mult_bound_push": 1e-9}
+
 #: IPOPT options of a warm-started solve (a finer mesh level, a neighbouring alpha of the sweep): the
 #: adaptive barrier update converges in few iterations from a nearby point, where IPOPT's default
 #: (monotone, restarting at mu = 0.1) spends many; cold starts use the defaults.
 WARM_IPOPT = {"mu_strategy": "adaptive"}
+#: The refined levels of :func:`refine`: adaptive barrier and the primal-dual warm start.
+REFINE_WARM_IPOPT = {**WARM_IPOPT, **WARM_DUAL_IPOPT}
 
 
 def solve_mesh(model: FastHex, problem: OcpProblem, meshes=(20, 40, 60), guess=None, *, scheme: str = "lg",
-               ipopt=None, warm_ipopt=WARM_IPOPT, progress=None) -> list[Solution]:
+               ipopt=None, warm_ipopt=WARM_IPOPT, progress=None, kinematics: str = "paper") -> list[Solution]:
     """Mesh refinement: solve on each mesh in turn (node counts of ``scheme``, or RadauMesh), each from
     the previous solution (the first from ``guess``; None = the paper's guess). ``ipopt``: options of
     every level; ``warm_ipopt``: added for the levels that start from a solution. Returns the Solution
@@ -632,7 +720,7 @@ def solve_mesh(model: FastHex, problem: OcpProblem, meshes=(20, 40, 60), guess=N
         opts = dict(ipopt or {})
         if isinstance(start, Solution):
             opts.update(warm_ipopt or {})
-        sol = solve(model, problem, n, start, scheme=scheme, ipopt=opts)
+        sol = solve(model, problem, n, start, scheme=scheme, ipopt=opts, kinematics=kinematics)
         sols.append(sol)
         if progress:
             progress(sol)
@@ -641,30 +729,44 @@ def solve_mesh(model: FastHex, problem: OcpProblem, meshes=(20, 40, 60), guess=N
     return sols
 
 
+class Refinement(list):
+    """The levels :func:`refine` kept (a list of Solution, the last is the answer); ``dropped``: the level
+    that left the last kept level's optimum and was dropped, or None."""
+
+    dropped: Solution | None = None
+
+
 def refine(model: FastHex, problem: OcpProblem, guess=None, mesh: RadauMesh | None = None, *, tol: float = 1e-6,
-           rounds: int = 6, jump: float = 1e-3, ipopt=None, warm_ipopt=WARM_IPOPT, progress=None) -> list[Solution]:
+           rounds: int = 6, jump: float = 1e-3, jump_after: float = 1e-3, ipopt=None, warm_ipopt=REFINE_WARM_IPOPT,
+           progress=None, kinematics: str = "paper") -> Refinement:
     """Adaptive hp mesh refinement on the "radau" scheme: solve on ``mesh`` (default
     :meth:`RadauMesh.graded`), integrate every segment's input from its start state with DOP853
-    (:func:`segment_errors`), bisect the segments whose end-state error exceeds ``tol`` (in the scaled
-    variables of :data:`STATE_SCALE`) and solve again from the last solution, until every segment is
-    within tol, a solve fails, or after ``rounds`` refinements. A refined level should cost about what
-    its parent did; one that costs more than ``jump`` (relative) above it has left the parent's basin for
-    another local optimum (seen: a (55, 15) deg refinement from 2.516 to 2.534 kJ): it is reported to
-    ``progress`` with a message and dropped, and the refinement stops at the parent. Every Solution
-    carries its ``max_segment_error``; returns the levels kept (the last is the answer)."""
+    (:func:`segment_errors`, the solution's kinematics), bisect the segments whose end-state error exceeds
+    ``tol`` (in the scaled variables of :data:`STATE_SCALE`) and solve again from the last solution
+    (``warm_ipopt``, default a primal-dual warm start: :func:`_map_duals`), until every segment is within
+    tol, a solve fails, or after ``rounds`` refinements. A refined level of a resolved parent (max segment
+    error <= ``jump_after``) should cost about what its parent did; one that costs more than ``jump``
+    (relative) above it has left the parent's basin for another local optimum (seen, with primal warm
+    starts only: a (55, 15) deg refinement from 2.516 to 2.534 kJ): it is reported to ``progress`` with a
+    message, kept as ``dropped`` and the refinement stops at the parent. The cost of a parent further from
+    the ODE says nothing about the optimum (seen: 2.688 kJ at a segment error of 7.4, then 2.702), so it is
+    not compared. Every Solution carries its ``max_segment_error``; returns the levels kept (the last is
+    the answer)."""
     if not (tol > 0.0 and math.isfinite(tol)):
         raise ParameterError("the refinement tolerance must be a positive number", key="tol", value=tol)
     mesh = mesh or RadauMesh.graded(problem.duration)
-    sols = []
+    sols = Refinement()
     start = guess
     for level in range(int(rounds) + 1):
         opts = dict(ipopt or {})
         if level:                    # from its own previous solution (the first from a guess: default options)
             opts.update(warm_ipopt or {})
-        sol = solve(model, problem, mesh, start, ipopt=opts)
-        if level and sol.converged and sol.energy_J > start.energy_J * (1.0 + jump):
+        sol = solve(model, problem, mesh, start, ipopt=opts, kinematics=kinematics)
+        if (level and sol.converged and start.max_segment_error <= jump_after
+                and sol.energy_J > start.energy_J * (1.0 + jump)):
             sol.message = (f"left the previous level's optimum ({start.energy_J / 1000:.5f} -> {sol.energy_J / 1000:.5f}"
                            f" kJ): dropped, the previous level is the answer")
+            sols.dropped = sol
             if progress:
                 progress(sol)
             break
@@ -707,41 +809,58 @@ def _input_function(sol: Solution, k: int | None = None):
     return eta
 
 
-def _integrate(model, F, eta, t_span, x_start, t_eval, rtol, atol, max_step, dense=False):
+def _integrate(model, F, eta, t_span, x_start, t_eval, rtol, atol, max_step, dense=False, kinematics="paper"):
     from scipy.integrate import solve_ivp
 
-    res = solve_ivp(lambda t, x: model.dynamics(x, eta(t), F[:3], F[3:]), t_span, x_start, method="DOP853",
+    if kinematics == "quaternion":
+        def rhs(t, x):
+            return model.dynamics_quaternion(x, eta(t), F[:3], F[3:])
+    else:
+        check_kinematics(kinematics)
+
+        def rhs(t, x):
+            return model.dynamics(x, eta(t), F[:3], F[3:], kinematics)
+    res = solve_ivp(rhs, t_span, x_start, method="DOP853",
                     t_eval=t_eval, rtol=rtol, atol=atol, max_step=max_step, dense_output=dense)
     if not res.success:
         raise RuntimeError(f"integration of the optimal input failed: {res.message}")
     return res
 
 
-def simulate(model: FastHex, sol: Solution, t_eval=None, *, rtol=1e-10, atol=1e-10):
+def simulate(model: FastHex, sol: Solution, t_eval=None, *, rtol=1e-10, atol=1e-10, kinematics: str | None = None):
     """Integrate eq. (18) from the solution's state at t0 with the optimal input (its collocation
-    polynomials; for "radau" segment by segment, the state carried across the edges) by scipy's DOP853.
+    polynomials; for "radau" segment by segment, the state carried across the edges) by scipy's DOP853,
+    with the attitude ``kinematics`` (default: the one the solution was optimised with; "quaternion":
+    :meth:`FastHex.dynamics_quaternion`, returned as 18 states with ZYX angles in (-pi, pi]).
     Returns (t, X (m, 18)); t_eval default: the solution's times and tf."""
+    kin = kinematics or sol.kinematics
+    quat = kin == "quaternion"
     F = model.allocation(sol.alpha, sol.beta)
     if t_eval is None:
         t_eval = np.unique(np.concatenate([sol.t, [sol.tf]]))
     t_eval = np.asarray(t_eval, float)
     x = sol.at(np.array([sol.t0]))[0][0]
+    if quat:
+        x = to_quaternion_state(x)
     if sol.scheme != "radau":
         # max_step: a steep start or end of the input is resolved by the step-size control, not skipped
         res = _integrate(model, F, _input_function(sol), (sol.t0, sol.tf), x, t_eval, rtol, atol,
-                         sol.duration / (4 * sol.n))
-        return res.t, res.y.T
-    e = np.asarray(sol.edges)
-    out = np.full((t_eval.size, N_STATES), np.nan)
-    seg = np.clip(np.searchsorted(e, t_eval, side="right") - 1, 0, e.size - 2)
-    for k in range(e.size - 1):
-        m = seg == k
-        res = _integrate(model, F, _input_function(sol, k), (e[k], e[k + 1]), x, None, rtol, atol, np.inf,
-                         dense=True)
-        if np.any(m):
-            out[m] = res.sol(t_eval[m]).T
-        x = res.y[:, -1]
-    return t_eval, out
+                         sol.duration / (4 * sol.n), kinematics=kin)
+        Y = res.y.T
+    else:
+        e = np.asarray(sol.edges)
+        Y = np.full((t_eval.size, x.size), np.nan)
+        seg = np.clip(np.searchsorted(e, t_eval, side="right") - 1, 0, e.size - 2)
+        for k in range(e.size - 1):
+            m = seg == k
+            res = _integrate(model, F, _input_function(sol, k), (e[k], e[k + 1]), x, None, rtol, atol, np.inf,
+                             dense=True, kinematics=kin)
+            if np.any(m):
+                Y[m] = res.sol(t_eval[m]).T
+            x = res.y[:, -1]
+    if quat:
+        Y = np.array([from_quaternion_state(y) for y in Y])
+    return t_eval, Y
 
 
 def segment_errors(model: FastHex, sol: Solution, *, rtol=1e-10, atol=1e-10) -> np.ndarray:
@@ -756,6 +875,51 @@ def segment_errors(model: FastHex, sol: Solution, *, rtol=1e-10, atol=1e-10) -> 
     N = sol.degree
     err = np.empty(e.size - 1)
     for k in range(e.size - 1):
-        res = _integrate(model, F, _input_function(sol, k), (e[k], e[k + 1]), sol.X[k * N], None, rtol, atol, np.inf)
+        res = _integrate(model, F, _input_function(sol, k), (e[k], e[k + 1]), sol.X[k * N], None, rtol, atol, np.inf,
+                         kinematics=sol.kinematics)
         err[k] = np.max(np.abs(res.y[:, -1] - sol.X[k * N + N]) / STATE_SCALE)
     return err
+
+
+def _rotation_angle(R: np.ndarray) -> float:
+    """The angle (rad, in [0, pi]) of the rotation R."""
+    return float(math.acos(max(-1.0, min(1.0, 0.5 * (np.trace(R) - 1.0)))))
+
+
+def attitude_excursion(X: np.ndarray) -> dict:
+    """max |roll|, max |pitch| and the yaw range (deg) of the angle columns of states X (m, 18); the yaw
+    is unwrapped first (a quaternion flight returns it in (-180, 180])."""
+    X = np.asarray(X, float)
+    yaw = np.degrees(np.unwrap(X[:, 10]))
+    return dict(max_abs_roll_deg=float(np.degrees(np.abs(X[:, 6]).max())),
+                max_abs_pitch_deg=float(np.degrees(np.abs(X[:, 8]).max())),
+                yaw_range_deg=[float(yaw.min()), float(yaw.max())],
+                yaw_span_turns=float((yaw.max() - yaw.min()) / 360.0))
+
+
+def fly_physical(model: FastHex, sol: Solution, problem: OcpProblem, *, samples: int = 3001,
+                 rtol=1e-10, atol=1e-10) -> dict:
+    """The optimal input flown open loop (DOP853, from x(t0)) by the *physical* rigid body, whatever
+    kinematics the solution was optimised with: the quaternion model :meth:`FastHex.dynamics_quaternion`
+    (no Euler-angle singularity, so a tumbling optimum can be flown too). Returns the end errors against
+    problem.xf (position m, velocity m/s, attitude = angle of R_end^T R_target in deg, body rates rad/s,
+    rotor speeds rad/s) and the attitude excursion of the flight (ZYX angles of the quaternion, yaw
+    unwrapped over ``samples`` times). An integration that fails gives inf errors and its message."""
+    from tiltrotor_ros.core.fasthex import euler_to_R
+
+    t = np.linspace(sol.t0, sol.tf, int(samples))
+    try:
+        _, X = simulate(model, sol, t, rtol=rtol, atol=atol, kinematics="quaternion")
+    except RuntimeError as e:
+        inf = float("inf")
+        return dict(end_position_error_m=inf, end_velocity_error_m_s=inf, end_attitude_error_deg=inf,
+                    end_rate_error_rad_s=inf, end_speed_error_rad_s=inf, message=str(e))
+    end, xf = X[-1], problem.xf
+    R_end = euler_to_R(end[6], end[8], end[10])
+    R_f = euler_to_R(xf[6], xf[8], xf[10])
+    return dict(end_position_error_m=float(np.linalg.norm(end[[0, 2, 4]] - xf[[0, 2, 4]])),
+                end_velocity_error_m_s=float(np.linalg.norm(end[[1, 3, 5]] - xf[[1, 3, 5]])),
+                end_attitude_error_deg=math.degrees(_rotation_angle(R_end.T @ R_f)),
+                end_rate_error_rad_s=float(np.abs(end[[7, 9, 11]] - xf[[7, 9, 11]]).max()),
+                end_speed_error_rad_s=float(np.abs(end[12:] - xf[12:]).max()),
+                end_position_m=end[[0, 2, 4]].tolist(), motion=attitude_excursion(X))

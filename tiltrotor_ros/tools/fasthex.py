@@ -1,12 +1,15 @@
 """FAST-Hex analyses of the hexarotor paper: allocation singularities, minimum-energy trajectories, alpha sweep.
 
     python -m tiltrotor_ros.tools.fasthex singularities [--out DIR]   rank, delta_A, det F; Fig. 3
-    python -m tiltrotor_ros.tools.fasthex energy [--case A,B ...]     problem (19), mesh 20 -> 40 -> 60; Fig. 6 (a)-(c)
+    python -m tiltrotor_ros.tools.fasthex energy [--case A,B ...]     problem (19), mesh 20 -> 40 -> 60, refined,
+                                                                      --kinematics paper,euler side by side; Fig. 6 (a)-(c)
     python -m tiltrotor_ros.tools.fasthex sweep [--n 40]              alpha in (-90, 90) deg, beta = 0; Fig. 6 (d)-(e)
 
 (scripts/fasthex.sh runs these after setting up the environment.) Each writes JSON and PNG into --out
 (default bags/fasthex/<subcommand>_<date-time>/) and prints progress. Parameters: --params FILE (default
-params/fasthex/fasthex.yaml), --speed-unit rad/s|rev/s (the unit convention of c_f, c_tau).
+params/fasthex/fasthex.yaml), --speed-unit rad/s|rev/s (the unit convention of c_f, c_tau), --kinematics
+(paper = eq. 18 as printed, euler = ZYX angles driven by the body rates; every optimum is also flown by the
+physical quaternion rigid body). Method and measured numbers: docs/fasthex.md.
 The sweep writes one JSON line per finished solve (sweep.jsonl) and the trajectories (NPZ); run it
 again with the same --out to resume where it stopped.
 """
@@ -162,8 +165,14 @@ def _plot_singularities(path, grid, delta, det, smin, special):
 
 
 # ---------------------------------------------------------------------------------- energy
+#: An optimum is "flyable" (energy command) when its input, flown open loop by the physical rigid body
+#: (quaternion attitude, DOP853, the whole 15 s flight), ends within this distance of the target.
+FLYABLE_ENERGY_M = 0.01
+
+
 def _check_solution(model: FastHex, sol: ocp.Solution, problem: ocp.OcpProblem) -> dict:
-    """Integrate the optimal input (ODE) and recompute the energy on a fine grid."""
+    """Integrate the optimal input (ODE of the model it was optimised with), fly it with the physical
+    (quaternion) rigid body, and recompute the energy on a fine grid."""
     if not np.all(np.isfinite(sol.X)):
         return {}
     t_eval = np.unique(np.concatenate([sol.t, [sol.tf]]))
@@ -174,13 +183,16 @@ def _check_solution(model: FastHex, sol: ocp.Solution, problem: ocp.OcpProblem) 
     tf = np.linspace(sol.t0, sol.tf, 30001)
     Xf, Uf = sol.at(tf)
     pos_err = np.linalg.norm(X_sim[:, [0, 2, 4]] - sol.X[:, [0, 2, 4]], axis=1)
-    return dict(ode_max_position_error_m=float(pos_err.max()),
+    phys = ocp.fly_physical(model, sol, problem)
+    return dict(ode_kinematics=sol.kinematics,
+                ode_max_position_error_m=float(pos_err.max()),
                 ode_max_velocity_error_m_s=float(err[:, [1, 3, 5]].max()),
                 ode_max_angle_error_rad=float(err[:, [6, 8, 10]].max()),
                 ode_max_speed_error_rad_s=float(err[:, 12:].max()),
                 ode_end_position_error_m=float(np.linalg.norm(X_all[-1, [0, 2, 4]] - problem.xf[[0, 2, 4]])),
                 ode_end_velocity_error_m_s=float(end[[1, 3, 5]].max()),
                 ode_end_angle_error_rad=float(end[[6, 8, 10]].max()),
+                physical=phys, flyable=bool(phys["end_position_error_m"] <= FLYABLE_ENERGY_M),
                 energy_eq15_fine_J=model.energy(tf, Xf[:, 12:], Uf, cost="eq15"),
                 energy_eq17_fine_J=model.energy(tf, Xf[:, 12:], Uf, cost="eq17"),
                 min_rotor_speed_rad_s=float(Xf[:, 12:].min()), max_rotor_speed_rad_s=float(Xf[:, 12:].max()))
@@ -194,6 +206,93 @@ def _parse_case(text: str) -> tuple[float, float]:
     if not (math.isfinite(a) and math.isfinite(b)):
         raise argparse.ArgumentTypeError(f"--case angles must be finite degrees, got {text!r}")
     return a, b
+
+
+def _parse_kinematics(text: str) -> list[str]:
+    vals = [v.strip() for v in text.split(",")]
+    bad = [v for v in vals if v not in ocp.KINEMATICS]
+    if bad or not vals or len(set(vals)) != len(vals):
+        raise argparse.ArgumentTypeError(f"--kinematics wants one or both of {', '.join(ocp.KINEMATICS)} "
+                                         f"(comma-separated, no repeats), got {text!r}")
+    return vals
+
+
+def _fmt(v, spec: str, none: str = "-") -> str:
+    return none if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+
+def _energy_model(model, problem, kin: str, args, out: Path, tag: str, target) -> tuple[dict, ocp.Solution]:
+    """One case under one attitude model: the paper-mesh levels, their check, the refined optimum."""
+    print(f"  kinematics {kin!r}:")
+
+    def progress(s):
+        print(f"    n = {s.n:3d}: {s.status:15s} E = {s.energy_J / 1000:.4f} kJ, {s.iterations:4d} iterations, "
+              f"solve {s.solve_time_s:.2f} s (+ build {s.build_time_s:.2f} s)", flush=True)
+
+    levels = ocp.solve_mesh(model, problem, tuple(args.mesh), scheme=args.scheme, progress=progress, kinematics=kin)
+    final = levels[-1]
+    for s in levels:
+        if np.all(np.isfinite(s.X)):
+            s.save_npz(out / f"trajectory_{tag}_{kin}_{args.scheme}_n{s.n}.npz")
+    if np.all(np.isfinite(final.X)):
+        final.save_csv(out / f"trajectory_{tag}_{kin}_{args.scheme}_n{final.n}.csv")
+    checks = _check_solution(model, final, problem) if final.converged else {}
+    if checks:
+        print(f"    check: ODE ({kin}) from the optimal input ends {checks['ode_end_position_error_m']:.3g} m off, "
+              f"the physical flight {checks['physical']['end_position_error_m']:.3g} m off; energy (15) on a fine "
+              f"grid {checks['energy_eq15_fine_J'] / 1000:.4f} kJ", flush=True)
+    res = dict(kinematics=kin, energy_kJ=final.energy_J / 1000.0, n_collocation=final.n,
+               solve_time_s=final.solve_time_s, converged=final.converged, status=final.status,
+               difference_to_paper_percent=(100.0 * (final.energy_J / 1000.0 - target) / target
+                                            if target and final.converged else None),
+               levels=[s.summary() for s in levels], checks=checks, refined=None,
+               motion=ocp.attitude_excursion(final.X) if np.all(np.isfinite(final.X)) else {})
+    if args.refine:
+        res["refined"], best = _refine_case(model, problem, levels, args, out, tag, target, kin)
+        if best.converged:
+            final = best
+    return res, final
+
+
+def _row(case: dict, kin: str) -> dict:
+    """The side-by-side row of one case and model (the refined optimum when there is one)."""
+    m = case["models"][kin]
+    r = m["refined"] or m
+    c = r.get("checks") or {}
+    ph = c.get("physical") or {}
+    mo = r.get("motion") or {}
+    return dict(alpha_deg=case["alpha_deg"], beta_deg=case["beta_deg"], kinematics=kin,
+                solution="refined" if m["refined"] else f"{m['n_collocation']} nodes",
+                energy_kJ=r["energy_kJ"] if r["converged"] or r.get("status") == "not_within_tol" else None,
+                paper_energy_kJ=case["paper_energy_kJ"],
+                difference_to_paper_percent=r.get("difference_to_paper_percent"),
+                status=r["status"], within_tol=r.get("within_tol"), max_segment_error=r.get("max_segment_error"),
+                segments=r.get("segments"), solve_time_s=r.get("solve_time_s"),
+                ode_end_position_error_m=c.get("ode_end_position_error_m"),
+                physical_end_position_error_m=ph.get("end_position_error_m"),
+                physical_end_attitude_error_deg=ph.get("end_attitude_error_deg"),
+                flyable=c.get("flyable"),
+                max_abs_roll_deg=mo.get("max_abs_roll_deg"), max_abs_pitch_deg=mo.get("max_abs_pitch_deg"),
+                yaw_range_deg=mo.get("yaw_range_deg"),
+                physical_motion=ph.get("motion"))
+
+
+def _print_table(rows: list[dict]) -> None:
+    print("\nsummary (refined optima; 'model ODE' = the input flown with the kinematics optimised, 'physical' = "
+          "flown by the quaternion rigid body):")
+    print(f"  {'case':>9} {'kinematics':>10} {'E kJ':>8} {'paper':>7} {'diff %':>7} {'seg':>4} {'max seg err':>11} "
+          f"{'model ODE m':>11} {'physical m':>10} {'att deg':>8} {'|roll|':>6} {'|pitch|':>7} {'yaw range deg':>17} "
+          f"{'solve s':>8}  status")
+    for r in rows:
+        yaw = r["yaw_range_deg"]
+        print(f"  {r['alpha_deg']:>4g},{r['beta_deg']:<4g} {r['kinematics']:>10} {_fmt(r['energy_kJ'], '.5f'):>8} "
+              f"{_fmt(r['paper_energy_kJ'], '.4f'):>7} {_fmt(r['difference_to_paper_percent'], '+.2f'):>7} "
+              f"{_fmt(r['segments'], 'd'):>4} {_fmt(r['max_segment_error'], '.2g'):>11} "
+              f"{_fmt(r['ode_end_position_error_m'], '.2g'):>11} {_fmt(r['physical_end_position_error_m'], '.3g'):>10} "
+              f"{_fmt(r['physical_end_attitude_error_deg'], '.3g'):>8} {_fmt(r['max_abs_roll_deg'], '.1f'):>6} "
+              f"{_fmt(r['max_abs_pitch_deg'], '.1f'):>7} "
+              f"{(f'{yaw[0]:.0f}..{yaw[1]:.0f}' if yaw else '-'):>17} {_fmt(r['solve_time_s'], '.1f'):>8}  "
+              f"{r['status']}{'' if r['flyable'] is None else (', flyable' if r['flyable'] else ', NOT flyable')}")
 
 
 def energy(args) -> int:
@@ -211,96 +310,104 @@ def energy(args) -> int:
     print(f"convention: c_f, c_tau per ({p.coefficient_speed_unit})^2 -> c_f = {p.c_f:.5g} N/(rad/s)^2; level hover "
           f"{w_level:.2f} rad/s, {hover['hover_power_per_motor_W']:.2f} W per motor, 15 s hover "
           f"{hover['hover_energy_15s_J'] / 1000:.4f} kJ")
-    meshes = tuple(args.mesh)
     results = []
     sols = {}
     for a_deg, b_deg in args.case:
         problem = ocp.OcpProblem.paper(model, math.radians(a_deg), math.radians(b_deg))
         target = PAPER["energy_kJ"].get((a_deg, b_deg))
         print(f"alpha = {a_deg:g} deg, beta = {b_deg:g} deg" + (f" (paper: {target} kJ)" if target else ""))
-
-        def progress(s):
-            print(f"  n = {s.n:3d}: {s.status:15s} E = {s.energy_J / 1000:.4f} kJ, {s.iterations:4d} iterations, "
-                  f"solve {s.solve_time_s:.2f} s (+ build {s.build_time_s:.2f} s)", flush=True)
-
-        levels = ocp.solve_mesh(model, problem, meshes, scheme=args.scheme, progress=progress)
-        final = levels[-1]
         tag = f"alpha{a_deg:+08.4f}_beta{b_deg:+08.4f}"
-        for s in levels:
-            if np.all(np.isfinite(s.X)):
-                s.save_npz(out / f"trajectory_{tag}_{args.scheme}_n{s.n}.npz")
-        if np.all(np.isfinite(final.X)):
-            final.save_csv(out / f"trajectory_{tag}_{args.scheme}_n{final.n}.csv")
-        checks = _check_solution(model, final, problem) if final.converged else {}
-        if checks:
-            print(f"  check: ODE from the optimal input: end position error {checks['ode_end_position_error_m']:.3g} m, "
-                  f"max position error at the nodes {checks['ode_max_position_error_m']:.3g} m; energy (15) on a fine "
-                  f"grid {checks['energy_eq15_fine_J'] / 1000:.4f} kJ")
-        refined = None
-        if args.refine:
-            refined = _refine_case(model, problem, levels, args, out, tag, target)
-        results.append(dict(alpha_deg=a_deg, beta_deg=b_deg, paper_energy_kJ=target,
-                            energy_kJ=final.energy_J / 1000.0, n_collocation=final.n, solve_time_s=final.solve_time_s,
-                            converged=final.converged, status=final.status,
-                            difference_to_paper_percent=(100.0 * (final.energy_J / 1000.0 - target) / target
-                                                         if target and final.converged else None),
-                            levels=[s.summary() for s in levels], checks=checks,
-                            refined=refined[0] if refined else None))
-        if refined and refined[1].converged:
-            final = refined[1]
-        sols[(a_deg, b_deg)] = final
-    rep = dict(convention=p.coefficient_speed_unit, params_file=p.source, mesh=list(meshes),
+        case = dict(alpha_deg=a_deg, beta_deg=b_deg, paper_energy_kJ=target, models={})
+        for kin in args.kinematics:
+            case["models"][kin], sols[(a_deg, b_deg, kin)] = _energy_model(model, problem, kin, args, out, tag, target)
+        results.append(case)
+    rows = [_row(c, k) for c in results for k in args.kinematics]
+    _print_table(rows)
+    failed = [r for r in rows if r["status"] not in ("optimal", "acceptable", "not_within_tol")]
+    for c in results:                # a paper-mesh level that failed is a failure too, even when refined after it
+        for kin, m in c["models"].items():
+            if not m["converged"] and m["refined"] is not None:
+                failed.append(dict(alpha_deg=c["alpha_deg"], beta_deg=c["beta_deg"], kinematics=kin,
+                                   status=f"{m['status']} (the {m['n_collocation']}-node paper-mesh level)"))
+    unresolved = [r for r in rows if r["status"] == "not_within_tol"]
+    for r in unresolved:
+        print(f"NOTE ({r['alpha_deg']:g}, {r['beta_deg']:g}) deg, kinematics {r['kinematics']!r}: not resolvable at "
+              f"--tol {args.tol:g}: the refinement kept a level with max segment error {r['max_segment_error']:.2g} "
+              f"(energy.json: refined.stopped): its energy is reported, but it is not an optimum refined to the "
+              f"tolerance; exit status 3")
+    for r in failed:
+        print(f"FAILED ({r['alpha_deg']:g}, {r['beta_deg']:g}) deg, kinematics {r['kinematics']!r}: {r['status']}")
+    rep = dict(convention=p.coefficient_speed_unit, params_file=p.source, mesh=list(args.mesh),
+               kinematics=list(args.kinematics),
+               kinematics_doc=dict(paper="eq. (18) as printed: body rates integrated as Euler-angle rates",
+                                   euler="ZYX Euler angles (R_B = Rz(psi) Ry(theta) Rx(phi)) driven by the body "
+                                         "angular velocity: d(phi, theta, psi)/dt = T(phi, theta) omega_B",
+                                   physical_check="every optimum is also flown open loop by the quaternion rigid "
+                                                  "body (fasthex_ocp.fly_physical)"),
+               flyable_threshold_m=FLYABLE_ENERGY_M,
                refine=dict(tol=args.tol, rounds=args.rounds, scheme="radau", transcription="multi-segment "
                            "Legendre-Gauss-Radau collocation, segments bisected until each segment's input, integrated "
-                           "by DOP853 from the segment's start state, ends within tol of the collocated end state "
-                           "(scaled variables)") if args.refine else None,
+                           "by DOP853 (the model's kinematics) from the segment's start state, ends within tol of the "
+                           "collocated end state (scaled variables)") if args.refine else None,
                scheme=args.scheme, transcription={"lgl": "Legendre-Gauss-Lobatto", "lg": "Legendre-Gauss"}[args.scheme]
                + " pseudospectral collocation, CasADi + IPOPT (MUMPS)",
-               hover=hover, cases=results, machine=dict(cpus=os.cpu_count()))
+               hover=hover, summary=rows, cases=results,
+               outcome="failed" if failed else ("not_within_tol" if unresolved else "ok"),
+               machine=dict(cpus=os.cpu_count()))
     write_json(out / "energy.json", _clean(rep))
     if not args.no_plot:
         _plot_fig6_abc(out, sols)
-    ok = all(r["converged"] and (r["refined"] is None or r["refined"]["converged"]) for r in results)
-    return 0 if ok else 1
+    if failed:
+        return 1
+    return 3 if unresolved else 0
 
 
-def _refine_case(model, problem, levels, args, out: Path, tag: str, target):
+def _refine_case(model, problem, levels, args, out: Path, tag: str, target, kin: str = "paper"):
     """The refined solve of one case: adaptive Radau refinement started from the first converged level
     (the 20-node one: the guess with which the (0, 0) and (55, 15) refinements were measured)."""
     guess = next((s for s in levels if s.converged), None)
-    print(f"  refine (radau, tol {args.tol:g}) from the {guess.n if guess else 'paper'}"
+    print(f"    refine (radau, tol {args.tol:g}) from the {guess.n if guess else 'paper'}"
           f"{'-node solution' if guess else ' guess'}:", flush=True)
     t_start = time.perf_counter()
 
     def progress(s):
-        print(f"    {s.mesh.segments:3d} segments x {s.degree} = {s.n:4d} points: {s.status:15s} "
+        print(f"      {s.mesh.segments:3d} segments x {s.degree} = {s.n:4d} points: {s.status:15s} "
               f"E = {s.energy_J / 1000:.5f} kJ, max segment error {s.max_segment_error:.2g}, {s.iterations:4d} "
               f"iterations, solve {s.solve_time_s:.1f} s (+ build {s.build_time_s:.1f} s)"
-              + (f"\n      {s.message}" if s.message else ""), flush=True)
+              + (f"\n        {s.message}" if s.message else ""), flush=True)
 
-    rounds = ocp.refine(model, problem, guess, tol=args.tol, rounds=args.rounds, progress=progress)
+    rounds = ocp.refine(model, problem, guess, tol=args.tol, rounds=args.rounds, progress=progress, kinematics=kin)
     best = rounds[-1]
     within = best.converged and best.max_segment_error <= args.tol
+    stopped = None
     if not within:
-        why = (f"the solve ended {best.status}" if not best.converged else
-               f"max segment error {best.max_segment_error:.2g} > tol {args.tol:g} after {len(rounds) - 1} refinement(s)")
-        print(f"    not refined to tol: {why} (energy.json: refined.status; more --rounds, or a larger --tol)", flush=True)
+        if not best.converged:
+            stopped = f"the solve ended {best.status}"
+        elif getattr(rounds, "dropped", None) is not None:
+            stopped = (f"max segment error {best.max_segment_error:.2g} > tol {args.tol:g}: the next level left this "
+                       f"optimum ({rounds.dropped.message})")
+        else:
+            stopped = (f"max segment error {best.max_segment_error:.2g} > tol {args.tol:g} after {len(rounds) - 1} "
+                       f"refinement(s) (--rounds {args.rounds})")
+        print(f"      not refined to tol: {stopped}", flush=True)
     if np.all(np.isfinite(best.X)):
-        best.save_npz(out / f"trajectory_{tag}_radau_n{best.n}.npz")
-        best.save_csv(out / f"trajectory_{tag}_radau_n{best.n}.csv")
+        best.save_npz(out / f"trajectory_{tag}_{kin}_radau_n{best.n}.npz")
+        best.save_csv(out / f"trajectory_{tag}_{kin}_radau_n{best.n}.csv")
     checks = _check_solution(model, best, problem) if best.converged else {}
     if checks:
-        print(f"    check: ODE from the optimal input: end position error {checks['ode_end_position_error_m']:.3g} m; "
-              f"energy (15) on a fine grid {checks['energy_eq15_fine_J'] / 1000:.5f} kJ", flush=True)
+        ph = checks["physical"]
+        print(f"      check: ODE ({kin}) ends {checks['ode_end_position_error_m']:.3g} m off; physical flight ends "
+              f"{ph['end_position_error_m']:.3g} m, {ph['end_attitude_error_deg']:.3g} deg off; energy (15) on a fine "
+              f"grid {checks['energy_eq15_fine_J'] / 1000:.5f} kJ", flush=True)
     X = best.X
-    motion = dict(max_abs_roll_deg=float(np.degrees(np.abs(X[:, 6]).max())),
-                  max_abs_pitch_deg=float(np.degrees(np.abs(X[:, 8]).max())),
-                  yaw_range_deg=[float(np.degrees(X[:, 10].min())), float(np.degrees(X[:, 10].max()))]) \
-        if np.all(np.isfinite(X)) else {}
-    rep = dict(energy_kJ=best.energy_J / 1000.0, converged=bool(best.converged and within), status=best.status
-               if within or not best.converged else "not_within_tol", segments=best.mesh.segments, degree=best.degree,
-               n_collocation=best.n, max_segment_error=best.max_segment_error,
-               solve_time_s=sum(s.solve_time_s for s in rounds), build_time_s=sum(s.build_time_s for s in rounds),
+    motion = ocp.attitude_excursion(X) if np.all(np.isfinite(X)) else {}
+    rep = dict(kinematics=kin, energy_kJ=best.energy_J / 1000.0, converged=bool(best.converged and within),
+               within_tol=bool(within), stopped=stopped,
+               status=best.status if within or not best.converged else "not_within_tol", segments=best.mesh.segments,
+               degree=best.degree, n_collocation=best.n, max_segment_error=best.max_segment_error,
+               solve_time_s=sum(s.solve_time_s for s in rounds) + (rounds.dropped.solve_time_s
+                                                                   if getattr(rounds, "dropped", None) else 0.0),
+               build_time_s=sum(s.build_time_s for s in rounds),
                wall_time_s=time.perf_counter() - t_start,
                difference_to_paper_percent=(100.0 * (best.energy_J / 1000.0 - target) / target
                                             if target and best.converged else None),
@@ -317,16 +424,16 @@ def _plot_fig6_abc(out: Path, sols: dict):
     axv = fig.add_subplot(2, 2, 4)
     axw = fig.add_subplot(2, 2, 3)
     colors = ["tab:red", "tab:green", "tab:blue"]
-    for k, ((a, b), s) in enumerate(sols.items()):
+    for k, ((a, b, kin), s) in enumerate(sols.items()):
         if not np.all(np.isfinite(s.X)):
             continue
         ls = styles[k % len(styles)]
         tf = np.linspace(s.t0, s.tf, 1501)
         X, _ = s.at(tf)
-        lab = rf"$\alpha$={a:g}$^\circ$, $\beta$={b:g}$^\circ$: {s.energy_J / 1000:.4f} kJ"
+        lab = rf"$\alpha$={a:g}$^\circ$, $\beta$={b:g}$^\circ$ ({kin}): {s.energy_J / 1000:.4f} kJ"
         ax3.plot(X[:, 0], X[:, 2], X[:, 4], "k" + ls, label=lab)
         for j, name in enumerate("xyz"):
-            axp.plot(tf, X[:, 2 * j], ls, color=colors[j], label=f"{name} ({lab.split(':')[0]})" if k < 2 else None)
+            axp.plot(tf, X[:, 2 * j], ls, color=colors[j], label=f"{name} ({lab.split(':')[0]})" if k < 4 else None)
             axv.plot(tf, X[:, 2 * j + 1], ls, color=colors[j])
         axw.plot(tf, X[:, 12], ls, color="k", lw=1, label=lab.split(":")[0] + " w1")
         axw.plot(tf, X[:, 13], ls, color="0.6", lw=1, label=lab.split(":")[0] + " w2")
@@ -384,7 +491,7 @@ def _exit_with_parent() -> None:
 
 
 def _sweep_worker(wid: int, chain: list, done: dict, params_file, speed_unit, n: int, beta_deg: float, out: str,
-                  cold_mesh: tuple, scheme: str, queue):
+                  cold_mesh: tuple, scheme: str, kinematics: str, queue):
     """Walk ``chain`` (alpha in deg, ordered outward), warm-starting each solve from the last converged one."""
     try:
         model = _worker_model(params_file, speed_unit)
@@ -402,14 +509,14 @@ def _sweep_worker(wid: int, chain: list, done: dict, params_file, speed_unit, n:
             t0 = time.perf_counter()
             start, warm_from = "cold", None
             if last is not None:
-                sol = _warm_solve(model, problem, n, last, scheme)
+                sol = _warm_solve(model, problem, n, last, scheme, kinematics)
                 start, warm_from = "warm", math.degrees(last.alpha)
                 if not sol.converged:              # try again from the paper's guess with mesh refinement
-                    retry = _cold_solve(model, problem, n, cold_mesh, scheme)
+                    retry = _cold_solve(model, problem, n, cold_mesh, scheme, kinematics)
                     if retry.converged or not math.isfinite(sol.energy_J):
                         sol, start, warm_from = retry, "cold_retry", None
             else:
-                sol = _cold_solve(model, problem, n, cold_mesh, scheme)
+                sol = _cold_solve(model, problem, n, cold_mesh, scheme, kinematics)
             wall = time.perf_counter() - t0
             f = traj / f"alpha{k}.npz"
             if np.all(np.isfinite(sol.X)):
@@ -433,21 +540,23 @@ SWEEP_TOL = 1e-6
 SWEEP_RADAU_IPOPT = {"max_wall_time": 900.0}
 
 
-def _cold_solve(model, problem, n, cold_mesh, scheme):
+def _cold_solve(model, problem, n, cold_mesh, scheme, kinematics="paper"):
     """A solve from the paper's guess: node counts cold_mesh then n; "radau": refinement from the
     20-node Gauss solution."""
     if scheme == "radau":
-        lg = ocp.solve_mesh(model, problem, (20,), scheme="lg")[-1]
-        return ocp.refine(model, problem, lg if lg.converged else None, tol=SWEEP_TOL, ipopt=SWEEP_RADAU_IPOPT)[-1]
-    return ocp.solve_mesh(model, problem, tuple(m for m in cold_mesh if m < n) + (n,), scheme=scheme)[-1]
+        lg = ocp.solve_mesh(model, problem, (20,), scheme="lg", kinematics=kinematics)[-1]
+        return ocp.refine(model, problem, lg if lg.converged else None, tol=SWEEP_TOL, ipopt=SWEEP_RADAU_IPOPT,
+                          kinematics=kinematics)[-1]
+    return ocp.solve_mesh(model, problem, tuple(m for m in cold_mesh if m < n) + (n,), scheme=scheme,
+                          kinematics=kinematics)[-1]
 
 
-def _warm_solve(model, problem, n, guess: ocp.Solution, scheme):
+def _warm_solve(model, problem, n, guess: ocp.Solution, scheme, kinematics="paper"):
     """A solve from a neighbouring optimum ("radau": refinement starting on the neighbour's mesh)."""
     if scheme == "radau":
         return ocp.refine(model, problem, guess, guess.mesh, tol=SWEEP_TOL,
-                          ipopt={**SWEEP_RADAU_IPOPT, **ocp.WARM_IPOPT})[-1]
-    return ocp.solve(model, problem, n, guess, scheme=scheme, ipopt=ocp.WARM_IPOPT)
+                          ipopt={**SWEEP_RADAU_IPOPT, **ocp.WARM_IPOPT}, kinematics=kinematics)[-1]
+    return ocp.solve(model, problem, n, guess, scheme=scheme, ipopt=ocp.WARM_IPOPT, kinematics=kinematics)
 
 
 def _save_atomic(sol: ocp.Solution, f: Path) -> None:
@@ -457,7 +566,7 @@ def _save_atomic(sol: ocp.Solution, f: Path) -> None:
 
 
 def _polish_worker(wid: int, chain: list, done: dict, polished: set, params_file, speed_unit, n: int, beta_deg: float,
-                   out: str, scheme: str, queue):
+                   out: str, scheme: str, kinematics: str, queue):
     """Second pass over ``chain`` (outward): re-solve each alpha warm-started from its mirror -alpha and from
     its (already polished) inner neighbour, and keep the lowest-energy converged solution. The problem is
     not convex: a chain of warm starts can stay on a family of local optima that the other side left."""
@@ -485,7 +594,7 @@ def _polish_worker(wid: int, chain: list, done: dict, polished: set, params_file
                 guess = ocp.Solution.load_npz(g)
                 if not guess.converged:
                     continue
-                sol = _warm_solve(model, problem, n, guess, scheme)
+                sol = _warm_solve(model, problem, n, guess, scheme, kinematics)
                 tried.append(dict(from_deg=guess_deg(src), status=sol.status,
                                   energy_kJ=sol.energy_J / 1000.0 if sol.converged else None,
                                   solve_time_s=sol.solve_time_s))
@@ -622,10 +731,17 @@ def sweep(args) -> int:
     (out / "trajectories").mkdir(exist_ok=True)
     jsonl = out / "sweep.jsonl"
     done = _read_jsonl(jsonl)
+    other = sorted({r.get("kinematics", "paper") for r in done.values()} - {args.kinematics})
+    if other:
+        print(f"fasthex sweep: {out} holds a sweep with --kinematics {other[0]}, not {args.kinematics}: resume it with "
+              f"--kinematics {other[0]} or give another --out", file=sys.stderr)
+        return 2
     alphas = _sweep_alphas(args, model)
     todo = [a for a in alphas if _key(a) not in done]
     print(f"sweep: {len(alphas)} values of alpha in [{alphas[0]}, {alphas[-1]}] deg, beta = {args.beta_deg} deg, "
-          f"n = {args.n}, {args.scheme}; {len(alphas) - len(todo)} already done in {out}, {len(todo)} to go, "
+          f"n = {args.n}, {args.scheme}, kinematics {args.kinematics}; {len(alphas) - len(todo)} already done in "
+          f"{out}, "
+          f"{len(todo)} to go, "
           f"{args.workers} worker(s)")
     # chains walking outward from alpha = 0: worker 0 takes alpha >= 0, worker 1 alpha < 0
     pos = [a for a in alphas if a >= 0.0]
@@ -634,8 +750,8 @@ def sweep(args) -> int:
     t_start = time.perf_counter()
     common = (args.params, args.speed_unit, args.n, args.beta_deg, str(out))
     if todo:
-        rc = _run_phase("sweep", _sweep_worker, [(i, ch, done) + common + ((20,), args.scheme) for i, ch in
-                                                 enumerate(chains)], jsonl, done, len(alphas),
+        rc = _run_phase("sweep", _sweep_worker, [(i, ch, done) + common + ((20,), args.scheme, args.kinematics)
+                                                 for i, ch in enumerate(chains)], jsonl, done, len(alphas),
                         len(alphas) - len(todo), out)
         if rc:
             return rc
@@ -645,8 +761,8 @@ def sweep(args) -> int:
         left = [a for a in alphas if _key(a) not in polished]
         if left:
             print(f"polish: {len(left)} values of alpha re-solved from their mirror -alpha and inner neighbour")
-            rc = _run_phase("polish", _polish_worker, [(i, ch, done, polished) + common + (args.scheme,) for i, ch in
-                                                       enumerate(chains)], jsonl, done, len(alphas),
+            rc = _run_phase("polish", _polish_worker, [(i, ch, done, polished) + common + (args.scheme, args.kinematics)
+                                                       for i, ch in enumerate(chains)], jsonl, done, len(alphas),
                             len(alphas) - len(left), out)
             if rc:
                 return rc
@@ -667,7 +783,10 @@ def sweep(args) -> int:
           f"{'' if s['case31_energy_kJ'] is None else ', %.4f kJ' % s['case31_energy_kJ']}")
     if checks:
         fl = s["flyable"]
-        print(f"open-loop check: {s['n_flyable']} of {s['n_checked']} optima end within {FLYABLE_M} m of the target"
+        print(f"open-loop check: {s['n_flyable']} of {s['n_checked']} optima end within {FLYABLE_M} m of the target "
+              f"flown with the {args.kinematics!r} kinematics they were optimised with, {s['n_flyable_physical']} "
+              f"flown "
+              f"by the physical (quaternion) rigid body"
               + (f"; on those: minimum {fl['min_energy_kJ']:.4f} kJ at {fl['min_alpha_deg']:g} deg, mean |dE| per "
                  f"1 deg step {fl['mean_abs_step_J_per_deg']} J over {fl['n_steps']} steps" if s["n_flyable"] else ""))
     if not args.no_plot:
@@ -681,11 +800,13 @@ FLYABLE_M = 0.1
 
 
 def _check_one(job):
-    """Worker: integrate one sweep optimum's input; (key, check dict)."""
+    """Worker: integrate one sweep optimum's input with the model's kinematics and fly it with the physical
+    (quaternion) rigid body; (key, check dict)."""
     key, file, params_file, speed_unit = job
     model = _load_model(params_file, speed_unit)
     sol = ocp.Solution.load_npz(file)
-    _, xf = model.p.mission.boundary_states()
+    problem = ocp.OcpProblem.paper(model, sol.alpha, sol.beta)
+    xf = problem.xf
     t0 = time.perf_counter()
     try:
         _, (end,) = ocp.simulate(model, sol, [sol.tf])
@@ -693,9 +814,12 @@ def _check_one(job):
     except RuntimeError as e:          # the integration itself failed (blew up): not flyable
         err = float("inf")
         print(f"  alpha = {key}: {e}", flush=True)
+    phys = ocp.fly_physical(model, sol, problem)
     tf = np.linspace(sol.t0, sol.tf, 30001)
     X, U = sol.at(tf)
-    return key, dict(ode_end_position_error_m=err, energy_eq15_fine_kJ=model.energy(tf, X[:, 12:], U) / 1000.0,
+    return key, dict(ode_end_position_error_m=err, physical_end_position_error_m=phys["end_position_error_m"],
+                     physical_end_attitude_error_deg=phys["end_attitude_error_deg"],
+                     energy_eq15_fine_kJ=model.energy(tf, X[:, 12:], U) / 1000.0,
                      check_time_s=time.perf_counter() - t0)
 
 
@@ -718,7 +842,7 @@ def _check_sweep(out: Path, alphas, done, args) -> dict:
         if not (r and r.get("converged") and r.get("file")):
             continue
         ident = (_key(a), r["file"], r["energy_kJ"])
-        if ident in checks:
+        if ident in checks and "physical_end_position_error_m" in checks[ident]:
             have[_key(a)] = checks[ident]
         else:
             jobs.append((_key(a), str(out / r["file"]), args.params, args.speed_unit))
@@ -775,14 +899,19 @@ def _sweep_summary(model, alphas, done, args, checks=None) -> dict:
             c = checks.get(_key(r["alpha_deg"]))
             if c:
                 r.update(ode_end_position_error_m=c["ode_end_position_error_m"],
+                         physical_end_position_error_m=c.get("physical_end_position_error_m"),
                          energy_eq15_fine_kJ=c["energy_eq15_fine_kJ"])
         fly = {r["alpha_deg"]: r for r in conv if r.get("ode_end_position_error_m", math.inf) <= FLYABLE_M}
+        fly_phys = [r["alpha_deg"] for r in conv
+                    if (r.get("physical_end_position_error_m") if r.get("physical_end_position_error_m") is not None
+                        else math.inf) <= FLYABLE_M]
         fint = sorted((r for r in fly.values() if abs(r["alpha_deg"] - round(r["alpha_deg"])) < 1e-9),
                       key=lambda r: r["alpha_deg"])
         fsteps = [abs(b["energy_kJ"] - a["energy_kJ"]) * 1000.0 for a, b in zip(fint, fint[1:])
                   if abs(b["alpha_deg"] - a["alpha_deg"] - args.step_deg) < 1e-9]
         fbest = min(fly.values(), key=lambda r: r["energy_kJ"]) if fly else None
-        fig.update(n_checked=len(checks), n_flyable=len(fly), flyable_threshold_m=FLYABLE_M,
+        fig.update(n_checked=len(checks), n_flyable=len(fly), n_flyable_physical=len(fly_phys),
+                   flyable_physical_alpha_deg=sorted(fly_phys), flyable_threshold_m=FLYABLE_M,
                    flyable=dict(min_energy_kJ=fbest["energy_kJ"] if fbest else None,
                                 min_alpha_deg=fbest["alpha_deg"] if fbest else None,
                                 mean_abs_step_J_per_deg=float(np.mean(fsteps)) / args.step_deg if fsteps else None,
@@ -794,6 +923,7 @@ def _sweep_summary(model, alphas, done, args, checks=None) -> dict:
                solve_time_s_median=float(np.median(times)) if times else None,
                solve_time_s_max=float(np.max(times)) if times else None)
     return dict(n_collocation=args.n if args.scheme != "radau" else "adaptive", scheme=args.scheme,
+                kinematics=args.kinematics,
                 beta_deg=args.beta_deg, step_deg=args.step_deg,
                 convention=model.p.coefficient_speed_unit,
                 paper=dict(min_energy_kJ=PAPER["sweep_min_kJ"], min_alpha_deg=0.0, J_per_deg=PAPER["sweep_J_per_deg"],
@@ -905,9 +1035,13 @@ def build_parser() -> argparse.ArgumentParser:
     common(s)
     s.add_argument("--step-deg", type=_finite, default=0.05, help="alpha grid step for Fig. 3, deg (default 0.05)")
     e = sub.add_parser("energy", help="minimum-energy trajectories (problem 19) with mesh refinement; Fig. 6 (a)-(c)",
-                       description="Solve problem (19) for each --case with mesh refinement (--mesh), check the "
-                       "solution by integrating the optimal input, write energy.json, trajectories (NPZ per level, "
-                       "CSV of the finest) and fig6_abc.png.")
+                       description="Solve problem (19) for each --case and each --kinematics with mesh refinement "
+                       "(--mesh), then the adaptive Radau refinement; check every optimum by integrating its input "
+                       "(the model's kinematics, and the physical quaternion rigid body); write energy.json "
+                       "(a side-by-side 'summary'), trajectories (NPZ per level, CSV of the finest) and fig6_abc.png. "
+                       "Exit status: 0 every refinement within --tol; 3 every solve converged but some refinement "
+                       "ended outside --tol (said as NOTE in the output, energy.json outcome 'not_within_tol'); 1 a "
+                       "solve failed; 2 bad input.")
     common(e)
     e.add_argument("--case", type=_parse_case, action="append",
                    help="ALPHA,BETA in deg (repeatable; default: 0,0 and 55,15, the paper's two cases)")
@@ -920,6 +1054,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--tol", type=_finite, default=1e-6,
                    help="refinement tolerance: every segment's ODE end-state error, scaled (default 1e-6)")
     e.add_argument("--rounds", type=int, default=6, help="at most this many refinements (default 6)")
+    e.add_argument("--kinematics", type=_parse_kinematics, default=list(ocp.KINEMATICS),
+                   help="attitude model(s) to optimise, comma-separated: paper = eq. (18) as printed (body rates "
+                   "integrated as Euler-angle rates), euler = ZYX Euler angles driven by the body rates (physically "
+                   "consistent). Default paper,euler: both, side by side. Every optimum is also flown by the "
+                   "physical (quaternion) rigid body")
+
     w = sub.add_parser("sweep", help="minimum energy over alpha, beta = 0; Fig. 6 (d)-(e); resumable",
                        description="Problem (19) for alpha from --alpha-min to --alpha-max in --step-deg steps (plus "
                        "the critical angles 3.4785 and -86.5215 deg), beta = --beta-deg, on --n nodes; two worker "
@@ -937,6 +1077,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="collocation: lg = Legendre-Gauss nodes (default, on --n nodes as the paper), lgl = "
                    "Legendre-Gauss-Lobatto, radau = adaptive multi-segment Radau refined to every segment's ODE "
                    f"error <= {SWEEP_TOL:g} (--n ignored; minutes per tumbling optimum)")
+    w.add_argument("--kinematics", choices=ocp.KINEMATICS, default="paper",
+                   help="attitude model: paper = eq. (18) as printed (default, the paper's Fig. 6 (d)), euler = ZYX "
+                   "Euler angles driven by the body rates; the open-loop check flies every optimum with both the "
+                   "model's kinematics and the physical (quaternion) rigid body. A resumed --out must use the same")
     w.add_argument("--workers", type=int, default=2, choices=(1, 2), help="worker processes (default 2)")
     w.add_argument("--no-check", dest="check", action="store_false",
                    help=f"skip flying every optimum open loop (DOP853; flyable = ends within {FLYABLE_M} m of the "
