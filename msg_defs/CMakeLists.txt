@@ -38,6 +38,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FullStateReference.msg"
   "msg/AccelerationEstimate.msg"
   "msg/AllocationStatus.msg"
+  "msg/FailsafeEvent.msg"
   "msg/EstimatorStatus.msg"
   "msg/PlantStatus.msg"
   "msg/ControllerStatus.msg"

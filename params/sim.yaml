@@ -11,8 +11,15 @@
       imu_rate: 100.0                  # Hz. Section 5.2 fuses the IMU at ~102 Hz; 100 Hz divides 1 kHz.
       mocap_rate: 20.0                 # Hz. Section 5.2: Vicon poses at 20 Hz.
       reference_rate: 100.0            # Hz. Section 5.2: references sampled at 100 Hz.
-      command_timeout: 0.1             # s sim time without a command: hold the last one, then ramp down.
-      failsafe_ramp_time: 2.0          # s to ramp rotor speeds to zero after the timeout.
+      command_timeout: 0.1             # s sim time without a valid command: hold the last one, then failsafe.
+      # Failsafe (sim/failsafe.py): after the command timeout, or once the vehicle leaves the geofence, a
+      # controlled descent that never adds mechanical energy, latched for the rest of the run: it coasts
+      # while it climbs, descends at failsafe_descent_speed, and the rotors stop when it touches the floor.
+      failsafe_descent_speed: 0.5      # m/s.
+      failsafe_velocity_gain: 2.0      # 1/s.
+      failsafe_rate_damping: 5.0       # 1/s: body rates decay with this rate.
+      geofence_min: [-2.0, -2.0, 0.0]  # m, world ENU: the lab's flight volume (core/trajectory.py
+      geofence_max: [2.0, 2.0, 3.0]    # FLIGHT_VOLUME, section 5.2: ~4 x 4 m, 3 m high).
       tilt_command_limit: 25.132741228718345  # rad (4 turns): a tilt reference beyond is rejected.
       duration: 0.0                    # s sim time; 0 runs until stopped (scripts set it per mission).
       lockstep_min_subscribers: 1      # lockstep starts once /pixhawk/imu has this many subscribers.

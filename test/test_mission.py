@@ -110,27 +110,28 @@ def test_bad_arguments_stop_before_anything_starts(tmp_path):
             assert not out.exists()
 
 
-DASH = {"name": "dash", "description": "test: 3 m sideways in 1.4 s, then hold",
+#: the fastest 3 m dash the feasibility check accepts (0.846 of the rotor speed limit; 1.4 s is refused)
+DASH = {"name": "dash", "description": "test: 3 m sideways in 1.5 s, then hold",
         "waypoints": [{"t": 0.0, "position": [-1.5, 0.0, 1.0]},
-                      {"t": 1.4, "position": [1.5, 0.0, 1.0], "stop": True},
-                      {"t": 3.0, "position": [1.5, 0.0, 1.0]}]}
+                      {"t": 1.5, "position": [1.5, 0.0, 1.0], "stop": True},
+                      {"t": 3.1, "position": [1.5, 0.0, 1.0]}]}
 
 
 def test_a_run_beyond_the_bounds_is_degraded_and_a_lost_one_exits_4(tmp_path):
-    """The same aggressive dash (0.25 m off at its stop) judged by the shipped criteria (degraded: exit 0, last
-    line DEGRADED) and by a parameter file whose lost threshold is 0.2 m (lost: exit 4, last line LOST with the
-    figure); completed keeps its meaning in both."""
+    """The same aggressive dash (about 8 cm off at its stop, 4 cm RMSE) judged by the shipped criteria
+    (degraded: exit 0, last line DEGRADED) and by a parameter file whose lost threshold is 5 cm (lost: exit
+    4, last line LOST with the figure); completed keeps its meaning in both."""
     wp = tmp_path / "dash.yaml"
     wp.write_text(yaml.safe_dump(DASH))
     strict = tmp_path / "strict.yaml"
-    strict.write_text("/**:\n  ros__parameters:\n    verdict:\n      lost_position_error: 0.2\n"
-                      "      degraded_position_max_error: 0.1\n")
+    strict.write_text("/**:\n  ros__parameters:\n    verdict:\n      lost_position_error: 0.05\n"
+                      "      degraded_position_max_error: 0.03\n")
     for extra, code, verdict in (([], 0, "degraded"), (["--params-file", str(strict)], 4, "lost")):
         out = tmp_path / verdict
         r = mission("--trajectory", str(wp), "--out", str(out), *extra)
-        last = r.stdout.strip().splitlines()[-1]
         assert r.returncode == code, r.stdout[-2000:] + r.stderr[-3000:]
+        last = r.stdout.strip().splitlines()[-1]
         s = json.loads((out / "summary.json").read_text())
         assert s["completed"] and s["verdict"] == verdict
-        assert 0.2 < s["position_max_error_m"] < 0.5
-        assert last.startswith(verdict.upper() + ": ") and "position error" in last
+        assert 0.05 < s["position_max_error_m"] < 0.5
+        assert last.startswith(verdict.upper() + ": ") and ("position error" in last or "position RMSE" in last)

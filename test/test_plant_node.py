@@ -9,7 +9,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
 from graph import Listener, Procs
-from tiltrotor_msgs.msg import ActuatorCommand, ActuatorState, PlantStatus
+from tiltrotor_msgs.msg import ActuatorCommand, ActuatorState, FailsafeEvent, PlantStatus
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.nodes.common import RELIABLE, stamp_to_ns
@@ -17,7 +17,7 @@ from tiltrotor_ros.nodes.common import RELIABLE, stamp_to_ns
 PLANT = "tiltrotor_ros.nodes.plant"
 ECHO = "tiltrotor_ros.nodes.echo_commander"
 TOPICS = {"/clock": Clock, "/pixhawk/imu": Imu, "/vicon/omav/pose": PoseStamped, "/pixhawk/actuator_state": ActuatorState,
-          "/sim/ground_truth": Odometry, "/sim/plant_status": PlantStatus}
+          "/sim/ground_truth": Odometry, "/sim/plant_status": PlantStatus, "/sim/failsafe": FailsafeEvent}
 
 
 @pytest.fixture
@@ -162,10 +162,16 @@ def test_realtime_without_commands_goes_to_failsafe(procs):
         listener.close()
     assert plant.returncode == 0, procs.log("plant")
     status = listener.msgs["/sim/plant_status"][-1]
-    assert status.mode == PlantStatus.MODE_REALTIME and status.failsafe == "ramp"
+    # the controlled descent from 1 m: still descending at 2 s (it lands at about 2.3 s)
+    assert status.mode == PlantStatus.MODE_REALTIME and status.failsafe == "descend"
     assert status.commands_missing >= 190 and status.commands_accepted == 0
     assert status.real_time_factor <= 1.05          # paced to the wall clock, never ahead of it
     assert "FAILSAFE at t = 0.1" in procs.log("plant") and "sim.command_timeout" in procs.log("plant")
+    (event,) = listener.msgs["/sim/failsafe"]       # one change, on its own topic, with its cause
+    assert event.state == "descend" and event.cause.startswith("command timeout")
+    assert stamp_to_ns(event.header.stamp) == pytest.approx(0.101e9, abs=1.1e6)
+    z = [m.pose.pose.position.z for m in listener.msgs["/sim/ground_truth"]]
+    assert max(z) <= z[0] + 1e-3 and z[-1] < z[0] - 0.3
 
 
 def test_bad_parameter_file_stops_the_node_with_the_reason(procs, tmp_path):

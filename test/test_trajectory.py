@@ -149,3 +149,79 @@ def test_paths_leaving_the_volume_and_unflyable_trajectories_are_refused(tmp_pat
         load_trajectory(write(tmp_path, GOOD, speed=2))
     with pytest.raises(ParameterError, match="file not found"):
         load_trajectory(tmp_path / "nope.yaml")
+
+
+def _move(tmp_path, duration, dx=3.0):
+    """A held lateral move of dx m in ``duration`` s inside the flight volume, 1 s at rest either side."""
+    x0, x1, duration = -dx / 2, dx / 2, float(duration)
+    wp = [{"t": 0.0, "position": [x0, 0, 1.3], "rpy_deg": [0, 0, 0]},
+          {"t": 1.0, "position": [x0, 0, 1.3], "stop": True},
+          {"t": 1.0 + duration, "position": [x1, 0, 1.3], "stop": True},
+          {"t": 2.0 + duration, "position": [x1, 0, 1.3]}]
+    return load_trajectory(write(tmp_path, wp, name=f"move_{duration:.2f}.yaml"))
+
+
+def test_body_wrenches_agree_with_finite_differences_of_the_sampled_pose():
+    """The batched rigid-body wrench against one built from central differences of sample(t)'s position
+    and attitude only (no analytic derivative): force m R^T (p'' - g), torque J w' + w x J w with the body
+    rate w from R^T R' (skew part)."""
+    from tiltrotor_ros.core.trajectory import body_wrenches
+
+    v = Vehicle.from_params(P.load())
+    traj = load_trajectory(library()["f_roll_flip"])
+    t, W = body_wrenches(traj, v, per_segment=40)
+    m, J, g, h = v.mass, np.diag(v.inertia), np.array([0, 0, -v.gravity]), 1e-4
+    rng = np.random.default_rng(1)
+    inside = [i for i in range(len(t)) if traj.times[0] + 2 * h < t[i] < traj.times[-1] - 2 * h
+              and np.min(np.abs(traj.times - t[i])) > 2 * h]
+
+    def body_rate(tc):
+        R0, R1, R2 = (traj.sample(tc + d).R for d in (-h, 0.0, h))
+        S = R1.T @ (R2 - R0) / (2 * h)
+        return np.array([S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1]]) / 2
+
+    for i in rng.choice(inside, 25, replace=False):
+        tc = t[i]
+        p = [traj.sample(tc + d).p for d in (-h, 0.0, h)]
+        a = (p[0] - 2 * p[1] + p[2]) / h ** 2
+        w = body_rate(tc)
+        dw = (body_rate(tc + h) - body_rate(tc - h)) / (2 * h)
+        ref = np.concatenate([m * traj.sample(tc).R.T @ (a - g), J @ dw + np.cross(w, J @ w)])
+        np.testing.assert_allclose(W[i], ref, atol=2e-3 * (1 + np.abs(ref).max()))
+    speeds = v.allocate_speeds(W[::50])
+    for w_row, s_row in zip(W[::50], speeds):
+        np.testing.assert_allclose(s_row, v.allocate(w_row)[0], rtol=1e-12)
+
+
+def test_feasibility_is_monotonic_in_duration_and_keeps_headroom(tmp_path):
+    """The same 3 m move ever slower: the peak rotor speed never rises, the refused durations are the
+    fastest ones, the refusal names the peak (not the first sample over the limit); with the default
+    headroom (trajectory.max_rotor_speed_fraction) the fastest accepted move is flown without loss."""
+    from tiltrotor_ros.core.trajectory import peak_rotor_speed
+    from tiltrotor_ros.core.verdict import Criteria
+    from tiltrotor_ros.sim.loop import fly
+
+    p = P.load()
+    v, frac = Vehicle.from_params(p), p["trajectory.max_rotor_speed_fraction"]
+    durations = np.round(np.arange(0.8, 2.61, 0.1), 2)
+    peaks, refused = [], []
+    for d in durations:
+        traj = _move(tmp_path, d)
+        peaks.append(peak_rotor_speed(traj, v)[0])
+        try:
+            assert check_feasible(traj, v, frac) == pytest.approx(peaks[-1])
+            refused.append(False)
+        except ParameterError as e:
+            refused.append(True)
+            assert f"rotor speed of {peaks[-1]:.0f} rad/s" in str(e) and "max_rotor_speed_fraction" in str(e)
+    assert np.all(np.diff(peaks) < 0), peaks
+    assert refused[0] and not refused[-1] and refused == sorted(refused, reverse=True)
+    # the first-sample-over-the-limit numbers of the old check (1266, 1276, 1255 rad/s) were not the peaks
+    assert peaks[0] > 1.4 * v.w_max
+    fastest_ok = durations[refused.index(False)]
+    assert peaks[refused.index(False) - 1] > frac * v.w_max >= peaks[refused.index(False)]
+    traj = _move(tmp_path, fastest_ok)
+    q = p.with_overrides({"sim.initial.position": [float(x) for x in traj.sample(0.0).p]})
+    ticks, _ = fly(q, traj.duration, traj.sample, estimator=True)
+    err = max(np.linalg.norm(np.asarray(k.obs.position) - traj.sample(k.obs.t).p) for k in ticks)
+    assert err < Criteria.from_params(p).lost_position_error, (fastest_ok, err)

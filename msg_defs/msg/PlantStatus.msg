@@ -7,13 +7,16 @@ uint8 MODE_REALTIME = 1   # the plant paces to the wall clock and holds the last
 std_msgs/Header header
 uint8 mode
 
-# Failsafe state: "off", "hold" (no new command this tick, the last one is held) or "ramp"
-# (no command for longer than sim.command_timeout: rotor speeds ramp down to zero).
+# Failsafe state: "off", "hold" (no new command this tick, the last one is held), "descend" (the
+# controlled descent of sim/failsafe.py, latched: after sim.command_timeout without a valid command or
+# outside the geofence) or "landed" (the descent touched the floor, rotors stopped). Each change is
+# also published on /sim/failsafe (FailsafeEvent) with its cause.
 string failsafe
 
 # Counters since start-up.
 uint32 commands_accepted
 uint32 commands_rejected        # NaN/Inf, out of range (logged at most once a second)
+uint32 commands_overridden      # valid, but not flown: the failsafe had taken over
 uint32 commands_late            # real-time: arrived for an earlier tick; lockstep: stale stamp
 uint32 commands_missing         # real-time: no new command for a tick
 uint32 ticks_resent             # lockstep: sensor messages of a tick published again (no answer)

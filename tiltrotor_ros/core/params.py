@@ -126,10 +126,17 @@ SCHEMA: dict[str, Spec] = {
     "sim.imu_rate": _f("IMU publication rate", "Hz", lo=1.0, hi=10000.0),
     "sim.mocap_rate": _f("motion-capture publication rate", "Hz", lo=1.0, hi=10000.0),
     "sim.reference_rate": _f("trajectory reference sampling rate", "Hz", lo=1.0, hi=10000.0),
-    "sim.command_timeout": _f("sim time without an actuator command before the failsafe holds", "s",
+    "sim.command_timeout": _f("sim time without a valid actuator command before the failsafe (a controlled "
+                              "descent, sim/failsafe.py) takes over for the rest of the run", "s",
                               lo=0.0, lo_open=True),
-    "sim.failsafe_ramp_time": _f("after the timeout: ramp rotor speeds down to zero over this time", "s",
-                                 lo=0.0),
+    "sim.failsafe_descent_speed": _f("failsafe: descent speed once the vehicle descends", "m/s", lo=0.0,
+                                     lo_open=True, hi=3.0),
+    "sim.failsafe_velocity_gain": _f("failsafe: gain from velocity error to acceleration", "1/s", lo=0.0,
+                                     lo_open=True, hi=50.0),
+    "sim.failsafe_rate_damping": _f("failsafe: body rates decay at this rate (d omega/dt = -k omega)", "1/s",
+                                    lo=0.0, lo_open=True, hi=100.0),
+    "sim.geofence_min": _fa(3, "geofence, lower corner (world ENU): leaving the box starts the failsafe", "m"),
+    "sim.geofence_max": _fa(3, "geofence, upper corner (world ENU)", "m"),
     "sim.tilt_command_limit": _f("commands with a tilt reference beyond +- this are rejected (cable wind-up)",
                                  "rad", lo=0.0, lo_open=True, hi=1000.0),
     "sim.duration": _f("sim time after which the plant ends the run (0: run until stopped)", "s", lo=0.0),
@@ -258,13 +265,16 @@ SCHEMA: dict[str, Spec] = {
     "verdict.lost_position_error": _f("a run whose largest position error exceeds this is lost", "m", lo=0.0,
                                       lo_open=True),
     "verdict.lost_outside_flight_volume": Spec(bool, "a run whose vehicle leaves the flight volume is lost"),
-    "verdict.lost_on_failsafe": Spec(bool, "a run with a failsafe episode (rotor ramp-down) is lost"),
+    "verdict.lost_on_failsafe": Spec(bool, "a run with a failsafe episode (the controlled descent of sim/failsafe.py) is lost"),
     "verdict.degraded_position_rmse": _f("position RMSE on any axis above this: degraded", "m", lo=0.0, lo_open=True),
     "verdict.degraded_position_max_error": _f("largest position error above this: degraded", "m", lo=0.0,
                                               lo_open=True),
     "verdict.degraded_attitude_rmse_deg": _f("attitude RMSE above this: degraded", "deg", lo=0.0, lo_open=True),
     # --- trajectory publisher ---
     "trajectory.file": Spec(str, "waypoint file: a name from params/trajectories/ (e.g. a_figure_eight) or a path"),
+    "trajectory.max_rotor_speed_fraction": _f("a trajectory is refused before the flight if anywhere on it the "
+                                              "rigid-body wrench, allocated by the pseudo-inverse, needs a rotor "
+                                              "speed above this fraction of vehicle.rotor_speed_max", lo=0.1, hi=1.0),
     # --- recorder ---
     "recorder.output": Spec(str, "bag directory to write (created; an existing bag there is never overwritten)"),
     "recorder.wait_for": Spec(str, "comma-separated topics whose publishers the recorder must have matched (every "

@@ -234,21 +234,53 @@ def library() -> dict[str, Path]:
     return {p.stem: p for p in sorted((params_dir() / "trajectories").glob("*.yaml"))}
 
 
-def check_feasible(traj: Trajectory, vehicle, dt: float = 0.01):
-    """Raise ParameterError if the wrench the trajectory needs (rigid body, eq. 4) cannot be allocated within
-    the rotor speed limit (pseudo-inverse allocation, eq. 15). Tilt rates are not checked: near level hover
-    the optimal tilts are undefined (a rank-reduction singularity) and jump, and the differential
-    allocation does not follow them there anyway."""
+def body_wrenches(traj: Trajectory, vehicle, per_segment: int = 400) -> tuple[np.ndarray, np.ndarray]:
+    """(times (N,), body wrenches (N, 6)) the rigid body needs along the whole path (eq. 4: force
+    m R^T (a - g), torque J psi_B + omega_B x J omega_B), ``per_segment`` + 1 samples in each segment
+    (both ends included), all segments at once per segment (numpy; ``sample`` is the per-instant form)."""
     m, J = vehicle.mass, np.diag(vehicle.inertia)
     g = np.array([0.0, 0.0, -vehicle.gravity])
-    for t in np.arange(traj.times[0], traj.times[-1] + dt / 2, dt):
-        r = traj.sample(t)
-        w_b, p_b = r.R.T @ r.omega, r.R.T @ r.psi
-        wrench = np.concatenate([m * r.R.T @ (r.a - g), J @ p_b + np.cross(w_b, J @ w_b)])
-        omega, _ = vehicle.allocate(wrench)
-        if np.any(omega > vehicle.w_max):
-            k = int(np.searchsorted(traj.times, t, side="right")) - 1
-            raise ParameterError(
-                f"waypoint {k} -> {k + 1}: at t = {t:.2f} s the trajectory needs a rotor speed of {omega.max():.0f} "
-                f"rad/s (limit {vehicle.w_max:g}): force {np.linalg.norm(wrench[:3]):.1f} N, torque "
-                f"{np.linalg.norm(wrench[3:]):.1f} N m; slow it down", file=traj.source)
+    tau = np.linspace(0.0, 1.0, per_segment + 1)
+    basis = [np.array([_septic_basis(x, d) for x in tau]) for d in range(3)]          # (n, 8) each
+    c = np.array([0, 0, 0, 0, 35.0, -84.0, 70.0, -20.0])
+    prof = [b @ c for b in basis]                                                    # s, s', s''
+    ts, out = [], []
+    for k in range(len(traj.times) - 1):
+        T = traj.times[k + 1] - traj.times[k]
+        acc = basis[2] @ traj.coeffs[k].T / T ** 2                                   # (n, 3) world
+        R = Rotation.from_matrix(traj.R_wp[k]) * Rotation.from_rotvec(np.outer(prof[0], traj.phi[k]))
+        w_b = np.outer(prof[1], traj.phi[k]) / T
+        p_b = np.outer(prof[2], traj.phi[k]) / T ** 2
+        force = m * R.inv().apply(acc - g)
+        torque = p_b @ J.T + np.cross(w_b, w_b @ J.T)
+        ts.append(traj.times[k] + tau * T)
+        out.append(np.hstack([force, torque]))
+    return np.concatenate(ts), np.concatenate(out)
+
+
+def peak_rotor_speed(traj: Trajectory, vehicle, per_segment: int = 400) -> tuple[float, float]:
+    """(largest rotor speed the trajectory needs, its time) over the whole path: ``body_wrenches``
+    allocated by the pseudo-inverse (eq. 15; ``Vehicle.allocate_speeds``)."""
+    t, w = body_wrenches(traj, vehicle, per_segment)
+    speed = vehicle.allocate_speeds(w)
+    i = int(np.argmax(speed.max(1)))
+    return float(speed[i].max()), float(t[i])
+
+
+def check_feasible(traj: Trajectory, vehicle, max_fraction: float = 1.0, per_segment: int = 400) -> float:
+    """Raise ParameterError if, anywhere on the path, the wrench the trajectory needs (rigid body, eq. 4)
+    allocated by the pseudo-inverse (eq. 15) needs a rotor speed above ``max_fraction`` of the limit
+    (``trajectory.max_rotor_speed_fraction``: the rest is the controller's headroom). The whole path is
+    sampled (``peak_rotor_speed``) and the peak is what is reported, so a slower version of a refused
+    move never needs more. Returns the peak. Tilt rates are not checked: near level hover the optimal
+    tilts are undefined (a rank-reduction singularity) and jump, and the differential allocation does
+    not follow them there anyway."""
+    w, t = peak_rotor_speed(traj, vehicle, per_segment)
+    limit = max_fraction * vehicle.w_max
+    if w > limit:
+        k = min(int(np.searchsorted(traj.times, t, side="right")) - 1, len(traj.times) - 2)
+        raise ParameterError(
+            f"waypoint {k} -> {k + 1}: at t = {t:.3f} s the trajectory needs a rotor speed of {w:.0f} rad/s, above "
+            f"{limit:.0f} ({max_fraction:g} of the limit {vehicle.w_max:g}, trajectory.max_rotor_speed_fraction; "
+            f"the rest is the controller's headroom); slow it down", file=traj.source)
+    return w

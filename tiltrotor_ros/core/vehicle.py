@@ -213,6 +213,11 @@ class Vehicle:
         omega = np.sqrt(omega_sq_group / self.rotors_per_arm)[self.arm_rotor]
         return omega, alpha
 
+    def allocate_speeds(self, wrenches) -> np.ndarray:
+        """The rotor speeds of :meth:`allocate` for many wrenches at once: (N, 6) -> (N, kn) rad/s."""
+        u = (np.asarray(wrenches, dtype=float) @ self._A_pinv.T).reshape(-1, self.n_arms, 2)
+        return np.sqrt(np.hypot(u[..., 0], u[..., 1]) / self.rotors_per_arm)[:, self.arm_rotor]
+
     def hover(self, R_WB=None):
         """(omega, alpha) of the pseudo-inverse allocation that cancels gravity at attitude R_WB (3x3)."""
         R = np.eye(3) if R_WB is None else np.asarray(R_WB, dtype=float)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Criteria", "judge", "outside_volume", "TRACKED", "DEGRADED", "LOST"]
+__all__ = ["Criteria", "judge", "outside_volume", "failsafe_episodes", "TRACKED", "DEGRADED", "LOST"]
 
 TRACKED, DEGRADED, LOST = "tracked", "degraded", "lost"
 
@@ -46,6 +46,21 @@ def outside_volume(t, positions, volume):
         return None
     k = int(out[0])
     return float(t[k]), [float(x) for x in p[k]]
+
+
+def failsafe_episodes(events) -> list[dict]:
+    """The failsafe episodes of a run from the plant's failsafe changes, in order: (time s, state,
+    cause) triples, or objects with ``t``, ``state``, ``cause`` (sim/plant.py FailsafeEvent, or the
+    /sim/failsafe messages turned into triples). An episode starts with "descend" and is latched:
+    ``end_s`` is None (it lasts to the end of the run); ``landed_s`` is when it touched the floor."""
+    episodes = []
+    for e in events:
+        t, state, cause = (e if isinstance(e, tuple) else (e.t, e.state, e.cause))
+        if state == "descend":
+            episodes.append({"start_s": float(t), "end_s": None, "cause": cause, "landed_s": None})
+        elif state == "landed" and episodes:
+            episodes[-1]["landed_s"] = float(t)
+    return episodes
 
 
 def judge(c: Criteria, *, position_rmse_axis, position_max_error, attitude_rmse_deg, left_volume=None,

@@ -5,7 +5,9 @@
 Publishes (each control tick, sensors at their own rates): /clock, /pixhawk/imu, /vicon/omav/pose,
 /pixhawk/actuator_state, /sim/ground_truth (nav_msgs/Odometry: pose in world, twist in the body frame
 as nav_msgs defines), /sim/ground_truth_acceleration, /sim/imu_bias (true biases, sensor_msgs/Imu
-fields), /sim/plant_status. Subscribes /pixhawk/actuator_command.
+fields), /sim/plant_status; /sim/failsafe (FailsafeEvent) when the failsafe changes (sim/failsafe.py:
+a controlled descent after sim.command_timeout or outside the geofence, latched; "landed" on the floor).
+Subscribes /pixhawk/actuator_command.
 
 Lockstep (sim.lockstep true): publish tick k's messages, wait for the command stamped t_k, advance.
 The first tick waits for a command publisher and sim.lockstep_min_subscribers IMU subscribers; a tick
@@ -37,7 +39,7 @@ from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import Imu
 from std_msgs.msg import String
 
-from tiltrotor_msgs.msg import AccelerationEstimate, ActuatorCommand, ActuatorState, PlantStatus
+from tiltrotor_msgs.msg import AccelerationEstimate, ActuatorCommand, ActuatorState, FailsafeEvent, PlantStatus
 from tiltrotor_ros.nodes.common import READY_QOS, READY_TOPIC, RELIABLE, TOPICS, ReadyGate, declare_params, \
     load_params, names, ns_to_stamp, run_node, stamp_to_ns
 from tiltrotor_ros.sim.plant import Plant, PlantFault
@@ -78,6 +80,8 @@ class PlantNode(Node):
         self.pub_truth_acc = pub(AccelerationEstimate, "ground_truth_accel")
         self.pub_bias = pub(Imu, "imu_bias")
         self.pub_status = pub(PlantStatus, "plant_status")
+        self.pub_failsafe = pub(FailsafeEvent, "failsafe")
+        self._events_sent = 0
         self.create_subscription(ActuatorCommand, TOPICS["actuator_command"], self._on_command, RELIABLE)
         # start-up handshake: this node's publishers matched by graph.await_readers, and the announcements
         # of graph.await_ready heard (ReadyGate)
@@ -170,6 +174,7 @@ class PlantNode(Node):
         s.mode = PlantStatus.MODE_LOCKSTEP if self.lockstep else PlantStatus.MODE_REALTIME
         s.failsafe = self.plant.failsafe
         s.commands_accepted, s.commands_rejected = c.commands_accepted, c.commands_rejected
+        s.commands_overridden = c.commands_overridden
         s.commands_late, s.commands_missing, s.ticks_resent = self.late, self.missing, self.resent
         s.last_reject_reason = c.last_reject_reason
         wall = time.monotonic() - self._wall0 if self._wall0 else 0.0
@@ -231,16 +236,24 @@ class PlantNode(Node):
         self._apply(self._latest)
         return True
 
-    def _log_failsafe(self, before: str, now: str) -> None:
-        if now == before:
-            return
-        if now == "ramp":
-            self.get_logger().error(
-                f"FAILSAFE at t = {self.plant.t:.3f} s: no valid {TOPICS['actuator_command']} for "
-                f"{self.params['sim.command_timeout']:g} s (sim.command_timeout); rotor speeds ramp to zero over "
-                f"{self.params['sim.failsafe_ramp_time']:g} s, tilts held")
-        elif before == "ramp":
-            self.get_logger().warn(f"failsafe ended at t = {self.plant.t:.3f} s: valid commands again")
+    def _publish_failsafe_events(self) -> None:
+        """Publish and log the failsafe changes since the last call (sim/plant.py FailsafeEvent)."""
+        for e in self.plant.failsafe_events[self._events_sent:]:
+            m = FailsafeEvent()
+            ns_to_stamp(e.stamp_ns, m.header.stamp)
+            m.header.frame_id = "world"
+            m.state, m.cause, m.mechanical_energy = e.state, e.cause, float(e.mechanical_energy)
+            _vec(e.position, m.position)
+            _vec(e.velocity, m.velocity)
+            self.pub_failsafe.publish(m)
+            where = ", ".join(f"{x:.2f}" for x in e.position)
+            if e.state == "descend":
+                self.get_logger().error(
+                    f"FAILSAFE at t = {e.t:.3f} s ({e.cause}) at [{where}] m: controlled descent for the rest of "
+                    f"the run, commands no longer flown (sim/failsafe.py)")
+            else:
+                self.get_logger().warn(f"failsafe: landed at t = {e.t:.3f} s at [{where}] m, rotors stopped")
+        self._events_sent = len(self.plant.failsafe_events)
 
     def run(self) -> int:
         mode = "lockstep" if self.lockstep else "real time"
@@ -268,9 +281,9 @@ class PlantNode(Node):
                         self.missing += 1
                 if self.duration_ns and self.plant.stamp_ns >= self.duration_ns:
                     break
-                before = self.plant.failsafe
                 o = self.plant.advance()
-                self._log_failsafe(before, self.plant.failsafe)
+                if len(self.plant.failsafe_events) > self._events_sent:
+                    self._publish_failsafe_events()
                 k += 1
                 if k % 10 == 0:
                     self.publish_status()
@@ -290,8 +303,9 @@ class PlantNode(Node):
         self.publish_status()
         c = self.plant.counters
         self.get_logger().info(f"plant done at t = {self.plant.t:.3f} s: {c.commands_accepted} commands, "
-                               f"{c.commands_rejected} rejected, {self.late} late, {self.missing} missing, "
-                               f"{self.resent} resent, failsafe {self.plant.failsafe}")
+                               f"{c.commands_rejected} rejected, {c.commands_overridden} overridden by the failsafe, "
+                               f"{self.late} late, {self.missing} missing, {self.resent} resent, failsafe "
+                               f"{self.plant.failsafe}")
         return 0
 
 

@@ -37,7 +37,7 @@ class TrajectoryNode(Node):
         super().__init__(NAME)
         params = declare_params(self, load_params(NAME, argv), ("trajectory", "vehicle", "graph"))
         self.traj = load_trajectory(resolve(params["trajectory.file"]))
-        check_feasible(self.traj, Vehicle.from_params(params))
+        check_feasible(self.traj, Vehicle.from_params(params), params["trajectory.max_rotor_speed_fraction"])
         self.pub = self.create_publisher(FullStateReference, TOPICS["reference"], RELIABLE)
         self.ready_gate = ReadyGate(self, params["graph.await_readers"])   # start-up handshake
         self.create_subscription(Clock, TOPICS["clock"], self._on_clock, RELIABLE)

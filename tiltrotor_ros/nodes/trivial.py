@@ -39,6 +39,7 @@ class NullPlant:
         self.k = 0
         self.counters = Counters()
         self.failsafe = "off"
+        self.failsafe_events = []          # never: nothing flies
 
     @property
     def stamp_ns(self) -> int:

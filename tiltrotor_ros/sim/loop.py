@@ -43,8 +43,9 @@ class Tick:
 
 
 def fly(params, seconds: float, reference: Callable[[float], Reference] = hold(), *, estimator: bool = False,
-        fly_on_estimate: bool = True, mocap_hook=None, imu_hook=None):
-    """Fly ``seconds`` of sim time; returns (ticks, estimator or None).
+        fly_on_estimate: bool = True, mocap_hook=None, imu_hook=None, failsafe_events: list | None = None):
+    """Fly ``seconds`` of sim time; returns (ticks, estimator or None). ``failsafe_events``, a list,
+    receives the plant's failsafe changes (sim/plant.py FailsafeEvent), also when the plant faults.
 
     With ``estimator`` the estimator runs on the plant's sensors (``mocap_hook(k, sample)`` may alter or
     drop (None) a pose, ``imu_hook(sample)`` returns the samples to feed instead of one); the controller
@@ -58,6 +59,15 @@ def fly(params, seconds: float, reference: Callable[[float], Reference] = hold()
     alloc.reset(o.rotor_speed, o.tilt_angle)
     dt = 1.0 / params["sim.control_rate"]
     ticks = []
+    try:
+        _loop(plant, o, ctl, alloc, est, reference, seconds, dt, ticks, fly_on_estimate, mocap_hook, imu_hook)
+    finally:
+        if failsafe_events is not None:
+            failsafe_events.extend(plant.failsafe_events)
+    return ticks, est
+
+
+def _loop(plant, o, ctl, alloc, est, reference, seconds, dt, ticks, fly_on_estimate, mocap_hook, imu_hook):
     for k in range(int(round(seconds / dt))):
         e = None
         if est is not None:
@@ -80,7 +90,6 @@ def fly(params, seconds: float, reference: Callable[[float], Reference] = hold()
         ticks.append(Tick(o, e, ref))
         plant.set_command(res.omega, res.alpha)
         o = plant.advance()
-    return ticks, est
 
 
 def tracking_errors(ticks):

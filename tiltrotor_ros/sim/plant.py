@@ -17,9 +17,11 @@ Actuators
 - Tilt i: alpha follows alpha_ref as eq. (10), d alpha/dt = (alpha_ref - alpha) / tau_alpha, limited to
   +- tilt_rate_max, by a velocity servo between core and arm (the reaction torque acts on the core).
 
-Failsafe (no valid command for longer than sim.command_timeout, sim time): the last command is held
-up to the timeout; after it the rotor speed commands ramp linearly to zero over
-sim.failsafe_ramp_time while the tilt references stay; the next valid command ends it.
+Failsafe: without a new valid command the last one is held ("hold") up to sim.command_timeout (sim
+time). After it, or as soon as the vehicle is outside the geofence (sim.geofence_min/max, checked each
+tick), the controlled descent of sim/failsafe.py takes over ("descend") for the rest of the run: it never
+adds mechanical energy, and the rotors stop once the vehicle touches the floor ("landed"). Each change is
+kept in ``failsafe_events`` (time, state, cause, position, velocity, mechanical energy).
 
 Sensors
 -------
@@ -46,9 +48,10 @@ from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import TiltrotorError
+from tiltrotor_ros.sim.failsafe import actuator_targets, descent_wrench
 from tiltrotor_ros.sim.model import ROTOR_NAMES, TILT_NAMES, build_mjcf
 
-__all__ = ["Plant", "PlantFault", "Observation", "ImuSample", "MocapSample"]
+__all__ = ["Plant", "PlantFault", "Observation", "ImuSample", "MocapSample", "FailsafeEvent"]
 
 
 _WARNINGS = [(name, int(w)) for name, w in mujoco.mjtWarning.__members__.items() if name != "mjNWARNING"]
@@ -91,7 +94,23 @@ class Observation:
     angular_acceleration: np.ndarray  # body, rad/s^2
     accel_bias: np.ndarray   # true IMU biases, body frame
     gyro_bias: np.ndarray
-    failsafe: str            # "off" | "hold" | "ramp"
+    failsafe: str            # "off" | "hold" | "descend" | "landed" (sim/failsafe.py STATES)
+
+    @property
+    def t(self) -> float:
+        return self.stamp_ns * 1e-9
+
+
+@dataclass(frozen=True)
+class FailsafeEvent:
+    """A change of the failsafe state: into "descend" (with its cause) or "landed"."""
+
+    stamp_ns: int
+    state: str
+    cause: str
+    position: np.ndarray     # world, m
+    velocity: np.ndarray     # world, m/s
+    mechanical_energy: float  # J: 1/2 m |v|^2 + m g z + 1/2 omega^T J omega
 
     @property
     def t(self) -> float:
@@ -102,6 +121,7 @@ class Observation:
 class Counters:
     commands_accepted: int = 0
     commands_rejected: int = 0
+    commands_overridden: int = 0      # valid, but the failsafe had taken over
     last_reject_reason: str = ""
     failsafe_activations: int = 0
     reasons: dict = field(default_factory=dict)
@@ -139,7 +159,14 @@ class Plant:
         self.tilt_rate_max = vp["tilt_rate_max"]
         self.tilt_limit = params["sim.tilt_command_limit"]
         self.command_timeout_ns = int(round(params["sim.command_timeout"] * 1e9))
-        self.ramp_ns = int(round(params["sim.failsafe_ramp_time"] * 1e9))
+        self.geofence = (np.array(params["sim.geofence_min"]), np.array(params["sim.geofence_max"]))
+        if np.any(self.geofence[0] >= self.geofence[1]):
+            from tiltrotor_ros.errors import ParameterError
+
+            raise ParameterError(f"the geofence is empty: min {list(self.geofence[0])} is not below max "
+                                 f"{list(self.geofence[1])} on every axis", key="sim.geofence_min")
+        self._floor = m.geom("floor").id
+        self.failsafe_events: list[FailsafeEvent] = []
         # noise
         seed = params["sim.seed"] if seed is None else seed
         self._imu_rng, self._mocap_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
@@ -180,6 +207,7 @@ class Plant:
         self.cmd_tilt = np.array(d.qpos[self._tilt_qpos])
         self._last_cmd_step = 0
         self._failsafe = "off"
+        self._fs_tilt = self.cmd_tilt.copy()
         self._apply_actuators(self.cmd_rotor, self.cmd_tilt, lag=False)
         mujoco.mj_forward(self.model, self.data)
         self._sample_imu()
@@ -233,12 +261,67 @@ class Plant:
             self.counters.commands_rejected += 1
             self.counters.last_reject_reason = reason
             return False
+        if self._failsafe in ("descend", "landed"):      # latched: valid, counted, not flown
+            self.counters.commands_overridden += 1
+            return True
         self.cmd_rotor = np.clip(np.asarray(rotor_speed, dtype=float), self.w_min, self.w_max)
         self.cmd_tilt = np.array(tilt_angle, dtype=float)
         self.counters.commands_accepted += 1
         self._last_cmd_step = self._step
         self._failsafe = "off"
         return True
+
+    # ------------------------------------------------------------------ failsafe
+    def mechanical_energy(self) -> float:
+        """1/2 m |v|^2 + m g z + 1/2 omega^T J omega of the vehicle (the rigid-body model's mass and
+        inertia), J."""
+        d, v = self.data, self.vehicle
+        vel = d.qvel[self._qvel0:self._qvel0 + 3]
+        w = d.qvel[self._qvel0 + 3:self._qvel0 + 6]
+        return float(0.5 * v.mass * vel @ vel + v.mass * v.gravity * d.qpos[self._qpos0 + 2]
+                     + 0.5 * w @ (np.asarray(v.inertia) * w))
+
+    def start_failsafe(self, cause: str) -> None:
+        """Enter the controlled descent (sim/failsafe.py) for the rest of the run, for ``cause``."""
+        if self._failsafe in ("descend", "landed"):
+            return
+        self._failsafe = "descend"
+        self._fs_tilt = np.array(self.data.qpos[self._tilt_qpos])
+        self.counters.failsafe_activations += 1
+        self._event("descend", cause)
+
+    def _event(self, state: str, cause: str) -> None:
+        d = self.data
+        self.failsafe_events.append(FailsafeEvent(
+            self.stamp_ns, state, cause, np.array(d.qpos[self._qpos0:self._qpos0 + 3]),
+            np.array(d.qvel[self._qvel0:self._qvel0 + 3]), self.mechanical_energy()))
+
+    def _on_floor(self) -> bool:
+        d = self.data
+        return any(self._floor in (c.geom1, c.geom2) for c in d.contact[:d.ncon])
+
+    def _failsafe_targets(self) -> tuple[np.ndarray, np.ndarray]:
+        d, v, p = self.data, self.vehicle, self.params
+        if self._failsafe == "descend" and self._on_floor():
+            self._failsafe = "landed"
+            self._event("landed", "floor contact: rotors stopped")
+        if self._failsafe == "landed":
+            return np.zeros(self.vehicle.n_rotors), self._fs_tilt
+        w, x, y, z = d.qpos[self._qpos0 + 3:self._qpos0 + 7]
+        R = Rotation.from_quat([x, y, z, w]).as_matrix()
+        wrench = descent_wrench(v.mass, v.inertia, v.gravity, R, d.qvel[self._qvel0:self._qvel0 + 3],
+                                d.qvel[self._qvel0 + 3:self._qvel0 + 6], p["sim.failsafe_descent_speed"],
+                                p["sim.failsafe_velocity_gain"], p["sim.failsafe_rate_damping"])
+        speed, self._fs_tilt = actuator_targets(v, wrench, d.qpos[self._tilt_qpos])
+        return np.minimum(speed, self.w_max), self._fs_tilt
+
+    def _check_geofence(self) -> None:
+        pos = self.data.qpos[self._qpos0:self._qpos0 + 3]
+        lo, hi = self.geofence
+        if self._failsafe not in ("descend", "landed") and (np.any(pos < lo) or np.any(pos > hi)):
+            axis = int(np.flatnonzero((pos < lo) | (pos > hi))[0])
+            self.start_failsafe(f"geofence: {'xyz'[axis]} = {pos[axis]:.2f} m is outside "
+                                f"[{lo[axis]:g}, {hi[axis]:g}] (sim.geofence_min/max)")
 
     # ------------------------------------------------------------------ stepping
     def _apply_actuators(self, w_cmd, a_ref, lag=True):
@@ -249,28 +332,27 @@ class Plant:
         self.data.ctrl[self._tilt_act] = np.clip((a_ref - alpha) * self._tilt_gain, -self.tilt_rate_max,
                                                  self.tilt_rate_max)
 
-    def _rotor_target(self) -> np.ndarray:
+    def _targets(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rotor speed commands, tilt references) for the coming physics step."""
+        if self._failsafe in ("descend", "landed"):
+            return self._failsafe_targets()
         steps = self._step - self._last_cmd_step
         since = steps * self.dt_ns
         if since <= self.command_timeout_ns:
             # a command is good for its own tick; past that it is being held
             self._failsafe = "off" if steps < self.steps_per_tick else "hold"
-            return self.cmd_rotor
-        if self._failsafe != "ramp":
-            self._failsafe = "ramp"
-            self.counters.failsafe_activations += 1
-        if self.ramp_ns == 0:
-            return np.zeros(12)
-        frac = max(0.0, 1.0 - (since - self.command_timeout_ns) / self.ramp_ns)
-        return self.cmd_rotor * frac
+            return self.cmd_rotor, self.cmd_tilt
+        self.start_failsafe(f"command timeout: no valid actuator command for "
+                            f"{self.command_timeout_ns * 1e-9:g} s (sim.command_timeout)")
+        return self._failsafe_targets()
 
     def advance(self) -> Observation:
         """Advance one control tick; return the observation at the new time."""
         self._raise_if_faulted()
         m, d = self.model, self.data
         for _ in range(self.steps_per_tick):
-            w_cmd = self._rotor_target()
-            self._apply_actuators(w_cmd, self.cmd_tilt)
+            w_cmd, a_ref = self._targets()
+            self._apply_actuators(w_cmd, a_ref)
             mujoco.mj_step(m, d)
             self._step += 1
             if self._step % self.imu_every == 0:
@@ -279,6 +361,7 @@ class Plant:
             if self._step % self.mocap_every == 0:
                 self._sample_mocap()
         self._check_health()
+        self._check_geofence()
         return self.observe()
 
     def _check_health(self):

@@ -22,7 +22,7 @@ import yaml
 
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.trajectory import FLIGHT_VOLUME, library, load_trajectory
-from tiltrotor_ros.core.verdict import TRACKED, Criteria, judge, outside_volume
+from tiltrotor_ros.core.verdict import TRACKED, Criteria, failsafe_episodes, judge, outside_volume
 from tiltrotor_ros.errors import TiltrotorError
 from tiltrotor_ros.sim.loop import fly, tracking_errors
 from tiltrotor_ros.sim.plant import PlantFault
@@ -46,8 +46,9 @@ def fly_one(params, name: str, controller: str) -> dict:
                                "controller.type": controller})
     row = {"trajectory": name, "controller": controller}
     t0 = time.monotonic()
+    events = []
     try:
-        ticks, est = fly(p, traj.duration + 1.0, traj.sample, estimator=True)
+        ticks, est = fly(p, traj.duration + 1.0, traj.sample, estimator=True, failsafe_events=events)
     except PlantFault as exc:
         return row | {"diverged": str(exc), "verdict": "lost", "within": False, "wall_s": time.monotonic() - t0}
     pos, att = tracking_errors(ticks)
@@ -60,9 +61,7 @@ def fly_one(params, name: str, controller: str) -> dict:
     left = outside_volume([t.obs.t for t in ticks], [t.obs.position for t in ticks], FLIGHT_VOLUME)
     row["verdict"], row["verdict_reasons"] = judge(
         Criteria.from_params(params), position_rmse_axis=axis, position_max_error=row["position_max_m"],
-        attitude_rmse_deg=row["attitude_rmse_deg"], left_volume=left,
-        failsafe_episodes=[] if all(t.obs.failsafe != "ramp" for t in ticks) else [{"start_s": next(
-            t.obs.t for t in ticks if t.obs.failsafe == "ramp"), "cause": "rotor ramp-down"}])
+        attitude_rmse_deg=row["attitude_rmse_deg"], left_volume=left, failsafe_episodes=failsafe_episodes(events))
     row["within"] = row["verdict"] == TRACKED
     return row
 

@@ -40,25 +40,9 @@ def _stamp(m):
     return m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
 
 
-def failsafe_episodes(statuses) -> list[dict]:
-    """Failsafe episodes (rotor ramp-down) from the plant's status messages (every 10 ticks): start, end
-    (None if still on at the last status) and cause."""
-    episodes, cur = [], None
-    for m in statuses:
-        t = _stamp(m) * 1e-9
-        if m.failsafe == "ramp" and cur is None:
-            cur = {"start_s": t, "end_s": None, "cause": "no valid actuator command for longer than "
-                                                        "sim.command_timeout: rotor speeds ramped down"}
-            episodes.append(cur)
-        elif m.failsafe != "ramp" and cur is not None:
-            cur["end_s"] = t
-            cur = None
-    return episodes
-
-
 def summarise(msgs, wall, duration, meta, criteria=None):
     from tiltrotor_ros.core.trajectory import FLIGHT_VOLUME
-    from tiltrotor_ros.core.verdict import Criteria, judge, outside_volume
+    from tiltrotor_ros.core.verdict import Criteria, failsafe_episodes, judge, outside_volume
     from tiltrotor_ros.tools.fly import plant_figures
 
     import warnings
@@ -94,7 +78,7 @@ def summarise(msgs, wall, duration, meta, criteria=None):
     left = outside_volume([_stamp(m) * 1e-9 for m in truth],
                           [[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for m in truth],
                           FLIGHT_VOLUME)
-    episodes = failsafe_episodes(msgs["/sim/plant_status"])
+    episodes = failsafe_episodes([(_stamp(m) * 1e-9, m.state, m.cause) for m in msgs["/sim/failsafe"]])
     verdict, reasons = judge(criteria or Criteria(), position_rmse_axis=np.sqrt((e_p ** 2).mean(0)),
                              position_max_error=summary["position_max_error_m"],
                              attitude_rmse_deg=float(np.rad2deg(np.sqrt((e_R ** 2).sum(1).mean()))),
@@ -178,7 +162,7 @@ def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False,
 
 def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = None, realtime=False,
                 singularity=True, unwinding=True, params_files=(), progress=True) -> dict:
-    from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus, FullStateReference
+    from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus, FailsafeEvent, FullStateReference
     from tiltrotor_ros.core import params as P
     from tiltrotor_ros.core.trajectory import check_feasible, load_trajectory
     from tiltrotor_ros.core.vehicle import Vehicle
@@ -189,7 +173,7 @@ def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = N
     params = P.load(extra_files=params_files)
     path = resolve(trajectory)
     traj = load_trajectory(path)                           # ParameterError names file, waypoint, problem
-    check_feasible(traj, Vehicle.from_params(params))
+    check_feasible(traj, Vehicle.from_params(params), params["trajectory.max_rotor_speed_fraction"])
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     out = Path(out) if out else ROOT / "bags" / f"{stamp}_{path.stem}_{controller}"
     if (out / "bag").exists():
@@ -203,7 +187,7 @@ def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = N
     # how every node was started, for a replay of the NUC side with the same parameters (tools/replay.py)
     write_json(out / "run.json", {"node_args": common, "nodes": nodes})
     topics = {"/nuc/reference": FullStateReference, "/nuc/allocation_status": AllocationStatus,
-              "/pixhawk/actuator_command": ActuatorCommand}
+              "/pixhawk/actuator_command": ActuatorCommand, "/sim/failsafe": FailsafeEvent}
 
     def label(msgs):
         ref = {_stamp(m): m for m in msgs["/nuc/reference"][-50:]}
