@@ -3,8 +3,9 @@
 # process per node (MuJoCo plant, estimator, controller, allocator, trajectory publisher, recorder),
 # in lockstep, and write the run directory: bag/ (MCAP of every topic + metadata.yaml), summary.json,
 # tracking.png, errors.png, actuators.png. Default: trajectory (a) with LQRI. The last line is the verdict
-# (TRACKED, DEGRADED or LOST and why; params/verdict.yaml). Exit: 0 completed (tracked or degraded), 4 lost,
-# 1 did not complete otherwise, 2 bad input.
+# (TRACKED, DEGRADED or LOST and why; params/verdict.yaml), or STOPPED and why. Exit: 0 completed (tracked or
+# degraded), 4 lost, 1 did not complete otherwise (a node died, the graph stalled), 130 / 143 interrupted by
+# SIGINT / SIGTERM (the bag is finished and summary.json written all the same), 2 bad input.
 #   scripts/run.sh [--trajectory NAME|FILE] [--controller lqri|pid] [--seed N] [--out DIR] [--realtime]
 #                  [--singularity on|off] [--unwinding on|off] [--params-file FILE ...]   (--help for more)
 set -euo pipefail

@@ -202,6 +202,12 @@ class BagWriter:
         self._t0 = t if self._t0 is None else min(self._t0, t)
         self._t1 = t if self._t1 is None else max(self._t1, t)
 
+    def flush(self) -> None:
+        """Write the chunk in progress and everything buffered to the file (it then survives a kill of this
+        process: read_records and ``scripts/bag.sh repair`` recover it)."""
+        if not self.closed:
+            self._w.flush()
+
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A metadata record (the ``rosbag2`` one is written by close())."""
         self._w.add_metadata(name, data)

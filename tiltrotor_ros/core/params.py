@@ -281,6 +281,8 @@ SCHEMA: dict[str, Spec] = {
                               "one the graph lists) before it announces itself ready on /graph/ready; a plant "
                               "that awaits the recorder starts only then (empty: ready at once)"),
     "recorder.discovery_period": _f("how often the recorder looks for new topics", "s", lo=0.01, hi=10.0),
+    "recorder.flush_period": _f("how often (wall time) the recorder writes its chunk in progress to the file: "
+                                "what a killed recorder can lose", "s", lo=0.05, hi=60.0),
     # --- start-up handshake (every node) ---
     "graph.await_readers": Spec(str, "comma-separated node names (e.g. recorder) that must be subscribed to every "
                                 "graph topic this node publishes, with each known subscription matched by the "

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import faulthandler
 import os
+import signal
 import sys
 from typing import Callable, Iterable
 
@@ -211,6 +213,8 @@ def run_node(name: str, make: Callable[[list[str]], "Node"], argv=None) -> int:
         print(f"{name}: ROS_DOMAIN_ID is not set; start nodes from a shell that sourced scripts/env.sh "
               "(it reserves a domain for the run), or set ROS_DOMAIN_ID yourself", file=sys.stderr, flush=True)
         return 2
+    # a supervisor about to kill a node that does not stop asks it for its Python stacks first
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=argv)
     node = None
     executor = None
@@ -227,6 +231,12 @@ def run_node(name: str, make: Callable[[list[str]], "Node"], argv=None) -> int:
         print(f"{name}: {exc}", file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    except Exception:
+        # a signal shut the context down between a check and a call (e.g. RCLError "context is not
+        # valid" from a publish): an interrupted node, not a failure; anything else is a real error
+        if rclpy.ok():
+            raise
         code = 0
     finally:
         # executors first: one collected after rclpy's shutdown raises InvalidHandle in __del__

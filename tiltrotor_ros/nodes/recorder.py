@@ -5,7 +5,8 @@
 Subscribes at once to the graph's own topics (nodes/common.py TOPICS, before their publishers exist,
 so no early message is lost to discovery) and to any other topic it discovers every
 recorder.discovery_period (wall), all with raw=True: messages are stored as received (CDR), never
-deserialised. A topic's channel is written on its first message, with the publishers' offered QoS.
+deserialised; the chunk in progress goes to the file every recorder.flush_period (wall), so a killed
+recorder loses at most that much. A topic's channel is written on its first message, with the publishers' offered QoS.
 Start-up handshake: once every topic of recorder.wait_for has a publisher and each publisher the graph
 lists is matched by the recorder's subscription, the recorder announces itself on /graph/ready; the
 publishers check their side (graph.await_readers: recorder), and a plant told to await them all
@@ -19,6 +20,7 @@ and write metadata.yaml; a recorder that is killed leaves the chunks written so 
 
 from __future__ import annotations
 
+import signal
 import sys
 
 from rclpy.node import Node
@@ -61,15 +63,24 @@ class RecorderNode(Node):
             raise ParameterError(f"{', '.join(unknown)} is not a topic of the graph, which is all the recorder can "
                                  f"await; use some of {', '.join(TOPICS.values())}", key="recorder.wait_for")
         self.bag = BagWriter(out)
+        try:
+            self._set_up(params, wait_for)
+        except BaseException:
+            # stopped (or failed) while being set up: the bag is finished all the same, empty but valid
+            self._finish_bag()
+            raise
+        self.get_logger().info(f"recording every topic into {self.bag.path}")
+
+    def _set_up(self, params, wait_for):
         self.now_ns = 0
         self._subs = {}
         self._types = {}
         for key, topic in TOPICS.items():          # the graph's own topics: subscribed before they exist
             self._subscribe(topic, TOPIC_TYPES[key])
         self.create_timer(params["recorder.discovery_period"], self._discover)
+        self.create_timer(params["recorder.flush_period"], self.bag.flush)   # what a SIGKILL can lose
         self._discover()
         self.ready_gate = ReadyGate(self, params["graph.await_readers"], [self._subs[t] for t in wait_for if self._subs[t]])
-        self.get_logger().info(f"recording every topic into {self.bag.path}")
 
     def _subscribe(self, topic, type_name):
         try:
@@ -101,8 +112,14 @@ class RecorderNode(Node):
             self.bag.add_topic(topic, self._types[topic], qos)
         self.bag.write(topic, data, self.now_ns)
 
-    def destroy_node(self):
+    def _finish_bag(self):
+        # no signal may cut the file short now (a second Ctrl-C, a supervisor's SIGTERM): they wait until the
+        # process ends; only SIGKILL can still stop it, and then scripts/bag.sh repair finishes the bag
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         self.bag.close()
+
+    def destroy_node(self):
+        self._finish_bag()
         # (a signal may have shut the context down already: rosout would refuse the line)
         print(f"[recorder] bag finished: {self.bag.message_count} messages in {self.bag.path}", file=sys.stderr,
               flush=True)

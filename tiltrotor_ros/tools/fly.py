@@ -40,15 +40,127 @@ def _cpu_seconds(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+class GraphStopped(RuntimeError):
+    """The graph did not run to its end: ``kind`` is "interrupted" (SIGINT/SIGTERM to this process),
+    "node_died" (``node`` exited with ``exit_code`` during the run) or "stalled". Raised after every node
+    was stopped in order (the recorder last, so its bag is finished); ``msgs`` and ``wall`` hold what was
+    heard until then, ``exit_codes`` every node's exit code, ``killed`` the nodes that had to be killed."""
+
+    def __init__(self, message, kind, *, node=None, exit_code=None, signum=None):
+        super().__init__(message)
+        self.kind, self.node, self.exit_code, self.signum = kind, node, exit_code, signum
+        self.msgs: dict = {}
+        self.wall = 0.0
+        self.exit_codes: dict = {}
+        self.killed: list = []
+
+
+def exit_code(stop: "GraphStopped") -> int:
+    """The documented exit code of a run that did not reach its end: 130 after SIGINT, 143 after SIGTERM
+    (128 + the signal, as a shell reports it), 1 otherwise (a node died, the graph stalled)."""
+    return 128 + stop.signum if stop.kind == "interrupted" else 1
+
+
+class _Interrupted(BaseException):
+    def __init__(self, signum):
+        super().__init__(signum)
+        self.signum = signum
+
+
+class Interruptions:
+    """SIGINT and SIGTERM for a supervisor: while ``armed``, the first one raises inside the run (which then
+    stops every node in order); any other (a second Ctrl-C while the bag is being finished, or one while
+    the summary is written) is only noted and said, so nothing is cut short. ``signals`` lists them."""
+
+    def __init__(self, name="run"):
+        self.name = name
+        self.signals: list[int] = []
+        self.armed = False
+        self.stage = "before"          # before the graph, "stopping" it, "after" it (summary, plots)
+        self._old = {}
+
+    def __enter__(self):
+        for s in (signal.SIGINT, signal.SIGTERM):
+            self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        return False
+
+    def _handle(self, signum, frame):
+        self.signals.append(signum)
+        if self.armed:
+            self.armed = False
+            raise _Interrupted(signum)
+        what = {"before": "the run stops as soon as its graph is set up",
+                "stopping": "already stopping every node; the bag and the summary are finished first",
+                "after": "the flight has ended; the summary and plots are finished first"}[self.stage]
+        print(f"{self.name}: {signal.Signals(signum).name}: {what} (kill -9 {os.getpid()} abandons them)",
+              file=sys.stderr, flush=True)
+
+
+def _orphan_guard():
+    """In each node (before exec): its own session, so a terminal's Ctrl-C reaches only the supervisor,
+    which stops the nodes in order; and SIGTERM if the supervisor dies (Linux PR_SET_PDEATHSIG)."""
+    os.setsid()
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)       # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _stop_in_order(procs: dict, recorder: str | None = "recorder", patience=(10.0, 10.0, 30.0)) -> list[str]:
+    """SIGTERM to the plant, then to every other node but the recorder, then to the recorder (so it records
+    what the others sent while stopping, and finishes its bag); each group gets ``patience`` s, then
+    SIGKILL. SIGTERM, not SIGINT: a node still importing (before rclpy installs its handlers) then ends
+    quietly instead of printing a KeyboardInterrupt traceback; once running, rclpy shuts it down cleanly
+    on either. Returns the nodes that had to be killed."""
+    groups = [["plant"], [n for n in procs if n not in ("plant", recorder)], [recorder]]
+    killed = []
+    for group, wait in zip(groups, patience):
+        live = [procs[n] for n in group if n in procs and procs[n].poll() is None]
+        for p in live:
+            p.send_signal(signal.SIGTERM)
+        for sig, t in ((signal.SIGKILL, wait), (None, 10.0)):
+            end = time.monotonic() + t
+            for p in live:
+                try:
+                    p.wait(timeout=max(0.0, end - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+            live = [p for p in live if p.poll() is None]
+            if not live or sig is None:
+                break
+            names = [n for n in group if procs.get(n) in live]
+            print(f"  {', '.join(names)} did not stop within {t:g} s of SIGTERM: its Python stacks follow, then "
+                  "SIGKILL", file=sys.stderr, flush=True)
+            for p in live:
+                p.send_signal(signal.SIGUSR1)              # faulthandler (nodes/common.py run_node)
+            time.sleep(0.5)
+            for p in live:
+                p.send_signal(sig)
+            killed += names
+    return killed
+
+
 def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topics=None, progress=True,
-              min_subscribers=2, label="", stall_timeout=60.0, modules=None, cpu=None):
+              min_subscribers=2, label="", stall_timeout=60.0, modules=None, cpu=None, interruptions=None):
     """Start ``nodes`` ({name: extra ROS args}) and the plant (``duration`` s sim, lockstep) as processes,
     listen to ``topics`` ({topic: type}) until the plant ends; return (messages by topic, wall time).
     ``node_args`` go to every node. ``modules`` ({name: [module, leading args]}) replaces a node's
     program (default tiltrotor_ros.nodes.<name>). ``cpu``, a dict, receives each process's CPU seconds
     at the first tick ("start") and at its last sample ("end"; every 0.2 s while it runs, so a process
-    that ended loses at most 0.2 s); "run_listener" is this process. Any node that dies stops the
-    run with an error; every process is stopped on the way out."""
+    that ended loses at most 0.2 s); "run_listener" is this process.
+
+    Each node runs in its own session (a terminal's Ctrl-C reaches only this process) and gets SIGTERM if
+    this process dies. A SIGINT or SIGTERM to this process (``interruptions``, an :class:`Interruptions`
+    this function arms while the graph runs; one of its own if None), a node that dies or a graph that
+    stalls raise :class:`GraphStopped` after every node was stopped in order (plant, the others, the
+    recorder last: its bag is finished); a later signal cannot cut that short."""
     from tiltrotor_ros.rosenv import ensure_local_ros_env
 
     ensure_local_ros_env()
@@ -63,9 +175,12 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
     topics = {"/sim/plant_status": PlantStatus, "/sim/ground_truth": Odometry, **(topics or {})}
     from rclpy.signals import SignalHandlerOptions
 
+    own = interruptions is None
+    intr = Interruptions() if own else interruptions
+    if own:
+        intr.__enter__()
     ctx = rclpy.Context()
-    # no rclpy signal handlers here: SIGINT / SIGTERM must unwind through the finally below, which
-    # stops every node (rclpy's own handlers would only shut the context down)
+    # no rclpy signal handlers here: SIGINT / SIGTERM are Interruptions', which stop every node in order
     rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("run_listener", context=ctx)
     msgs = {t: [] for t in topics}
@@ -87,27 +202,39 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
 
     def start(name, ros_args):
         program = (modules or {}).get(name, [f"tiltrotor_ros.nodes.{name}"])
-        return subprocess.Popen([sys.executable, "-m", *program, "--ros-args", *node_args, *ros_args], pass_fds=keep)
+        return subprocess.Popen([sys.executable, "-m", *program, "--ros-args", *node_args, *ros_args], pass_fds=keep,
+                                preexec_fn=_orphan_guard)
 
-    others = {n: start(n, a) for n, a in nodes.items()}
+    procs_by_name: dict = {}
+    stop: GraphStopped | None = None
     wall0 = time.monotonic()
-    # the plant's first tick waits until every node announced itself ready (the start-up handshake)
-    plant = start("plant", ["-p", f"sim.duration:={duration}", "-p", f"sim.lockstep_min_subscribers:={min_subscribers}",
-                            "-p", "graph.await_ready:=" + ",".join(nodes), *plant_args])
-    next_report = wall0 + 2.0
     truth = msgs["/sim/ground_truth"]
-    last_count, last_progress = 0, time.monotonic()
-    procs_by_name = {**others, "plant": plant}
-    cpu0, next_cpu = time.process_time(), 0.0
-
-    def sample_cpu(into):
-        for n, p in procs_by_name.items():
-            c = _cpu_seconds(p.pid) if p.poll() is None else None
-            if c is not None:
-                into[n] = c
-        into["run_listener"] = time.process_time() - cpu0
-
     try:
+        intr.armed = True
+        if intr.signals:                                   # one came before the graph started
+            raise _Interrupted(intr.signals[0])
+        for n, a in nodes.items():
+            procs_by_name[n] = start(n, a)
+        # the plant's first tick waits until every node announced itself ready (the start-up handshake)
+        procs_by_name["plant"] = start(
+            "plant", ["-p", f"sim.duration:={duration}", "-p", f"sim.lockstep_min_subscribers:={min_subscribers}",
+                      "-p", "graph.await_ready:=" + ",".join(nodes), *plant_args])
+        plant = procs_by_name["plant"]
+        others = {n: p for n, p in procs_by_name.items() if n != "plant"}
+        next_report = wall0 + 2.0
+        last_count, last_progress = 0, time.monotonic()
+        cpu0, next_cpu = time.process_time(), 0.0
+
+        def sample_cpu(into):
+            for n, p in procs_by_name.items():
+                c = _cpu_seconds(p.pid) if p.poll() is None else None
+                if c is not None:
+                    into[n] = c
+            into["run_listener"] = time.process_time() - cpu0
+
+        def sim_t():
+            return stamp_to_ns(truth[-1].header.stamp) * 1e-9 if truth else 0.0
+
         while plant.poll() is None:
             if cpu is not None and truth and "start" not in cpu:
                 cpu["start"] = {}
@@ -118,41 +245,64 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
             if len(truth) != last_count:
                 last_count, last_progress = len(truth), time.monotonic()
             elif time.monotonic() - last_progress > stall_timeout:
-                t = stamp_to_ns(truth[-1].header.stamp) * 1e-9 if truth else 0.0
-                raise RuntimeError(f"the graph stalled at t = {t:.2f} s: no tick for {stall_timeout:g} s of wall time "
-                                   "(the plant's log above says which topic it waits for)")
+                stop = GraphStopped(f"the graph stalled at t = {sim_t():.2f} s: no tick for {stall_timeout:g} s of "
+                                    "wall time (the plant's log above says which topic it waits for)", "stalled")
+                break
             dead = [n for n, p in others.items() if p.poll() is not None]
             if dead:
-                raise RuntimeError(f"node {dead[0]} exited with {others[dead[0]].returncode} during the run; "
-                                   "its messages are above")
+                code = others[dead[0]].returncode
+                how = f"was killed by {signal.Signals(-code).name}" if code < 0 else f"exited with {code}"
+                stop = GraphStopped(f"node {dead[0]} {how} at t = {sim_t():.2f} s of the run; its messages are above",
+                                    "node_died", node=dead[0], exit_code=code)
+                break
             ex.spin_once(timeout_sec=0.05)
             if progress and time.monotonic() > next_report and truth:
                 extra = label(msgs) if callable(label) else ""
-                print(f"  sim {stamp_to_ns(truth[-1].header.stamp) * 1e-9:6.2f} / {duration:g} s{extra}", flush=True)
+                print(f"  sim {sim_t():6.2f} / {duration:g} s{extra}", flush=True)
                 next_report += 2.0
-        end = time.monotonic() + 0.5
+        if stop is None:
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.05)
+            if cpu is not None:
+                sample_cpu(cpu.setdefault("end", {}))    # the plant has ended: its last sample stays
+        intr.armed = False
+    except _Interrupted as exc:
+        name = signal.Signals(exc.signum).name
+        t = stamp_to_ns(truth[-1].header.stamp) * 1e-9 if truth else None
+        where = f"at t = {t:.2f} s of the run" if t is not None else "before the first tick"
+        stop = GraphStopped(f"interrupted by {name} {where}", "interrupted", signum=exc.signum)
+    finally:
+        intr.armed = False
+        intr.stage = "stopping"
+        print_stop = stop is not None and progress
+        if print_stop:
+            print("  stopping every node (the recorder last: its bag is finished) ...", file=sys.stderr, flush=True)
+        killed = _stop_in_order(procs_by_name)
+        # what the nodes said while stopping
+        end = time.monotonic() + 0.2
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
-        if cpu is not None:
-            sample_cpu(cpu.setdefault("end", {}))        # the plant has ended: its last sample stays
-    finally:
-        procs = [*others.values(), plant]
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=10)
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+        intr.stage = "after"
+        if own:
+            intr.__exit__(None, None, None)
+    wall = time.monotonic() - wall0
+    msgs["plant_exit_code"] = procs_by_name["plant"].returncode if "plant" in procs_by_name else None
+    if stop is not None:
+        stop.msgs, stop.wall, stop.killed = msgs, wall, killed
+        stop.exit_codes = {n: p.returncode for n, p in procs_by_name.items()}
+        raise stop
     if not msgs["/sim/plant_status"] or not truth:
-        raise RuntimeError(f"the plant run failed (exit {plant.returncode}) before it published anything")
-    msgs["plant_exit_code"] = plant.returncode       # 3: the simulation diverged (the plant's log says why)
-    return msgs, time.monotonic() - wall0
+        stop = GraphStopped(f"the plant run failed (exit {msgs['plant_exit_code']}) before it published anything",
+                            "node_died", node="plant", exit_code=msgs["plant_exit_code"])
+        stop.msgs, stop.wall, stop.killed = msgs, wall, killed
+        stop.exit_codes = {n: p.returncode for n, p in procs_by_name.items()}
+        raise stop
+    # 3: the simulation diverged (the plant's log says why)
+    return msgs, wall
 
 
 def plant_figures(msgs, wall, duration) -> dict:
@@ -191,7 +341,6 @@ def fly(duration: float, node_args=(), *, closed_loop=True, progress=True) -> di
 
 
 def main(argv=None) -> int:
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # stop the nodes on the way out
     argv = list(sys.argv[1:] if argv is None else argv)
     extra = []
     if "--" in argv:
@@ -204,7 +353,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     mode = "open loop (echo commander)" if args.open_loop else "closed loop (estimator, controller, allocator)"
     print(f"flying {args.duration:g} s, {mode}, lockstep", flush=True)
-    res = fly(args.duration, extra, closed_loop=not args.open_loop)
+    try:
+        res = fly(args.duration, extra, closed_loop=not args.open_loop)
+    except GraphStopped as stop:
+        print(f"fly: {stop}", file=sys.stderr)
+        return exit_code(stop)
     print(f"done: {res['sim_time_s']:.2f} s sim in {res['wall_time_s']:.2f} s wall (RTF {res['real_time_factor']:.2f}), "
           f"max position error {res['position_max_error_m'] * 1e3:.2f} mm")
     if args.out:

@@ -9,8 +9,19 @@ into DIR (default bags/<date-time>_<trajectory>_<controller>/): bag/ (MCAP + met
 run.json (every node's arguments, for scripts/replay.sh), summary.json, tracking.png, errors.png,
 actuators.png. summary.json has "verdict": tracked | degraded | lost and "verdict_reasons" (criteria:
 params/verdict.yaml, core/verdict.py), the failsafe episodes and where the vehicle left the flight volume;
-the last line printed is the verdict and why. Exit codes: 0 completed and tracked or degraded, 4 lost
-(whether or not it completed), 1 did not complete otherwise (a node died, the graph stalled), 2 bad input.
+the last line printed is the verdict and why.
+
+Interruptions: Ctrl-C (SIGINT, once or more), SIGTERM (e.g. ``timeout``), a node that dies or a graph
+that stalls stop every node in order, the recorder last, so the bag is finished (footer, summary,
+metadata.yaml); summary.json is written with "completed": false and "stopped" (kind, reason, the node
+that failed, every node's exit code), judged on what was flown; the last line starts with STOPPED. If
+the bag could not be finished (a recorder that had to be killed), the run says so and how to repair it
+(scripts/bag.sh repair). Every node runs in its own session: a terminal's Ctrl-C reaches only this
+process, which does the stopping; a second one while it does is said and ignored.
+
+Exit codes: 0 completed and tracked or degraded; 4 lost (the run reached its end, or the plant ended it,
+e.g. diverged); 1 did not complete otherwise (a node died, the graph stalled); 130 / 143 interrupted by
+SIGINT / SIGTERM; 2 bad input (nothing started, nothing written).
 """
 
 from __future__ import annotations
@@ -162,13 +173,11 @@ def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False,
 
 def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = None, realtime=False,
                 singularity=True, unwinding=True, params_files=(), progress=True) -> dict:
-    from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus, FailsafeEvent, FullStateReference
     from tiltrotor_ros.core import params as P
     from tiltrotor_ros.core.trajectory import check_feasible, load_trajectory
     from tiltrotor_ros.core.vehicle import Vehicle
-    from tiltrotor_ros.errors import ParameterError
     from tiltrotor_ros.nodes.trajectory import resolve
-    from tiltrotor_ros.tools.fly import run_graph
+    from tiltrotor_ros.tools.fly import Interruptions
 
     params = P.load(extra_files=params_files)
     path = resolve(trajectory)
@@ -178,6 +187,20 @@ def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = N
     out = Path(out) if out else ROOT / "bags" / f"{stamp}_{path.stem}_{controller}"
     if (out / "bag").exists():
         raise FileExistsError(f"{out / 'bag'} exists; choose another --out (nothing was overwritten)")
+    # from here on a SIGINT / SIGTERM stops the graph in order (or, before it starts, right away), and no
+    # later one can cut the bag or the summary short (Interruptions)
+    with Interruptions("run") as intr:
+        return _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
+                    progress)
+
+
+def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
+         progress) -> dict:
+    from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus, FailsafeEvent, FullStateReference
+    from tiltrotor_ros.core.verdict import Criteria
+    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.tools.fly import GraphStopped, run_graph
+
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -199,18 +222,76 @@ def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = N
                 return f", tracking error {e * 1e3:.1f} mm"
         return ""
 
-    msgs, wall = run_graph(traj.duration, nodes, node_args=common, topics=topics, progress=progress,
-                           min_subscribers=3, label=label)      # estimator, recorder, this listener
     meta = {"trajectory": path.stem, "trajectory_file": str(path), "controller": controller, "seed": seed,
             "realtime": realtime, "singularity_handling": singularity, "unwinding": unwinding,
             "bag": str(Path("bag") / "bag.mcap")}
-    from tiltrotor_ros.core.verdict import Criteria
-
-    summary, series = summarise(msgs, wall, traj.duration, meta, Criteria.from_params(params))
+    stop = None
+    try:
+        msgs, wall = run_graph(traj.duration, nodes, node_args=common, topics=topics, progress=progress,
+                               min_subscribers=3, label=label, interruptions=intr)  # estimator, recorder, us
+    except GraphStopped as exc:
+        stop, msgs, wall = exc, exc.msgs, exc.wall
+    bag = bag_state(out / "bag", stop)
+    refs = {_stamp(m) for m in msgs.get("/nuc/reference", [])}
+    compared = sum(_stamp(m) in refs for m in msgs.get("/sim/ground_truth", []))
+    if msgs.get("/sim/plant_status") and compared > 1:
+        summary, series = summarise(msgs, wall, traj.duration, meta, Criteria.from_params(params))
+    else:
+        truth = msgs.get("/sim/ground_truth", [])
+        summary, series = {**meta, "completed": False, "ticks_compared": compared,
+                           "sim_time_s": _stamp(truth[-1]) * 1e-9 if truth else 0.0, "wall_time_s": wall,
+                           "verdict": None, "verdict_reasons": ["nothing was flown to judge"],
+                           "failsafe_episodes": []}, None
+    summary["stopped"] = None if stop is None else {
+        "kind": stop.kind, "reason": str(stop), "node": stop.node, "exit_code": stop.exit_code,
+        "signal": signal.Signals(stop.signum).name if stop.signum else None,
+        "node_exit_codes": stop.exit_codes, "nodes_killed": stop.killed}
+    summary["bag_complete"] = bag["complete"]
     write_json(out / "summary.json", summary)
-    plot(out, series, msgs, f"{path.stem} ({controller})")
+    if series is not None and len(series["t"]) > 1:
+        plot(out, series, msgs, f"{path.stem} ({controller})")
     summary["out"] = str(out)
+    summary["bag_note"] = bag["note"]
+    summary["exit_code"] = _exit_code(summary, stop)
     return summary
+
+
+def bag_state(bag_dir: Path, stop=None) -> dict:
+    """Whether the run's bag was finished (footer, summary, metadata.yaml) and, if not, what to do."""
+    from tiltrotor_ros.bag import has_footer
+
+    mcap = bag_dir / "bag.mcap"
+    if not mcap.exists():
+        return {"complete": False, "note": f"no bag was written ({mcap} does not exist: the run stopped before "
+                                           "the recorder opened it)"}
+    complete = has_footer(mcap) and (bag_dir / "metadata.yaml").exists()
+    if complete:
+        return {"complete": True, "note": ""}
+    if mcap.stat().st_size == 0:
+        return {"complete": False, "note": f"{mcap} is empty: the recorder was stopped before it wrote anything "
+                                           "(nothing was recorded)"}
+    if stop is not None and "recorder" in stop.killed:
+        why = "the recorder did not stop when asked and had to be killed"
+    elif stop is not None and stop.node == "recorder":
+        code = stop.exit_code
+        why = f"the recorder was killed by {signal.Signals(-code).name}" if code and code < 0 else \
+            f"the recorder exited with {code}"
+    else:
+        why = "the recorder did not finish it"
+    return {"complete": False, "note": f"the bag is not finished ({why}): scripts/bag.sh repair {bag_dir} "
+                                       "rewrites it into a complete one, losing no message that reached the file"}
+
+
+def _exit_code(summary: dict, stop) -> int:
+    """130 / 143 interrupted by SIGINT / SIGTERM; 1 a node died or the graph stalled; 4 lost; 1 did not
+    complete otherwise; 0 completed, tracked or degraded."""
+    from tiltrotor_ros.tools.fly import exit_code
+
+    if stop is not None:
+        return exit_code(stop)
+    if summary["verdict"] == "lost":
+        return EXIT_LOST
+    return 0 if summary["completed"] else 1
 
 
 def main(argv=None) -> int:
@@ -231,27 +312,44 @@ def main(argv=None) -> int:
         print(f"run: --seed {args.seed}: the seed must be an integer in 0 .. {2 ** 32 - 1}", file=sys.stderr)
         return 2
 
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # stop the nodes on the way out
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # before the graph: nothing to stop yet
     try:
         s = fly_mission(args.trajectory, args.controller, args.seed, args.out, args.realtime,
                         args.singularity == "on", args.unwinding == "on", args.params_file)
     except (ParameterError, FileExistsError) as exc:
         print(f"run: {exc}", file=sys.stderr)
         return 2
-    except RuntimeError as exc:                  # a node died or the graph stalled: the run did not complete
-        print(f"run: {exc}", file=sys.stderr)
-        return 1
-    print(f"{'done' if s['completed'] else 'stopped early'}: {s['trajectory']} with {s['controller']}: "
-          f"{s['sim_time_s']:.2f} s sim in {s['wall_time_s']:.1f} s "
-          f"(RTF {s['real_time_factor']:.2f}); position RMSE "
-          f"{np.linalg.norm(list(s['position_rmse_m'].values())) * 1e3:.1f} mm, max {s['position_max_error_m'] * 1e3:.1f} mm;"
-          f" attitude max {np.rad2deg(s['attitude_max_error_rad']):.2f} deg; eta_f {s['eta_f_mean']:.3f}; "
-          f"output in {s['out']}")
+    except KeyboardInterrupt:                    # before the graph started: nothing was flown or written
+        print("run: interrupted before the graph started; nothing was flown", file=sys.stderr)
+        return 130
+    print(report(s))
+    return s["exit_code"]
+
+
+def report(s: dict) -> str:
+    """The closing lines of a run: what was flown, the bag, and last the verdict (or why it stopped)."""
+    lines = []
+    if s["verdict"] is not None:
+        lines.append(
+            f"{'done' if s['completed'] else 'stopped early'}: {s['trajectory']} with {s['controller']}: "
+            f"{s['sim_time_s']:.2f} s sim in {s['wall_time_s']:.1f} s (RTF {s['real_time_factor']:.2f}); position "
+            f"RMSE {np.linalg.norm(list(s['position_rmse_m'].values())) * 1e3:.1f} mm, max "
+            f"{s['position_max_error_m'] * 1e3:.1f} mm; attitude max {np.rad2deg(s['attitude_max_error_rad']):.2f} deg; "
+            f"eta_f {s['eta_f_mean']:.3f}; output in {s['out']}")
+    else:
+        lines.append(f"nothing was flown; output in {s['out']}")
+    if s["bag_note"]:
+        lines.append(f"bag: {s['bag_note']}")
     why = "; ".join(s["verdict_reasons"])
-    print(f"{s['verdict'].upper()}" + (f": {why}" if why else ": within every bound of params/verdict.yaml"))
-    if s["verdict"] == "lost":
-        return EXIT_LOST
-    return 0 if s["completed"] else 1
+    verdict = (s["verdict"] or "not judged").upper() + (f": {why}" if why else ": within every bound of "
+                                                                               "params/verdict.yaml")
+    if s["stopped"]:
+        lines.append(f"flown until then: {verdict}")
+        lines.append(f"STOPPED: {s['stopped']['reason']} (exit {s['exit_code']}); summary.json says "
+                     f"completed: false")
+    else:
+        lines.append(verdict)
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
