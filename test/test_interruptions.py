@@ -54,6 +54,13 @@ class Job:
             if line.startswith("  sim "):
                 self.flying.set()
 
+    def in_flight(self, low=0.0, high=2.5) -> float:
+        """Wait for the flight to be under way, then a random moment more (returned, for the messages)."""
+        delay = RNG.uniform(low, high)
+        assert self.flying.wait(120), "the flight never started"
+        time.sleep(delay)
+        return delay
+
     def group_signal(self, sig):
         os.killpg(self.p.pid, sig)
 
@@ -118,10 +125,8 @@ def test_ctrl_c_during_start_up(tmp_path):
 @pytest.mark.parametrize("twice", [False, True], ids=["once", "twice"])
 def test_ctrl_c_during_the_flight(tmp_path, twice):
     """Once, or a second time while the job stops its nodes and the recorder finishes the bag."""
-    delay, again = RNG.uniform(0.3, 2.5), RNG.uniform(0.01, 0.6)
     job = Job(tmp_path)
-    assert job.flying.wait(120), "the flight never started"
-    time.sleep(delay)
+    delay, again = job.in_flight(0.3), RNG.uniform(0.01, 0.6)
     job.group_signal(signal.SIGINT)
     if twice:
         time.sleep(again)
@@ -136,30 +141,24 @@ def test_ctrl_c_during_the_flight(tmp_path, twice):
 
 
 def test_sigterm_to_the_job_as_timeout_sends_it(tmp_path):
-    delay = RNG.uniform(0.0, 2.5)
     job = Job(tmp_path)
-    assert job.flying.wait(120), "the flight never started"
-    time.sleep(delay)
+    delay = job.in_flight()
     job.p.send_signal(signal.SIGTERM)
     s = _check(job, 143, f"SIGTERM to the job {delay:.2f} s into the flight")
     assert s["stopped"]["signal"] == "SIGTERM"
 
 
 def test_a_node_that_dies_is_named_and_the_rest_is_kept(tmp_path):
-    delay = RNG.uniform(0.0, 2.5)
     job = Job(tmp_path)
-    assert job.flying.wait(120), "the flight never started"
-    time.sleep(delay)
+    delay = job.in_flight()
     os.kill(job.node_pid("controller"), signal.SIGKILL)
     s = _check(job, 1, f"controller SIGKILLed {delay:.2f} s into the flight", node="controller")
     assert s["stopped"]["kind"] == "node_died" and "controller was killed by SIGKILL" in s["stopped"]["reason"]
 
 
 def test_a_killed_recorder_is_reported_with_the_repair(tmp_path):
-    delay = RNG.uniform(0.0, 2.5)
     job = Job(tmp_path)
-    assert job.flying.wait(120), "the flight never started"
-    time.sleep(delay)
+    delay = job.in_flight()
     os.kill(job.node_pid("recorder"), signal.SIGKILL)
     s = _check(job, 1, f"recorder SIGKILLed {delay:.2f} s into the flight", node="recorder", bag_finished=False)
     bag = job.out / "bag"
