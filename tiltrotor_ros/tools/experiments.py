@@ -96,6 +96,14 @@ def _null_space_params(directory: Path, mode: str) -> Path:
     return f
 
 
+class SweepInterrupted(Exception):
+    """A run of the sweep was interrupted (SIGINT / SIGTERM): the sweep stops there."""
+
+    def __init__(self, message, code):
+        super().__init__(message)
+        self.code = code
+
+
 def fly_all(out: Path, runs, reuse=False) -> dict:
     """Fly ``runs`` one after the other into out/runs/<id>/; their summaries (failed runs say why)."""
     from tiltrotor_ros.tools.mission import fly_mission
@@ -110,6 +118,9 @@ def fly_all(out: Path, runs, reuse=False) -> dict:
                + ("" if r.null_space == "project" else f", null space {r.null_space}")
         if reuse and (d / "summary.json").is_file():
             results[r.id] = json.loads((d / "summary.json").read_text())
+            if (results[r.id].get("stopped") or {}).get("kind") == "interrupted":
+                raise FileExistsError(f"{d} holds a run that was interrupted; delete that directory to fly it again "
+                                      "(--reuse keeps only runs that ended by themselves)")
             print(f"{head}: reused", flush=True)
             continue
         if (d / "bag").exists():
@@ -124,7 +135,12 @@ def fly_all(out: Path, runs, reuse=False) -> dict:
             d.mkdir(parents=True, exist_ok=True)
             write_json(d / "summary.json", s)
         results[r.id] = s
-        state = "completed" if s.get("completed") else f"NOT completed ({s.get('error') or 'see its summary.json'})"
+        stopped = s.get("stopped") or {}
+        if stopped.get("kind") == "interrupted":           # the user stopped the sweep: not the next run
+            raise SweepInterrupted(f"run {r.id} was {stopped['reason']}; the sweep stops here. The runs so far are "
+                                   f"in {out / 'runs'}; rerun with --reuse after deleting {d}", s["exit_code"])
+        state = "completed" if s.get("completed") else \
+            f"NOT completed ({s.get('error') or stopped.get('reason') or 'see its summary.json'})"
         print(f"  -> {state}", flush=True)
     return results
 
@@ -697,6 +713,13 @@ def main(argv=None) -> int:
     except FileExistsError as exc:
         print(f"experiments: {exc}", file=sys.stderr)
         return 2
+    except SweepInterrupted as exc:
+        print(f"experiments: {exc}", file=sys.stderr)
+        return exc.code
+    except KeyboardInterrupt:                              # between two runs: nothing is half-written
+        print(f"experiments: interrupted between runs; the runs so far are in {out / 'runs'} (--reuse continues)",
+              file=sys.stderr)
+        return 130
     # the report covers every run that exists in DIR (also ones flown by an earlier --only)
     summaries, series = {}, {}
     for r in RUNS:
