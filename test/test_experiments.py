@@ -56,3 +56,29 @@ def test_lqri_vs_pid_verdicts_and_lost_runs():
     a, c = rows
     assert a["pid_better"] == {"position": True, "attitude": False} and not any(a["lost"].values())
     assert c["lost"] == {"lqri": True, "pid": True}
+
+
+def test_an_interrupted_run_stops_the_sweep_and_is_not_reused(tmp_path, monkeypatch, capsys):
+    """fly_mission (here a stand-in that writes what an interrupted run writes) says a run was stopped by
+    SIGINT: the sweep stops there with 130 and flies nothing after it; --reuse refuses that run's directory."""
+    import json
+
+    from tiltrotor_ros.tools import experiments as ex
+    from tiltrotor_ros.tools import mission
+
+    flown = []
+
+    def interrupted(trajectory, controller, seed, d, *a, **k):
+        flown.append(d.name)
+        d.mkdir(parents=True)
+        s = {"completed": False, "exit_code": 130,
+             "stopped": {"kind": "interrupted", "reason": "interrupted by SIGINT at t = 1.00 s of the run"}}
+        (d / "summary.json").write_text(json.dumps(s))
+        return s
+
+    monkeypatch.setattr(mission, "fly_mission", interrupted)
+    out = tmp_path / "sweep"
+    assert ex.main(["--out", str(out), "--only", "a_lqri,a_pid"]) == 130
+    assert flown == ["a_lqri"] and "the sweep stops here" in capsys.readouterr().err
+    assert ex.main(["--out", str(out), "--only", "a_lqri,a_pid", "--reuse"]) == 2
+    assert "interrupted" in capsys.readouterr().err and flown == ["a_lqri"]
