@@ -7,7 +7,7 @@
 # BAG: a run directory of scripts/run.sh, its bag/ directory or the .mcap file. docs/bags.md; --help for more.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-"$root/scripts/setup.sh" >/dev/null
+SETUP_QUIET=1 "$root/scripts/setup.sh" >&2   # shows set-up steps only when they run
 # shellcheck disable=SC1091
 source "$root/scripts/env.sh"
 exec python -m tiltrotor_ros.tools.bag_tool "$@"

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # The OMAV paper's experiments (section 6) in simulation: LQRI vs PID on (a)-(d), singularity handling on
 # (d), the cartwheel (e), unwinding four wound arms on (a), roll and pitch flips; then a report
-# (report.md + PNG + summary.json) into one directory. 14 runs of the whole graph, ~8 min here.
+# (report.md + PNG + summary.json) into one directory. 20 runs of the whole graph (docs/experiments.md).
 #   scripts/experiments.sh [--out DIR] [--only ID,ID] [--reuse] [--list]      (--help for more)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-"$root/scripts/setup.sh" >/dev/null
+SETUP_QUIET=1 "$root/scripts/setup.sh" >&2   # shows set-up steps only when they run
 # shellcheck disable=SC1091
 source "$root/scripts/env.sh"
 cd "$root"

@@ -14,7 +14,7 @@ case "$what" in
   -h|--help|"") sed -n '2,8p' "$0" | sed 's/^# \{0,1\}//'; [ -n "$what" ]; exit $? ;;
   *) echo "fasthex.sh: unknown subcommand '$what' (singularities | energy | sweep)" >&2; exit 2 ;;
 esac
-"$root/scripts/setup.sh" >/dev/null
+SETUP_QUIET=1 "$root/scripts/setup.sh" >&2   # shows set-up steps only when they run
 # shellcheck disable=SC1091
 source "$root/scripts/env.sh"
 exec python -m tiltrotor_ros.tools.fasthex "$@"

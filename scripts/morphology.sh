@@ -4,7 +4,7 @@
 #   scripts/morphology.sh evaluate|optimize|sweep|compare [options]      (each with --help)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-"$root/scripts/setup.sh" >/dev/null
+SETUP_QUIET=1 "$root/scripts/setup.sh" >&2   # shows set-up steps only when they run
 # shellcheck disable=SC1091
 source "$root/scripts/env.sh"
 cd "$root"

@@ -10,7 +10,7 @@
 #                  [--singularity on|off] [--unwinding on|off] [--params-file FILE ...]   (--help for more)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-"$root/scripts/setup.sh" >/dev/null
+SETUP_QUIET=1 "$root/scripts/setup.sh" >&2   # shows set-up steps only when they run
 # shellcheck disable=SC1091
 source "$root/scripts/env.sh"
 cd "$root"

@@ -5,7 +5,9 @@
 # A step re-runs when its inputs changed (fingerprints in .venv/.setup/); a failing step says which,
 # where its log is and how to retry.
 #
-# Environment: PYTHON (default python3.11; the ROS 2 wheels are cp311), SETUP_FORCE=1 redoes every step.
+# Environment: PYTHON (default python3.11; the ROS 2 wheels are cp311), SETUP_FORCE=1 redoes every step,
+# SETUP_QUIET=1 says only the steps that run (the other scripts call it so: a first run shows its set-up,
+# later ones print nothing).
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -15,6 +17,7 @@ state="$venv/.setup"
 PYTHON="${PYTHON:-python3.11}"
 
 log() { printf 'setup.sh: %s\n' "$*"; }
+quiet_log() { [ -n "${SETUP_QUIET:-}" ] || log "$@"; }  # what is only said when asked for everything
 
 fingerprint() {  # sha256 over the named files and directories (content and relative paths)
   local f
@@ -30,7 +33,7 @@ fingerprint() {  # sha256 over the named files and directories (content and rela
 run_step() {
   local name="$1" fp="$2"; shift 2
   if [ -z "${SETUP_FORCE:-}" ] && [ -f "$state/$name" ] && [ "$(cat "$state/$name")" = "$fp" ]; then
-    log "$name: up to date"
+    quiet_log "$name: up to date"
     return 0
   fi
   log "$name: running"
@@ -120,4 +123,4 @@ if ! out=$(check_imports 2>&1); then
   log "step 'check' FAILED: the venv does not import rclpy / tiltrotor_msgs / tiltrotor_ros. Run SETUP_FORCE=1 scripts/setup.sh to redo every step, or rm -rf .venv && scripts/setup.sh." >&2
   exit 1
 fi
-log "ready: source scripts/env.sh to use the environment"
+quiet_log "ready: source scripts/env.sh to use the environment"

@@ -41,7 +41,7 @@ below the paper's optimal 1.65-1.69 kJ for a 15 s flight that also climbs 8 m an
 at w = 356.047 rad/s. Read per (rev/s)^2 (convention "rev/s"), which the paper's own hover speed
 2 pi sqrt(m g / (6 c_f)) = 395.465 rad/s implies (printed: 395.483), the same hover costs 8.42 kJ and
 the optimal flight 8.4185 kJ, five times every printed energy. Only "rad/s" reproduces the printed
-energies (1.6637 kJ against 1.6933 on 60 nodes; measured figures in the README); the 2 pi in the
+energies (1.6637 kJ against 1.6933 on 60 nodes; measured figures in docs/fasthex.md); the 2 pi in the
 paper's hover formula is inconsistent with the numbers it reports.
 
 Dynamics (eq. 18) and attitude kinematics

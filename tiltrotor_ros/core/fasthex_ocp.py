@@ -12,7 +12,7 @@ through the differentiation matrix D (D X = T/2 f(X, U)), the cost by the nodes'
 - scheme "lg" (default): N Legendre-Gauss nodes (interior), the boundary states imposed on the
   polynomials extrapolated to t0 and tf, Gauss quadrature. PROPT's default is collocation at Gauss
   points (its exact transcription is not published). Its 60-node optima do not resolve the paper's
-  boundary layers (README "FAST-Hex": the (0, 0) one flown open loop ends 4 cm off, the (55, 15) one far off).
+  boundary layers (docs/fasthex.md: the (0, 0) one flown open loop ends 4 cm off, the (55, 15) one far off).
 - scheme "lgl": N Legendre-Gauss-Lobatto nodes (the ends included, the boundary states fixed there),
   LGL quadrature.
 - scheme "radau" (:class:`RadauMesh`): multi-segment ("hp") flipped Legendre-Gauss-Radau collocation,

@@ -19,7 +19,7 @@ from std_msgs.msg import String
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.errors import ParameterError
 
-# The one documented list of topic names (README, ARCHITECTURE).
+# The one documented list of topic names (README.md "Topics").
 TOPICS = {
     "clock": "/clock",
     "imu": "/pixhawk/imu",
