@@ -43,11 +43,11 @@ class Procs:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait(timeout=10)
-                raise AssertionError(f"{name} did not stop within {timeout} s of SIGINT:\n{self.log(name)}")
+                raise AssertionError(f"{name} did not stop within {timeout} s of SIGINT:\n{self.log(name)}") from None
         return p.returncode
 
     def stop_all(self):
-        for name, p in self.procs.items():
+        for p in self.procs.values():
             if p.poll() is None:
                 p.kill()
                 p.wait(timeout=10)

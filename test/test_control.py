@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.allocation import DifferentialAllocator, alpha_bias, differential_matrix, wrap_angle
-from tiltrotor_ros.core.control import LQRI, PID, Reference, State, attitude_error, make_controller
+from tiltrotor_ros.core.control import LQRI, Reference, State, attitude_error, make_controller
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import NonFiniteError
 from tiltrotor_ros.sim import loop
@@ -139,7 +139,8 @@ def test_singularity_bias_leaves_a_singular_curve_on_the_envelope(omav, params):
         return np.array([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)])
 
     def det(lat):
-        return np.linalg.det(omav.thrust_axes(biased_tilts(omav, omav.weight * (np.array([0, 1, 0]) + u_at(lat)), b))[:3])
+        force = omav.weight * (np.array([0, 1, 0]) + u_at(lat))
+        return np.linalg.det(omav.thrust_axes(biased_tilts(omav, force, b))[:3])
     assert det(0.2) * det(0.4) < 0
     lat0 = brentq(det, 0.2, 0.4, xtol=1e-15)
     assert log_kappa(omav, biased_tilts(omav, omav.weight * (np.array([0, 1, 0]) + u_at(lat0)), b)) > 30.0
@@ -207,7 +208,7 @@ def test_angular_error_definitions_are_consistent(params, omav):
     wd = lambda t: np.array([0.2 * t, np.sin(3 * t), -0.4])                     # noqa: E731  ref rate (world)
     R, Rd = np.eye(3), Rotation.from_rotvec([0.3, -0.2, 0.1]).as_matrix()
     e_w, e_psi = [], []
-    for k, tk in enumerate(t):
+    for tk in t:
         psi = (w(tk + 1e-6) - w(tk - 1e-6)) / 2e-6
         psid = (wd(tk + 1e-6) - wd(tk - 1e-6)) / 2e-6
         ctl.reset()

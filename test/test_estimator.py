@@ -23,7 +23,7 @@ def test_savgol_equals_a_least_squares_fit_at_the_newest_sample():
     for window, order in ((11, 1), (15, 2), (7, 3)):
         sg = SavitzkyGolay(window, order, dt)
         x = rng.normal(size=(40, 3))
-        for k, xi in enumerate(x):
+        for xi in x:
             sg.push(xi)
         t = np.arange(window) * dt
         for axis in range(3):
@@ -43,9 +43,10 @@ def test_savgol_first_order_is_exact_on_ramps_and_reports_its_delay():
 
 
 # ---------------------------------------------------------------- closed loop helpers
-def run(params, seconds, *, ref=hold(), **kw):
-    """Plant + estimator + controller + allocation; [(truth obs, estimator output)] per tick."""
-    ticks, est = fly(params, seconds, ref, estimator=True, **kw)
+def run(params, seconds, *, ref=None, **kw):
+    """Plant + estimator + controller + allocation; [(truth obs, estimator output)] per tick (``ref``:
+    default, hold the initial pose)."""
+    ticks, est = fly(params, seconds, hold() if ref is None else ref, estimator=True, **kw)
     return [(t.obs, t.estimate) for t in ticks], est
 
 

@@ -36,7 +36,8 @@ def flip_run(active_from):
     omega = np.where((t > 5) & (t < 10), 1.5, 0.0)
     tilt = np.zeros((len(t), 6))
     tilt[:, 0] = ramp(t, 5, 10, 0, 2 * math.pi) - ramp(t, 11, 15, 0, 2 * math.pi)
-    return {"t_cmd": t, "tilt": tilt, "t_ref": t, "ref_omega": omega, "t_alloc": t, "unwinding_active": t >= active_from}
+    return {"t_cmd": t, "tilt": tilt, "t_ref": t, "ref_omega": omega, "t_alloc": t,
+            "unwinding_active": t >= active_from}
 
 
 def test_flip_criterion_reads_the_unwinding_task_and_the_full_turns():

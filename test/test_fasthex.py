@@ -335,7 +335,7 @@ def tumble(hexa):
     x0[12:] = w
     T = 2.0
     kw = dict(method="DOP853", rtol=1e-11, atol=1e-11, dense_output=True)
-    run = {k: solve_ivp(lambda t, x: hexa.dynamics(x, np.zeros(6), F[:3], F[3:], k), (0, T), x0, **kw)
+    run = {k: solve_ivp(lambda t, x, k=k: hexa.dynamics(x, np.zeros(6), F[:3], F[3:], k), (0, T), x0, **kw)
            for k in ("paper", "euler")}
     quat = solve_ivp(lambda t, s: hexa.dynamics_quaternion(s, np.zeros(6), F[:3], F[3:]), (0, T),
                      fh.to_quaternion_state(x0), **kw)

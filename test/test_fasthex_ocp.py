@@ -145,7 +145,8 @@ def test_paper_boundary_states_solution_integrates_to_the_target(hexa):
     s = ocp.solve_mesh(hexa, pb, (20, 40), scheme="lg")[-1]
     assert s.converged
     assert np.abs(numpy_defects(hexa, s) / ocp.STATE_SCALE).max() < 1e-7
-    assert np.all(s.X[:, 12:] >= -1e-3) and np.all(s.X[:, 12:] <= 750 + 1e-3)   # bounds at the nodes (IPOPT's relaxation)
+    # bounds at the nodes (IPOPT's relaxation)
+    assert np.all(s.X[:, 12:] >= -1e-3) and np.all(s.X[:, 12:] <= 750 + 1e-3)
     _, (end,) = ocp.simulate(hexa, s, [pb.duration])
     assert np.linalg.norm(end[[0, 2, 4]] - pb.xf[[0, 2, 4]]) < 0.3         # m, of an 11.7 m flight (0.21 here)
     assert np.abs(end[[1, 3, 5]]).max() < 0.05                             # m/s (0.02 here)
@@ -321,7 +322,7 @@ def test_paper_and_euler_kinematics_differ_at_large_angles(hexa):
     assert ph["euler"]["end_position_error_m"] < 0.01 and ph["euler"]["end_attitude_error_deg"] < 0.1
     assert ph["paper"]["end_position_error_m"] > 0.1 and ph["paper"]["end_attitude_error_deg"] > 1.0
     # each flies with its own model: the collocation is not what differs
-    for k, v in s.items():
+    for v in s.values():
         _, (end,) = ocp.simulate(hexa, v, [pb.duration])
         assert np.linalg.norm(end[[0, 2, 4]] - pb.xf[[0, 2, 4]]) < 0.01
     # and the quaternion flight of the euler optimum is its Euler-angle flight
@@ -378,7 +379,8 @@ def test_sweep_writes_one_line_per_solve_and_resumes(tmp_path, capsys):
     assert tool.main(argv) == 0
     lines = [json.loads(x) for x in (out / "sweep.jsonl").read_text().splitlines()]
     first = {r["alpha_deg"]: r for r in lines if r["pass"] == 1}
-    assert sorted(first) == [-1.0, 0.0, 1.0] and sorted(r["alpha_deg"] for r in lines if r["pass"] == 2) == sorted(first)
+    assert sorted(first) == [-1.0, 0.0, 1.0]
+    assert sorted(r["alpha_deg"] for r in lines if r["pass"] == 2) == sorted(first)
     assert all(r["converged"] and r["n_collocation"] == 12 for r in lines)
     assert {r["worker"] for r in lines} == {0, 1}
     assert first[1.0]["start"] == "warm" and first[1.0]["warm_from_deg"] == 0.0
@@ -493,7 +495,8 @@ def test_energy_command_reports_both_kinematics_side_by_side(tmp_path, capsys):
         assert [lv["n_collocation"] for lv in m["levels"]] == [12, 16] and m["converged"]
         assert all(lv["kinematics"] == kin for lv in m["levels"])
         r = m["refined"]
-        assert r["converged"] and r["within_tol"] and r["status"] in ("optimal", "acceptable") and r["max_segment_error"] <= 1e-6
+        assert r["converged"] and r["within_tol"] and r["status"] in ("optimal", "acceptable")
+        assert r["max_segment_error"] <= 1e-6
         assert r["checks"]["ode_kinematics"] == kin and r["checks"]["ode_end_position_error_m"] < 1e-3
         assert r["energy_kJ"] == pytest.approx(r["checks"]["energy_eq15_fine_J"] / 1000, rel=1e-3)
         assert (out / f"trajectory_alpha+00.0000_beta+00.0000_{kin}_radau_n{r['n_collocation']}.npz").is_file()

@@ -38,7 +38,7 @@ def test_lead_time_makes_a_first_order_actuator_land_on_the_ramp():
         x = 0.0
         for k in range(40):
             c = (k + 1) * dt * u + lead * u
-            x = solve_ivp(lambda t, y: (c - y) / tau, (0.0, dt), [x], rtol=1e-11, atol=1e-13).y[0, -1]
+            x = solve_ivp(lambda t, y, c=c: (c - y) / tau, (0.0, dt), [x], rtol=1e-11, atol=1e-13).y[0, -1]
         miss = 40 * dt * u - x
         if lead:
             assert abs(miss) < 1e-8

@@ -98,7 +98,8 @@ def test_tube_and_rotor_inertia_by_numerical_integration():
                    rotor_radius=0.03, rotor_height=0.065)
     Jr = rg.inertia(np.eye(3)[None], L)
     own = 0.25 * (3 * 0.03 ** 2 + 0.065 ** 2) / 12
-    assert Jr[0, 0] == pytest.approx(own) and Jr[1, 1] == pytest.approx(0.5 * (own + 0.25 * 0.03 ** 2 / 2) + 0.25 * L ** 2)
+    assert Jr[0, 0] == pytest.approx(own)
+    assert Jr[1, 1] == pytest.approx(0.5 * (own + 0.25 * 0.03 ** 2 / 2) + 0.25 * L ** 2)
 
 
 def test_octahedron_and_table2_inertia():
@@ -154,7 +155,8 @@ def test_cli_refuses_bad_input_and_writes_json(tmp_path):
                         "--out", str(tmp_path / "ok")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     res = json.loads((tmp_path / "ok" / "evaluate.json").read_text())
-    assert res["f_min_N"] == pytest.approx(96.5, rel=0.01) and (tmp_path / "ok" / "evaluate.png").stat().st_size > 10_000
+    assert res["f_min_N"] == pytest.approx(96.5, rel=0.01)
+    assert (tmp_path / "ok" / "evaluate.png").stat().st_size > 10_000
 
 
 def test_optimising_cost_13_finds_the_level_arms_of_a_hexacopter():

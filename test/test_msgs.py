@@ -95,8 +95,8 @@ def test_two_processes_exchange_a_project_message():
         deadline = time.monotonic() + 25.0
         while len(got) < 5 and time.monotonic() < deadline and pub.poll() is None:
             ex.spin_once(timeout_sec=0.1)
-        assert len(got) >= 5, (f"received {len(got)} messages before the deadline; publisher "
-                               f"exit={pub.poll()} stderr={pub.stderr.read1().decode() if pub.poll() is not None else ''}")
+        assert len(got) >= 5, (f"received {len(got)} messages before the deadline; publisher exit={pub.poll()} "
+                               f"stderr={pub.stderr.read1().decode() if pub.poll() is not None else ''}")
         assert got[-1].tilt_angle[5] == 6.5
         counts = [g.rotor_speed[0] for g in got]
         assert counts == sorted(counts)    # in order

@@ -3,7 +3,6 @@ first-order responses in closed form, free fall, sensor statistics, determinism 
 
 import numpy as np
 import pytest
-import yaml
 from scipy.spatial.transform import Rotation
 
 import mujoco

@@ -16,8 +16,9 @@ from tiltrotor_ros.nodes.common import RELIABLE, stamp_to_ns
 
 PLANT = "tiltrotor_ros.nodes.plant"
 ECHO = "tiltrotor_ros.nodes.echo_commander"
-TOPICS = {"/clock": Clock, "/pixhawk/imu": Imu, "/vicon/omav/pose": PoseStamped, "/pixhawk/actuator_state": ActuatorState,
-          "/sim/ground_truth": Odometry, "/sim/plant_status": PlantStatus, "/sim/failsafe": FailsafeEvent}
+TOPICS = {"/clock": Clock, "/pixhawk/imu": Imu, "/vicon/omav/pose": PoseStamped,
+          "/pixhawk/actuator_state": ActuatorState, "/sim/ground_truth": Odometry, "/sim/plant_status": PlantStatus,
+          "/sim/failsafe": FailsafeEvent}
 
 
 @pytest.fixture

@@ -3,7 +3,6 @@ and rosbags); a truncated file stays readable; the recorder node records a locks
 
 import shutil
 import signal
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -194,7 +193,8 @@ def test_a_recorder_killed_with_sigkill_leaves_a_bag_that_repair_completes(tmp_p
     killed = (out / "run.mcap").read_bytes()
     # what mcap's own streaming reader gets out of it before it stops (no footer)
     streamed, old_topic = [], {}
-    with pytest.raises(Exception):
+    # the cut can fall anywhere in a record: any error the reader gives ends it
+    with pytest.raises(Exception):  # noqa: B017
         for r in StreamReader(BytesIO(killed)).records:
             if isinstance(r, Channel):
                 old_topic[r.id] = r.topic

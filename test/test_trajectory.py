@@ -56,7 +56,9 @@ def test_spline_has_the_least_snap_of_all_c3_splines_through_the_points():
     n = len(T)
     for k in range(n):
         for tau in (0.0, 1.0):
-            r = np.zeros(8 * n); r[8 * k:8 * k + 8] = _septic_basis(tau, 0); rows.append(r)
+            r = np.zeros(8 * n)
+            r[8 * k:8 * k + 8] = _septic_basis(tau, 0)
+            rows.append(r)
     for k in range(n - 1):
         for d in (1, 2, 3):
             r = np.zeros(8 * n)
@@ -64,8 +66,12 @@ def test_spline_has_the_least_snap_of_all_c3_splines_through_the_points():
             r[8 * k + 8:8 * k + 16] -= _septic_basis(0.0, d) / T[k + 1] ** d
             rows.append(r)
     for d in (1, 2, 3):
-        r = np.zeros(8 * n); r[0:8] = _septic_basis(0.0, d); rows.append(r)
-        r = np.zeros(8 * n); r[8 * n - 8:] = _septic_basis(1.0, d); rows.append(r)
+        r = np.zeros(8 * n)
+        r[0:8] = _septic_basis(0.0, d)
+        rows.append(r)
+        r = np.zeros(8 * n)
+        r[8 * n - 8:] = _septic_basis(1.0, d)
+        rows.append(r)
     C = np.array(rows)
     null = np.linalg.svd(C)[2][len(rows):]
     for _ in range(20):

@@ -176,7 +176,8 @@ class DifferentialAllocator:
                    k_wrench=a["k_wrench"],
                    lag_compensation=((params["vehicle.rotor_time_constant"], params["vehicle.tilt_time_constant"])
                                      if a["lag_compensation"] else (0.0, 0.0)),
-                   unwinding_max_force_rate=a["unwinding_max_force_rate"], unwinding_quiet_time=a["unwinding_quiet_time"],
+                   unwinding_max_force_rate=a["unwinding_max_force_rate"],
+                   unwinding_quiet_time=a["unwinding_quiet_time"],
                    feed_forward=a["target_feed_forward"], transit_angle=a["transit_angle"],
                    transit_rate=a["transit_rate"], null_space=a["null_space"])
 

@@ -67,13 +67,13 @@ singularity): the open-loop "physical" flight of any optimum (fasthex_ocp.fly_ph
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from tiltrotor_ros.core.vehicle import Vehicle, check_vector, rot_x, rot_y, rot_z
+from tiltrotor_ros.core.vehicle import Vehicle, rot_x, rot_y, rot_z
 from tiltrotor_ros.errors import NonFiniteError, ParameterError, ShapeError
 
 __all__ = ["FastHexParams", "FastHex", "load_params", "default_params_file", "check_angle",

@@ -764,8 +764,8 @@ def refine(model: FastHex, problem: OcpProblem, guess=None, mesh: RadauMesh | No
         sol = solve(model, problem, mesh, start, ipopt=opts, kinematics=kinematics)
         if (level and sol.converged and start.max_segment_error <= jump_after
                 and sol.energy_J > start.energy_J * (1.0 + jump)):
-            sol.message = (f"left the previous level's optimum ({start.energy_J / 1000:.5f} -> {sol.energy_J / 1000:.5f}"
-                           f" kJ): dropped, the previous level is the answer")
+            sol.message = (f"left the previous level's optimum ({start.energy_J / 1000:.5f} -> "
+                           f"{sol.energy_J / 1000:.5f} kJ): dropped, the previous level is the answer")
             sols.dropped = sol
             if progress:
                 progress(sol)

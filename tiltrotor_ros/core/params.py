@@ -265,7 +265,8 @@ SCHEMA: dict[str, Spec] = {
     "verdict.lost_position_error": _f("a run whose largest position error exceeds this is lost", "m", lo=0.0,
                                       lo_open=True),
     "verdict.lost_outside_flight_volume": Spec(bool, "a run whose vehicle leaves the flight volume is lost"),
-    "verdict.lost_on_failsafe": Spec(bool, "a run with a failsafe episode (the controlled descent of sim/failsafe.py) is lost"),
+    "verdict.lost_on_failsafe": Spec(bool, "a run with a failsafe episode (the controlled descent of "
+                                           "sim/failsafe.py) is lost"),
     "verdict.degraded_position_rmse": _f("position RMSE on any axis above this: degraded", "m", lo=0.0, lo_open=True),
     "verdict.degraded_position_max_error": _f("largest position error above this: degraded", "m", lo=0.0,
                                               lo_open=True),

@@ -215,8 +215,9 @@ def load_trajectory(path) -> Trajectory:
         times.append(float(t))
         points.append(p)
     times = np.asarray(times)
-    traj = Trajectory(name=str(doc.get("name", path.stem)), times=times, coeffs=_spline(times, np.asarray(points), stops),
-                      R_wp=R_wp, phi=np.asarray(phis), source=str(path))
+    traj = Trajectory(name=str(doc.get("name", path.stem)), times=times,
+                      coeffs=_spline(times, np.asarray(points), stops), R_wp=R_wp, phi=np.asarray(phis),
+                      source=str(path))
     # the path between the waypoints must stay inside the volume too
     for t in np.arange(times[0], times[-1], 0.01):
         p = traj.sample(t).p

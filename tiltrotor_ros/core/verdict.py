@@ -83,7 +83,8 @@ def judge(c: Criteria, *, position_rmse_axis, position_max_error, attitude_rmse_
         i = int(np.argmax(axis))
         degraded.append(f"position RMSE {'xyz'[i]} {axis[i] * 1e3:.1f} mm > {c.degraded_position_rmse * 1e3:g} mm")
     if position_max_error > c.degraded_position_max_error and position_max_error <= c.lost_position_error:
-        degraded.append(f"position error {position_max_error * 1e3:.0f} mm > {c.degraded_position_max_error * 1e3:g} mm")
+        degraded.append(f"position error {position_max_error * 1e3:.0f} mm > "
+                        f"{c.degraded_position_max_error * 1e3:g} mm")
     if attitude_rmse_deg > c.degraded_attitude_rmse_deg:
         degraded.append(f"attitude RMSE {attitude_rmse_deg:.2f} deg > {c.degraded_attitude_rmse_deg:g} deg")
     tail = [] if completed else ["the run did not reach its end (judged on what was flown)"]

@@ -98,7 +98,8 @@ class ControllerNode(Node):
             for old in [s for s in self._parts if s < stamp]:
                 del self._parts[old]
             if self._reference_due(stamp):
-                since = self._waiting[3] if self._waiting is not None and self._waiting[0] == stamp else time.monotonic()
+                same = self._waiting is not None and self._waiting[0] == stamp
+                since = self._waiting[3] if same else time.monotonic()
                 self._waiting = (stamp, slot[0], slot[1], since)   # a re-sent tick keeps its first wait time
                 return
             self._tick(stamp, slot[0], slot[1])

@@ -28,8 +28,8 @@ from sensor_msgs.msg import Imu
 
 from tiltrotor_msgs.msg import AccelerationEstimate, EstimatorStatus
 from tiltrotor_ros.core.estimator import Estimator, ImuMeasurement, PoseMeasurement
-from tiltrotor_ros.nodes.common import RELIABLE, TOPICS, ReadyGate, declare_params, load_params, ns_to_stamp, run_node, \
-    stamp_to_ns
+from tiltrotor_ros.nodes.common import (RELIABLE, TOPICS, ReadyGate, declare_params, load_params, ns_to_stamp,
+                                       run_node, stamp_to_ns)
 from tiltrotor_ros.nodes.convert import rot, set_vec, vec
 
 NAME = "estimator"

@@ -12,9 +12,10 @@ lists is matched by the recorder's subscription, the recorder announces itself o
 publishers check their side (graph.await_readers: recorder), and a plant told to await them all
 (graph.await_ready) starts only then, so no first message is lost to discovery. Log and publish times are the sim time
 of the newest /clock (the plant's time; before the first /clock: 0), so a bag replays on the run's own
-timeline (the /clock time is read from its 12 CDR bytes; no message is deserialised). Each channel's metadata carries the publishers' offered QoS profiles. SIGINT/SIGTERM finish
-the file (with the ``rosbag2`` metadata record and a summary that MCAP validators accept, tiltrotor_ros/bag.py)
-and write metadata.yaml; a recorder that is killed leaves the chunks written so far readable, and
+timeline (the /clock time is read from its 12 CDR bytes; no message is deserialised). Each channel's
+metadata carries the publishers' offered QoS profiles. SIGINT/SIGTERM finish the file (with the
+``rosbag2`` metadata record and a summary that MCAP validators accept, tiltrotor_ros/bag.py) and write
+metadata.yaml; a recorder that is killed leaves the chunks written so far readable, and
 ``scripts/bag.sh repair BAG`` rewrites them into a complete bag (docs/bags.md).
 """
 
@@ -80,7 +81,8 @@ class RecorderNode(Node):
         self.create_timer(params["recorder.discovery_period"], self._discover)
         self.create_timer(params["recorder.flush_period"], self.bag.flush)   # what a SIGKILL can lose
         self._discover()
-        self.ready_gate = ReadyGate(self, params["graph.await_readers"], [self._subs[t] for t in wait_for if self._subs[t]])
+        self.ready_gate = ReadyGate(self, params["graph.await_readers"],
+                                    [self._subs[t] for t in wait_for if self._subs[t]])
 
     def _subscribe(self, topic, type_name):
         try:

@@ -173,7 +173,8 @@ class Plant:
         rate = sp["imu_rate"]
         g = lambda k: params[f"sim.imu.{k}"]  # noqa: E731
         self._acc_sd, self._gyr_sd = g("accel_noise_density") * np.sqrt(rate), g("gyro_noise_density") * np.sqrt(rate)
-        self._acc_rw, self._gyr_rw = g("accel_bias_random_walk") / np.sqrt(rate), g("gyro_bias_random_walk") / np.sqrt(rate)
+        self._acc_rw = g("accel_bias_random_walk") / np.sqrt(rate)
+        self._gyr_rw = g("gyro_bias_random_walk") / np.sqrt(rate)
         self.accel_bias = self._imu_rng.normal(0.0, g("accel_bias_initial_std"), 3)
         self.gyro_bias = self._imu_rng.normal(0.0, g("gyro_bias_initial_std"), 3)
         self._pos_sd, self._att_sd = params["sim.mocap.position_std"], params["sim.mocap.attitude_std"]

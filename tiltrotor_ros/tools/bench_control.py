@@ -64,7 +64,8 @@ def main(argv=None) -> int:
         r = measure(kind, args.seconds)
         rows.append(r)
         us = lambda x: f"{x * 1e6:7.1f}us"  # noqa: E731
-        print(f"{kind:10s} {us(r['controller_median_s'])} {us(r['controller_p99_s'])} {us(r['allocator_median_s']):>10s} "
+        print(f"{kind:10s} {us(r['controller_median_s'])} {us(r['controller_p99_s'])} "
+              f"{us(r['allocator_median_s']):>10s} "
               f"{us(r['allocator_p99_s']):>10s} {us(r['iteration_median_s'])} {us(r['iteration_p99_s'])} "
               f"{r['ratio_paper_over_median']:15.1f}x", flush=True)
     return finish(args, rows)

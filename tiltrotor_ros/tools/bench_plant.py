@@ -56,7 +56,8 @@ def main(argv=None) -> int:
     res = {"physics_rate_hz": rate, "sim_seconds": args.sim_seconds,
            "mujoco_steps_per_s": mj, "plant_core_steps_per_s": core, "plant_node_lockstep_steps_per_s": node,
            "plant_node_real_time_factor": rtf,
-           "ratio_core_over_mujoco": core / mj, "ratio_node_over_core": node / core, "ratio_node_over_mujoco": node / mj}
+           "ratio_core_over_mujoco": core / mj, "ratio_node_over_core": node / core,
+           "ratio_node_over_mujoco": node / mj}
     print(f"  ratios: core/MuJoCo {res['ratio_core_over_mujoco']:.3f}, node/core {res['ratio_node_over_core']:.3f}, "
           f"node/MuJoCo {res['ratio_node_over_mujoco']:.4f}")
     return finish(args, res)

@@ -2,7 +2,8 @@
 
     python -m tiltrotor_ros.tools.fasthex singularities [--out DIR]   rank, delta_A, det F; Fig. 3
     python -m tiltrotor_ros.tools.fasthex energy [--case A,B ...]     problem (19), mesh 20 -> 40 -> 60, refined,
-                                                                      --kinematics paper,euler side by side; Fig. 6 (a)-(c)
+                                                                      --kinematics paper,euler side by side;
+                                                                      Fig. 6 (a)-(c)
     python -m tiltrotor_ros.tools.fasthex sweep [--n 40]              alpha in (-90, 90) deg, beta = 0; Fig. 6 (d)-(e)
 
 (scripts/fasthex.sh runs these after setting up the environment.) Each writes JSON and PNG into --out
@@ -128,7 +129,8 @@ def singularities(args) -> int:
           f"case 3.1 alpha = -atan(l / c_f^tau) = {crit['alpha_case31_deg']:.4f} deg (paper -86.5215), "
           f"c_f^tau = 1.7e-2 m: {crit['alpha_case4_cf_tau_0017_deg']:.4f} deg (paper 3.0892)")
     for c in cases:
-        print(f"  case {c['case']:>3}: alpha = {c['alpha_deg']:9.4f} deg, beta = {c['beta_deg']:8.4f} deg: rank {c['rank']}, "
+        print(f"  case {c['case']:>3}: alpha = {c['alpha_deg']:9.4f} deg, beta = {c['beta_deg']:8.4f} deg: "
+              f"rank {c['rank']}, "
               f"delta_A = {c['delta_A']} (paper rank {c['paper_rank']}){'' if c['agrees'] else '  DIFFERS'}")
     print("  beta = 0, delta_A > 0 at alpha = " + ", ".join(f"{p['alpha_deg']:.4f} ({p['delta_A']})"
                                                        for p in singular_points) + " deg")
@@ -703,7 +705,8 @@ def _run_phase(label: str, target, worker_args: list, jsonl: Path, done: dict, n
     for p_ in procs:
         p_.join()
     if errors:
-        print(f"sweep: {len(errors)} worker error(s); finished points are kept, rerun with --out {out}", file=sys.stderr)
+        print(f"sweep: {len(errors)} worker error(s); finished points are kept, rerun with --out {out}",
+              file=sys.stderr)
         return 1
     return 0
 
@@ -919,7 +922,8 @@ def _sweep_summary(model, alphas, done, args, checks=None) -> dict:
                                 alpha_deg=sorted(fly)))
     times = [r["solve_time_s"] for r in rows]
     fig.update(n_points=len(alphas), n_done=len(rows), n_converged=len(conv),
-               not_converged=[dict(alpha_deg=r["alpha_deg"], status=r["status"]) for r in rows if not r.get("converged")],
+               not_converged=[dict(alpha_deg=r["alpha_deg"], status=r["status"])
+                              for r in rows if not r.get("converged")],
                solve_time_s_median=float(np.median(times)) if times else None,
                solve_time_s_max=float(np.max(times)) if times else None)
     return dict(n_collocation=args.n if args.scheme != "radau" else "adaptive", scheme=args.scheme,
@@ -1018,7 +1022,8 @@ def _finite(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="fasthex", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="fasthex", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True, metavar="{singularities,energy,sweep}")
 
     def common(p):
@@ -1045,7 +1050,8 @@ def build_parser() -> argparse.ArgumentParser:
     common(e)
     e.add_argument("--case", type=_parse_case, action="append",
                    help="ALPHA,BETA in deg (repeatable; default: 0,0 and 55,15, the paper's two cases)")
-    e.add_argument("--mesh", type=_mesh, default=[20, 40, 60], help="node counts of the mesh refinement (default 20,40,60)")
+    e.add_argument("--mesh", type=_mesh, default=[20, 40, 60],
+                   help="node counts of the mesh refinement (default 20,40,60)")
     e.add_argument("--scheme", choices=("lg", "lgl"), default="lg",
                    help="collocation of the --mesh levels: lg = Legendre-Gauss nodes (default), lgl = "
                    "Legendre-Gauss-Lobatto")

@@ -132,7 +132,7 @@ def main(argv=None) -> int:
         print(f"fidelity: {exc}", file=sys.stderr)
         return 2
     rows = []
-    for i, name in enumerate(names):
+    for name in names:
         for c in controllers:
             rows.append(fly_one(params, name, c))
             print(f"[{len(rows)}/{len(names) * len(controllers)}] " + _line(rows[-1]), flush=True)

@@ -358,7 +358,8 @@ def main(argv=None) -> int:
     except GraphStopped as stop:
         print(f"fly: {stop}", file=sys.stderr)
         return exit_code(stop)
-    print(f"done: {res['sim_time_s']:.2f} s sim in {res['wall_time_s']:.2f} s wall (RTF {res['real_time_factor']:.2f}), "
+    print(f"done: {res['sim_time_s']:.2f} s sim in {res['wall_time_s']:.2f} s wall "
+          f"(RTF {res['real_time_factor']:.2f}), "
           f"max position error {res['position_max_error_m'] * 1e3:.2f} mm")
     if args.out:
         write_json(args.out / "summary.json", res)

@@ -334,7 +334,8 @@ def report(s: dict) -> str:
             f"{'done' if s['completed'] else 'stopped early'}: {s['trajectory']} with {s['controller']}: "
             f"{s['sim_time_s']:.2f} s sim in {s['wall_time_s']:.1f} s (RTF {s['real_time_factor']:.2f}); position "
             f"RMSE {np.linalg.norm(list(s['position_rmse_m'].values())) * 1e3:.1f} mm, max "
-            f"{s['position_max_error_m'] * 1e3:.1f} mm; attitude max {np.rad2deg(s['attitude_max_error_rad']):.2f} deg; "
+            f"{s['position_max_error_m'] * 1e3:.1f} mm; attitude max "
+            f"{np.rad2deg(s['attitude_max_error_rad']):.2f} deg; "
             f"eta_f {s['eta_f_mean']:.3f}; output in {s['out']}")
     else:
         lines.append(f"nothing was flown; output in {s['out']}")

@@ -332,7 +332,8 @@ def cmd_compare(args) -> int:
     ra = lambda m, q: m[q] / ref[q] if ref[q] else float("nan")  # noqa: E731
     for k in ("b", "c", "d"):
         m = allm[k]
-        got = {"inertia": [m["mass_kg"] / ref["mass_kg"]] + [x / y for x, y in zip(m["inertia_kgm2"], ref["inertia_kgm2"])],
+        got = {"inertia": [m["mass_kg"] / ref["mass_kg"]]
+               + [x / y for x, y in zip(m["inertia_kgm2"], ref["inertia_kgm2"])],
                "force": [ra(m, "f_min_N"), ra(m, "f_max_N"), ra(m, "f_vol_N3")],
                "torque": [ra(m, "tau_min_Nm"), ra(m, "tau_max_Nm"), ra(m, "tau_vol_Nm3")],
                "eta_f": [ra(m, "eta_f_hover_min"), ra(m, "eta_f_hover_max")]}
@@ -367,7 +368,8 @@ def main(argv=None) -> int:
         p.add_argument("--c-f", type=float, default=3.86e-4, help="thrust coefficient per group, N/(rad/s)^2")
         p.add_argument("--w-min", type=float, default=0.0, help="rad/s")
         p.add_argument("--w-max", type=float, default=250.0, help="rad/s")
-        p.add_argument("--hover-mass", type=float, help="hover force of the torque envelope, kg (default: the mass model's)")
+        p.add_argument("--hover-mass", type=float,
+                       help="hover force of the torque envelope, kg (default: the mass model's)")
         p.add_argument("--step", type=float, default=step, help="direction grid step (0.1: 7490 directions)")
         p.add_argument("--out", type=Path, help="output directory")
 
@@ -392,7 +394,8 @@ def main(argv=None) -> int:
     p.add_argument("--c-tilt-deg", type=float, default=35.0, help="tilt of design c)'s rotors about their arms, deg")
     args = ap.parse_args(argv)
     try:
-        return {"evaluate": cmd_evaluate, "optimize": cmd_optimize, "sweep": cmd_sweep, "compare": cmd_compare}[args.cmd](args)
+        commands = {"evaluate": cmd_evaluate, "optimize": cmd_optimize, "sweep": cmd_sweep, "compare": cmd_compare}
+        return commands[args.cmd](args)
     except ValueError as exc:            # bad morphology input (ShapeError and NonFiniteError are ValueErrors)
         print(f"morphology: {exc}", file=sys.stderr)
         return 2

@@ -18,12 +18,14 @@ run's own arguments (run.json beside the bag; --params-file adds files, e.g. oth
 waits for the answer of the last live node of the chain before the next. The live outputs are compared
 with the recorded ones stamp by stamp: identical messages (every field equal; byte-identical ones are
 counted too: CDR alignment padding is not initialised, so equal messages can differ there) and the
-largest difference of each numeric field; DIR (default <run>/replay_<date-time>/) gets compare.json, replay.png and bag/ (the live
-outputs and the replayed inputs). With --check the exit code is 1 unless every output is identical.
+largest difference of each numeric field; DIR (default <run>/replay_<date-time>/) gets compare.json,
+replay.png and bag/ (the live outputs and the replayed inputs). With --check the exit code is 1 unless
+every output is identical.
 
 A missing file, a file that is not MCAP or not a ROS 2 (cdr) bag, and a bag without the topics a mode
 needs are refused with the reason (exit 2); a truncated bag (a killed recorder) replays what its
-complete chunks hold (with --nuc: the ticks whose recorded answers it still holds), and says so. Exit codes: 0 done, 1 not completed (or --check failed), 2 bad input.
+complete chunks hold (with --nuc: the ticks whose recorded answers it still holds), and says so. Exit
+codes: 0 done, 1 not completed (or --check failed), 2 bad input.
 """
 
 from __future__ import annotations
@@ -170,7 +172,8 @@ def play(rec: Recording, rate=1.0, topics=None, wait=1.0, await_ready=(), progre
     ``await_ready`` announced themselves on /graph/ready (nodes/common.py ReadyGate)."""
     chosen = [t for t in rec.types if t not in SKIP and (topics is None or t in topics)]
     if topics is not None and (unknown := sorted(set(topics) - set(rec.types))):
-        raise ReplayError(f"{rec.path}: no topic {', '.join(unknown)} in the bag; it holds {', '.join(sorted(rec.types))}")
+        raise ReplayError(f"{rec.path}: no topic {', '.join(unknown)} in the bag; it holds "
+                          f"{', '.join(sorted(rec.types))}")
     rclpy, ctx, node, ex = _init("replay")
     try:
         from tiltrotor_ros.nodes.common import ReadyGate
@@ -201,7 +204,8 @@ def play(rec: Recording, rate=1.0, topics=None, wait=1.0, await_ready=(), progre
                     ex.spin_once(timeout_sec=min(left, 0.05))
             pubs[topic].publish(data)
             if progress and time.monotonic() > next_report:
-                print(f"  replay t = {(t - t0) * 1e-9:6.2f} / {(msgs[-1][0] - t0) * 1e-9:.2f} s ({i}/{len(msgs)} messages)",
+                print(f"  replay t = {(t - t0) * 1e-9:6.2f} / {(msgs[-1][0] - t0) * 1e-9:.2f} s "
+                      f"({i}/{len(msgs)} messages)",
                       flush=True)
                 next_report += 2.0
         ex.spin_once(timeout_sec=0.2)
@@ -392,7 +396,7 @@ def replay_nuc(rec: Recording, nodes=CHAIN, out: Path | None = None, params_file
         next_report = time.monotonic() + 2.0
         resent = 0
         recorded_answer = _recorded_first(rec, answer)
-        for k, (s, msgs) in enumerate(ticks):
+        for s, msgs in ticks:
             sent = time.monotonic()
             last_progress = sent
             for topic, data in msgs:

@@ -35,7 +35,8 @@ def main(argv=None) -> int:
         rows.append(row)
         print(f"{kind:5s} hover: {hover_pos * 1e3:.3f} mm, {hover_att:.4f} deg | 1 m step: overshoot "
               f"{row['step_overshoot_m'] * 1e2:.1f} cm, settles (2 cm) at {settle:.2f} s, final error "
-              f"{row['step_final_error_m'] * 1e3:.2f} mm, max attitude error {row['step_max_attitude_error_deg']:.2f} deg",
+              f"{row['step_final_error_m'] * 1e3:.2f} mm, max attitude error "
+              f"{row['step_max_attitude_error_deg']:.2f} deg",
               flush=True)
     return finish(args, rows)
 
