@@ -63,6 +63,32 @@ def test_installed_into_the_venv_prefix():
     assert Path(sys.prefix) in share.parents
 
 
+def test_every_node_and_tool_is_a_console_script():
+    """Each node and each command-line tool is an entry point (``ros2 run tiltrotor_ros <name>`` style; the
+    scripts run the same main()); the editable install put every one into lib/tiltrotor_ros/, and a tool
+    started that way refuses bad input like its script does."""
+    import importlib
+    import subprocess
+
+    tree = ast.parse((ROOT / "setup.py").read_text())
+    (scripts,) = [ast.literal_eval(kw.value)["console_scripts"] for n in ast.walk(tree) if isinstance(n, ast.Call)
+                  for kw in n.keywords if kw.arg == "entry_points"]
+    entries = dict(e.replace(" ", "").split("=") for e in scripts)
+    modules = {target.split(":")[0] for target in entries.values()}
+    on_disk = {f"tiltrotor_ros.nodes.{f.stem}" for f in (ROOT / "tiltrotor_ros" / "nodes").glob("*.py")
+               if "def main(" in f.read_text()}
+    on_disk |= {f"tiltrotor_ros.tools.{f.stem}" for f in (ROOT / "tiltrotor_ros" / "tools").glob("*.py")
+                if "\ndef main(" in f.read_text()}
+    assert on_disk - {"tiltrotor_ros.nodes.trivial"} <= modules, on_disk - modules
+    for name, target in entries.items():
+        module, func = target.split(":")
+        assert callable(getattr(importlib.import_module(module), func)), target
+        assert (Path(sys.prefix) / "lib" / "tiltrotor_ros" / name).is_file(), name
+    r = subprocess.run([str(Path(sys.prefix) / "lib" / "tiltrotor_ros" / "mission"), "--seed", "-1"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--seed -1" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_msg_package_is_a_rosidl_interface_package():
     pkg = parse_package(str(ROOT / "msg_defs" / "package.xml"))
     assert pkg.package_format == 3 and pkg.name == "tiltrotor_msgs"
