@@ -68,9 +68,11 @@ class _Interrupted(BaseException):
 
 
 class Interruptions:
-    """SIGINT and SIGTERM for a supervisor: while ``armed``, the first one raises inside the run (which then
-    stops every node in order); any other (a second Ctrl-C while the bag is being finished, or one while
-    the summary is written) is only noted and said, so nothing is cut short. ``signals`` lists them."""
+    """SIGINT and SIGTERM for a supervisor. The handler only notes the signal (``signals``): raising from it
+    could land inside rclpy's C++ calls, which turn it into an unrelated error. While ``armed`` the run
+    polls :meth:`check`, which raises for the first one, and then stops every node in order; any later one
+    (a second Ctrl-C while the bag is being finished, or one while the summary is written) is said and
+    ignored, so nothing is cut short."""
 
     def __init__(self, name="run"):
         self.name = name
@@ -89,16 +91,22 @@ class Interruptions:
             signal.signal(s, h)
         return False
 
+    def check(self) -> None:
+        """Raise for the first signal if the run is armed (called from the run's own loop)."""
+        if self.armed and self.signals:
+            self.armed = False
+            raise _Interrupted(self.signals[0])
+
     def _handle(self, signum, frame):
         self.signals.append(signum)
-        if self.armed:
-            self.armed = False
-            raise _Interrupted(signum)
+        if self.armed and len(self.signals) == 1:
+            return                     # the run's loop sees it within one spin
         what = {"before": "the run stops as soon as its graph is set up",
                 "stopping": "already stopping every node; the bag and the summary are finished first",
                 "after": "the flight has ended; the summary and plots are finished first"}[self.stage]
-        print(f"{self.name}: {signal.Signals(signum).name}: {what} (kill -9 {os.getpid()} abandons them)",
-              file=sys.stderr, flush=True)
+        # os.write, not print: a handler may run while the main thread is inside print()
+        os.write(2, f"{self.name}: {signal.Signals(signum).name}: {what} (kill -9 {os.getpid()} abandons "
+                    "them)\n".encode())
 
 
 def _orphan_guard():
@@ -211,10 +219,10 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
     truth = msgs["/sim/ground_truth"]
     try:
         intr.armed = True
-        if intr.signals:                                   # one came before the graph started
-            raise _Interrupted(intr.signals[0])
+        intr.check()                                       # one that came before the graph started
         for n, a in nodes.items():
             procs_by_name[n] = start(n, a)
+            intr.check()
         # the plant's first tick waits until every node announced itself ready (the start-up handshake)
         procs_by_name["plant"] = start(
             "plant", ["-p", f"sim.duration:={duration}", "-p", f"sim.lockstep_min_subscribers:={min_subscribers}",
@@ -236,6 +244,7 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
             return stamp_to_ns(truth[-1].header.stamp) * 1e-9 if truth else 0.0
 
         while plant.poll() is None:
+            intr.check()
             if cpu is not None and truth and "start" not in cpu:
                 cpu["start"] = {}
                 sample_cpu(cpu["start"])                   # the first tick: start-up is behind every node
@@ -263,6 +272,7 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
         if stop is None:
             end = time.monotonic() + 0.5
             while time.monotonic() < end:
+                intr.check()
                 ex.spin_once(timeout_sec=0.05)
             if cpu is not None:
                 sample_cpu(cpu.setdefault("end", {}))    # the plant has ended: its last sample stays
