@@ -31,7 +31,6 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -237,18 +236,6 @@ class PlantNode(Node):
         self._apply(self._latest)
         return True
 
-    def _flush(self, timeout=2.0) -> None:
-        """Wait (up to ``timeout`` s in all) until every subscriber acknowledged what this plant published:
-        a process that exits right after its last publish can otherwise lose it (seen under load: the final
-        /sim/plant_status never reached the run's listener)."""
-        end = time.monotonic() + timeout
-        for pub in (self.pub_status, self.pub_failsafe, self.pub_truth, self.pub_state, self.pub_clock):
-            left = end - time.monotonic()
-            if left <= 0 or not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-                self.get_logger().warn(f"{pub.topic_name}: not every subscriber acknowledged the last messages "
-                                       f"within {timeout:g} s")
-                return
-
     def _publish_failsafe_events(self) -> None:
         """Publish and log the failsafe changes since the last call (sim/plant.py FailsafeEvent)."""
         for e in self.plant.failsafe_events[self._events_sent:]:
@@ -304,7 +291,6 @@ class PlantNode(Node):
             self.fault = str(exc)
             self.get_logger().error(f"{exc}; stopping the plant (exit 3)")
             self.publish_status()
-            self._flush()
             return 3
         except Exception:
             # SIGINT/SIGTERM shut the context down between a check and a publish: an interrupted run, not
@@ -315,7 +301,6 @@ class PlantNode(Node):
             print(f"[plant] interrupted at t = {self.plant.t:.3f} s", file=sys.stderr, flush=True)
             return 0
         self.publish_status()
-        self._flush()
         c = self.plant.counters
         self.get_logger().info(f"plant done at t = {self.plant.t:.3f} s: {c.commands_accepted} commands, "
                                f"{c.commands_rejected} rejected, {c.commands_overridden} overridden by the failsafe, "
