@@ -79,8 +79,11 @@ def test_lockstep_run_rates_and_determinism(procs):
         assert len(common) == (40 if "pose" in topic else 201)
         assert all(x[s] == y[s] for s in common)
         assert all(x[s] != z[s] for s in common)
+    # every tick's command accepted, none rejected: the plant's closing line (its last status, published just
+    # before the process exits, can be lost under load and then lags a tick)
+    assert "plant done at t = 2.000 s: 201 commands, 0 rejected" in procs.log("plant_a")
     status = a["/sim/plant_status"][-1]
-    assert status.commands_accepted == 201 and status.commands_rejected == 0 and status.failsafe == "off"
+    assert status.commands_accepted >= 200 and status.commands_rejected == 0 and status.failsafe == "off"
 
 
 class ScriptedCommander:
