@@ -66,8 +66,9 @@ def test_estimator_node_drops_bad_messages_and_reports_coasting(procs):
 
 
 def test_lockstep_estimator_answers_a_resent_tick_with_the_same_answer(procs):
-    """The plant sends a tick again when its answer is late: the estimator repeats its answer without
-    feeding the copy to the filter (no 'duplicate' drop counted), so later outputs are unchanged."""
+    """The plant sends a tick again when its answer is late, with the pose due at it: the estimator repeats
+    its answer without feeding either copy to the filter (no 'duplicate' drop, no extra pose counted), so
+    later outputs are unchanged."""
     listener = Listener({"/nuc/odometry": Odometry, "/nuc/estimator_status": EstimatorStatus})
     imu_pub = listener.node.create_publisher(Imu, "/pixhawk/imu", RELIABLE)
     pose_pub = listener.node.create_publisher(PoseStamped, "/vicon/omav/pose", RELIABLE)
@@ -92,14 +93,17 @@ def test_lockstep_estimator_answers_a_resent_tick_with_the_same_answer(procs):
             n = len(listener.msgs["/nuc/estimator_status"])
             listener.spin_until(lambda: len(listener.msgs["/nuc/estimator_status"]) > n, 30.0, f"the answer to {k}")
 
-        for k in range(20):
+        for k in range(18):
             tick(k)
-        tick(19)                                        # sent again
-        tick(20)
+        tick(17)                                        # sent again, with the pose measured at 150 ms
+        for k in range(18, 21):
+            tick(k)
     finally:
         listener.close()
     status = listener.msgs["/nuc/estimator_status"]
     odo = listener.msgs["/nuc/odometry"]
-    assert len(status) == 22 and status[-2] == status[-3]           # the same answer, counters included
-    assert odo[-2] == odo[-3] and odo[-1].header.stamp.nanosec == 200_000_000
+    assert len(status) == 22 and status[18] == status[17]           # the same answer, counters included
+    again = [m for m in odo if m.header.stamp.nanosec == 170_000_000]
+    assert len(again) == 2 and again[0] == again[1] and odo[-1].header.stamp.nanosec == 200_000_000
     assert status[-1].messages_dropped_invalid == 0 and status[-1].imu_received == 21
+    assert status[-1].mocap_received == 4                           # poses at 0, 50, 100, 150 ms, each once

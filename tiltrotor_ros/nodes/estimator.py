@@ -74,6 +74,8 @@ class EstimatorNode(Node):
     # ------------------------------------------------------------------ inputs
     def _on_pose(self, msg: PoseStamped):
         stamp = stamp_to_ns(msg.header.stamp)
+        if self.lockstep and stamp in self._poses_seen:
+            return          # the same pose again (the plant re-sent its tick): not new data, not counted
         try:
             R = rot(msg.pose.orientation)
         except ValueError:
