@@ -121,6 +121,15 @@ def _orphan_guard():
         pass
 
 
+def _signal_session(p, sig) -> None:
+    """``sig`` to a node and to whatever it started (its own session: _orphan_guard), e.g. the library probe
+    a Python import runs in a child; a probe left behind prints a BrokenPipeError traceback."""
+    try:
+        os.killpg(p.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
 def _stop_in_order(procs: dict, recorder: str | None = "recorder", patience=(10.0, 10.0, 30.0)) -> list[str]:
     """SIGTERM to the plant, then to every other node but the recorder, then to the recorder (so it records
     what the others sent while stopping, and finishes its bag); each group gets ``patience`` s, then
@@ -132,7 +141,7 @@ def _stop_in_order(procs: dict, recorder: str | None = "recorder", patience=(10.
     for group, wait in zip(groups, patience):
         live = [procs[n] for n in group if n in procs and procs[n].poll() is None]
         for p in live:
-            p.send_signal(signal.SIGTERM)
+            _signal_session(p, signal.SIGTERM)
         for sig, t in ((signal.SIGKILL, wait), (None, 10.0)):
             end = time.monotonic() + t
             for p in live:
@@ -150,7 +159,7 @@ def _stop_in_order(procs: dict, recorder: str | None = "recorder", patience=(10.
                 p.send_signal(signal.SIGUSR1)              # faulthandler (nodes/common.py run_node)
             time.sleep(0.5)
             for p in live:
-                p.send_signal(sig)
+                _signal_session(p, sig)
             killed += names
     return killed
 
