@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.core.verdict import failsafe_episodes
+from tiltrotor_ros.errors import ParameterError
 from tiltrotor_ros.sim.failsafe import actuator_targets, descent_wrench
 from tiltrotor_ros.sim.plant import Plant
 
@@ -141,3 +142,15 @@ def test_the_geofence_starts_the_failsafe_and_it_is_latched(base):
     eps = failsafe_episodes(plant.failsafe_events)
     assert len(eps) == 1 and eps[0]["start_s"] == pytest.approx(e.t) and eps[0]["end_s"] is None
     assert eps[0]["cause"] == e.cause
+
+
+@pytest.mark.parametrize("overrides, key", [
+    ({"sim.geofence_min": [1.0, -2.0, 0.0], "sim.geofence_max": [1.0, 2.0, 3.0]}, "sim.geofence_min"),
+    ({"sim.initial.position": [0.0, 2.5, 1.0]}, "sim.initial.position"),
+])
+def test_a_geofence_that_cannot_hold_the_start_is_refused(base, overrides, key):
+    """An empty flight volume, or a start outside it, is a parameter error naming the key (the run would
+    otherwise be in failsafe from its first tick)."""
+    with pytest.raises(ParameterError) as err:
+        Plant(base.with_overrides(overrides))
+    assert err.value.key == key

@@ -42,11 +42,14 @@ def _septic_basis(tau, d):
     return row
 
 
+# coefficients of the 7th-order rest-to-rest profile s(t) = 35 t^4 - 84 t^5 + 70 t^6 - 20 t^7, t in [0, 1]
+_REST_TO_REST = np.array([0, 0, 0, 0, 35.0, -84.0, 70.0, -20.0])
+
+
 def _rest_to_rest(tau):
-    """s, s', s'', s''' of the 7th-order rest-to-rest profile 35 t^4 - 84 t^5 + 70 t^6 - 20 t^7."""
+    """s, s', s'', s''' of the rest-to-rest profile at normalised time tau (clipped to [0, 1])."""
     t = np.clip(tau, 0.0, 1.0)
-    c = np.array([0, 0, 0, 0, 35.0, -84.0, 70.0, -20.0])
-    return [float(_septic_basis(t, d) @ c) for d in range(4)]
+    return [float(_septic_basis(t, d) @ _REST_TO_REST) for d in range(4)]
 
 
 @dataclass(frozen=True)
@@ -243,8 +246,7 @@ def body_wrenches(traj: Trajectory, vehicle, per_segment: int = 400) -> tuple[np
     g = np.array([0.0, 0.0, -vehicle.gravity])
     tau = np.linspace(0.0, 1.0, per_segment + 1)
     basis = [np.array([_septic_basis(x, d) for x in tau]) for d in range(3)]          # (n, 8) each
-    c = np.array([0, 0, 0, 0, 35.0, -84.0, 70.0, -20.0])
-    prof = [b @ c for b in basis]                                                    # s, s', s''
+    prof = [b @ _REST_TO_REST for b in basis]                                                    # s, s', s''
     ts, out = [], []
     for k in range(len(traj.times) - 1):
         T = traj.times[k + 1] - traj.times[k]
@@ -285,3 +287,4 @@ def check_feasible(traj: Trajectory, vehicle, max_fraction: float = 1.0, per_seg
             f"{limit:.0f} ({max_fraction:g} of the limit {vehicle.w_max:g}, trajectory.max_rotor_speed_fraction; "
             f"the rest is the controller's headroom); slow it down", file=traj.source)
     return w
+

@@ -208,15 +208,17 @@ class Vehicle:
         """
         w = check_vector(wrench, 6, "wrench")
         u = (self._A_pinv @ w).reshape(self.n_arms, 2)
-        alpha = np.arctan2(u[:, 0], u[:, 1])
-        omega_sq_group = np.hypot(u[:, 0], u[:, 1])
-        omega = np.sqrt(omega_sq_group / self.rotors_per_arm)[self.arm_rotor]
-        return omega, alpha
+        return self._group_speeds(u), np.arctan2(u[:, 0], u[:, 1])
 
     def allocate_speeds(self, wrenches) -> np.ndarray:
         """The rotor speeds of :meth:`allocate` for many wrenches at once: (N, 6) -> (N, kn) rad/s."""
         u = (np.asarray(wrenches, dtype=float) @ self._A_pinv.T).reshape(-1, self.n_arms, 2)
-        return np.sqrt(np.hypot(u[..., 0], u[..., 1]) / self.rotors_per_arm)[:, self.arm_rotor]
+        return self._group_speeds(u)
+
+    def _group_speeds(self, u) -> np.ndarray:
+        """Rotor speeds (..., kn) rad/s of group vectors u (..., n, 2) = (lateral, vertical), rad^2/s^2:
+        each group's |u| is shared equally by its k rotors."""
+        return np.sqrt(np.hypot(u[..., 0], u[..., 1]) / self.rotors_per_arm)[..., self.arm_rotor]
 
     def hover(self, R_WB=None):
         """(omega, alpha) of the pseudo-inverse allocation that cancels gravity at attitude R_WB (3x3)."""

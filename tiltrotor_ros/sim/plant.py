@@ -47,7 +47,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.errors import TiltrotorError
+from tiltrotor_ros.errors import ParameterError, TiltrotorError
 from tiltrotor_ros.sim.failsafe import actuator_targets, descent_wrench
 from tiltrotor_ros.sim.model import ROTOR_NAMES, TILT_NAMES, build_mjcf
 
@@ -161,10 +161,13 @@ class Plant:
         self.command_timeout_ns = int(round(params["sim.command_timeout"] * 1e9))
         self.geofence = (np.array(params["sim.geofence_min"]), np.array(params["sim.geofence_max"]))
         if np.any(self.geofence[0] >= self.geofence[1]):
-            from tiltrotor_ros.errors import ParameterError
-
-            raise ParameterError(f"the geofence is empty: min {list(self.geofence[0])} is not below max "
-                                 f"{list(self.geofence[1])} on every axis", key="sim.geofence_min")
+            raise ParameterError(f"the geofence is empty: min {self.geofence[0].tolist()} is not below max "
+                                 f"{self.geofence[1].tolist()} on every axis", key="sim.geofence_min")
+        p0 = np.asarray(params["sim.initial.position"], dtype=float)
+        if np.any(p0 < self.geofence[0]) or np.any(p0 > self.geofence[1]):
+            raise ParameterError(f"the initial position {p0.tolist()} m is outside the geofence "
+                                 f"{self.geofence[0].tolist()} .. {self.geofence[1].tolist()} m: move it inside or "
+                                 "widen sim.geofence_min/max", key="sim.initial.position")
         self._floor = m.geom("floor").id
         self.failsafe_events: list[FailsafeEvent] = []
         # noise
