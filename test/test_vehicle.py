@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.core.vehicle import Vehicle
+from tiltrotor_ros.core.vehicle import Vehicle, check_vector, cross
 from tiltrotor_ros.errors import NonFiniteError, ShapeError
 
 
@@ -196,3 +196,17 @@ def test_bad_construction_is_refused():
         Vehicle(**{**good, "mass": -1.0})
     with pytest.raises(ShapeError, match="at least one arm"):
         Vehicle(**{**good, "arm_angles": [], "arm_inclinations": [], "spin": []})
+
+
+def test_cross_is_numpys_cross_to_the_bit_and_check_vector_survives_an_overflowing_sum():
+    rng = np.random.default_rng(3)
+    for scale in (1e-9, 1.0, 1e6):
+        for a, b in zip(rng.normal(0, scale, (500, 3)), rng.normal(0, scale, (500, 3))):
+            assert cross(a, b).tobytes() == np.cross(a, b).tobytes()
+    assert cross([1, 0, 0], (0.0, 1.0, 0.0)).tolist() == [0.0, 0.0, 1.0]
+    huge = [1e308, 1e308, -1e308]                      # finite, but the sum overflows to inf
+    assert check_vector(huge, 3, "huge").tolist() == huge
+    with pytest.raises(NonFiniteError, match="index 1"):
+        check_vector([1e308, np.nan, 1e308], 3, "v")
+    with pytest.raises(NonFiniteError, match="index 2"):
+        check_vector([0.0, 1.0, -np.inf], 3, "v")

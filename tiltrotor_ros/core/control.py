@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
-from tiltrotor_ros.core.vehicle import check_vector
+from tiltrotor_ros.core.vehicle import check_vector, cross
 from tiltrotor_ros.errors import NonFiniteError
 
 __all__ = ["State", "Reference", "JerkCommand", "LQRI", "PID", "lqri_model", "attitude_error", "make_controller"]
@@ -144,7 +144,7 @@ class _Base:
         e_R = attitude_error(R, r.R)
         w_d, p_d = R.T @ r.omega, R.T @ r.psi
         e_w = s.omega - w_d
-        e_psi = s.psi + np.cross(s.omega, w_d) - p_d
+        e_psi = s.psi + cross(s.omega, w_d) - p_d
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         self._t = t
         # integrate, then clamp (anti-windup: the integral state never exceeds its bound)
@@ -156,10 +156,10 @@ class _Base:
     def wrench_rate(self, s: State, j_cmd_W, psi_dot):
         R = s.R
         f_B = self.m * R.T @ (s.a - self.g_W)
-        f_rate = self.m * R.T @ j_cmd_W - np.cross(s.omega, f_B)
+        f_rate = self.m * R.T @ j_cmd_W - cross(s.omega, f_B)
         Jw, Jpsi = self.J @ s.omega, self.J @ s.psi
-        tau_rate = self.J @ psi_dot + np.cross(s.psi, Jw) + np.cross(s.omega, Jpsi) + np.cross(self.r_com, f_rate)
-        zeta_B = psi_dot + np.cross(s.omega, s.psi)
+        tau_rate = self.J @ psi_dot + cross(s.psi, Jw) + cross(s.omega, Jpsi) + cross(self.r_com, f_rate)
+        zeta_B = psi_dot + cross(s.omega, s.psi)
         return R.T @ j_cmd_W, zeta_B, f_rate, tau_rate
 
     def _check(self, s, r):
@@ -206,8 +206,8 @@ class LQRI(_Base):
         j_cmd = r.j + u[:3]
         R = s.R
         w_d, p_d = R.T @ r.omega, R.T @ r.psi
-        psi_dot = (u[3:] - np.cross(s.psi, w_d) + np.cross(s.omega, np.cross(s.omega, w_d))
-                   - 2.0 * np.cross(s.omega, p_d) + R.T @ r.zeta)
+        psi_dot = (u[3:] - cross(s.psi, w_d) + cross(s.omega, cross(s.omega, w_d))
+                   - 2.0 * cross(s.omega, p_d) + R.T @ r.zeta)
         jb, zb, fr, tr = self.wrench_rate(s, j_cmd, psi_dot)
         return JerkCommand(jb, zb, fr, tr, e)
 

@@ -31,13 +31,14 @@ Matrices
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from tiltrotor_ros.errors import NonFiniteError, ShapeError
 
-__all__ = ["Vehicle", "check_vector", "rot_x", "rot_y", "rot_z", "skew"]
+__all__ = ["Vehicle", "check_vector", "cross", "rot_x", "rot_y", "rot_z", "skew"]
 
 
 def check_vector(x, size: int, name: str) -> np.ndarray:
@@ -45,9 +46,19 @@ def check_vector(x, size: int, name: str) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.shape != (size,):
         raise ShapeError(f"{name} must have shape ({size},), got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
+    # NaN and Inf carry through a sum, so a finite sum means finite entries (one call instead of two; a
+    # sum that overflows falls through to the exact test)
+    if not math.isfinite(a.sum()) and not np.all(np.isfinite(a)):
         raise NonFiniteError(f"{name} contains NaN or Inf at index {int(np.flatnonzero(~np.isfinite(a))[0])}")
     return a
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors (float64 arrays or sequences): the products and differences np.cross computes, in the same
+    order (so the same bits), without its axis handling, which costs it ~30 us a call here."""
+    a0, a1, a2 = a.tolist() if isinstance(a, np.ndarray) else map(float, a)
+    b0, b1, b2 = b.tolist() if isinstance(b, np.ndarray) else map(float, b)
+    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
 
 
 def rot_x(a: float) -> np.ndarray:
