@@ -13,7 +13,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/params", sorted(glob("params/*.yaml"))),
+        ("share/" + package_name + "/params", sorted(glob("params/*.yaml") + glob("params/*.xml"))),
         ("share/" + package_name + "/params/trajectories", sorted(glob("params/trajectories/*.yaml"))),
         ("share/" + package_name + "/params/fasthex", sorted(glob("params/fasthex/*.yaml"))),
     ],

@@ -8,4 +8,7 @@
     graph:
       await_readers: ""                # e.g. "recorder" (scripts/run.sh sets it): every topic this node
                                        # publishes must be matched by that node's subscription.
+      peers: ""                        # e.g. "plant,estimator,controller,allocator,trajectory": the
+                                       # consumers among them of each topic a node publishes must have
+                                       # matched it before the node announces itself (nodes/common.py).
       await_ready: ""                  # plant only: e.g. "recorder,estimator,controller,allocator,trajectory".

@@ -23,15 +23,15 @@ def test_trivial_graph_answers_every_tick_and_records_every_topic(tmp_path):
                         modules={n: ["tiltrotor_ros.nodes.trivial", n] for n in TRIVIAL}, cpu=cpu)
     status = msgs["/sim/plant_status"][-1]
     assert msgs["plant_exit_code"] == 0 and status.header.stamp.sec == 2
-    # every tick 0..2 s answered through the chain, once per stamp (the recorder holds every command: the
-    # allocator is stopped only after the plant). The plant's own last status can lag a tick: under load its
-    # final one, published just before the process exits, was seen lost once (200 of 201)
+    # every tick 0..2 s answered through the chain, once (the recorder holds every command: the allocator is
+    # stopped only after the plant); the plant's final status reached this listener (it waits for the
+    # acknowledgements before it exits)
     with AnyReader([tmp_path / "run" / "bag"]) as reader:
         conns = [c for c in reader.connections if c.topic == "/pixhawk/actuator_command"]
-        stamps = {(m.header.stamp.sec, m.header.stamp.nanosec)
-                  for m in (reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns))}
-    assert stamps == {divmod(k * 10_000_000, 1_000_000_000) for k in range(201)}
-    assert status.commands_accepted >= 200
+        stamps = [(m.header.stamp.sec, m.header.stamp.nanosec)
+                  for m in (reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns))]
+    assert stamps == [divmod(k * 10_000_000, 1_000_000_000) for k in range(201)]
+    assert status.commands_accepted == 201
     meta = yaml.safe_load((tmp_path / "run" / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
     for topic in TOPICS.values():

@@ -36,12 +36,12 @@ class Job:
     """The main job in a process group of its own (like a terminal's foreground job); stdout is read
     line by line so a test can wait for the flight to be under way."""
 
-    def __init__(self, tmp_path):
+    def __init__(self, tmp_path, *args):
         wp = tmp_path / "hop.yaml"
         wp.write_text(yaml.safe_dump(HOP))
         self.out = tmp_path / "run"
         self.p = subprocess.Popen([sys.executable, "-m", "tiltrotor_ros.tools.mission", "--trajectory", str(wp),
-                                   "--out", str(self.out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                   "--out", str(self.out), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                   text=True, start_new_session=True)
         self.lines: list[str] = []
         self.flying = threading.Event()
@@ -72,7 +72,8 @@ class Job:
                 cmd = (d / "cmdline").read_bytes().split(b"\0")
             except (OSError, ValueError, IndexError):
                 continue
-            if ppid == self.p.pid and f"tiltrotor_ros.nodes.{name}".encode() in cmd:
+            module = "tiltrotor_ros.graph.compose" if name == "nuc" else f"tiltrotor_ros.nodes.{name}"
+            if ppid == self.p.pid and module.encode() in cmd:
                 return int(d.name)
         raise AssertionError(f"no {name} process of this job")
 
@@ -148,12 +149,15 @@ def test_sigterm_to_the_job_as_timeout_sends_it(tmp_path):
     assert s["stopped"]["signal"] == "SIGTERM"
 
 
-def test_a_node_that_dies_is_named_and_the_rest_is_kept(tmp_path):
-    job = Job(tmp_path)
+@pytest.mark.parametrize("layout, victim", [("per-node", "controller"), ("one", "nuc")])
+def test_a_node_that_dies_is_named_and_the_rest_is_kept(tmp_path, layout, victim):
+    """A node process killed: in the per-node layout the controller; in the default one the NUC process."""
+    job = Job(tmp_path, "--nuc-process", layout)
     delay = job.in_flight()
-    os.kill(job.node_pid("controller"), signal.SIGKILL)
-    s = _check(job, 1, f"controller SIGKILLed {delay:.2f} s into the flight", node="controller")
-    assert s["stopped"]["kind"] == "node_died" and "controller was killed by SIGKILL" in s["stopped"]["reason"]
+    os.kill(job.node_pid(victim), signal.SIGKILL)
+    s = _check(job, 1, f"{victim} SIGKILLed {delay:.2f} s into the flight", node=victim)
+    who = "nuc (estimator, controller, allocator, trajectory)" if victim == "nuc" else victim
+    assert s["stopped"]["kind"] == "node_died" and f"node {who} was killed by SIGKILL" in s["stopped"]["reason"]
 
 
 def test_a_killed_recorder_is_reported_with_the_repair(tmp_path):
@@ -172,7 +176,7 @@ def test_a_killed_recorder_is_reported_with_the_repair(tmp_path):
         clock = [c for c in reader.connections if c.topic == "/clock"]
         stamps = [reader.deserialize(raw, c.msgtype).clock for c, _, raw in reader.messages(connections=clock)] \
             if clock else []                     # (an empty selection would mean every connection)
-    t = sorted({x.sec * 1_000_000_000 + x.nanosec for x in stamps})       # a re-sent tick is recorded again
+    t = [x.sec * 1_000_000_000 + x.nanosec for x in stamps]
     assert all(b - a == 10_000_000 for a, b in zip(t, t[1:])), t[:5]
     last = t[-1] * 1e-9 if t else 0.0
     assert last >= s["sim_time_s"] - 2 * 0.5 - 0.5, (last, s["sim_time_s"])

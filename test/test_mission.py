@@ -47,18 +47,16 @@ def test_short_mission_end_to_end(tmp_path):
     for png in ("tracking.png", "errors.png", "actuators.png"):
         assert (out / png).stat().st_size > 10_000
     # the bag: every topic with the count of its rate, nothing lost at the start (the start-up handshake
-    # makes the plant wait until every publisher matched the recorder); a tick the plant had to send
-    # again is recorded again, so up to ticks_resent more
+    # makes the plant wait until every publisher matched the recorder), and nothing twice (a lockstep
+    # tick is published once)
     meta = yaml.safe_load((out / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
     with AnyReader([out / "bag"]) as reader:
         decoded = {}
         for c, _, raw in reader.messages():
             decoded.setdefault(c.topic, []).append(reader.deserialize(raw, c.msgtype))
-    # the estimator answers its INITIALIZING ticks (before the first pose) with a status only (a re-sent
-    # tick is answered again: count the ticks)
-    initializing = len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in decoded["/nuc/estimator_status"]
-                        if m.state == 0})
+    # the estimator answers its INITIALIZING ticks (before the first pose) with a status only
+    initializing = sum(m.state == 0 for m in decoded["/nuc/estimator_status"])
     ticks = 5 * 100 + 1                                  # t = 0, 0.01, ..., 5.0
     expected = {t: ticks for t in ("/clock", "/pixhawk/imu", "/pixhawk/actuator_state", "/sim/ground_truth",
                                    "/sim/ground_truth_acceleration", "/sim/imu_bias", "/nuc/jerk_command",
@@ -69,7 +67,7 @@ def test_short_mission_end_to_end(tmp_path):
                  "/sim/plant_status": 5 * 10 + 1}        # every 10th tick and the last
     assert 0 < initializing <= 3
     for topic, n in expected.items():
-        assert n <= counts[topic] <= n + s["ticks_resent"], (topic, counts[topic], n, s["ticks_resent"])
+        assert counts[topic] == n, (topic, counts[topic], n)
         assert len(decoded[topic]) == counts[topic]
     refs = decoded["/nuc/reference"]
     assert refs[-1].position.x == pytest.approx(0.4)

@@ -26,6 +26,22 @@ def test_every_msg_file_is_built():
         assert f'"msg/{n}.msg"' in cmake
 
 
+def _variable(type_name: str) -> bool:
+    return type_name == "string" or type_name.startswith(("sequence<", "string<"))
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in MSG_DIR.glob("*.msg")))
+def test_strings_come_last_so_equal_messages_serialise_to_equal_bytes(name):
+    """The CDR serialiser leaves alignment padding unwritten: after a variable-length field the padding
+    moves with its length and shows bytes of an earlier message (seen: equal controller statuses that
+    differed in 3 padding bytes). With every variable-length field at the end (of the message and of each
+    nested type of this package) the padding sits where nothing else is ever written (the recording
+    itself: test/test_determinism.py)."""
+    fields = list(getattr(m, name).get_fields_and_field_types().values())
+    first = next((i for i, t in enumerate(fields) if _variable(t)), len(fields))
+    assert all(_variable(t) for t in fields[first:]), (name, fields)
+
+
 @pytest.mark.parametrize("cls,field,size", [
     (m.ActuatorCommand, "rotor_speed", 12), (m.ActuatorCommand, "tilt_angle", 6),
     (m.ActuatorState, "rotor_speed", 12), (m.ActuatorState, "tilt_angle", 6), (m.ActuatorState, "tilt_rate", 6),

@@ -150,11 +150,10 @@ def test_recorder_node_records_a_lockstep_run(tmp_path):
         procs.stop_all()
     meta = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    # 1 s at 100 Hz: ticks 0, 0.01, ..., 1.0, none missing; a re-sent tick is recorded again
-    resent = _last_plant_status(out / "run.mcap").ticks_resent
+    # 1 s at 100 Hz: ticks 0, 0.01, ..., 1.0, none missing and none twice
     for topic in AWAITED:
         n = {"/vicon/omav/pose": 20, "/sim/plant_status": 11}.get(topic, 101)
-        assert n <= counts[topic] <= n + resent, (topic, counts[topic], resent)
+        assert counts[topic] == n, (topic, counts[topic])
     with open(out / "run.mcap", "rb") as f:
         decoded = [(s.name, m.log_time, d) for s, c, m, d in
                    make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/pixhawk/imu"])]

@@ -41,14 +41,24 @@ def reserve_domain_id() -> int:
                        f"runs (locks in {d}); wait for one to end or set ROS_DOMAIN_ID")
 
 
+def use_dds_profile() -> None:
+    """Point Fast DDS at the project's profile (params/fastdds.xml: a short heartbeat period, so that a
+    process can wait for the acknowledgement of its last messages before it exits) unless the user set
+    a profile file of their own. Must run before rclpy is initialised."""
+    from tiltrotor_ros.core.params import params_dir
+
+    os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(params_dir() / "fastdds.xml"))
+
+
 def ensure_local_ros_env() -> dict[str, str]:
     """Set the environment of the hard rule before rclpy is imported; keep explicit user choices.
 
     ROS_AUTOMATIC_DISCOVERY_RANGE is always LOCALHOST. ROS_DOMAIN_ID is kept when set (validated),
-    else reserved from the pool. Returns the values set.
+    else reserved from the pool. The Fast DDS profile: :func:`use_dds_profile`. Returns the values set.
     """
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    use_dds_profile()
     prefix = sys.prefix
     ament = os.environ.get("AMENT_PREFIX_PATH", "")
     if prefix not in ament.split(os.pathsep):

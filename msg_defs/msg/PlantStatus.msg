@@ -1,17 +1,14 @@
 # Status of the simulated plant (/sim/plant_status), every 10 control ticks and at the end of a run.
+# Fixed-size fields first, strings last (see ControllerStatus.msg: equal statuses, equal bytes).
 
 uint8 MODE_LOCKSTEP = 0   # the plant advances a tick only after that tick's actuator command arrived
 uint8 MODE_REALTIME = 1   # the plant paces to the wall clock and holds the last command when one is late
 
 # stamp: sim time; frame_id: "world".
 std_msgs/Header header
-uint8 mode
 
-# Failsafe state: "off", "hold" (no new command this tick, the last one is held), "descend" (the
-# controlled descent of sim/failsafe.py, latched: after sim.command_timeout without a valid command or
-# outside the geofence) or "landed" (the descent touched the floor, rotors stopped). Each change is
-# also published on /sim/failsafe (FailsafeEvent) with its cause.
-string failsafe
+# Sim time over wall time since the first tick (a wall-clock figure: differs between runs).
+float64 real_time_factor
 
 # Counters since start-up.
 uint32 commands_accepted
@@ -19,8 +16,13 @@ uint32 commands_rejected        # NaN/Inf, out of range (logged at most once a s
 uint32 commands_overridden      # valid, but not flown: the failsafe had taken over
 uint32 commands_late            # real-time: arrived for an earlier tick; lockstep: stale stamp
 uint32 commands_missing         # real-time: no new command for a tick
-uint32 ticks_resent             # lockstep: sensor messages of a tick published again (no answer)
-string last_reject_reason
+uint32 ticks_resent             # lockstep without the start-up handshake: a tick published again (no answer)
 
-# Sim time over wall time since the first tick.
-float64 real_time_factor
+uint8 mode
+
+# Failsafe state: "off", "hold" (no new command this tick, the last one is held), "descend" (the
+# controlled descent of sim/failsafe.py, latched: after sim.command_timeout without a valid command or
+# outside the geofence) or "landed" (the descent touched the floor, rotors stopped). Each change is
+# also published on /sim/failsafe (FailsafeEvent) with its cause.
+string failsafe
+string last_reject_reason

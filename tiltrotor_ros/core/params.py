@@ -142,8 +142,9 @@ SCHEMA: dict[str, Spec] = {
     "sim.duration": _f("sim time after which the plant ends the run (0: run until stopped)", "s", lo=0.0),
     "sim.lockstep_min_subscribers": Spec(int, "lockstep: start once /pixhawk/imu has this many subscribers "
                                          "(and the command topic a publisher)", lo=0, hi=100),
-    "sim.lockstep_resend_after": _f("lockstep: wall time without an answer after which the tick's sensor "
-                                    "messages are published again", "s", lo=0.0, lo_open=True),
+    "sim.lockstep_resend_after": _f("lockstep without the start-up handshake (graph.await_ready empty): wall time "
+                                    "without an answer after which the tick's sensor messages are published "
+                                    "again", "s", lo=0.0, lo_open=True),
     "sim.lockstep_wall_timeout": _f("wall-clock time the plant waits for a command in lockstep before "
                                     "saying which topic it waits for", "s", lo=0.0, lo_open=True),
     "sim.imu.accel_noise_density": _f("accelerometer white noise density", "m/s^2/sqrt(Hz)", lo=0.0),
@@ -288,6 +289,9 @@ SCHEMA: dict[str, Spec] = {
     "graph.await_readers": Spec(str, "comma-separated node names (e.g. recorder) that must be subscribed to every "
                                 "graph topic this node publishes, with each known subscription matched by the "
                                 "publisher, before the node announces itself ready on /graph/ready (empty: at once)"),
+    "graph.peers": Spec(str, "comma-separated names of the graph's nodes: before a node announces itself ready, "
+                        "those of them that consume a topic it publishes (nodes/common.py CONSUMERS) must be "
+                        "subscribed to it and matched (empty: do not wait for them)"),
     "graph.await_ready": Spec(str, "plant: comma-separated node names whose /graph/ready announcement it waits for "
                               "before its first tick, so that nothing they publish or record is lost to discovery "
                               "(empty: do not wait)"),
@@ -309,6 +313,11 @@ def params_dir() -> Path:
 
 
 #: The default files, in load order; together they set every key of SCHEMA exactly once.
+#: Parameters that existed and are gone: {key: why}, so that an old file gets a reason, not a guess.
+REMOVED = {
+    "sim.failsafe_ramp_time": "the failsafe is a controlled descent (sim/failsafe.py), not a ramp",
+}
+
 DEFAULT_FILES = ("vehicle.yaml", "sim.yaml", "estimator.yaml", "controller.yaml", "recorder.yaml", "trajectory.yaml",
                  "graph.yaml", "verdict.yaml")
 
@@ -411,6 +420,9 @@ def _scalar_ok(kind, v) -> bool:
 def _check_value(key: str, value: Any, file) -> Any:
     """Validate one value against SCHEMA[key]; returns the normalised value (lists become tuples)."""
     spec = SCHEMA.get(key)
+    if spec is None and key in REMOVED:
+        raise ParameterError(f"this parameter was removed: {REMOVED[key]}; delete it from the file", file=file,
+                             key=key, value=value)
     if spec is None:
         section = key.split(".")[0]
         near = difflib.get_close_matches(key, list(SCHEMA), n=1, cutoff=0.75)

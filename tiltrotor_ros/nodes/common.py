@@ -10,14 +10,16 @@ from typing import Callable, Iterable
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.clock import Clock, ClockType
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.rosenv import use_dds_profile
 
 # The one documented list of topic names (README.md "Topics").
 TOPICS = {
@@ -54,6 +56,14 @@ TOPIC_TYPES = {
     "allocation_status": "tiltrotor_msgs/msg/AllocationStatus",
 }
 
+#: Which nodes of the graph subscribe to which topic (besides a recorder, which takes every topic). A node's
+#: start-up handshake waits for those of them that are among its graph.peers (ReadyGate).
+CONSUMERS = {
+    "imu": ("estimator",), "mocap": ("estimator",), "actuator_state": ("allocator",), "clock": ("trajectory",),
+    "odometry": ("controller",), "acceleration": ("controller",), "estimator_status": ("controller",),
+    "reference": ("controller",), "jerk_command": ("allocator",), "actuator_command": ("plant",),
+}
+
 #: Reliable, volatile, depth 100: nothing is lost between processes on one machine in lockstep.
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
@@ -81,16 +91,25 @@ class ReadyGate:
     subscription the graph lists is matched by the publisher; and, for each of ``subscriptions``, the topic
     has a publisher and every listed publisher is matched by the subscription. Then it publishes its name
     on /graph/ready (if ``announce``), and again every ``announce_period`` s for the rest of its life.
-    ``check()`` is polled by a steady timer (sim time may not run yet)."""
+    ``check()`` is polled by a steady timer (sim time may not run yet).
+
+    ``peers`` (default: the node's parameter graph.peers) names the graph's nodes: for each topic this
+    node publishes, those of them that consume it (CONSUMERS) must have a subscription on it too, matched
+    by the publisher. A node can otherwise announce itself before a consumer exists, and its first message
+    is lost to the consumer that its writer has not matched yet."""
 
     def __init__(self, node: Node, await_readers: str, subscriptions=(), announce=True, period=0.05,
-                 warn_after=10.0, announce_period=0.5):
+                 warn_after=10.0, announce_period=0.5, peers=None):
         self.node = node
         self._announce_period = announce_period
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._since = self._steady.now()
         self._warn_after = warn_after
         self.readers = names(await_readers)
+        if peers is None:
+            peers = node.get_parameter("graph.peers").value if node.has_parameter("graph.peers") else ""
+        peers = set(names(peers)) - {node.get_name()}
+        self.consumers = {TOPICS[k]: [n for n in c if n in peers] for k, c in CONSUMERS.items()}
         self.subscriptions = list(subscriptions)
         self.ready = False
         self._pub = node.create_publisher(String, READY_TOPIC, READY_QOS) if announce else None
@@ -106,7 +125,8 @@ class ReadyGate:
                 continue
             infos = self.node.get_subscriptions_info_by_topic(topic)
             listed = {i.node_name for i in infos}
-            out += [f"{n} has no subscription on {topic} yet" for n in self.readers if n not in listed]
+            out += [f"{n} has no subscription on {topic} yet" for n in self.readers + self.consumers.get(topic, [])
+                    if n not in listed]
             matched = pub.get_subscription_count()
             if matched < len(infos):
                 out.append(f"{topic}: {matched} of {len(infos)} subscription(s) matched by this publisher")
@@ -200,33 +220,58 @@ def stamp_to_ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def make_executor(context=None):
+    """The executor of every node process: rclpy's EventsExecutor (an event queue in C++, in the pinned
+    rclpy since 7.1.4). Measured here it costs about a fifth of the SingleThreadedExecutor's CPU per
+    message, which rebuilds its wait set on every spin. No callback of this project is a coroutine (those
+    were fixed in it only in 7.1.11)."""
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor(context=context if context is not None else rclpy.get_default_context())
+
+
 def run_node(name: str, make: Callable[[list[str]], "Node"], argv=None) -> int:
-    """The main() of every node: check the environment (LOCALHOST, the run's domain), init, construct
-    (which loads and validates the parameters), run, clean shutdown. ``make(argv)`` builds the node; if
-    it has ``run()``, that drives it (its return value is the exit code), else it spins.
+    """The main() of every node: :func:`run_nodes` with one node."""
+    return run_nodes(name, [make], argv)
+
+
+def run_nodes(name: str, makes: list, argv=None) -> int:
+    """The main() of a node process: check the environment (LOCALHOST, the run's domain), init, construct
+    each node (which loads and validates its parameters), run, clean shutdown. ``make(argv)`` builds a
+    node; a single node with ``run()`` is driven by it (its return value is the exit code), else every
+    node spins in one executor (several: a composed process, graph/compose.py).
     Exit codes: 0 done or interrupted, 2 bad parameters or no ROS_DOMAIN_ID, run()'s own codes."""
     argv = list(sys.argv if argv is None else argv)
     # The hard rule: discovery stays on this machine, on the run's own domain. A node is one process of
     # a graph, so it must not pick a domain of its own: it needs the one its run reserved.
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    use_dds_profile()
     if not os.environ.get("ROS_DOMAIN_ID"):
         print(f"{name}: ROS_DOMAIN_ID is not set; start nodes from a shell that sourced scripts/env.sh "
               "(it reserves a domain for the run), or set ROS_DOMAIN_ID yourself", file=sys.stderr, flush=True)
         return 2
     # a supervisor about to kill a node that does not stop asks it for its Python stacks first
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    rclpy.init(args=argv)
-    node = None
+    # a node that handles SIGINT / SIGTERM itself (the plant: it ends its loop and delivers its last
+    # messages) gets no rclpy handlers, which would shut the context down at once
+    own = len(makes) == 1 and getattr(makes[0], "handles_signals", False)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO if own else SignalHandlerOptions.ALL)
+    nodes = []
     executor = None
     code = 0
     try:
-        node = make(argv)
-        if hasattr(node, "run"):
-            code = node.run()
+        for make in makes:
+            nodes.append(make(argv))
+        if len(nodes) == 1 and hasattr(nodes[0], "run"):
+            code = nodes[0].run()
         else:
-            executor = SingleThreadedExecutor()
-            executor.add_node(node)
-            executor.spin()
+            executor = make_executor()
+            for node in nodes:
+                executor.add_node(node)
+            # not executor.spin(): the EventsExecutor's spin() does not return when a signal shuts the
+            # context down (rclpy 7.1.6); spin_once does, within its timeout
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
     except ParameterError as exc:
         print(f"{name}: {exc}", file=sys.stderr, flush=True)
         code = 2
@@ -240,10 +285,10 @@ def run_node(name: str, make: Callable[[list[str]], "Node"], argv=None) -> int:
         code = 0
     finally:
         # executors first: one collected after rclpy's shutdown raises InvalidHandle in __del__
-        for ex in (executor, getattr(node, "executor_", None)):
+        for ex in (executor, *(getattr(node, "executor_", None) for node in nodes)):
             if ex is not None:
                 ex.shutdown()
-        if node is not None:
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
     return code

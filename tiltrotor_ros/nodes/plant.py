@@ -10,20 +10,30 @@ a controlled descent after sim.command_timeout or outside the geofence, latched;
 Subscribes /pixhawk/actuator_command.
 
 Lockstep (sim.lockstep true): publish tick k's messages, wait for the command stamped t_k, advance.
-The first tick waits for a command publisher and sim.lockstep_min_subscribers IMU subscribers; a tick
-without an answer after sim.lockstep_resend_after is published again; after sim.lockstep_wall_timeout
-the plant logs which topic it is waiting for (and keeps waiting). Real time: each tick is paced to the
+The first tick waits for a command publisher and sim.lockstep_min_subscribers IMU subscribers. With the
+start-up handshake (graph.await_ready, as every tool of this project starts a graph) every endpoint is
+matched before the first tick and delivery is reliable: each tick is published once, so no subscriber
+and no bag sees a sample twice, whatever the load. Without it (nodes started by hand) a message can be
+lost while the nodes still discover each other, so a tick without an answer after
+sim.lockstep_resend_after is published again (the nodes answer a tick seen again with their first
+answer). After each sim.lockstep_wall_timeout without the command the plant logs which topic it is
+waiting for (and keeps waiting; the supervisor ends a stalled graph). Real time: each tick is paced to the
 wall clock; the newest command is used, commands for earlier ticks count as late, ticks without a new
 command as missing, and the plant's failsafe takes over after sim.command_timeout.
 In both modes the first tick also waits for the start-up handshake (nodes/common.py ReadyGate): the
 /graph/ready announcements of graph.await_ready, and the plant's own publishers matched by the nodes of
 graph.await_readers.
 
+At the end (sim.duration, a fault, or SIGINT / SIGTERM, which end the loop within one spin) the plant
+publishes its final /sim/plant_status and waits until every subscriber acknowledged its last messages
+(at most 2 s; params/fastdds.xml), so that the bag and the supervisor get them.
+
 Exit codes: 0 run ended (sim.duration reached, SIGINT/SIGTERM), 2 bad parameters, 3 simulation fault.
 """
 
 from __future__ import annotations
 
+import signal
 import sys
 import time
 
@@ -31,7 +41,7 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -41,7 +51,7 @@ from std_msgs.msg import String
 
 from tiltrotor_msgs.msg import AccelerationEstimate, ActuatorCommand, ActuatorState, FailsafeEvent, PlantStatus
 from tiltrotor_ros.nodes.common import READY_QOS, READY_TOPIC, RELIABLE, TOPICS, ReadyGate, declare_params, \
-    load_params, names, ns_to_stamp, run_node, stamp_to_ns
+    load_params, make_executor, names, ns_to_stamp, run_node, stamp_to_ns
 from tiltrotor_ros.sim.plant import Plant, PlantFault
 
 NAME = "plant"
@@ -58,6 +68,9 @@ def _quat(q_xyzw, q):
 class PlantNode(Node):
     #: what is simulated (nodes/trivial.py puts a plant without physics here, for the messaging floor)
     plant_class = Plant
+    #: SIGINT / SIGTERM end the loop (rclpy installs no handlers: run_nodes), so that the final status is
+    #: published and delivered before the process exits
+    handles_signals = True
 
     def __init__(self, argv):
         super().__init__(NAME, parameter_overrides=[Parameter("use_sim_time", value=False)])
@@ -65,9 +78,9 @@ class PlantNode(Node):
         self.params = params
         self.plant = self.plant_class(params)
         self.lockstep = params["sim.lockstep"]
+        self.resend_after = params["sim.lockstep_resend_after"]
         self.duration_ns = int(round(params["sim.duration"] * 1e9))
         self.wall_timeout = params["sim.lockstep_wall_timeout"]
-        self.resend_after = params["sim.lockstep_resend_after"]
         self.min_subs = params["sim.lockstep_min_subscribers"]
         sd = lambda k: (params[f"sim.imu.{k}"] * np.sqrt(params["sim.imu_rate"])) ** 2  # noqa: E731
         self._acc_var, self._gyr_var = sd("accel_noise_density"), sd("gyro_noise_density")
@@ -89,13 +102,16 @@ class PlantNode(Node):
         self.await_ready = set(names(params["graph.await_ready"]))
         self.heard_ready: set[str] = set()
         self.create_subscription(String, READY_TOPIC, lambda m: self.heard_ready.add(m.data), READY_QOS)
-        self.executor_ = SingleThreadedExecutor(context=self.context)
+        self.executor_ = make_executor(self.context)
         self.executor_.add_node(self)
         self._latest = None          # newest command message (real time) or the one for this tick
         self._answered = False
         self.late = self.missing = self.resent = 0
         self._wall0 = None
         self.fault: str | None = None
+        self.stop_signal: int | None = None
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._on_signal)
 
     # ------------------------------------------------------------------ input
     def _on_command(self, msg: ActuatorCommand):
@@ -182,8 +198,14 @@ class PlantNode(Node):
         self.pub_status.publish(s)
 
     # ------------------------------------------------------------------ loop
+    def _on_signal(self, signum, frame):
+        self.stop_signal = signum            # the loop ends within one spin (run_nodes: handles_signals)
+
+    def _running(self) -> bool:
+        return self.stop_signal is None and rclpy.ok(context=self.context)
+
     def _spin_until(self, predicate, deadline) -> bool:
-        while rclpy.ok(context=self.context):
+        while self._running():
             if predicate():
                 return True
             left = deadline - time.monotonic()
@@ -211,30 +233,48 @@ class PlantNode(Node):
 
     def _wait_for_peers(self) -> None:
         while not self._spin_until(lambda: not self._waiting_for(), time.monotonic() + self.wall_timeout):
-            if not rclpy.ok(context=self.context):
+            if not self._running():
                 return
             self.get_logger().warn("waiting to start: " + "; ".join(self._waiting_for()))
 
     def _lockstep_tick(self, o) -> bool:
-        """Publish tick o, wait for its command; False when shut down."""
+        """Publish tick o, wait for its command (without the handshake: publish it again after
+        sim.lockstep_resend_after); False when shut down."""
         self._answered = False
         self._publish(o)
-        waited = 0.0
         t_start = time.monotonic()
-        while not self._answered:
-            if not self._spin_until(lambda: self._answered, time.monotonic() + self.resend_after):
-                if not rclpy.ok(context=self.context):
-                    return False
-                waited = time.monotonic() - t_start
+        wait = self.wall_timeout if self.await_ready else min(self.resend_after, self.wall_timeout)
+        warned = t_start
+        while not self._spin_until(lambda: self._answered, time.monotonic() + wait):
+            if not self._running():
+                return False
+            if not self.await_ready:
                 self.resent += 1
                 self._publish(o)
-                if waited >= self.wall_timeout:
-                    self.get_logger().warn(
-                        f"lockstep: waiting {waited:.0f} s for {TOPICS['actuator_command']} stamped t = {o.t:.3f} s "
-                        f"({self.count_publishers(TOPICS['actuator_command'])} publisher(s)); the sim is paused",
-                        throttle_duration_sec=self.wall_timeout)
+            if time.monotonic() - warned < self.wall_timeout:
+                continue
+            warned = time.monotonic()
+            self.get_logger().warn(
+                f"lockstep: waiting {time.monotonic() - t_start:.0f} s for {TOPICS['actuator_command']} stamped "
+                f"t = {o.t:.3f} s ({self.count_publishers(TOPICS['actuator_command'])} publisher(s)); the sim is "
+                "paused")
         self._apply(self._latest)
         return True
+
+    def _flush(self, timeout=2.0) -> None:
+        """Wait (up to ``timeout`` s in all) until every subscriber acknowledged what this plant published.
+        A reader that was behind (its queue full under load) gets the messages it missed again only while
+        their writer lives: without this wait the last ones (the final /sim/plant_status) could be lost to
+        the recorder and the supervisor. The acknowledgements answer the writers' heartbeats (every 50 ms:
+        params/fastdds.xml)."""
+        end = time.monotonic() + timeout
+        for pub in (self.pub_status, self.pub_failsafe, self.pub_truth, self.pub_state, self.pub_clock, self.pub_imu,
+                    self.pub_mocap, self.pub_truth_acc, self.pub_bias):
+            left = end - time.monotonic()
+            if left <= 0 or not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                self.get_logger().warn(f"{pub.topic_name}: not every subscriber acknowledged the last messages "
+                                       f"within {timeout:g} s")
+                return
 
     def _publish_failsafe_events(self) -> None:
         """Publish and log the failsafe changes since the last call (sim/plant.py FailsafeEvent)."""
@@ -266,7 +306,7 @@ class PlantNode(Node):
         tick = self.plant.tick_ns * 1e-9
         k = 0
         try:
-            while rclpy.ok(context=self.context):
+            while self._running():
                 if self.lockstep:
                     if not self._lockstep_tick(o):
                         break
@@ -291,16 +331,24 @@ class PlantNode(Node):
             self.fault = str(exc)
             self.get_logger().error(f"{exc}; stopping the plant (exit 3)")
             self.publish_status()
+            self._flush()
             return 3
         except Exception:
-            # SIGINT/SIGTERM shut the context down between a check and a publish: an interrupted run, not
-            # a failure (anything else is re-raised)
+            # the context shut down between a check and a publish: an interrupted run, not a failure
+            # (anything else is re-raised)
             if rclpy.ok(context=self.context):
                 raise
+        if self.stop_signal is not None:
+            # a signal ended the run: its last status (what was flown until now) still reaches the bag
+            print(f"[plant] {signal.Signals(self.stop_signal).name}: interrupted at t = {self.plant.t:.3f} s",
+                  file=sys.stderr, flush=True)
+            self.publish_status()
+            self._flush(1.0)
+            return 0
         if not rclpy.ok(context=self.context):
-            print(f"[plant] interrupted at t = {self.plant.t:.3f} s", file=sys.stderr, flush=True)
             return 0
         self.publish_status()
+        self._flush()
         c = self.plant.counters
         self.get_logger().info(f"plant done at t = {self.plant.t:.3f} s: {c.commands_accepted} commands, "
                                f"{c.commands_rejected} rejected, {c.commands_overridden} overridden by the failsafe, "

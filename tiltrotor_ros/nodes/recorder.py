@@ -29,11 +29,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from tiltrotor_ros.bag import BagWriter, cdr_stamp_ns, message_class
 from tiltrotor_ros.errors import ParameterError
-from tiltrotor_ros.nodes.common import TOPIC_TYPES, TOPICS, ReadyGate, declare_params, load_params, names, \
-    run_node
+from tiltrotor_ros.nodes.common import READY_TOPIC, TOPIC_TYPES, TOPICS, ReadyGate, declare_params, load_params, \
+    names, run_node
 
 NAME = "recorder"
-_SKIP = {"/rosout", "/parameter_events"}
+#: not recorded: ROS infrastructure, and the start-up handshake (its announcements repeat on the wall clock,
+#: so their number would differ between runs of the same seed)
+_SKIP = {"/rosout", "/parameter_events", READY_TOPIC}
 
 #: keep everything: depth large enough for a burst of a lockstep graph
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,

@@ -102,6 +102,7 @@ class TrivialController(_Trivial):
         self._parts: dict[int, set] = {}
         for t, k in ((Odometry, "odometry"), (AccelerationEstimate, "acceleration"), (FullStateReference, "reference")):
             self.create_subscription(t, TOPICS[k], lambda m, k=k: self._on_part(m, k), RELIABLE)
+        self.create_subscription(EstimatorStatus, TOPICS["estimator_status"], lambda m: None, RELIABLE)
         self.pub_jerk = self.create_publisher(BodyJerk, TOPICS["jerk_command"], RELIABLE)
         self.pub_status = self.create_publisher(ControllerStatus, TOPICS["controller_status"], RELIABLE)
         self._gate()

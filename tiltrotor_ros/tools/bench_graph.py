@@ -1,16 +1,21 @@
 """The whole graph's speed, in one run on this machine (scripts/bench.sh graph).
 
-    python -m tiltrotor_ros.tools.bench_graph [--trajectory a_figure_eight] [--seconds 20] [--out FILE.json]
+    python -m tiltrotor_ros.tools.bench_graph [--trajectory a_figure_eight] [--seconds 20]
+        [--nuc-process one|per-node] [--out FILE.json]
 
-1. The main job's graph (plant, estimator, controller, allocator, trajectory publisher, recorder: each
-   its own process, lockstep) flies the trajectory: its real-time factor (sim time / wall time from the
-   first tick, the plant's own figure) and every process's share of the CPU time used in the flight.
-2. The messaging floor: the same topology (same nodes, topics, message types, rates, QoS, handshake,
-   recorder) with trivial nodes (nodes/trivial.py: no physics, no math), same duration: its RTF and
-   CPU shares. The ratio floor / graph says how much of the graph's time is physics and math.
-3. Controller and allocator step times without ROS (tools/bench_control.py, --seconds of flight each),
+1. The main job's graph (plant, the NUC nodes in one process or each in its own, recorder; lockstep,
+   LQRI) flies the trajectory: its real-time factor (sim time / wall time from the first tick, the
+   plant's own figure) and every process's share of the CPU time used in the flight.
+2. The messaging floor: the same nodes, topics, message types, rates, QoS, handshake and recorder with
+   trivial nodes (nodes/trivial.py: no physics, no math; each its own process), same duration: its RTF
+   and CPU shares. The ratio floor / graph says how much of the graph's time is physics and math.
+3. The same mission without ROS: plant core, estimator, controller and allocator in one loop
+   (sim/loop.py), its RTF; graph / no-ROS says what the messaging costs.
+4. Controller and allocator step times without ROS (tools/bench_control.py, --seconds of flight each),
    against the paper's 3 ms per control iteration.
-Prints a table; writes JSON with every figure.
+Prints a table; writes JSON with every figure. Keys kept stable for scripts: graph.real_time_factor,
+floor.real_time_factor, no_ros.real_time_factor, step_times.<lqri|pid>.controller_median_us and
+.allocator_median_us.
 """
 
 from __future__ import annotations
@@ -27,12 +32,12 @@ from tiltrotor_ros.tools.common import write_json
 TRIVIAL = ("plant", "estimator", "controller", "allocator", "trajectory")
 
 
-def fly(trajectory: str, trivial: bool, tmp: Path) -> dict:
+def fly_graph(trajectory: str, trivial: bool, tmp: Path, nuc_process="one") -> dict:
     from tiltrotor_ros.core import params as P
     from tiltrotor_ros.core.trajectory import load_trajectory
     from tiltrotor_ros.nodes.trajectory import resolve
     from tiltrotor_ros.tools.fly import plant_figures, run_graph
-    from tiltrotor_ros.tools.mission import graph_args
+    from tiltrotor_ros.tools.mission import NUC_NODES, graph_args
 
     P.load()
     path = resolve(trajectory)
@@ -41,16 +46,44 @@ def fly(trajectory: str, trivial: bool, tmp: Path) -> dict:
     common, nodes = graph_args(traj, path, out)
     modules = {n: ["tiltrotor_ros.nodes.trivial", n] for n in TRIVIAL} if trivial else None
     cpu: dict = {}
+    compose = NUC_NODES if nuc_process == "one" and not trivial else ()
     msgs, wall = run_graph(traj.duration, nodes, node_args=common, progress=True, min_subscribers=3,
-                           modules=modules, cpu=cpu)
+                           modules=modules, cpu=cpu, compose=compose)
     figs = plant_figures(msgs, wall, traj.duration)
     used = {n: cpu["end"][n] - cpu["start"].get(n, 0.0) for n in cpu.get("end", {})}
     total = sum(used.values())
     flight_wall = figs["sim_time_s"] / figs["real_time_factor"] if figs["real_time_factor"] > 0 else float("nan")
-    return {"trivial_nodes": trivial, "completed": figs["completed"], "sim_time_s": figs["sim_time_s"],
+    return {"trivial_nodes": trivial, "nuc_process": "per-node" if trivial else nuc_process,
+            "completed": figs["completed"], "sim_time_s": figs["sim_time_s"],
             "real_time_factor": figs["real_time_factor"], "flight_wall_s": flight_wall,
-            "ticks_resent": figs["ticks_resent"], "cpu_s": used, "cpu_share": {n: v / total for n, v in used.items()},
+            "cpu_s": used, "cpu_share": {n: v / total for n, v in used.items()},
             "cpu_cores_used": total / flight_wall if flight_wall > 0 else float("nan")}
+
+
+def fly_no_ros(trajectory: str) -> dict:
+    """The same mission in one loop without ROS (sim/loop.py, with the estimator): its RTF."""
+    import time
+
+    from scipy.spatial.transform import Rotation
+
+    from tiltrotor_ros.core import params as P
+    from tiltrotor_ros.core.trajectory import load_trajectory
+    from tiltrotor_ros.nodes.trajectory import resolve
+    from tiltrotor_ros.sim.loop import fly
+
+    traj = load_trajectory(resolve(trajectory))
+    r0 = traj.sample(traj.times[0])
+
+    params = P.load().with_overrides({"sim.initial.position": tuple(float(x) for x in r0.p),
+                                      "sim.initial.rpy_deg": tuple(float(x) for x in
+                                                                   Rotation.from_matrix(r0.R).as_euler("xyz", True)),
+                                      "controller.type": "lqri"})
+    t0 = time.perf_counter()
+    ticks, _ = fly(params, traj.duration, traj.sample, estimator=True)
+    wall = time.perf_counter() - t0
+    sim = ticks[-1].t if ticks else 0.0
+    return {"sim_time_s": sim, "wall_time_s": wall, "real_time_factor": sim / wall if wall > 0 else float("nan"),
+            "ticks": len(ticks), "ms_per_tick": wall / max(len(ticks), 1) * 1e3}
 
 
 def main(argv=None) -> int:
@@ -59,31 +92,42 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--trajectory", default="a_figure_eight")
     ap.add_argument("--seconds", type=float, default=20.0, help="sim seconds per controller for the step times")
+    ap.add_argument("--nuc-process", choices=("one", "per-node"), default="one",
+                    help="the graph's NUC nodes in one process (default, as scripts/run.sh) or each in its own")
     ap.add_argument("--out", type=Path, help="JSON file for the figures")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="bench_graph_"))
     try:
-        print(f"1/3 the graph on {args.trajectory} (lockstep, {os.cpu_count()} cores)", flush=True)
-        graph = fly(args.trajectory, False, tmp)
-        print("2/3 the messaging floor: the same topology with trivial nodes", flush=True)
-        floor = fly(args.trajectory, True, tmp)
+        print(f"1/4 the graph on {args.trajectory} (lockstep, LQRI, NUC nodes: {args.nuc_process}, "
+              f"{os.cpu_count()} cores)", flush=True)
+        graph = fly_graph(args.trajectory, False, tmp, args.nuc_process)
+        print("2/4 the messaging floor: the same topology with trivial nodes", flush=True)
+        floor = fly_graph(args.trajectory, True, tmp)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)           # the bags of a benchmark are not kept
-    print("3/3 controller and allocator step times (no ROS)", flush=True)
-    steps = [measure(kind, args.seconds) for kind in ("lqri", "pid")]
+    print("3/4 the same mission without ROS (one loop)", flush=True)
+    no_ros = fly_no_ros(args.trajectory)
+    print("4/4 controller and allocator step times (no ROS)", flush=True)
+    steps = {kind: measure(kind, args.seconds) for kind in ("lqri", "pid")}
+    for s in steps.values():
+        s["controller_median_us"] = s["controller_median_s"] * 1e6
+        s["allocator_median_us"] = s["allocator_median_s"] * 1e6
     ratio = floor["real_time_factor"] / graph["real_time_factor"]
-    res = {"trajectory": args.trajectory, "cores": os.cpu_count(), "graph": graph, "floor": floor,
-           "floor_over_graph_rtf": ratio, "step_times": steps}
+    res = {"trajectory": args.trajectory, "cores": os.cpu_count(), "graph": graph, "floor": floor, "no_ros": no_ros,
+           "floor_over_graph_rtf": ratio,
+           "graph_over_no_ros_rtf": graph["real_time_factor"] / no_ros["real_time_factor"],
+           "step_times": steps}
     print()
-    print(f"{'':22s} {'graph':>10s} {'floor':>10s}")
-    print(f"{'real-time factor':22s} {graph['real_time_factor']:10.2f} {floor['real_time_factor']:10.2f}   "
-          f"floor / graph = {ratio:.2f}")
+    print(f"{'':22s} {'graph':>10s} {'floor':>10s} {'no ROS':>10s}")
+    print(f"{'real-time factor':22s} {graph['real_time_factor']:10.2f} {floor['real_time_factor']:10.2f} "
+          f"{no_ros['real_time_factor']:10.2f}   floor / graph = {ratio:.2f}, graph / no ROS = "
+          f"{res['graph_over_no_ros_rtf']:.2f}")
     print(f"{'flight wall time [s]':22s} {graph['flight_wall_s']:10.1f} {floor['flight_wall_s']:10.1f}")
     print(f"{'CPU cores busy':22s} {graph['cpu_cores_used']:10.2f} {floor['cpu_cores_used']:10.2f}")
     for n in sorted(graph["cpu_share"], key=lambda n: -graph["cpu_share"][n]):
         print(f"  CPU share {n:12s} {graph['cpu_share'][n] * 100:9.1f}% {floor['cpu_share'].get(n, 0) * 100:9.1f}%"
               f"   ({graph['cpu_s'][n]:.1f} s vs {floor['cpu_s'].get(n, 0):.1f} s)")
-    for s in steps:
+    for s in steps.values():
         print(f"step times {s['controller']:5s}: controller median {s['controller_median_s'] * 1e6:.0f} us "
               f"(p99 {s['controller_p99_s'] * 1e6:.0f}), allocator median {s['allocator_median_s'] * 1e6:.0f} us "
               f"(p99 {s['allocator_p99_s'] * 1e6:.0f}); paper 3 ms / iteration median = "

@@ -167,7 +167,7 @@ def read_run(d: Path) -> dict | None:
         if topic in classes:
             m = deserialize_message(data, classes[topic])
             st = (m.header.stamp.sec, m.header.stamp.nanosec)
-            if st not in seen[topic]:                       # a re-sent tick is recorded twice
+            if st not in seen[topic]:       # bags of versions that re-sent lockstep ticks hold some twice
                 seen[topic].add(st)
                 msgs[topic].append(m)
     if not msgs["/sim/ground_truth"] or not msgs["/nuc/reference"] or not msgs["/sim/plant_status"]:

@@ -165,10 +165,13 @@ def _stop_in_order(procs: dict, recorder: str | None = "recorder", patience=(10.
 
 
 def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topics=None, progress=True,
-              min_subscribers=2, label="", stall_timeout=60.0, modules=None, cpu=None, interruptions=None):
+              min_subscribers=2, label="", stall_timeout=60.0, modules=None, cpu=None, interruptions=None,
+              compose=()):
     """Start ``nodes`` ({name: extra ROS args}) and the plant (``duration`` s sim, lockstep) as processes,
     listen to ``topics`` ({topic: type}) until the plant ends; return (messages by topic, wall time).
-    ``node_args`` go to every node. ``modules`` ({name: [module, leading args]}) replaces a node's
+    ``node_args`` go to every node. ``compose`` names nodes that run together in one process "nuc"
+    (graph/compose.py; each gets the arguments of all of them), the others each in a process of its own.
+    ``modules`` ({name: [module, leading args]}) replaces a node's
     program (default tiltrotor_ros.nodes.<name>). ``cpu``, a dict, receives each process's CPU seconds
     at the first tick ("start") and at its last sample ("end"; every 0.2 s while it runs, so a process
     that ended loses at most 0.2 s); "run_listener" is this process.
@@ -183,11 +186,10 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
     ensure_local_ros_env()
     import rclpy
     from nav_msgs.msg import Odometry
-    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import Imu
 
     from tiltrotor_msgs.msg import PlantStatus
-    from tiltrotor_ros.nodes.common import RELIABLE, stamp_to_ns
+    from tiltrotor_ros.nodes.common import RELIABLE, make_executor, stamp_to_ns
 
     topics = {"/sim/plant_status": PlantStatus, "/sim/ground_truth": Odometry, **(topics or {})}
     from rclpy.signals import SignalHandlerOptions
@@ -205,7 +207,7 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
         node.create_subscription(typ, t, msgs[t].append, RELIABLE)
     # an IMU subscriber: the plant starts (sim.lockstep_min_subscribers) once this listener is matched
     node.create_subscription(Imu, "/pixhawk/imu", lambda m: None, RELIABLE)
-    ex = SingleThreadedExecutor(context=ctx)
+    ex = make_executor(ctx)
     ex.add_node(node)
     # the domain lock of the run (scripts/env.sh) stays held by the children too
     lock_fd = os.environ.get("TILTROTOR_DOMAIN_LOCK_FD")
@@ -217,10 +219,16 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
         except OSError:
             pass                                          # not started from a shell that holds it
 
-    def start(name, ros_args):
-        program = (modules or {}).get(name, [f"tiltrotor_ros.nodes.{name}"])
+    def start(name, ros_args, program=None):
+        program = program or (modules or {}).get(name, [f"tiltrotor_ros.nodes.{name}"])
         return subprocess.Popen([sys.executable, "-m", *program, "--ros-args", *node_args, *ros_args], pass_fds=keep,
                                 preexec_fn=_orphan_guard)
+
+    together = [n for n in nodes if n in compose]
+    processes = {n: (a, None) for n, a in nodes.items() if n not in compose}
+    if together:
+        processes["nuc"] = ([x for n in together for x in nodes[n]],
+                            ["tiltrotor_ros.graph.compose", ",".join(together)])
 
     procs_by_name: dict = {}
     stop: GraphStopped | None = None
@@ -229,8 +237,8 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
     try:
         intr.armed = True
         intr.check()                                       # one that came before the graph started
-        for n, a in nodes.items():
-            procs_by_name[n] = start(n, a)
+        for n, (a, program) in processes.items():
+            procs_by_name[n] = start(n, a, program)
             intr.check()
         # the plant's first tick waits until every node announced itself ready (the start-up handshake)
         procs_by_name["plant"] = start(
@@ -270,7 +278,8 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
             if dead:
                 code = others[dead[0]].returncode
                 how = f"was killed by {signal.Signals(-code).name}" if code < 0 else f"exited with {code}"
-                stop = GraphStopped(f"node {dead[0]} {how} at t = {sim_t():.2f} s of the run; its messages are above",
+                who = f"{dead[0]} ({', '.join(together)})" if dead[0] == "nuc" else dead[0]
+                stop = GraphStopped(f"node {who} {how} at t = {sim_t():.2f} s of the run; its messages are above",
                                     "node_died", node=dead[0], exit_code=code)
                 break
             ex.spin_once(timeout_sec=0.05)

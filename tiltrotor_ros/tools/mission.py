@@ -2,9 +2,12 @@
 
     python -m tiltrotor_ros.tools.mission [--trajectory a_figure_eight] [--controller lqri|pid] [--seed 0]
         [--out DIR] [--realtime] [--singularity on|off] [--unwinding on|off] [--params-file F ...]
+        [--nuc-process one|per-node]
 
-Every node runs as its own process (plant, estimator, controller, allocator, trajectory publisher,
-recorder), in lockstep unless --realtime. The waypoint file is validated before anything starts. Writes
+The graph: the plant (world, Pixhawk, Vicon) and the recorder, each a process of its own, and the NUC
+nodes (estimator, controller, allocator, trajectory publisher), by default in one process with one
+executor as on the vehicle's computer (--nuc-process one; per-node: each its own process, the same
+recording). Lockstep unless --realtime. The waypoint file is validated before anything starts. Writes
 into DIR (default bags/<date-time>_<trajectory>_<controller>/): bag/ (MCAP + metadata.yaml),
 run.json (every node's arguments, for scripts/replay.sh), summary.json, tracking.png, errors.png,
 actuators.png. summary.json has "verdict": tracked | degraded | lost and "verdict_reasons" (criteria:
@@ -41,6 +44,9 @@ ROOT = Path(__file__).resolve().parents[2]
 #: exit code of a run whose flight was lost (summary.json "verdict": "lost"); 0 tracked or degraded (and
 #: completed), 1 did not complete for another reason (a node died, the graph stalled), 2 bad input
 EXIT_LOST = 4
+#: the NUC side of the graph (run in one process with --nuc-process one) and the layouts offered
+NUC_NODES = ("estimator", "controller", "allocator", "trajectory")
+NUC_PROCESS = ("one", "per-node")
 
 
 def _fmt(v) -> str:
@@ -155,7 +161,7 @@ def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False,
     rpy0 = Rotation.from_matrix(r0.R).as_euler("xyz", degrees=True)
     common = [a for f in params_files for a in ("--params-file", str(Path(f).resolve()))]
     # every publisher (the plant's too) waits until the recorder's subscription is matched: nothing is lost
-    common += ["-p", "graph.await_readers:=recorder"]
+    common += ["-p", "graph.await_readers:=recorder", "-p", "graph.peers:=plant," + ",".join(NUC_NODES)]
     common += ["-p", f"sim.seed:={seed}", "-p", f"sim.initial.position:={_fmt(r0.p)}",
                "-p", f"sim.initial.rpy_deg:={_fmt(rpy0)}", "-p", f"sim.lockstep:={'false' if realtime else 'true'}"]
     from tiltrotor_ros.nodes.common import TOPICS
@@ -172,7 +178,13 @@ def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False,
 
 
 def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = None, realtime=False,
-                singularity=True, unwinding=True, params_files=(), progress=True) -> dict:
+                singularity=True, unwinding=True, params_files=(), progress=True, *, nuc_process="one") -> dict:
+    """Fly one mission with the whole graph; the summary (also written to out/summary.json).
+    ``nuc_process``: "one" runs the NUC nodes (estimator, controller, allocator, trajectory publisher) in
+    one process (graph/compose.py), "per-node" each in its own; the plant and the recorder always have
+    their own."""
+    if nuc_process not in NUC_PROCESS:
+        raise ValueError(f"nuc_process {nuc_process!r}: one of {', '.join(NUC_PROCESS)}")
     from tiltrotor_ros.core import params as P
     from tiltrotor_ros.core.trajectory import check_feasible, load_trajectory
     from tiltrotor_ros.core.vehicle import Vehicle
@@ -191,11 +203,12 @@ def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = N
     # later one can cut the bag or the summary short (Interruptions)
     with Interruptions("run") as intr:
         return _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
+                    nuc_process,
                     progress)
 
 
 def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
-         progress) -> dict:
+         nuc_process, progress) -> dict:
     from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus, FailsafeEvent, FullStateReference
     from tiltrotor_ros.core.verdict import Criteria
     from tiltrotor_ros.errors import ParameterError
@@ -208,7 +221,7 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
                              "directory") from None
     common, nodes = graph_args(traj, path, out, controller, seed, realtime, singularity, unwinding, params_files)
     # how every node was started, for a replay of the NUC side with the same parameters (tools/replay.py)
-    write_json(out / "run.json", {"node_args": common, "nodes": nodes})
+    write_json(out / "run.json", {"node_args": common, "nodes": nodes, "nuc_process": nuc_process})
     topics = {"/nuc/reference": FullStateReference, "/nuc/allocation_status": AllocationStatus,
               "/pixhawk/actuator_command": ActuatorCommand, "/sim/failsafe": FailsafeEvent}
 
@@ -224,11 +237,13 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
 
     meta = {"trajectory": path.stem, "trajectory_file": str(path), "controller": controller, "seed": seed,
             "realtime": realtime, "singularity_handling": singularity, "unwinding": unwinding,
+            "nuc_process": nuc_process,
             "bag": str(Path("bag") / "bag.mcap")}
     stop = None
     try:
         msgs, wall = run_graph(traj.duration, nodes, node_args=common, topics=topics, progress=progress,
-                               min_subscribers=3, label=label, interruptions=intr)  # estimator, recorder, us
+                               min_subscribers=3, label=label, interruptions=intr,  # estimator, recorder, us
+                               compose=NUC_NODES if nuc_process == "one" else ())
     except GraphStopped as exc:
         stop, msgs, wall = exc, exc.msgs, exc.wall
     bag = bag_state(out / "bag", stop)
@@ -305,6 +320,8 @@ def main(argv=None) -> int:
     ap.add_argument("--unwinding", choices=("on", "off"), default="on", help="arm unwinding null-space task")
     ap.add_argument("--params-file", action="append", default=[], type=Path,
                     help="ROS 2 parameter file overriding params/*.yaml for every node (repeatable)")
+    ap.add_argument("--nuc-process", choices=NUC_PROCESS, default="one",
+                    help="the NUC nodes in one process (default) or each in its own (same recording)")
     args = ap.parse_args(argv)
     from tiltrotor_ros.errors import ParameterError
 
@@ -315,7 +332,8 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # before the graph: nothing to stop yet
     try:
         s = fly_mission(args.trajectory, args.controller, args.seed, args.out, args.realtime,
-                        args.singularity == "on", args.unwinding == "on", args.params_file)
+                        args.singularity == "on", args.unwinding == "on", args.params_file,
+                        nuc_process=args.nuc_process)
     except (ParameterError, FileExistsError) as exc:
         print(f"run: {exc}", file=sys.stderr)
         return 2

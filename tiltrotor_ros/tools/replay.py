@@ -134,13 +134,14 @@ def _init(name: str):
 
     ensure_local_ros_env()
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
+
+    from tiltrotor_ros.nodes.common import make_executor
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(name, context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
+    ex = make_executor(ctx)
     ex.add_node(node)
     return rclpy, ctx, node, ex
 
@@ -186,7 +187,7 @@ def play(rec: Recording, rate=1.0, topics=None, wait=1.0, await_ready=(), progre
         # every subscription listed by then (a gate made earlier would pass before anyone subscribed)
         while gate is None or not gate.check():
             if gate is None and time.monotonic() >= start + wait and set(await_ready) <= heard:
-                gate = ReadyGate(node, "", announce=False)
+                gate = ReadyGate(node, "", announce=False, peers=",".join(await_ready))
             if time.monotonic() > start + wait + 60.0:
                 raise RuntimeError("not started: " + "; ".join(
                     (gate.pending() if gate else [])
@@ -322,7 +323,7 @@ def compare(rec: Recording, live: dict[str, dict[int, bytes]], until: int | None
 
 
 def replay_nuc(rec: Recording, nodes=CHAIN, out: Path | None = None, params_files=(), progress=True,
-               resend_after=5.0, stall_timeout=60.0) -> dict:
+               stall_timeout=60.0) -> dict:
     """Replay the Pixhawk/Vicon side tick by tick into live NUC nodes; compare their outputs."""
     from tiltrotor_ros.bag import BagWriter
     from tiltrotor_ros.nodes.common import RELIABLE, ReadyGate, TOPIC_TYPES, TOPICS
@@ -375,7 +376,8 @@ def replay_nuc(rec: Recording, nodes=CHAIN, out: Path | None = None, params_file
         keep = (int(lock_fd),) if lock_fd and lock_fd.isdigit() and _fd_open(int(lock_fd)) else ()
         # the live nodes: the run's arguments, but they answer this replay (its subscriptions) before they start
         for n in nodes:
-            args = [*common, *node_args[n], "-p", "graph.await_readers:=replay"]
+            args = [*common, *node_args[n], "-p", "graph.await_readers:=replay", "-p",
+                    f"graph.peers:={','.join(nodes)}"]
             procs[n] = subprocess.Popen([sys.executable, "-m", f"tiltrotor_ros.nodes.{n}", "--ros-args", *args],
                                         pass_fds=keep)
         wall0 = time.monotonic()
@@ -387,14 +389,13 @@ def replay_nuc(rec: Recording, nodes=CHAIN, out: Path | None = None, params_file
         while gate is None or not gate.check():
             _check_alive(procs)
             if gate is None and set(nodes) <= heard:
-                gate = ReadyGate(node, "", announce=False)
+                gate = ReadyGate(node, "", announce=False, peers=",".join(nodes))
             if time.monotonic() > deadline:
                 raise RuntimeError(f"the live nodes did not get ready within {stall_timeout:g} s (heard: "
                                    f"{', '.join(sorted(heard)) or 'none'}"
                                    + (f"; pending: {'; '.join(gate.pending())})" if gate else ")"))
             ex.spin_once(timeout_sec=0.05)
         next_report = time.monotonic() + 2.0
-        resent = 0
         recorded_answer = _recorded_first(rec, answer)
         for s, msgs in ticks:
             sent = time.monotonic()
@@ -404,13 +405,11 @@ def replay_nuc(rec: Recording, nodes=CHAIN, out: Path | None = None, params_file
                 if not bag.has_topic(topic):
                     bag.add_topic(topic, rec.types[topic], [])
                 bag.write(topic, data, s)
-            while s not in live[answer]:
+            while s not in live[answer]:                 # each tick is published once (reliable)
                 ex.spin_once(timeout_sec=0.02)
                 now = time.monotonic()
-                if now - sent > resend_after:               # a message lost at start-up: send the tick again
-                    for topic, data in msgs:
-                        pubs[topic].publish(data)
-                    sent, resent = now, resent + 1
+                if now - sent > 1.0:
+                    sent = now
                     _check_alive(procs)
                 if now - last_progress > stall_timeout:
                     raise RuntimeError(f"no {answer} stamped t = {s * 1e-9:.3f} s within {stall_timeout:g} s")
@@ -439,7 +438,6 @@ def replay_nuc(rec: Recording, nodes=CHAIN, out: Path | None = None, params_file
     result = {"mode": "nuc", "bag": str(rec.path), "complete_bag": rec.complete, "nodes": nodes,
               "run_json": rec.run is not None, "params_files": [str(f) for f in params_files],
               "ticks": len(ticks), "sim_span_s": (ticks[-1][0] - ticks[0][0]) * 1e-9, "wall_time_s": wall,
-              "ticks_resent": resent, "recorded_ticks_resent": _recorded_resent(rec),
               "outputs": compare(rec, live, ticks[-1][0])}
     # identical: every output compared and equal in every field, and every tick answered
     outs = result["outputs"]
@@ -464,21 +462,12 @@ def _listen_ready(node) -> set[str]:
 
 
 def _recorded_first(rec, topic, shift=0) -> dict[int, bytes]:
-    """The recorded messages of ``topic`` by stamp (+ shift); a re-sent tick appears twice: the first."""
+    """The recorded messages of ``topic`` by stamp (+ shift); of a stamp recorded twice (bags of versions
+    that re-sent lockstep ticks), the first."""
     out = {}
     for _, d in rec.by_topic(topic):
         out.setdefault(cdr_stamp_ns(d) + shift, d)
     return out
-
-
-def _recorded_resent(rec) -> int | None:
-    """Ticks the recorded run's plant sent again (its last /sim/plant_status), if recorded."""
-    from rclpy.serialization import deserialize_message
-
-    from tiltrotor_msgs.msg import PlantStatus
-
-    last = rec.by_topic("/sim/plant_status")
-    return int(deserialize_message(last[-1][1], PlantStatus).ticks_resent) if last else None
 
 
 def _fd_open(fd: int) -> bool:

@@ -1,0 +1,57 @@
+"""Several nodes in one process, spun by one executor: the NUC side as it runs on one computer.
+
+    python -m tiltrotor_ros.graph.compose estimator,controller,allocator,trajectory [--ros-args ...]
+
+Each node is the same class as in its own process (nodes/<name>.py), with the same name, parameters and
+topics: they only share the process and its executor (nodes/common.py make_executor). The ROS
+arguments apply to every node in the process; each node declares only the parameter sections it uses,
+so per-node arguments (controller.type, trajectory.file, ...) can be given together.
+
+Exit codes: 0 done or interrupted, 2 bad arguments or parameters.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+#: The nodes a composed process can hold: {name: (module, class)}. The plant and the recorder drive their
+#: own loops (the world side and the bag) and stay processes of their own.
+COMPOSABLE = {
+    "estimator": ("tiltrotor_ros.nodes.estimator", "EstimatorNode"),
+    "controller": ("tiltrotor_ros.nodes.controller", "ControllerNode"),
+    "allocator": ("tiltrotor_ros.nodes.allocator", "AllocatorNode"),
+    "trajectory": ("tiltrotor_ros.nodes.trajectory", "TrajectoryNode"),
+    "echo_commander": ("tiltrotor_ros.nodes.echo_commander", "EchoCommander"),
+}
+
+
+def node_classes(names: list[str]) -> list:
+    """The node classes of ``names`` (ValueError naming an unknown or repeated one)."""
+    unknown = [n for n in names if n not in COMPOSABLE]
+    if unknown or not names or len(set(names)) != len(names):
+        raise ValueError(f"nodes {','.join(names) or '(none)'}: give each of {', '.join(COMPOSABLE)} at most once "
+                         f"(unknown: {', '.join(unknown) or 'none'})")
+    return [getattr(importlib.import_module(COMPOSABLE[n][0]), COMPOSABLE[n][1]) for n in names]
+
+
+def main(argv=None) -> int:
+    from tiltrotor_ros.nodes.common import run_nodes
+
+    argv = list(sys.argv if argv is None else argv)
+    ros = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    if ros != 2:
+        print("compose: usage: python -m tiltrotor_ros.graph.compose NODE[,NODE...] [--ros-args ...]",
+              file=sys.stderr)
+        return 2
+    names = [n.strip() for n in argv[1].split(",") if n.strip()]
+    try:
+        classes = node_classes(names)
+    except ValueError as exc:
+        print(f"compose: {exc}", file=sys.stderr)
+        return 2
+    return run_nodes("+".join(names), classes, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
