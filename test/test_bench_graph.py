@@ -40,3 +40,12 @@ def test_trivial_graph_answers_every_tick_and_records_every_topic(tmp_path):
     assert TOPICS["failsafe"] not in counts
     assert set(cpu["end"]) == {"recorder", *TRIVIAL, "run_listener"}
     assert all(cpu["end"][n] >= cpu["start"].get(n, 0.0) > 0 for n in TRIVIAL)
+
+
+def test_the_no_ros_loop_flies_the_whole_mission():
+    """Part 3 of scripts/bench.sh graph: the same mission in one loop, the ticks of its whole duration."""
+    from tiltrotor_ros.tools.bench_graph import fly_no_ros
+
+    r = fly_no_ros("f_roll_flip")
+    assert r["ticks"] == 1600 and abs(r["sim_time_s"] - 15.99) < 1e-9
+    assert r["real_time_factor"] == r["sim_time_s"] / r["wall_time_s"] > 0

@@ -45,7 +45,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.signal import savgol_coeffs
-from scipy.spatial.transform import Rotation
+
+from tiltrotor_ros.core import so3
 
 __all__ = ["ErrorStateEKF", "ImuMeasurement", "PoseMeasurement", "SavitzkyGolay", "EstimatorOutput",
            "Estimator", "STATE_INITIALIZING", "STATE_VALID", "STATE_COASTING", "STATE_INVALID"]
@@ -58,12 +59,7 @@ def _skew(v):
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
-def _exp(phi):
-    return Rotation.from_rotvec(phi).as_matrix()
-
-
-def _log(R):
-    return Rotation.from_matrix(R).as_rotvec()
+_exp, _log = so3.exp, so3.log
 
 
 @dataclass(frozen=True)

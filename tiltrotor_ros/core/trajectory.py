@@ -25,6 +25,7 @@ import numpy as np
 import yaml
 from scipy.spatial.transform import Rotation
 
+from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.control import Reference
 from tiltrotor_ros.errors import ParameterError
 
@@ -75,7 +76,7 @@ class Trajectory:
         k, T, tau = self._segment(t)
         der = [np.array([_septic_basis(tau, d) @ self.coeffs[k, ax] for ax in range(3)]) / T ** d for d in range(4)]
         s = _rest_to_rest(tau)
-        R = self.R_wp[k] @ Rotation.from_rotvec(s[0] * self.phi[k]).as_matrix()
+        R = self.R_wp[k] @ so3.exp(s[0] * self.phi[k])
         w_b, p_b, z_b = (s[d] * self.phi[k] / T ** d for d in (1, 2, 3))
         if t <= self.times[0] or t >= self.times[-1]:
             der[1:] = [np.zeros(3)] * 3

@@ -28,9 +28,9 @@ from collections import deque
 import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from scipy.spatial.transform import Rotation
 
 from tiltrotor_msgs.msg import AccelerationEstimate, BodyJerk, ControllerStatus, EstimatorStatus, FullStateReference
+from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.control import Reference, make_controller
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import TiltrotorError
@@ -187,7 +187,7 @@ class ControllerNode(Node):
             set_vec(cmd.force_rate, out.force_rate)
             set_vec(cmd.torque_rate, out.torque_rate)
             status.position_error = float(np.linalg.norm(cmd.error[0:3]))
-            status.attitude_error = float(Rotation.from_matrix(ref.R.T @ state.R).magnitude())
+            status.attitude_error = so3.angle(ref.R.T @ state.R)
             status.integrators_saturated = bool(
                 np.any(np.abs(self.ctl.e_pi) >= self.ctl.lim_p) or np.any(np.abs(self.ctl.e_Ri) >= self.ctl.lim_R))
             self._last_state = state

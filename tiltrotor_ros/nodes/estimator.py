@@ -23,10 +23,10 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import Imu
 
 from tiltrotor_msgs.msg import AccelerationEstimate, EstimatorStatus
+from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.estimator import Estimator, ImuMeasurement, PoseMeasurement
 from tiltrotor_ros.nodes.common import (RELIABLE, TOPICS, ReadyGate, declare_params, load_params, ns_to_stamp,
                                        run_node, stamp_to_ns)
@@ -158,7 +158,7 @@ class EstimatorNode(Node):
         ns_to_stamp(stamp, od.header.stamp)
         od.header.frame_id, od.child_frame_id = "world", "base_link"
         set_vec(out.p, od.pose.pose.position)
-        q = Rotation.from_matrix(out.R).as_quat()
+        q = so3.quat_xyzw(out.R)
         od.pose.pose.orientation.x, od.pose.pose.orientation.y, od.pose.pose.orientation.z, \
             od.pose.pose.orientation.w = (float(x) for x in q)
         set_vec(out.R.T @ out.v, od.twist.twist.linear)

@@ -16,9 +16,9 @@ from pathlib import Path
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from scipy.spatial.transform import Rotation
 
 from tiltrotor_msgs.msg import FullStateReference
+from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.trajectory import check_feasible, library, load_trajectory
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.nodes.common import RELIABLE, TOPICS, ReadyGate, declare_params, load_params, run_node, stamp_to_ns
@@ -49,7 +49,7 @@ class TrajectoryNode(Node):
         out.header.stamp = msg.clock
         out.header.frame_id = "world"
         out.position.x, out.position.y, out.position.z = (float(x) for x in r.p)
-        q = Rotation.from_matrix(r.R).as_quat()
+        q = so3.quat_xyzw(r.R)
         out.orientation.x, out.orientation.y, out.orientation.z, out.orientation.w = (float(x) for x in q)
         for field, v in (("velocity", r.v), ("acceleration", r.a), ("jerk", r.j), ("angular_velocity", r.omega),
                          ("angular_acceleration", r.psi), ("angular_jerk", r.zeta)):

@@ -81,7 +81,7 @@ def fly_no_ros(trajectory: str) -> dict:
     t0 = time.perf_counter()
     ticks, _ = fly(params, traj.duration, traj.sample, estimator=True)
     wall = time.perf_counter() - t0
-    sim = ticks[-1].t if ticks else 0.0
+    sim = ticks[-1].obs.t if ticks else 0.0
     return {"sim_time_s": sim, "wall_time_s": wall, "real_time_factor": sim / wall if wall > 0 else float("nan"),
             "ticks": len(ticks), "ms_per_tick": wall / max(len(ticks), 1) * 1e3}
 
