@@ -19,7 +19,7 @@ HOP = {"name": "hop", "description": "test: a 0.3 m hop with a 20 deg roll",
                      {"t": 3.0, "position": [0.3, 0.0, 1.1]}]}
 
 #: summary.json fields that report the wall clock (documented in docs/runs.md)
-WALL_FIELDS = {"wall_time_s", "real_time_factor", "nuc_process"}
+WALL_FIELDS = {"wall_time_s", "real_time_factor", "tick_lag_s", "nuc_process"}
 
 
 def _fly(wp, out, layout, hog=False):

@@ -10,6 +10,12 @@ std_msgs/Header header
 # Sim time over wall time since the first tick (a wall-clock figure: differs between runs).
 float64 real_time_factor
 
+# Real time: how late the ticks were published against their wall-clock schedule (s; median, 99th
+# percentile and largest, over the whole run; 0 in lockstep). Wall-clock figures too.
+float64 tick_lag_p50
+float64 tick_lag_p99
+float64 tick_lag_max
+
 # Counters since start-up.
 uint32 commands_accepted
 uint32 commands_rejected        # NaN/Inf, out of range (logged at most once a second)

@@ -107,6 +107,8 @@ class PlantNode(Node):
         self._latest = None          # newest command message (real time) or the one for this tick
         self._answered = False
         self.late = self.missing = self.resent = 0
+        self._lags: list[float] = []          # real time: wall seconds each tick was published after its slot
+        self._logged = (0, 0)                  # (late, missing) already said in the log
         self._wall0 = None
         self.fault: str | None = None
         self.stop_signal: int | None = None
@@ -195,7 +197,16 @@ class PlantNode(Node):
         s.last_reject_reason = c.last_reject_reason
         wall = time.monotonic() - self._wall0 if self._wall0 else 0.0
         s.real_time_factor = self.plant.t / wall if wall > 0 else 0.0
+        if self._lags:
+            s.tick_lag_p50, s.tick_lag_p99 = (float(x) for x in np.percentile(self._lags, [50, 99]))
+            s.tick_lag_max = max(self._lags)
         self.pub_status.publish(s)
+        if (self.late, self.missing) != self._logged and not self.lockstep:
+            # said while it happens (at most once a second), not only at the end
+            self.get_logger().warn(f"real time: {self.late} command(s) late and {self.missing} tick(s) without a new "
+                                   f"command so far, at t = {self.plant.t:.2f} s (ticks up to "
+                                   f"{s.tick_lag_max * 1e3:.1f} ms behind the wall clock)", throttle_duration_sec=1.0)
+            self._logged = (self.late, self.missing)
 
     # ------------------------------------------------------------------ loop
     def _on_signal(self, signum, frame):
@@ -311,6 +322,7 @@ class PlantNode(Node):
                     if not self._lockstep_tick(o):
                         break
                 else:
+                    self._lags.append(max(0.0, time.monotonic() - (self._wall0 + k * tick)))
                     self._publish(o)
                     prev = self._latest
                     self._spin_until(lambda: False, self._wall0 + (k + 1) * tick)

@@ -340,7 +340,11 @@ def plant_figures(msgs, wall, duration) -> dict:
             "plant_exit_code": msgs.get("plant_exit_code", 0), "sim_time_s": t_end, "wall_time_s": wall,
             "real_time_factor": s.real_time_factor, "commands_accepted": s.commands_accepted,
             "commands_rejected": s.commands_rejected, "commands_late": s.commands_late,
-            "ticks_resent": s.ticks_resent, "failsafe": s.failsafe}
+            "commands_missing": s.commands_missing,
+            "ticks_resent": s.ticks_resent, "failsafe": s.failsafe,
+            # real time only (wall-clock figures): how late the ticks went out against their schedule
+            "tick_lag_s": None if s.mode == s.MODE_LOCKSTEP else {
+                "p50": s.tick_lag_p50, "p99": s.tick_lag_p99, "max": s.tick_lag_max}}
 
 
 def fly(duration: float, node_args=(), *, closed_loop=True, progress=True) -> dict:
