@@ -204,8 +204,9 @@ def test_cross_is_numpys_cross_to_the_bit_and_check_vector_survives_an_overflowi
         for a, b in zip(rng.normal(0, scale, (500, 3)), rng.normal(0, scale, (500, 3))):
             assert cross(a, b).tobytes() == np.cross(a, b).tobytes()
     assert cross([1, 0, 0], (0.0, 1.0, 0.0)).tolist() == [0.0, 0.0, 1.0]
-    huge = [1e308, 1e308, -1e308]                      # finite, but the sum overflows to inf
-    assert check_vector(huge, 3, "huge").tolist() == huge
+    huge = [1e308, 1e308, -1e308]                      # finite, but the sum overflows to inf (numpy says so)
+    with pytest.warns(RuntimeWarning, match="overflow"):
+        assert check_vector(huge, 3, "huge").tolist() == huge
     with pytest.raises(NonFiniteError, match="index 1"):
         check_vector([1e308, np.nan, 1e308], 3, "v")
     with pytest.raises(NonFiniteError, match="index 2"):
