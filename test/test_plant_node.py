@@ -9,16 +9,17 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
 from graph import Listener, Procs
-from tiltrotor_msgs.msg import ActuatorCommand, ActuatorState, FailsafeEvent, PlantStatus
+from tiltrotor_msgs.msg import AccelerationEstimate, ActuatorCommand, ActuatorState, FailsafeEvent, PlantStatus
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.nodes.common import RELIABLE, stamp_to_ns
 
 PLANT = "tiltrotor_ros.nodes.plant"
 ECHO = "tiltrotor_ros.nodes.echo_commander"
+#: every topic the plant publishes (a listener that is one of graph.await_readers must take them all)
 TOPICS = {"/clock": Clock, "/pixhawk/imu": Imu, "/vicon/omav/pose": PoseStamped,
           "/pixhawk/actuator_state": ActuatorState, "/sim/ground_truth": Odometry, "/sim/plant_status": PlantStatus,
-          "/sim/failsafe": FailsafeEvent}
+          "/sim/failsafe": FailsafeEvent, "/sim/ground_truth_acceleration": AccelerationEstimate, "/sim/imu_bias": Imu}
 
 
 @pytest.fixture
@@ -157,10 +158,13 @@ def test_dead_command_source_is_named_and_sigint_stops_cleanly(procs):
 def test_realtime_without_commands_goes_to_failsafe(procs):
     listener = Listener(TOPICS, name="failsafe_listener")
     try:
-        # real time starts at once, so the listener joins the start-up handshake to hear all of the 2 s
+        # real time starts at once, so the listener joins the start-up handshake to hear all of the 2 s, and
+        # the plant waits until its writers matched the listener's readers: the one failsafe event, sent once
+        # at 0.1 s, was lost on a quiet machine while the plant had not yet discovered the listener's reader
         listener.announce_when_matched()
         plant = procs.start("plant", PLANT, "-p", "sim.lockstep:=false", "-p", "sim.duration:=2.0",
-                            "-p", "graph.await_ready:=failsafe_listener")
+                            "-p", "graph.await_ready:=failsafe_listener",
+                            "-p", "graph.await_readers:=failsafe_listener")
         listener.follow(plant, 60.0, "plant to end")
     finally:
         listener.close()
