@@ -48,4 +48,4 @@ def test_the_no_ros_loop_flies_the_whole_mission():
 
     r = fly_no_ros("f_roll_flip")
     assert r["ticks"] == 1600 and abs(r["sim_time_s"] - 15.99) < 1e-9
-    assert r["real_time_factor"] == r["sim_time_s"] / r["wall_time_s"] > 0
+    assert r["real_time_factor"] > 1.0             # one loop without messaging runs faster than real time

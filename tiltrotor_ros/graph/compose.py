@@ -36,7 +36,7 @@ def node_classes(names: list[str]) -> list:
 
 
 def main(argv=None) -> int:
-    from tiltrotor_ros.nodes.common import run_nodes
+    from tiltrotor_ros.nodes.common import names as split_names, run_nodes
 
     argv = list(sys.argv if argv is None else argv)
     ros = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
@@ -44,7 +44,7 @@ def main(argv=None) -> int:
         print("compose: usage: python -m tiltrotor_ros.graph.compose NODE[,NODE...] [--ros-args ...]",
               file=sys.stderr)
         return 2
-    names = [n.strip() for n in argv[1].split(",") if n.strip()]
+    names = split_names(argv[1])
     try:
         classes = node_classes(names)
     except ValueError as exc:

@@ -398,8 +398,7 @@ def replay_nuc(rec: Recording, nodes=CHAIN, out: Path | None = None, params_file
         next_report = time.monotonic() + 2.0
         recorded_answer = _recorded_first(rec, answer)
         for s, msgs in ticks:
-            sent = time.monotonic()
-            last_progress = sent
+            checked = last_progress = time.monotonic()
             for topic, data in msgs:
                 pubs[topic].publish(data)
                 if not bag.has_topic(topic):
@@ -408,8 +407,8 @@ def replay_nuc(rec: Recording, nodes=CHAIN, out: Path | None = None, params_file
             while s not in live[answer]:                 # each tick is published once (reliable)
                 ex.spin_once(timeout_sec=0.02)
                 now = time.monotonic()
-                if now - sent > 1.0:
-                    sent = now
+                if now - checked > 1.0:                      # a live node that died: say so, do not wait
+                    checked = now
                     _check_alive(procs)
                 if now - last_progress > stall_timeout:
                     raise RuntimeError(f"no {answer} stamped t = {s * 1e-9:.3f} s within {stall_timeout:g} s")
