@@ -17,4 +17,4 @@ esac
 SETUP_QUIET=1 "$root/scripts/setup.sh" >&2   # shows set-up steps only when they run
 # shellcheck disable=SC1091
 source "$root/scripts/env.sh"
-exec python -m tiltrotor_ros.tools.fasthex "$@"
+exec python -m tiltrotor_ros.studies.fasthex.cli "$@"

@@ -8,4 +8,4 @@ SETUP_QUIET=1 "$root/scripts/setup.sh" >&2   # shows set-up steps only when they
 # shellcheck disable=SC1091
 source "$root/scripts/env.sh"
 cd "$root"
-exec python -m tiltrotor_ros.tools.morphology "$@"
+exec python -m tiltrotor_ros.studies.morphology.cli "$@"

@@ -12,7 +12,7 @@ from pathlib import Path
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
-from tiltrotor_ros.nodes.common import RELIABLE
+from tiltrotor_ros.nodes.topics import RELIABLE
 
 
 class Procs:
@@ -81,7 +81,7 @@ class Listener:
     def announce_when_matched(self):
         """Join the start-up handshake: announce this listener on /graph/ready once each of its subscriptions
         has matched every publisher the graph lists (a replay or plant awaiting it starts only then)."""
-        from tiltrotor_ros.nodes.common import ReadyGate
+        from tiltrotor_ros.nodes.handshake import ReadyGate
 
         self.gate = ReadyGate(self.node, "", subscriptions=list(self.subs.values()))
 

@@ -7,9 +7,9 @@ from rosbags.highlevel import AnyReader
 
 from tiltrotor_ros.core.trajectory import load_trajectory
 from tiltrotor_ros.tools.bench_graph import TRIVIAL
-from tiltrotor_ros.tools.fly import run_graph
+from tiltrotor_ros.graph.run import run_graph
 from tiltrotor_ros.tools.mission import graph_args
-from tiltrotor_ros.nodes.common import TOPICS
+from tiltrotor_ros.nodes.topics import TOPICS
 
 
 def test_trivial_graph_answers_every_tick_and_records_every_topic(tmp_path):

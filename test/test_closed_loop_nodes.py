@@ -10,7 +10,8 @@ from sensor_msgs.msg import Imu
 
 from graph import Listener, Procs
 from tiltrotor_msgs.msg import AllocationStatus, ControllerStatus, FullStateReference
-from tiltrotor_ros.nodes.common import RELIABLE, stamp_to_ns
+from tiltrotor_ros.nodes.base import stamp_to_ns
+from tiltrotor_ros.nodes.topics import RELIABLE
 
 
 @pytest.fixture

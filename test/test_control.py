@@ -11,7 +11,7 @@ from tiltrotor_ros.core.allocation import DifferentialAllocator, alpha_bias, dif
 from tiltrotor_ros.core.control import LQRI, Reference, State, attitude_error, make_controller
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import NonFiniteError
-from tiltrotor_ros.sim import loop
+from tiltrotor_ros.sim import loop, metrics
 
 
 @pytest.fixture(scope="module")
@@ -246,8 +246,8 @@ def test_unstable_weights_are_refused(omav, params):
 
 # ---------------------------------------------------------------- closed loop with the plant core
 def fly(params, ref, seconds):
-    ticks, _ = loop.fly(params, seconds, lambda t: ref)
-    return loop.tracking_errors(ticks)
+    ticks, _ = loop.simulate(params, seconds, lambda t: ref)
+    return metrics.tracking_errors(ticks)
 
 
 @pytest.mark.parametrize("kind", ["lqri", "pid"])

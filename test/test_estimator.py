@@ -8,7 +8,8 @@ from scipy.spatial.transform import Rotation
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.estimator import (STATE_COASTING, STATE_INVALID, STATE_VALID, Estimator, ImuMeasurement,
                                           PoseMeasurement, SavitzkyGolay)
-from tiltrotor_ros.sim.loop import Tick, estimation_errors, figure_eight, fly, hold
+from tiltrotor_ros.sim.loop import Tick, figure_eight, hold, simulate
+from tiltrotor_ros.sim.metrics import estimation_errors
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +47,7 @@ def test_savgol_first_order_is_exact_on_ramps_and_reports_its_delay():
 def run(params, seconds, *, ref=None, **kw):
     """Plant + estimator + controller + allocation; [(truth obs, estimator output)] per tick (``ref``:
     default, hold the initial pose)."""
-    ticks, est = fly(params, seconds, hold() if ref is None else ref, estimator=True, **kw)
+    ticks, est = simulate(params, seconds, hold() if ref is None else ref, estimator=True, **kw)
     return [(t.obs, t.estimate) for t in ticks], est
 
 
@@ -202,7 +203,7 @@ def fast_flight(params):
     """Trajectory (c), the fast figure-eight (1.56 m/s, 2.8 m/s^2, body rates to 1.2 rad/s), flown on ground
     truth: the plant's sensor streams, for feeding estimators offline."""
     p, traj = _trajectory_params(params, "c_fast_figure_eight")
-    ticks, _ = fly(p, traj.duration + 0.5, traj.sample)
+    ticks, _ = simulate(p, traj.duration + 0.5, traj.sample)
     return p, ticks
 
 

@@ -11,7 +11,8 @@ from sensor_msgs.msg import Imu
 
 from graph import Listener, Procs
 from tiltrotor_msgs.msg import EstimatorStatus
-from tiltrotor_ros.nodes.common import RELIABLE, ns_to_stamp
+from tiltrotor_ros.nodes.base import ns_to_stamp
+from tiltrotor_ros.nodes.topics import RELIABLE
 
 
 @pytest.fixture

@@ -69,7 +69,8 @@ def test_an_interrupted_run_stops_the_sweep_and_is_not_reused(tmp_path, monkeypa
 
     flown = []
 
-    def interrupted(trajectory, controller, seed, d, *a, **k):
+    def interrupted(trajectory, controller, *, out, **k):
+        d = out
         flown.append(d.name)
         d.mkdir(parents=True)
         s = {"completed": False, "exit_code": 130,

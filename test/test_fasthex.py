@@ -1,4 +1,4 @@
-"""FAST-Hex vehicle model (tiltrotor_ros/core/fasthex.py) against independent formulations.
+"""FAST-Hex vehicle model (tiltrotor_ros/studies/fasthex/model.py) against independent formulations.
 
 The module builds F(alpha, beta) from the geometry (eqs. 2-4, its own rotation matrices). The tests use
 other routes: the closed form printed as eq. (5) (typed in below), eq. (6) and remark 2 for det F,
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from tiltrotor_ros.core.fasthex import FastHex, FastHexParams, load_params
+from tiltrotor_ros.studies.fasthex.model import FastHex, FastHexParams, load_params
 from tiltrotor_ros.errors import NonFiniteError, ParameterError
 
 L = 0.315                     # Table I
@@ -278,7 +278,7 @@ def test_non_finite_angles_are_refused(hexa):
 
 
 # ---------------------------------------------------------------------------------- attitude kinematics
-from tiltrotor_ros.core import fasthex as fh  # noqa: E402
+from tiltrotor_ros.studies.fasthex import model as fh  # noqa: E402
 
 
 def _zyx(phi, theta, psi) -> Rotation:

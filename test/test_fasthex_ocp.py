@@ -1,4 +1,4 @@
-"""Problem (19) by pseudospectral collocation (tiltrotor_ros/core/fasthex_ocp.py), checked independently.
+"""Problem (19) by pseudospectral collocation (tiltrotor_ros/studies/fasthex/ocp.py), checked independently.
 
 - LGL nodes, weights and differentiation matrix against numpy's Legendre module and exact polynomials;
   Radau nodes by the degree of exactness that defines them;
@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 from numpy.polynomial import legendre as npleg
 
-from tiltrotor_ros.core import fasthex_ocp as ocp
-from tiltrotor_ros.core.fasthex import FastHex, load_params
+from tiltrotor_ros.studies.fasthex import ocp
+from tiltrotor_ros.studies.fasthex.model import FastHex, load_params
 from tiltrotor_ros.errors import NonFiniteError, ParameterError
 
 
@@ -366,8 +366,8 @@ def test_sweep_writes_one_line_per_solve_and_resumes(tmp_path, capsys):
     """A tiny sweep (two workers), then a rerun after losing a result: only the lost point is solved."""
     import json
 
-    from tiltrotor_ros.core.fasthex import default_params_file
-    from tiltrotor_ros.tools import fasthex as tool
+    from tiltrotor_ros.studies.fasthex.model import default_params_file
+    from tiltrotor_ros.studies.fasthex import cli as tool
 
     # boundary speeds at the hover speed (a smooth optimum that 12 nodes resolve)
     text = default_params_file().read_text()
@@ -444,7 +444,7 @@ def test_sweep_workers_do_not_outlive_their_parent(tmp_path, how):
     import time
 
     out = tmp_path / "sweep"
-    cmd = [sys.executable, "-m", "tiltrotor_ros.tools.fasthex", "sweep", "--out", str(out), "--alpha-min", "-50",
+    cmd = [sys.executable, "-m", "tiltrotor_ros.studies.fasthex.cli", "sweep", "--out", str(out), "--alpha-min", "-50",
            "--alpha-max", "50", "--step-deg", "25", "--n", "60", "--no-critical", "--no-plot", "--no-polish",
            "--no-check"]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -477,8 +477,8 @@ def test_energy_command_reports_both_kinematics_side_by_side(tmp_path, capsys):
     one summary row per model (energy.json and the printed table); bad input is refused with exit 2."""
     import json
 
-    from tiltrotor_ros.core.fasthex import default_params_file
-    from tiltrotor_ros.tools import fasthex as tool
+    from tiltrotor_ros.studies.fasthex.model import default_params_file
+    from tiltrotor_ros.studies.fasthex import cli as tool
 
     params = tmp_path / "hover.yaml"
     params.write_text(default_params_file().read_text().replace("boundary_rotor_speed: 356.047",

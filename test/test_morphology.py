@@ -1,4 +1,4 @@
-"""Morphology analysis (core/morphology.py, tools/morphology.py) against independent formulations and
+"""Morphology analysis (studies/morphology/model.py, studies/morphology/cli.py) against independent formulations and
 analytic results: envelope vertices rebuilt force by force, the hexacopter's closed forms, volumes of
 a cube and a ball, the inertia of a tube by numerical integration, the full reachable set against
 analytic bounds; bad input."""
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from tiltrotor_ros.core.morphology import FixedRotorDesign, MassModel, Morphology, directions, metrics, volume
+from tiltrotor_ros.studies.morphology.model import FixedRotorDesign, MassModel, Morphology, directions, metrics, volume
 
 F = 3.86e-4 * 250.0 ** 2            # 24.125 N per rotor group (the default limits)
 
@@ -147,10 +147,10 @@ def test_bad_morphologies_are_refused(kwargs, fragment):
 
 
 def test_cli_refuses_bad_input_and_writes_json(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "tiltrotor_ros.tools.morphology", "evaluate", "--w-min", "300",
+    r = subprocess.run([sys.executable, "-m", "tiltrotor_ros.studies.morphology.cli", "evaluate", "--w-min", "300",
                         "--out", str(tmp_path / "bad")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "w_min" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "tiltrotor_ros.tools.morphology", "evaluate", "--step", "0.5",
+    r = subprocess.run([sys.executable, "-m", "tiltrotor_ros.studies.morphology.cli", "evaluate", "--step", "0.5",
                         "--beta-deg", "35.26", "-35.26", "35.26", "-35.26", "35.26", "-35.26",
                         "--out", str(tmp_path / "ok")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
@@ -161,7 +161,7 @@ def test_cli_refuses_bad_input_and_writes_json(tmp_path):
 
 def test_optimising_cost_13_finds_the_level_arms_of_a_hexacopter():
     """(13) maximises the force along z_B: every arm level (beta = 0) and balanced; f_z = 6 groups."""
-    from tiltrotor_ros.tools.morphology import optimize
+    from tiltrotor_ros.studies.morphology.optimize import optimize
 
     x, cost, costs, _ = optimize(13, starts=3, seed=1, step=0.5, progress=False)
     assert -cost == pytest.approx(6 * F, rel=3e-3) and np.all(np.abs(np.rad2deg(x[6:])) < 6.0)

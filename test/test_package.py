@@ -79,6 +79,9 @@ def test_every_node_and_tool_is_a_console_script():
                if "def main(" in f.read_text()}
     on_disk |= {f"tiltrotor_ros.tools.{f.stem}" for f in (ROOT / "tiltrotor_ros" / "tools").glob("*.py")
                 if "\ndef main(" in f.read_text()}
+    on_disk |= {f"tiltrotor_ros.studies.{f.parent.name}.cli"
+                for f in (ROOT / "tiltrotor_ros" / "studies").glob("*/cli.py")}
+    assert {"tiltrotor_ros.studies.fasthex.cli", "tiltrotor_ros.studies.morphology.cli"} <= on_disk
     assert on_disk - {"tiltrotor_ros.nodes.trivial"} <= modules, on_disk - modules
     for name, target in entries.items():
         module, func = target.split(":")

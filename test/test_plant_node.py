@@ -12,7 +12,8 @@ from graph import Listener, Procs
 from tiltrotor_msgs.msg import AccelerationEstimate, ActuatorCommand, ActuatorState, FailsafeEvent, PlantStatus
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.nodes.common import RELIABLE, stamp_to_ns
+from tiltrotor_ros.nodes.base import stamp_to_ns
+from tiltrotor_ros.nodes.topics import RELIABLE
 
 PLANT = "tiltrotor_ros.nodes.plant"
 ECHO = "tiltrotor_ros.nodes.echo_commander"

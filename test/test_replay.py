@@ -3,9 +3,13 @@ replayed into live NUC nodes reproduces the recorded outputs exactly, and a chan
 not; missing, foreign and truncated bags."""
 
 import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 import yaml
@@ -13,7 +17,8 @@ from mcap.writer import Writer
 from rosgraph_msgs.msg import Clock
 
 from graph import Listener
-from tiltrotor_ros.nodes.common import stamp_to_ns
+from tiltrotor_ros.bag import has_footer
+from tiltrotor_ros.nodes.base import stamp_to_ns
 
 HOP = {"name": "hop", "description": "test: a 0.2 m hop",
        "waypoints": [{"t": 0.0, "position": [0.0, 0.0, 1.0]}, {"t": 2.0, "position": [0.2, 0.0, 1.1]},
@@ -111,3 +116,39 @@ def test_a_truncated_bag_replays_what_it_holds(run, tmp_path):
     assert not c["complete_bag"] and 50 < c["ticks"] < 301 and c["identical"]
     # the replayed answers cover exactly the ticks the bag still holds: compared against the recording
     assert c["outputs"]["/nuc/estimator_status"]["compared"] == c["ticks"]
+
+
+def _children(pid: int) -> list[int]:
+    """The live processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(stat[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
+def test_ctrl_c_stops_the_live_nodes_and_finishes_the_replayed_bag(run, tmp_path):
+    """SIGINT to the terminal's process group: only the replay gets it (its nodes run in sessions of their
+    own), stops them, finishes its bag and exits 130."""
+    out = tmp_path / "int"
+    p = subprocess.Popen([sys.executable, "-m", "tiltrotor_ros.tools.replay", str(run), "--nuc", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 120
+    nodes = []
+    while len(nodes) < 3 and time.monotonic() < deadline and p.poll() is None:
+        nodes = _children(p.pid)                          # the three live nodes have started
+        time.sleep(0.05)
+    assert len(nodes) == 3, (nodes, p.poll())
+    time.sleep(1.0)
+    os.killpg(p.pid, signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 130, stdout[-2000:] + stderr[-3000:]
+    assert "replay: interrupted by SIGINT" in stderr and "Traceback" not in stderr, stderr[-3000:]
+    for pid in nodes:                                     # stopped (and reaped), not left behind
+        assert not Path(f"/proc/{pid}").exists() or "Z" in Path(f"/proc/{pid}/stat").read_text().split()[2]
+    assert has_footer(out / "bag" / "bag.mcap")

@@ -205,7 +205,7 @@ def test_feasibility_is_monotonic_in_duration_and_keeps_headroom(tmp_path):
     headroom (trajectory.max_rotor_speed_fraction) the fastest accepted move is flown without loss."""
     from tiltrotor_ros.core.trajectory import peak_rotor_speed
     from tiltrotor_ros.core.verdict import Criteria
-    from tiltrotor_ros.sim.loop import fly
+    from tiltrotor_ros.sim.loop import simulate
 
     p = P.load()
     v, frac = Vehicle.from_params(p), p["trajectory.max_rotor_speed_fraction"]
@@ -228,6 +228,6 @@ def test_feasibility_is_monotonic_in_duration_and_keeps_headroom(tmp_path):
     assert peaks[refused.index(False) - 1] > frac * v.w_max >= peaks[refused.index(False)]
     traj = _move(tmp_path, fastest_ok)
     q = p.with_overrides({"sim.initial.position": [float(x) for x in traj.sample(0.0).p]})
-    ticks, _ = fly(q, traj.duration, traj.sample, estimator=True)
+    ticks, _ = simulate(q, traj.duration, traj.sample, estimator=True)
     err = max(np.linalg.norm(np.asarray(k.obs.position) - traj.sample(k.obs.t).p) for k in ticks)
     assert err < Criteria.from_params(p).lost_position_error, (fastest_ok, err)

@@ -1,7 +1,7 @@
 # FAST-Hex (hexarotor with dual-tilting propellers) parameters: Table I of the FAST-Hex
 # minimum-energy paper (shared/papers/fast_hex_min_energy_trajectories.txt) and the boundary
 # states of its section IV. ROS 2 parameter-file layout like params/*.yaml, but read only by
-# tiltrotor_ros/core/fasthex.py (fasthex.load_params), which validates every key; no node uses it.
+# tiltrotor_ros/studies/fasthex/model.py (fasthex.load_params), which validates every key; no node uses it.
 # Doubles need a decimal point (ROS 2 parameters are typed).
 #
 # UNIT CONVENTION of c_f and c_tau (coefficient_speed_unit): the paper prints c_f = 9.902e-4 N s^2

@@ -290,7 +290,7 @@ SCHEMA: dict[str, Spec] = {
                                 "graph topic this node publishes, with each known subscription matched by the "
                                 "publisher, before the node announces itself ready on /graph/ready (empty: at once)"),
     "graph.peers": Spec(str, "comma-separated names of the graph's nodes: before a node announces itself ready, "
-                        "those of them that consume a topic it publishes (nodes/common.py CONSUMERS) must be "
+                        "those of them that consume a topic it publishes (nodes/topics.py CONSUMERS) must be "
                         "subscribed to it and matched (empty: do not wait for them)"),
     "graph.await_ready": Spec(str, "plant: comma-separated node names whose /graph/ready announcement it waits for "
                               "before its first tick, so that nothing they publish or record is lost to discovery "

@@ -3,7 +3,7 @@
     python -m tiltrotor_ros.graph.compose estimator,controller,allocator,trajectory [--ros-args ...]
 
 Each node is the same class as in its own process (nodes/<name>.py), with the same name, parameters and
-topics: they only share the process and its executor (nodes/common.py make_executor). The ROS
+topics: they only share the process and its executor (nodes/base.py make_executor). The ROS
 arguments apply to every node in the process; each node declares only the parameter sections it uses,
 so per-node arguments (controller.type, trajectory.file, ...) can be given together.
 
@@ -14,6 +14,10 @@ from __future__ import annotations
 
 import importlib
 import sys
+
+#: The nodes of the NUC side (the vehicle's onboard computer), composed into one process by default
+#: (tools/mission.py --nuc-process one); the plant and the recorder have processes of their own.
+NUC_NODES = ("estimator", "controller", "allocator", "trajectory")
 
 #: The nodes a composed process can hold: {name: (module, class)}. The plant and the recorder drive their
 #: own loops (the world side and the bag) and stay processes of their own.
@@ -36,7 +40,8 @@ def node_classes(names: list[str]) -> list:
 
 
 def main(argv=None) -> int:
-    from tiltrotor_ros.nodes.common import names as split_names, run_nodes
+    from tiltrotor_ros.nodes.base import run_nodes
+    from tiltrotor_ros.nodes.handshake import names as split_names
 
     argv = list(sys.argv if argv is None else argv)
     ros = argv.index("--ros-args") if "--ros-args" in argv else len(argv)

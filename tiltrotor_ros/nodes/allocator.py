@@ -19,7 +19,9 @@ from rclpy.node import Node
 from tiltrotor_msgs.msg import ActuatorCommand, ActuatorState, AllocationStatus, BodyJerk
 from tiltrotor_ros.core.allocation import DifferentialAllocator
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.nodes.common import RELIABLE, TOPICS, ReadyGate, declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import Answer, declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.handshake import ReadyGate
+from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 from tiltrotor_ros.nodes.convert import vec
 
 NAME = "allocator"
@@ -39,7 +41,7 @@ class AllocatorNode(Node):
         self._ready = False
         self._pending: list = []
         self._last_stamp = None
-        self._last_out = None
+        self.answer = Answer(self.pub_cmd, self.pub_status)
         self.rejected = 0
 
     def _on_state(self, msg: ActuatorState):
@@ -61,11 +63,8 @@ class AllocatorNode(Node):
             self._pending.append(msg)
             return
         stamp = stamp_to_ns(msg.header.stamp)
-        if self._last_stamp is not None and stamp <= self._last_stamp:
-            if stamp == self._last_stamp and self._last_out is not None:
-                self.pub_cmd.publish(self._last_out[0])
-                self.pub_status.publish(self._last_out[1])
-            return
+        if self.answer.repeat(stamp) or (self._last_stamp is not None and stamp < self._last_stamp):
+            return                                  # a tick sent again (answered again), or an older one
         dt = self.dt_nominal if self._last_stamp is None else (stamp - self._last_stamp) * 1e-9
         rate = np.concatenate([vec(msg.force_rate), vec(msg.torque_rate)])
         if not np.all(np.isfinite(rate)):
@@ -88,9 +87,8 @@ class AllocatorNode(Node):
         st.unwinding_active = res.unwinding_active
         st.singularity_bias_active = res.bias_active
         st.force_rate_error, st.torque_rate_error = res.force_rate_error, res.torque_rate_error
-        self._last_stamp, self._last_out = stamp, (cmd, st)
-        self.pub_cmd.publish(cmd)
-        self.pub_status.publish(st)
+        self._last_stamp = stamp
+        self.answer.send(stamp, cmd, st)
 
 
 def main(argv=None) -> int:

@@ -34,7 +34,9 @@ from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.control import Reference, make_controller
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import TiltrotorError
-from tiltrotor_ros.nodes.common import RELIABLE, TOPICS, ReadyGate, declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import Answer, declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.handshake import ReadyGate
+from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 from tiltrotor_ros.nodes.convert import reference_from, set_vec, state_from
 
 NAME = "controller"
@@ -69,8 +71,8 @@ class ControllerNode(Node):
         self.create_timer(0.02, self._check_waiting)
         self._parts: dict[int, list] = {}
         self._refs: deque = deque(maxlen=200)
-        self._last_stamp = -1
-        self._last_out = None
+        self._last_stamp = -1                   # of the last state accepted
+        self.answer = Answer(self.pub_jerk, self.pub_status)
         self._last_state = None
         self._hold: Reference | None = None
         self.states_rejected = self.refs_rejected = 0
@@ -126,18 +128,13 @@ class ControllerNode(Node):
         if msg.state != EstimatorStatus.STATE_INITIALIZING:
             return
         stamp = stamp_to_ns(msg.header.stamp)
-        if stamp == self._last_stamp and self._last_out is not None:
-            self.pub_jerk.publish(self._last_out[0])      # the plant re-sent this tick: answer again
-            self.pub_status.publish(self._last_out[1])
-            return
-        if stamp < self._last_stamp:
-            return
+        if self.answer.repeat(stamp) or stamp < self._last_stamp:
+            return                                  # the plant re-sent this tick (answered again), or older
         out = BodyJerk(header=msg.header)          # zero wrench rate: the actuators keep their commands
         status = ControllerStatus(header=msg.header, controller=self.kind, mode=ControllerStatus.MODE_HOLDING,
                                   reason="estimator initialising: no state yet")
-        self._last_stamp, self._last_out = stamp, (out, status)
-        self.pub_jerk.publish(out)
-        self.pub_status.publish(status)
+        self._last_stamp = stamp
+        self.answer.send(stamp, out, status)
 
     def _reference_for(self, stamp):
         """(reference, reason): the newest valid reference at or before ``stamp``, else the hold pose."""
@@ -153,10 +150,8 @@ class ControllerNode(Node):
         return best[1], ""
 
     def _tick(self, stamp, odom, accel):
-        if stamp == self._last_stamp and self._last_out is not None:
-            self.pub_jerk.publish(self._last_out[0])      # the plant re-sent this tick
-            self.pub_status.publish(self._last_out[1])
-            return
+        if self.answer.repeat(stamp):
+            return                                  # the plant re-sent this tick: the same answer again
         out = BodyJerk()
         out.header = odom.header
         status = ControllerStatus(header=odom.header, controller=self.kind)
@@ -193,9 +188,7 @@ class ControllerNode(Node):
             self._last_state = state
             self._last_stamp = stamp
         status.states_rejected, status.references_rejected = self.states_rejected, self.refs_rejected
-        self._last_out = (out, status)
-        self.pub_jerk.publish(out)
-        self.pub_status.publish(status)
+        self.answer.send(stamp, out, status)
 
 
 def main(argv=None) -> int:

@@ -16,7 +16,9 @@ from scipy.spatial.transform import Rotation
 
 from tiltrotor_msgs.msg import ActuatorCommand, ActuatorState
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.nodes.common import RELIABLE, TOPICS, ReadyGate, declare_params, load_params, run_node
+from tiltrotor_ros.nodes.base import declare_params, load_params, run_node
+from tiltrotor_ros.nodes.handshake import ReadyGate
+from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 
 NAME = "echo_commander"
 

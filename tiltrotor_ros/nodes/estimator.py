@@ -28,8 +28,9 @@ from sensor_msgs.msg import Imu
 from tiltrotor_msgs.msg import AccelerationEstimate, EstimatorStatus
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.estimator import Estimator, ImuMeasurement, PoseMeasurement
-from tiltrotor_ros.nodes.common import (RELIABLE, TOPICS, ReadyGate, declare_params, load_params, ns_to_stamp,
-                                       run_node, stamp_to_ns)
+from tiltrotor_ros.nodes.base import Answer, declare_params, load_params, ns_to_stamp, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.handshake import ReadyGate
+from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 from tiltrotor_ros.nodes.convert import rot, set_vec, vec
 
 NAME = "estimator"
@@ -65,7 +66,7 @@ class EstimatorNode(Node):
         self._pending_since = None
         self._poses_seen: set[int] = set()
         self.missed_poses = 0
-        self._last_answer = None                 # (stamp, odometry, acceleration, status) of the last tick
+        self.answer = Answer(self.pub_odom, self.pub_acc, self.pub_status)
         self._dropped_logged = 0
         self.create_timer(0.02, self._check_waiting)
         self.get_logger().info(f"estimator: Savitzky-Golay window {params['estimator.savgol_window']}, order "
@@ -94,12 +95,9 @@ class EstimatorNode(Node):
         stamp = stamp_to_ns(msg.header.stamp)
         if any(stamp_to_ns(m.header.stamp) == stamp for m in self._pending):
             return                                   # a re-sent tick while its pose is still awaited
-        if self.lockstep and self._last_answer is not None and stamp == self._last_answer[0]:
+        if self.lockstep and self.answer.repeat(stamp):
             # a tick the plant sent again (its answer was late or lost): the same answer again; the filter
             # and its counters never see the copy, so the outputs do not depend on the resend
-            for pub, out in zip((self.pub_odom, self.pub_acc, self.pub_status), self._last_answer[1:]):
-                if out is not None:
-                    pub.publish(out)
             return
         self._pending.append(msg)
         if self._pending_since is None:
@@ -145,8 +143,7 @@ class EstimatorNode(Node):
         st.last_mocap_nis = c.last_nis
         if out is None:
             st.state = EstimatorStatus.STATE_INITIALIZING
-            self.pub_status.publish(st)
-            self._last_answer = (stamp, None, None, st)
+            self.answer.send(stamp, None, None, st)
             return
         st.state = out.state
         st.time_since_mocap = out.time_since_mocap
@@ -171,10 +168,7 @@ class EstimatorNode(Node):
         set_vec(out.accel_world, acc.linear)
         set_vec(out.psi, acc.angular)
         acc.savgol_delay = self.est.savgol_delay
-        self.pub_odom.publish(od)
-        self.pub_acc.publish(acc)
-        self.pub_status.publish(st)
-        self._last_answer = (stamp, od, acc, st)
+        self.answer.send(stamp, od, acc, st)
 
 
 def main(argv=None) -> int:

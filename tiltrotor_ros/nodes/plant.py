@@ -20,7 +20,7 @@ answer). After each sim.lockstep_wall_timeout without the command the plant logs
 waiting for (and keeps waiting; the supervisor ends a stalled graph). Real time: each tick is paced to the
 wall clock; the newest command is used, commands for earlier ticks count as late, ticks without a new
 command as missing, and the plant's failsafe takes over after sim.command_timeout.
-In both modes the first tick also waits for the start-up handshake (nodes/common.py ReadyGate): the
+In both modes the first tick also waits for the start-up handshake (nodes/handshake.py ReadyGate): the
 /graph/ready announcements of graph.await_ready, and the plant's own publishers matched by the nodes of
 graph.await_readers.
 
@@ -50,8 +50,9 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import String
 
 from tiltrotor_msgs.msg import AccelerationEstimate, ActuatorCommand, ActuatorState, FailsafeEvent, PlantStatus
-from tiltrotor_ros.nodes.common import READY_QOS, READY_TOPIC, RELIABLE, TOPICS, ReadyGate, declare_params, \
-    load_params, make_executor, names, ns_to_stamp, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, ns_to_stamp, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.handshake import ReadyGate, names
+from tiltrotor_ros.nodes.topics import READY_QOS, READY_TOPIC, RELIABLE, TOPICS
 from tiltrotor_ros.sim.plant import Plant, PlantFault
 
 NAME = "plant"

@@ -2,7 +2,7 @@
 
     python -m tiltrotor_ros.nodes.recorder --ros-args -p recorder.output:=bags/run1
 
-Subscribes at once to the graph's own topics (nodes/common.py TOPICS, before their publishers exist,
+Subscribes at once to the graph's own topics (nodes/topics.py TOPICS, before their publishers exist,
 so no early message is lost to discovery) and to any other topic it discovers every
 recorder.discovery_period (wall), all with raw=True: messages are stored as received (CDR), never
 deserialised; the chunk in progress goes to the file every recorder.flush_period (wall), so a killed
@@ -29,8 +29,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from tiltrotor_ros.bag import BagWriter, cdr_stamp_ns, message_class
 from tiltrotor_ros.errors import ParameterError
-from tiltrotor_ros.nodes.common import READY_TOPIC, TOPIC_TYPES, TOPICS, ReadyGate, declare_params, load_params, \
-    names, run_node
+from tiltrotor_ros.nodes.base import declare_params, load_params, run_node
+from tiltrotor_ros.nodes.handshake import ReadyGate, names
+from tiltrotor_ros.nodes.topics import READY_TOPIC, TOPIC_TYPES, TOPICS
 
 NAME = "recorder"
 #: not recorded: ROS infrastructure, and the start-up handshake (its announcements repeat on the wall clock,

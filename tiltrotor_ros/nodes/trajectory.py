@@ -21,7 +21,9 @@ from tiltrotor_msgs.msg import FullStateReference
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.trajectory import check_feasible, library, load_trajectory
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.nodes.common import RELIABLE, TOPICS, ReadyGate, declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.handshake import ReadyGate
+from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 from tiltrotor_ros.nodes.convert import set_vec
 
 NAME = "trajectory"

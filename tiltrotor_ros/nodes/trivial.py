@@ -24,7 +24,9 @@ from sensor_msgs.msg import Imu
 
 from tiltrotor_msgs.msg import (AccelerationEstimate, ActuatorCommand, ActuatorState, AllocationStatus, BodyJerk,
                                 ControllerStatus, EstimatorStatus, FullStateReference)
-from tiltrotor_ros.nodes.common import RELIABLE, TOPICS, ReadyGate, declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.handshake import ReadyGate
+from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 from tiltrotor_ros.nodes.plant import PlantNode
 from tiltrotor_ros.sim.plant import Counters, ImuSample, MocapSample, Observation
 

@@ -1,5 +1,6 @@
 """The control loop without ROS: plant core, optional estimator, controller and allocator, tick by
 tick. Tests, tools and analyses use it to fly the same stack as the node graph, fast and in one process.
+Its figures: sim/metrics.py.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from tiltrotor_ros.core.control import Reference, State, make_controller
 from tiltrotor_ros.core.estimator import Estimator, ImuMeasurement, PoseMeasurement
 from tiltrotor_ros.sim.plant import Plant
 
-__all__ = ["Tick", "fly", "hold", "figure_eight"]
+__all__ = ["Tick", "simulate", "hold", "figure_eight"]
 
 
 def hold(p=(0.0, 0.0, 1.0)):
@@ -42,7 +43,7 @@ class Tick:
     reference: Reference
 
 
-def fly(params, seconds: float, reference: Callable[[float], Reference] = hold(), *, estimator: bool = False,
+def simulate(params, seconds: float, reference: Callable[[float], Reference] = hold(), *, estimator: bool = False,
         fly_on_estimate: bool = True, mocap_hook=None, imu_hook=None, failsafe_events: list | None = None):
     """Fly ``seconds`` of sim time; returns (ticks, estimator or None). ``failsafe_events``, a list,
     receives the plant's failsafe changes (sim/plant.py FailsafeEvent), also when the plant faults.
@@ -90,25 +91,3 @@ def _loop(plant, o, ctl, alloc, est, reference, seconds, dt, ticks, fly_on_estim
         ticks.append(Tick(o, e, ref))
         plant.set_command(res.omega, res.alpha)
         o = plant.advance()
-
-
-def tracking_errors(ticks):
-    """(position errors (N, 3) world m, attitude errors (N, 3) rotation vectors rad) against the reference."""
-    pos = np.array([t.obs.position - t.reference.p for t in ticks])
-    att = np.array([(Rotation.from_matrix(t.reference.R).inv() * Rotation.from_quat(t.obs.quat_xyzw)).as_rotvec()
-                    for t in ticks])
-    return pos, att
-
-
-def estimation_errors(ticks, start=1.0):
-    """(position m, attitude rad, velocity m/s) RMSE of the estimate against ground truth after ``start``."""
-    rows = []
-    for t in ticks:
-        o, e = t.obs, t.estimate
-        if e is None or o.t < start:
-            continue
-        dR = (Rotation.from_quat(o.quat_xyzw).inv() * Rotation.from_matrix(e.R)).as_rotvec()
-        rows.append(np.concatenate([e.p - o.position, dR, e.v - o.velocity]))
-    E = np.array(rows)
-    rms = lambda x: float(np.sqrt((x ** 2).sum(1).mean()))  # noqa: E731
-    return rms(E[:, 0:3]), rms(E[:, 3:6]), rms(E[:, 6:9])

@@ -76,16 +76,17 @@ def core_mass_properties(params):
     return m_core, c, J_core
 
 
-def build_mjcf(params) -> str:
-    """The MJCF text of the OMAV world described by ``params``."""
+def build_mjcf(params, vehicle: Vehicle | None = None) -> str:
+    """The MJCF text of the OMAV world described by ``params``; ``vehicle`` is their
+    :class:`~tiltrotor_ros.core.vehicle.Vehicle` (built from them if not given)."""
     vp, sp = params.section("vehicle"), params.section("sim")
-    veh = Vehicle.from_params(params)
+    veh = vehicle if vehicle is not None else Vehicle.from_params(params)
     dt = 1.0 / sp["physics_rate"]
     m_core, c_core, J_core = core_mass_properties(params)
     l, h = vp["arm_length"], vp["rotor_axial_offset"]
     m_g = vp["tilt_group_mass"]
     I_g = np.asarray(vp["tilt_group_inertia"])
-    f_max = vp["rotor_thrust_coefficient"] * vp["rotor_speed_max"] ** 2
+    f_max = veh.c_f * veh.w_max ** 2
     # Velocity servo gain: reach the velocity target within a physics step. The hinge's effective
     # inertia is at most the group's axial inertia plus its share of the core's; 50x that over dt
     # makes the implicit velocity update settle to within ~2% of the target in one step.

@@ -132,7 +132,7 @@ class Plant:
         self.params = params
         self.vehicle = Vehicle.from_params(params)
         sp, vp = params.section("sim"), params.section("vehicle")
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(params))
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(params, self.vehicle))
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.dt_ns = int(round(1e9 / sp["physics_rate"]))
@@ -151,8 +151,8 @@ class Plant:
         self._acc_adr = m.sensor_adr[m.sensor("imu_accel").id]
         self._gyr_adr = m.sensor_adr[m.sensor("imu_gyro").id]
         # actuator models
-        self.c_f = vp["rotor_thrust_coefficient"]
-        self.w_min, self.w_max = vp["rotor_speed_min"], vp["rotor_speed_max"]
+        self.c_f = self.vehicle.c_f
+        self.w_min, self.w_max = self.vehicle.w_min, self.vehicle.w_max
         tau_r, tau_a = vp["rotor_time_constant"], vp["tilt_time_constant"]
         self._rotor_keep = np.exp(-self.dt / tau_r) if tau_r > 0 else 0.0
         self._tilt_gain = (1.0 - np.exp(-self.dt / tau_a)) / self.dt   # exact first-order step

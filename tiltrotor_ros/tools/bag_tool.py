@@ -31,37 +31,30 @@ import os
 import sys
 from pathlib import Path
 
+from tiltrotor_ros import recording
 from tiltrotor_ros.bag import ROSBAG2_METADATA, BagWriter, bag_info, has_footer, scan, write_metadata_yaml
 
 KEPT = ".truncated"
 PARTIAL = ".repairing"
 
 
-class BagToolError(Exception):
+class BagToolError(recording.RecordingError):
     """Bad input: the message names the thing and the fix (exit 2)."""
 
 
 def locate(path) -> Path:
-    """The .mcap file of a run directory, a bag directory or an .mcap file."""
+    """The .mcap file of a run directory, a bag directory or an .mcap file (recording.locate), or the
+    reason a repair cannot start from it."""
     p = Path(path)
-    if not p.exists():
-        raise BagToolError(f"{p}: no such file or directory; give a run directory of scripts/run.sh, its bag/ "
-                           "directory or the .mcap file")
-    if p.is_dir():
-        d = p / "bag" if (p / "bag").is_dir() else p
-        files = sorted(d.glob("*.mcap"))
-        if not files and sorted(d.glob(f"*.mcap{PARTIAL}")):
-            raise BagToolError(f"{d}: no .mcap file but {sorted(d.glob(f'*.mcap{PARTIAL}'))[0].name}: a repair was "
-                               f"interrupted; the original is the *.mcap{KEPT} file: rename it to *.mcap, delete the "
-                               f"*{PARTIAL} file and repair again")
-        if len(files) != 1:
-            raise BagToolError(f"{d}: {'no' if not files else len(files)} .mcap file(s) in it; give the .mcap file "
-                               "itself")
-        return files[0]
-    if p.suffix != ".mcap":
+    d = p / "bag" if (p / "bag").is_dir() else p
+    if p.is_dir() and not sorted(d.glob("*.mcap")) and sorted(d.glob(f"*.mcap{PARTIAL}")):
+        raise BagToolError(f"{d}: no .mcap file but {sorted(d.glob(f'*.mcap{PARTIAL}'))[0].name}: a repair was "
+                           f"interrupted; the original is the *.mcap{KEPT} file: rename it to *.mcap, delete the "
+                           f"*{PARTIAL} file and repair again")
+    if p.is_file() and p.suffix != ".mcap":
         raise BagToolError(f"{p}: not an .mcap file; give the bag's .mcap file (a kept original, *.mcap{KEPT}, is "
                            "repaired by copying it to a name ending in .mcap)")
-    return p
+    return recording.locate(p)[0]
 
 
 def _topic(ch, schema) -> dict:
@@ -246,7 +239,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     try:
         repair(args.bag, args.dry_run)
-    except BagToolError as exc:
+    except recording.RecordingError as exc:
         print(f"bag: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:

@@ -27,7 +27,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from tiltrotor_ros.tools.common import write_json
+from tiltrotor_ros.output import write_json
 
 TRIVIAL = ("plant", "estimator", "controller", "allocator", "trajectory")
 
@@ -36,8 +36,9 @@ def fly_graph(trajectory: str, trivial: bool, tmp: Path, nuc_process="one") -> d
     from tiltrotor_ros.core import params as P
     from tiltrotor_ros.core.trajectory import load_trajectory
     from tiltrotor_ros.nodes.trajectory import resolve
-    from tiltrotor_ros.tools.fly import plant_figures, run_graph
-    from tiltrotor_ros.tools.mission import NUC_NODES, graph_args
+    from tiltrotor_ros.graph.run import plant_figures, run_graph
+    from tiltrotor_ros.graph.compose import NUC_NODES
+    from tiltrotor_ros.tools.mission import graph_args
 
     P.load()
     path = resolve(trajectory)
@@ -69,7 +70,7 @@ def fly_no_ros(trajectory: str) -> dict:
     from tiltrotor_ros.core import params as P
     from tiltrotor_ros.core.trajectory import load_trajectory
     from tiltrotor_ros.nodes.trajectory import resolve
-    from tiltrotor_ros.sim.loop import fly
+    from tiltrotor_ros.sim.loop import simulate
 
     traj = load_trajectory(resolve(trajectory))
     r0 = traj.sample(traj.times[0])
@@ -79,7 +80,7 @@ def fly_no_ros(trajectory: str) -> dict:
                                                                    Rotation.from_matrix(r0.R).as_euler("xyz", True)),
                                       "controller.type": "lqri"})
     t0 = time.perf_counter()
-    ticks, _ = fly(params, traj.duration, traj.sample, estimator=True)
+    ticks, _ = simulate(params, traj.duration, traj.sample, estimator=True)
     wall = time.perf_counter() - t0
     sim = ticks[-1].obs.t if ticks else 0.0
     return {"sim_time_s": sim, "wall_time_s": wall, "real_time_factor": sim / wall if wall > 0 else float("nan"),

@@ -14,7 +14,7 @@ import mujoco
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.tools.common import finish, seconds_and_out
 from tiltrotor_ros.sim.plant import Plant
-from tiltrotor_ros.tools.fly import fly
+from tiltrotor_ros.tools.hover import hover
 
 
 def bench_mujoco(params, steps: int) -> float:
@@ -37,7 +37,7 @@ def bench_core(params, ticks: int) -> float:
 
 
 def bench_node(params, sim_seconds: float) -> tuple[float, float]:
-    res = fly(sim_seconds, closed_loop=False, progress=False)
+    res = hover(sim_seconds, closed_loop=False, progress=False)
     return res["real_time_factor"] * params["sim.physics_rate"], res["real_time_factor"]
 
 

@@ -3,16 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
-
-def write_json(path: Path, data) -> None:
-    """Write ``data`` as indented JSON to ``path`` (parents created) and say so."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2))
-    print(f"wrote {path}")
+from tiltrotor_ros.output import write_json
 
 
 def seconds_and_out(doc: str, seconds: float, what: str, argv=None, name="--seconds") -> argparse.Namespace:

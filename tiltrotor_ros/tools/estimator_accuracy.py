@@ -16,7 +16,8 @@ import numpy as np
 
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.trajectory import library, load_trajectory
-from tiltrotor_ros.sim.loop import estimation_errors, figure_eight, fly, hold
+from tiltrotor_ros.sim.loop import figure_eight, hold, simulate
+from tiltrotor_ros.sim.metrics import estimation_errors
 from tiltrotor_ros.tools.common import finish, seconds_and_out
 
 
@@ -35,7 +36,7 @@ def main(argv=None) -> int:
                            name="--seconds")
     rows = []
     for name, p, seconds, ref, on_estimate in cases(P.load(), args.seconds):
-        ticks, est = fly(p, seconds, ref, estimator=True, fly_on_estimate=on_estimate)
+        ticks, est = simulate(p, seconds, ref, estimator=True, fly_on_estimate=on_estimate)
         pos, att, vel = estimation_errors(ticks)
         last = ticks[-1]
         row = {"case": name, "seconds": seconds, "flown_on": "estimate" if on_estimate else "ground truth",

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltrotor_ros.tools.common import write_json
+from tiltrotor_ros.output import write_json
 
 ROOT = Path(__file__).resolve().parents[2]
 WOUND = (0, 2, 3, 5)
@@ -129,7 +129,8 @@ def fly_all(out: Path, runs, reuse=False) -> dict:
         files = ([_wound_params(out)] if r.wound else []) \
             + ([_null_space_params(out, r.null_space)] if r.null_space != "project" else [])
         try:
-            s = fly_mission(r.trajectory, r.controller, 0, d, False, r.singularity, r.unwinding, files, progress=True)
+            s = fly_mission(r.trajectory, r.controller, seed=0, out=d, singularity=r.singularity, unwinding=r.unwinding,
+                            params_files=files)
         except RuntimeError as exc:                          # a node died or the graph stalled
             s = {"completed": False, "error": str(exc), "trajectory": r.trajectory, "controller": r.controller}
             d.mkdir(parents=True, exist_ok=True)
@@ -152,11 +153,11 @@ def read_run(d: Path) -> dict | None:
 
     from tiltrotor_ros.tools.mission import summarise
     from tiltrotor_ros.bag import message_class
-    from tiltrotor_ros.tools.replay import ReplayError, load
+    from tiltrotor_ros.recording import RecordingError, load
 
     try:
-        rec = load(d)
-    except ReplayError:
+        rec = load(d, warn_as="experiments")
+    except RecordingError:
         return None
     topics = ("/sim/ground_truth", "/nuc/reference", "/nuc/allocation_status", "/pixhawk/actuator_command",
               "/sim/plant_status")

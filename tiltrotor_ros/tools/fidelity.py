@@ -24,9 +24,10 @@ from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.trajectory import FLIGHT_VOLUME, library, load_trajectory
 from tiltrotor_ros.core.verdict import TRACKED, Criteria, failsafe_episodes, judge, outside_volume
 from tiltrotor_ros.errors import TiltrotorError
-from tiltrotor_ros.sim.loop import fly, tracking_errors
+from tiltrotor_ros.sim.loop import simulate
+from tiltrotor_ros.sim.metrics import tracking_errors
 from tiltrotor_ros.sim.plant import PlantFault
-from tiltrotor_ros.tools.common import write_json
+from tiltrotor_ros.output import write_json
 
 def bounds(params) -> dict:
     """The tracking bounds of params/verdict.yaml (a run beyond them is degraded): per-axis position RMSE,
@@ -48,7 +49,7 @@ def fly_one(params, name: str, controller: str) -> dict:
     t0 = time.monotonic()
     events = []
     try:
-        ticks, est = fly(p, traj.duration + 1.0, traj.sample, estimator=True, failsafe_events=events)
+        ticks, est = simulate(p, traj.duration + 1.0, traj.sample, estimator=True, failsafe_events=events)
     except PlantFault as exc:
         return row | {"diverged": str(exc), "verdict": "lost", "within": False, "wall_s": time.monotonic() - t0}
     pos, att = tracking_errors(ticks)

@@ -38,14 +38,14 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from tiltrotor_ros.tools.common import write_json
+from tiltrotor_ros.graph.compose import NUC_NODES
+from tiltrotor_ros.output import write_json
 
 ROOT = Path(__file__).resolve().parents[2]
 #: exit code of a run whose flight was lost (summary.json "verdict": "lost"); 0 tracked or degraded (and
 #: completed), 1 did not complete for another reason (a node died, the graph stalled), 2 bad input
 EXIT_LOST = 4
-#: the NUC side of the graph (run in one process with --nuc-process one) and the layouts offered
-NUC_NODES = ("estimator", "controller", "allocator", "trajectory")
+#: the layouts of the NUC side offered (graph/compose.py NUC_NODES: in one process, or each in its own)
 NUC_PROCESS = ("one", "per-node")
 
 
@@ -57,40 +57,38 @@ def _stamp(m):
     return m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
 
 
+def _xyz(v):
+    return [v.x, v.y, v.z]
+
+
+def _xyzw(q):
+    return [q.x, q.y, q.z, q.w]
+
+
 def summarise(msgs, wall, duration, meta, criteria=None):
     from tiltrotor_ros.core.trajectory import FLIGHT_VOLUME
     from tiltrotor_ros.core.verdict import Criteria, failsafe_episodes, judge, outside_volume
-    from tiltrotor_ros.tools.fly import plant_figures
+    from tiltrotor_ros.graph.run import plant_figures
+    from tiltrotor_ros.sim.metrics import attitude_errors, rmse, tracking_figures
 
     import warnings
 
     warnings.filterwarnings("ignore", message="Gimbal lock detected")   # roll-pitch-yaw for the plot only
     ref = {_stamp(m): m for m in msgs["/nuc/reference"]}
-    rows = []
-    for m in msgs["/sim/ground_truth"]:
-        r = ref.get(_stamp(m))
-        if r is None:
-            continue
-        p = m.pose.pose.position
-        q = m.pose.pose.orientation
-        R = Rotation.from_quat([q.x, q.y, q.z, q.w])
-        Rr = Rotation.from_quat([r.orientation.x, r.orientation.y, r.orientation.z, r.orientation.w])
-        rows.append((_stamp(m) * 1e-9, [p.x, p.y, p.z], [r.position.x, r.position.y, r.position.z],
-                     (Rr.inv() * R).as_rotvec(), R.as_euler("xyz"), Rr.as_euler("xyz")))
-    t = np.array([r[0] for r in rows])
-    pos, pref = np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
-    e_p, e_R = pos - pref, np.array([r[3] for r in rows])
+    pairs = [(m, ref[_stamp(m)]) for m in msgs["/sim/ground_truth"] if _stamp(m) in ref]
+    t = np.array([_stamp(m) * 1e-9 for m, _ in pairs])
+    pos = np.array([_xyz(m.pose.pose.position) for m, _ in pairs])
+    pref = np.array([_xyz(r.position) for _, r in pairs])
+    R = Rotation.from_quat([_xyzw(m.pose.pose.orientation) for m, _ in pairs])
+    Rr = Rotation.from_quat([_xyzw(r.orientation) for _, r in pairs])
+    e_p, e_R = pos - pref, attitude_errors(Rr, R)
     alloc = msgs["/nuc/allocation_status"]
     sat = [any(a.rotor_speed_saturated) or any(a.rotor_acceleration_saturated) or any(a.tilt_rate_saturated)
            for a in alloc]
-    summary = {**meta, **plant_figures(msgs, wall, duration),
-               "position_rmse_m": dict(zip("xyz", np.sqrt((e_p ** 2).mean(0)).tolist())),
-               "attitude_rmse_rad": dict(zip("xyz", np.sqrt((e_R ** 2).mean(0)).tolist())),
-               "position_max_error_m": float(np.linalg.norm(e_p, axis=1).max()),
-               "attitude_max_error_rad": float(np.linalg.norm(e_R, axis=1).max()),
+    summary = {**meta, **plant_figures(msgs, wall, duration), **tracking_figures(e_p, e_R),
                "eta_f_mean": float(np.mean([a.force_efficiency for a in alloc])) if alloc else float("nan"),
                "saturation_fraction": float(np.mean(sat)) if sat else float("nan"),
-               "ticks_compared": len(rows)}
+               "ticks_compared": len(pairs)}
     truth = msgs["/sim/ground_truth"]
     left = outside_volume([_stamp(m) * 1e-9 for m in truth],
                           [[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for m in truth],
@@ -98,13 +96,13 @@ def summarise(msgs, wall, duration, meta, criteria=None):
     episodes = failsafe_episodes([(_stamp(m) * 1e-9, m.state, m.cause) for m in msgs["/sim/failsafe"]])
     verdict, reasons = judge(criteria or Criteria(), position_rmse_axis=np.sqrt((e_p ** 2).mean(0)),
                              position_max_error=summary["position_max_error_m"],
-                             attitude_rmse_deg=float(np.rad2deg(np.sqrt((e_R ** 2).sum(1).mean()))),
+                             attitude_rmse_deg=float(np.rad2deg(rmse(e_R))),
                              left_volume=left, failsafe_episodes=episodes, diverged=summary["plant_exit_code"] == 3,
                              completed=summary["completed"])
     summary |= {"verdict": verdict, "verdict_reasons": reasons, "flight_volume_exit": left,
                 "failsafe_episodes": episodes}
-    series = {"t": t, "pos": pos, "pref": pref, "e_p": e_p, "e_R": e_R,
-              "rpy": np.array([r[4] for r in rows]), "rpy_ref": np.array([r[5] for r in rows])}
+    series = {"t": t, "pos": pos, "pref": pref, "e_p": e_p, "e_R": e_R, "rpy": R.as_euler("xyz"),
+              "rpy_ref": Rr.as_euler("xyz")}
     return summary, series
 
 
@@ -164,7 +162,7 @@ def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False,
     common += ["-p", "graph.await_readers:=recorder", "-p", "graph.peers:=plant," + ",".join(NUC_NODES)]
     common += ["-p", f"sim.seed:={seed}", "-p", f"sim.initial.position:={_fmt(r0.p)}",
                "-p", f"sim.initial.rpy_deg:={_fmt(rpy0)}", "-p", f"sim.lockstep:={'false' if realtime else 'true'}"]
-    from tiltrotor_ros.nodes.common import TOPICS
+    from tiltrotor_ros.nodes.topics import TOPICS
 
     # the recorder is ready once its subscription has matched every publisher of every topic of the graph
     nodes = {"recorder": ["-p", f"recorder.output:={out / 'bag'}",
@@ -177,8 +175,8 @@ def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False,
     return common, nodes
 
 
-def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = None, realtime=False,
-                singularity=True, unwinding=True, params_files=(), progress=True, *, nuc_process="one") -> dict:
+def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None = None, realtime=False,
+                singularity=True, unwinding=True, params_files=(), progress=True, nuc_process="one") -> dict:
     """Fly one mission with the whole graph; the summary (also written to out/summary.json).
     ``nuc_process``: "one" runs the NUC nodes (estimator, controller, allocator, trajectory publisher) in
     one process (graph/compose.py), "per-node" each in its own; the plant and the recorder always have
@@ -189,7 +187,7 @@ def fly_mission(trajectory: str, controller="lqri", seed=0, out: Path | None = N
     from tiltrotor_ros.core.trajectory import check_feasible, load_trajectory
     from tiltrotor_ros.core.vehicle import Vehicle
     from tiltrotor_ros.nodes.trajectory import resolve
-    from tiltrotor_ros.tools.fly import Interruptions
+    from tiltrotor_ros.graph.processes import Interruptions
 
     params = P.load(extra_files=params_files)
     path = resolve(trajectory)
@@ -212,7 +210,8 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
     from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus, FailsafeEvent, FullStateReference
     from tiltrotor_ros.core.verdict import Criteria
     from tiltrotor_ros.errors import ParameterError
-    from tiltrotor_ros.tools.fly import GraphStopped, run_graph
+    from tiltrotor_ros.graph.processes import GraphStopped
+    from tiltrotor_ros.graph.run import run_graph
 
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -300,7 +299,7 @@ def bag_state(bag_dir: Path, stop=None) -> dict:
 def _exit_code(summary: dict, stop) -> int:
     """130 / 143 interrupted by SIGINT / SIGTERM; 1 a node died or the graph stalled; 4 lost; 1 did not
     complete otherwise; 0 completed, tracked or degraded."""
-    from tiltrotor_ros.tools.fly import exit_code
+    from tiltrotor_ros.graph.processes import exit_code
 
     if stop is not None:
         return exit_code(stop)
@@ -331,9 +330,9 @@ def main(argv=None) -> int:
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # before the graph: nothing to stop yet
     try:
-        s = fly_mission(args.trajectory, args.controller, args.seed, args.out, args.realtime,
-                        args.singularity == "on", args.unwinding == "on", args.params_file,
-                        nuc_process=args.nuc_process)
+        s = fly_mission(args.trajectory, args.controller, seed=args.seed, out=args.out, realtime=args.realtime,
+                        singularity=args.singularity == "on", unwinding=args.unwinding == "on",
+                        params_files=args.params_file, nuc_process=args.nuc_process)
     except (ParameterError, FileExistsError) as exc:
         print(f"run: {exc}", file=sys.stderr)
         return 2

@@ -24,27 +24,26 @@ every output is identical.
 
 A missing file, a file that is not MCAP or not a ROS 2 (cdr) bag, and a bag without the topics a mode
 needs are refused with the reason (exit 2); a truncated bag (a killed recorder) replays what its
-complete chunks hold (with --nuc: the ticks whose recorded answers it still holds), and says so. Exit
-codes: 0 done, 1 not completed (or --check failed), 2 bad input.
+complete chunks hold (with --nuc: the ticks whose recorded answers it still holds), and says so. The live
+nodes run in sessions of their own: Ctrl-C (SIGINT) or SIGTERM stops them, and the replayed part of the
+bag is finished. Exit codes: 0 done, 1 not completed (or --check failed), 2 bad input, 130 / 143
+interrupted by SIGINT / SIGTERM.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
-import json
-import os
 import signal
-import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from tiltrotor_ros.bag import cdr_stamp_ns, message_class
-from tiltrotor_ros.tools.common import write_json
+from tiltrotor_ros.recording import Recording, RecordingError, load
+from tiltrotor_ros.output import write_json
 
 SKIP = {"/rosout", "/parameter_events", "/graph/ready"}
 #: replayed in --nuc mode (the Pixhawk/Vicon side); the plant publishes them in this order in a tick
@@ -59,101 +58,12 @@ ANSWER = {"estimator": "/nuc/estimator_status", "controller": "/nuc/jerk_command
           "allocator": "/pixhawk/actuator_command"}
 
 
-class ReplayError(Exception):
+class ReplayError(RecordingError):
     """Bad input: the message says what and how to fix it (exit 2)."""
 
 
-@dataclass
-class Recording:
-    path: Path                       # the .mcap file
-    run_dir: Path | None             # the scripts/run.sh directory, if BAG is one (run.json, summary.json)
-    types: dict[str, str]            # topic -> pkg/msg/Type
-    messages: list                   # (log_time_ns, topic, data) in log-time order (stable)
-    complete: bool
-    run: dict | None = field(default=None)
-
-    def by_topic(self, topic):
-        return [(t, d) for t, tp, d in self.messages if tp == topic]
-
-
-def locate(path) -> tuple[Path, Path | None]:
-    """(the .mcap file, the run directory or None) of a run directory, a bag directory or an .mcap file."""
-    p = Path(path)
-    if not p.exists():
-        raise ReplayError(f"{p}: no such file or directory; give a run directory of scripts/run.sh, its bag/ "
-                          "directory or the .mcap file")
-    if p.is_dir():
-        run_dir = p if (p / "bag").is_dir() else (p.parent if (p.parent / "run.json").is_file() else None)
-        d = p / "bag" if (p / "bag").is_dir() else p
-        files = sorted(d.glob("*.mcap"))
-        if len(files) != 1:
-            raise ReplayError(f"{d}: {'no' if not files else len(files)} .mcap file(s) in it; give the .mcap file "
-                              "itself")
-        return files[0], run_dir
-    run_dir = p.parent.parent if (p.parent.parent / "run.json").is_file() else None
-    return p, run_dir
-
-
-def load(path) -> Recording:
-    """Read a bag (see locate); ReplayError on anything that is not a readable ROS 2 bag."""
-    from tiltrotor_ros.bag import read_records
-
-    mcap, run_dir = locate(path)
-    try:
-        schemas, channels, messages, complete = read_records(mcap)
-    except ValueError as exc:
-        raise ReplayError(f"{exc}; replay reads the MCAP bags scripts/run.sh writes") from None
-    except OSError as exc:
-        raise ReplayError(f"{mcap}: cannot read it ({exc})") from None
-    foreign = sorted({f"{c.topic} ({c.message_encoding}"
-                      + (f", schema {schemas[c.schema_id].encoding})" if c.schema_id in schemas else ")")
-                      for c in channels.values()
-                      if c.message_encoding != "cdr" or (c.schema_id in schemas
-                                                          and schemas[c.schema_id].encoding != "ros2msg")})
-    if foreign:
-        raise ReplayError(f"{mcap}: not a ROS 2 bag: channel(s) {', '.join(foreign)}; replay needs message "
-                          "encoding cdr with ros2msg schemas (MCAP profile ros2)")
-    if not channels:
-        raise ReplayError(f"{mcap}: the bag holds no channel (a recorder stopped before the first message?)")
-    types = {c.topic: schemas[c.schema_id].name for c in channels.values() if c.schema_id in schemas}
-    topic_of = {cid: c.topic for cid, c in channels.items()}
-    msgs = sorted(((m.log_time, topic_of[m.channel_id], bytes(m.data)) for m in messages
-                   if m.channel_id in topic_of), key=lambda r: r[0])
-    if not complete:
-        end = msgs[-1][0] * 1e-9 if msgs else 0.0
-        print(f"replay: warning: {mcap} is incomplete (its recorder was killed?): replaying the {len(msgs)} "
-              f"messages of its complete chunks, up to t = {end:.2f} s", file=sys.stderr, flush=True)
-    run = None
-    if run_dir is not None and (run_dir / "run.json").is_file():
-        run = json.loads((run_dir / "run.json").read_text())
-    return Recording(mcap, run_dir, types, msgs, complete, run)
-
-
-def _init(name: str):
-    from tiltrotor_ros.rosenv import ensure_local_ros_env
-
-    ensure_local_ros_env()
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
-    from tiltrotor_ros.nodes.common import make_executor
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(name, context=ctx)
-    ex = make_executor(ctx)
-    ex.add_node(node)
-    return rclpy, ctx, node, ex
-
-
-def _close(rclpy, ctx, node, ex):
-    ex.shutdown()
-    node.destroy_node()
-    rclpy.try_shutdown(context=ctx)
-
-
 def _publishers(node, rec: Recording, topics):
-    from tiltrotor_ros.nodes.common import RELIABLE
+    from tiltrotor_ros.nodes.topics import RELIABLE
 
     pubs, missing = {}, []
     for t in topics:
@@ -170,49 +80,63 @@ def _publishers(node, rec: Recording, topics):
 def play(rec: Recording, rate=1.0, topics=None, wait=1.0, await_ready=(), progress=True) -> dict:
     """Publish the recording on its own timeline; the figures of the replay. Starts after ``wait`` s of
     discovery, once its publishers matched every subscription the graph lists and the nodes of
-    ``await_ready`` announced themselves on /graph/ready (nodes/common.py ReadyGate)."""
+    ``await_ready`` announced themselves on /graph/ready (nodes/handshake.py ReadyGate)."""
     chosen = [t for t in rec.types if t not in SKIP and (topics is None or t in topics)]
     if topics is not None and (unknown := sorted(set(topics) - set(rec.types))):
         raise ReplayError(f"{rec.path}: no topic {', '.join(unknown)} in the bag; it holds "
                           f"{', '.join(sorted(rec.types))}")
-    rclpy, ctx, node, ex = _init("replay")
-    try:
-        from tiltrotor_ros.nodes.common import ReadyGate
+    from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptions, listener
 
-        pubs = _publishers(node, rec, chosen)
-        heard = _listen_ready(node)
-        start = time.monotonic()
-        gate = None
-        # discovery for `wait` s and the awaited announcements first; then the publishers must have matched
-        # every subscription listed by then (a gate made earlier would pass before anyone subscribed)
-        while gate is None or not gate.check():
-            if gate is None and time.monotonic() >= start + wait and set(await_ready) <= heard:
-                gate = ReadyGate(node, "", announce=False, peers=",".join(await_ready))
-            if time.monotonic() > start + wait + 60.0:
-                raise RuntimeError("not started: " + "; ".join(
-                    (gate.pending() if gate else [])
-                    + [f"no /graph/ready from {n} (--await-ready)" for n in await_ready if n not in heard]))
-            ex.spin_once(timeout_sec=0.05)
-        msgs = [m for m in rec.messages if m[1] in pubs]
-        if not msgs:
-            raise ReplayError(f"{rec.path}: nothing to replay on {', '.join(chosen) or 'no topic'}")
-        t0 = msgs[0][0]
-        wall0 = next_report = time.monotonic()
-        for i, (t, topic, data) in enumerate(msgs):
-            if rate > 0:
-                due = wall0 + (t - t0) * 1e-9 / rate
-                while (left := due - time.monotonic()) > 0:
-                    ex.spin_once(timeout_sec=min(left, 0.05))
-            pubs[topic].publish(data)
-            if progress and time.monotonic() > next_report:
-                print(f"  replay t = {(t - t0) * 1e-9:6.2f} / {(msgs[-1][0] - t0) * 1e-9:.2f} s "
-                      f"({i}/{len(msgs)} messages)",
-                      flush=True)
-                next_report += 2.0
-        ex.spin_once(timeout_sec=0.2)
-        wall = time.monotonic() - wall0
-    finally:
-        _close(rclpy, ctx, node, ex)
+    with Interruptions("replay") as intr, listener("replay") as (node, ex):
+        intr.armed = True
+        try:
+            return _play(rec, node, ex, intr, chosen, rate, wait, await_ready, progress)
+        except Interrupted as exc:
+            raise GraphStopped(f"interrupted by {signal.Signals(exc.signum).name}", "interrupted",
+                               signum=exc.signum) from None
+        finally:
+            intr.armed = False
+            intr.stage = "after"
+
+
+def _play(rec, node, ex, intr, chosen, rate, wait, await_ready, progress) -> dict:
+    """The body of :func:`play`, on its listener ``node`` and executor ``ex``."""
+    from tiltrotor_ros.nodes.handshake import ReadyGate
+
+    pubs = _publishers(node, rec, chosen)
+    heard = _listen_ready(node)
+    start = time.monotonic()
+    gate = None
+    # discovery for `wait` s and the awaited announcements first; then the publishers must have matched
+    # every subscription listed by then (a gate made earlier would pass before anyone subscribed)
+    while gate is None or not gate.check():
+        intr.check()
+        if gate is None and time.monotonic() >= start + wait and set(await_ready) <= heard:
+            gate = ReadyGate(node, "", announce=False, peers=",".join(await_ready))
+        if time.monotonic() > start + wait + 60.0:
+            raise RuntimeError("not started: " + "; ".join(
+                (gate.pending() if gate else [])
+                + [f"no /graph/ready from {n} (--await-ready)" for n in await_ready if n not in heard]))
+        ex.spin_once(timeout_sec=0.05)
+    msgs = [m for m in rec.messages if m[1] in pubs]
+    if not msgs:
+        raise ReplayError(f"{rec.path}: nothing to replay on {', '.join(chosen) or 'no topic'}")
+    t0 = msgs[0][0]
+    wall0 = next_report = time.monotonic()
+    for i, (t, topic, data) in enumerate(msgs):
+        if rate > 0:
+            due = wall0 + (t - t0) * 1e-9 / rate
+            while (left := due - time.monotonic()) > 0:
+                ex.spin_once(timeout_sec=min(left, 0.05))
+        pubs[topic].publish(data)
+        intr.check()
+        if progress and time.monotonic() > next_report:
+            print(f"  replay t = {(t - t0) * 1e-9:6.2f} / {(msgs[-1][0] - t0) * 1e-9:.2f} s "
+                  f"({i}/{len(msgs)} messages)",
+                  flush=True)
+            next_report += 2.0
+    ex.spin_once(timeout_sec=0.2)
+    wall = time.monotonic() - wall0
     span = (msgs[-1][0] - t0) * 1e-9
     return {"mode": "play", "bag": str(rec.path), "complete_bag": rec.complete, "messages": len(msgs),
             "topics": sorted(pubs), "sim_span_s": span, "wall_time_s": wall, "rate": rate,
@@ -226,7 +150,7 @@ def run_params(rec: Recording, extra_files=()):
     import yaml
 
     from tiltrotor_ros.core import params as P
-    from tiltrotor_ros.nodes.common import params_files_from_argv
+    from tiltrotor_ros.nodes.base import params_files_from_argv
 
     common = list((rec.run or {}).get("node_args", []))
     node_args = {n: list((rec.run or {}).get("nodes", {}).get(n, [])) for n in CHAIN}
@@ -326,7 +250,6 @@ def replay_nuc(rec: Recording, nodes=CHAIN, out: Path | None = None, params_file
                stall_timeout=60.0) -> dict:
     """Replay the Pixhawk/Vicon side tick by tick into live NUC nodes; compare their outputs."""
     from tiltrotor_ros.bag import BagWriter
-    from tiltrotor_ros.nodes.common import RELIABLE, ReadyGate, TOPIC_TYPES, TOPICS
 
     nodes = [n for n in CHAIN if n in nodes]
     if not nodes or nodes != list(CHAIN[:len(nodes)]):
@@ -350,90 +273,96 @@ def replay_nuc(rec: Recording, nodes=CHAIN, out: Path | None = None, params_file
         raise ReplayError(f"{out / 'bag'} exists; choose another --out (nothing was overwritten)")
     answer = ANSWER[nodes[-1]]
     inputs = sorted({t for _, msgs in ticks for t, _ in msgs})
-    rclpy, ctx, node, ex = _init("replay")
-    procs = {}
+    from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptions, Processes, listener
+
+    procs = Processes()
     bag = None
-    try:
-        pubs = _publishers(node, rec, inputs)
-        if len(pubs) != len(inputs):
-            raise ReplayError("the input types above must be installed (scripts/setup.sh)")
-        live: dict[str, dict[int, bytes]] = {t: {} for t in outputs}
-        graph_types = {TOPICS[k]: v for k, v in TOPIC_TYPES.items()}
-        bag = BagWriter(out / "bag")
+    with Interruptions("replay") as intr, listener("replay") as (node, ex):
+        from tiltrotor_ros.nodes.handshake import ReadyGate
+        from tiltrotor_ros.nodes.topics import RELIABLE, TOPIC_TYPES, TOPICS
 
-        def on_output(topic, data):
-            s = cdr_stamp_ns(data)
-            live[topic].setdefault(s, data)
-            if not bag.has_topic(topic):
-                bag.add_topic(topic, graph_types[topic], [])
-            bag.write(topic, data, s)
+        s = None
+        try:
+            intr.armed = True
+            pubs = _publishers(node, rec, inputs)
+            if len(pubs) != len(inputs):
+                raise ReplayError("the input types above must be installed (scripts/setup.sh)")
+            live: dict[str, dict[int, bytes]] = {t: {} for t in outputs}
+            graph_types = {TOPICS[k]: v for k, v in TOPIC_TYPES.items()}
+            bag = BagWriter(out / "bag")
 
-        for t in outputs:
-            cls = message_class(graph_types[t])
-            node.create_subscription(cls, t, lambda d, t=t: on_output(t, d), RELIABLE, raw=True)
-        heard = _listen_ready(node)
-        lock_fd = os.environ.get("TILTROTOR_DOMAIN_LOCK_FD")
-        keep = (int(lock_fd),) if lock_fd and lock_fd.isdigit() and _fd_open(int(lock_fd)) else ()
-        # the live nodes: the run's arguments, but they answer this replay (its subscriptions) before they start
-        for n in nodes:
-            args = [*common, *node_args[n], "-p", "graph.await_readers:=replay", "-p",
-                    f"graph.peers:={','.join(nodes)}"]
-            procs[n] = subprocess.Popen([sys.executable, "-m", f"tiltrotor_ros.nodes.{n}", "--ros-args", *args],
-                                        pass_fds=keep)
-        wall0 = time.monotonic()
-        deadline = wall0 + stall_timeout
-        gate = None
-        # first every live node announces itself (its publishers matched this replay's subscriptions), then
-        # this replay's publishers must have matched their subscriptions (a gate made before the nodes
-        # existed would pass at once)
-        while gate is None or not gate.check():
-            _check_alive(procs)
-            if gate is None and set(nodes) <= heard:
-                gate = ReadyGate(node, "", announce=False, peers=",".join(nodes))
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"the live nodes did not get ready within {stall_timeout:g} s (heard: "
-                                   f"{', '.join(sorted(heard)) or 'none'}"
-                                   + (f"; pending: {'; '.join(gate.pending())})" if gate else ")"))
-            ex.spin_once(timeout_sec=0.05)
-        next_report = time.monotonic() + 2.0
-        recorded_answer = _recorded_first(rec, answer)
-        for s, msgs in ticks:
-            checked = last_progress = time.monotonic()
-            for topic, data in msgs:
-                pubs[topic].publish(data)
+            def on_output(topic, data):
+                st = cdr_stamp_ns(data)
+                live[topic].setdefault(st, data)
                 if not bag.has_topic(topic):
-                    bag.add_topic(topic, rec.types[topic], [])
-                bag.write(topic, data, s)
-            while s not in live[answer]:                 # each tick is published once (reliable)
-                ex.spin_once(timeout_sec=0.02)
-                now = time.monotonic()
-                if now - checked > 1.0:                      # a live node that died: say so, do not wait
-                    checked = now
-                    _check_alive(procs)
-                if now - last_progress > stall_timeout:
-                    raise RuntimeError(f"no {answer} stamped t = {s * 1e-9:.3f} s within {stall_timeout:g} s")
-            if progress and time.monotonic() > next_report:
-                same = sum(recorded_answer.get(x) == d for x, d in live[answer].items())
-                print(f"  replay t = {s * 1e-9:6.2f} / {ticks[-1][0] * 1e-9:.2f} s, {answer} byte-identical so far: "
-                      f"{same}/{len(live[answer])}", flush=True)
-                next_report += 2.0
-        end = time.monotonic() + 0.5                       # the last tick's other outputs
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-        wall = time.monotonic() - wall0
-    finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs.values():
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=10)
-        if bag is not None:
-            bag.close()
-        _close(rclpy, ctx, node, ex)
+                    bag.add_topic(topic, graph_types[topic], [])
+                bag.write(topic, data, st)
+
+            for t in outputs:
+                cls = message_class(graph_types[t])
+                node.create_subscription(cls, t, lambda d, t=t: on_output(t, d), RELIABLE, raw=True)
+            heard = _listen_ready(node)
+            # the live nodes: the run's arguments, but they answer this replay (its subscriptions) before they
+            # start
+            for n in nodes:
+                args = [*common, *node_args[n], "-p", "graph.await_readers:=replay", "-p",
+                        f"graph.peers:={','.join(nodes)}"]
+                procs.start(n, [f"tiltrotor_ros.nodes.{n}"], ["--ros-args", *args])
+            wall0 = time.monotonic()
+            deadline = wall0 + stall_timeout
+            gate = None
+            # first every live node announces itself (its publishers matched this replay's subscriptions), then
+            # this replay's publishers must have matched their subscriptions (a gate made before the nodes
+            # existed would pass at once)
+            while gate is None or not gate.check():
+                intr.check()
+                _check_alive(procs)
+                if gate is None and set(nodes) <= heard:
+                    gate = ReadyGate(node, "", announce=False, peers=",".join(nodes))
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"the live nodes did not get ready within {stall_timeout:g} s (heard: "
+                                       f"{', '.join(sorted(heard)) or 'none'}"
+                                       + (f"; pending: {'; '.join(gate.pending())})" if gate else ")"))
+                ex.spin_once(timeout_sec=0.05)
+            next_report = time.monotonic() + 2.0
+            recorded_answer = _recorded_first(rec, answer)
+            for s, msgs in ticks:
+                checked = last_progress = time.monotonic()
+                for topic, data in msgs:
+                    pubs[topic].publish(data)
+                    if not bag.has_topic(topic):
+                        bag.add_topic(topic, rec.types[topic], [])
+                    bag.write(topic, data, s)
+                while s not in live[answer]:                 # each tick is published once (reliable)
+                    ex.spin_once(timeout_sec=0.02)
+                    now = time.monotonic()
+                    if now - checked > 1.0:                  # a live node that died: say so, do not wait
+                        checked = now
+                        intr.check()
+                        _check_alive(procs)
+                    if now - last_progress > stall_timeout:
+                        raise RuntimeError(f"no {answer} stamped t = {s * 1e-9:.3f} s within {stall_timeout:g} s")
+                intr.check()
+                if progress and time.monotonic() > next_report:
+                    same = sum(recorded_answer.get(x) == d for x, d in live[answer].items())
+                    print(f"  replay t = {s * 1e-9:6.2f} / {ticks[-1][0] * 1e-9:.2f} s, {answer} byte-identical so "
+                          f"far: {same}/{len(live[answer])}", flush=True)
+                    next_report += 2.0
+            end = time.monotonic() + 0.5                       # the last tick's other outputs
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.05)
+            wall = time.monotonic() - wall0
+        except Interrupted as exc:
+            where = f"at t = {s * 1e-9:.2f} s of the recording" if s is not None else "before the first tick"
+            raise GraphStopped(f"interrupted by {signal.Signals(exc.signum).name} {where}; the replayed part is in "
+                               f"{out / 'bag'}", "interrupted", signum=exc.signum) from None
+        finally:
+            intr.armed = False
+            intr.stage = "stopping"
+            procs.stop(recorder=None)
+            if bag is not None:
+                bag.close()
+        intr.stage = "after"
     result = {"mode": "nuc", "bag": str(rec.path), "complete_bag": rec.complete, "nodes": nodes,
               "run_json": rec.run is not None, "params_files": [str(f) for f in params_files],
               "ticks": len(ticks), "sim_span_s": (ticks[-1][0] - ticks[0][0]) * 1e-9, "wall_time_s": wall,
@@ -453,7 +382,7 @@ def _listen_ready(node) -> set[str]:
     """The names announced on /graph/ready, as they come."""
     from std_msgs.msg import String
 
-    from tiltrotor_ros.nodes.common import READY_QOS, READY_TOPIC
+    from tiltrotor_ros.nodes.topics import READY_QOS, READY_TOPIC
 
     heard: set[str] = set()
     node.create_subscription(String, READY_TOPIC, lambda m: heard.add(m.data), READY_QOS)
@@ -469,18 +398,10 @@ def _recorded_first(rec, topic, shift=0) -> dict[int, bytes]:
     return out
 
 
-def _fd_open(fd: int) -> bool:
-    try:
-        os.fstat(fd)
-        return True
-    except OSError:
-        return False
-
-
 def _check_alive(procs):
-    dead = [n for n, p in procs.items() if p.poll() is not None]
+    dead = procs.dead()
     if dead:
-        raise RuntimeError(f"live node {dead[0]} exited with {procs[dead[0]].returncode}; its messages are above")
+        raise RuntimeError(f"live node {dead[0]} exited with {dead[1]}; its messages are above")
 
 
 def _plot(out: Path, rec: Recording, live):
@@ -542,17 +463,21 @@ def main(argv=None) -> int:
         ap.error("--rate must be >= 0")
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.graph.processes import GraphStopped, exit_code
 
     try:
-        rec = load(args.bag)
+        rec = load(args.bag, warn_as="replay")
         if args.nuc:
             r = replay_nuc(rec, [n.strip() for n in args.nodes.split(",") if n.strip()], args.out, args.params_file)
         else:
             topics = [t.strip() for t in args.topics.split(",")] if args.topics else None
             r = play(rec, args.rate, topics, args.wait, [n.strip() for n in args.await_ready.split(",") if n.strip()])
-    except (ReplayError, ParameterError) as exc:
+    except (RecordingError, ParameterError) as exc:
         print(f"replay: {exc}", file=sys.stderr)
         return 2
+    except GraphStopped as stop:
+        print(f"replay: {stop}", file=sys.stderr)
+        return exit_code(stop)
     except RuntimeError as exc:
         print(f"replay: {exc}", file=sys.stderr)
         return 1

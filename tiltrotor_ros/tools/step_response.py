@@ -11,7 +11,8 @@ import sys
 import numpy as np
 
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.sim.loop import fly, hold, tracking_errors
+from tiltrotor_ros.sim.loop import hold, simulate
+from tiltrotor_ros.sim.metrics import tracking_errors
 from tiltrotor_ros.tools.common import finish, seconds_and_out
 
 
@@ -20,10 +21,10 @@ def main(argv=None) -> int:
     rows = []
     for kind in ("lqri", "pid"):
         params = P.load().with_overrides({"controller.type": kind})
-        pos, att = tracking_errors(fly(params, 10.0, hold())[0])
+        pos, att = tracking_errors(simulate(params, 10.0, hold())[0])
         hover_pos = float(np.sqrt((pos ** 2).sum(1).mean()))
         hover_att = float(np.rad2deg(np.sqrt((att ** 2).sum(1).mean())))
-        pos, att = tracking_errors(fly(params, args.seconds, hold((1.0, 0.0, 1.0)))[0])
+        pos, att = tracking_errors(simulate(params, args.seconds, hold((1.0, 0.0, 1.0)))[0])
         x = pos[:, 0] + 1.0                                  # position along the step, 0 -> 1 m
         t = np.arange(len(x)) / params["sim.control_rate"]
         outside = np.flatnonzero(np.abs(pos).max(axis=1) > 0.02)

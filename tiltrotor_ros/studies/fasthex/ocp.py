@@ -2,7 +2,7 @@
 
 Problem (19) of the FAST-Hex paper: minimise the cost (17) (the motor energy when w(t0) = w(tf);
 eq. (19)'s sum over all 18 states is a typo for the six motor speeds) subject to the dynamics (18) of
-:meth:`tiltrotor_ros.core.fasthex.FastHex.dynamics`, fixed boundary states x(t0), x(tf), fixed tilt
+:meth:`tiltrotor_ros.studies.fasthex.model.FastHex.dynamics`, fixed boundary states x(t0), x(tf), fixed tilt
 angles alpha, beta and 0 <= w_i <= w_max, over the inputs eta = dw/dt (rad/s^2).
 
 Transcription (pseudospectral, as PROPT, which the paper used, does): one global Lagrange polynomial
@@ -61,9 +61,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tiltrotor_ros.core.fasthex import (KINEMATICS, N_INPUTS, N_STATES, STATE_NAMES, FastHex, check_angle,
-                                        check_kinematics, from_quaternion_state, to_quaternion_state)
 from tiltrotor_ros.errors import NonFiniteError, ParameterError, ShapeError
+from tiltrotor_ros.studies.fasthex.model import (
+    KINEMATICS,
+    N_INPUTS,
+    N_STATES,
+    STATE_NAMES,
+    FastHex,
+    check_angle,
+    check_kinematics,
+    from_quaternion_state,
+    to_quaternion_state,
+)
 
 __all__ = ["lgl_nodes", "lgr_nodes", "nodes", "SCHEMES", "barycentric_weights", "differentiation_matrix", "interpolate",
            "RadauMesh", "OcpProblem", "Solution", "solve", "solve_mesh", "refine", "Refinement", "simulate",
@@ -175,7 +184,7 @@ def interpolate(x_nodes: np.ndarray, values: np.ndarray, x: np.ndarray) -> np.nd
 @dataclass
 class OcpProblem:
     """One instance of problem (19). Angles in rad, speeds in rad/s, times in s, states per
-    :data:`~tiltrotor_ros.core.fasthex.STATE_NAMES`."""
+    :data:`~tiltrotor_ros.studies.fasthex.model.STATE_NAMES`."""
 
     alpha: float
     beta: float
@@ -905,7 +914,7 @@ def fly_physical(model: FastHex, sol: Solution, problem: OcpProblem, *, samples:
     problem.xf (position m, velocity m/s, attitude = angle of R_end^T R_target in deg, body rates rad/s,
     rotor speeds rad/s) and the attitude excursion of the flight (ZYX angles of the quaternion, yaw
     unwrapped over ``samples`` times). An integration that fails gives inf errors and its message."""
-    from tiltrotor_ros.core.fasthex import euler_to_R
+    from tiltrotor_ros.studies.fasthex.model import euler_to_R
 
     t = np.linspace(sol.t0, sol.tf, int(samples))
     try:

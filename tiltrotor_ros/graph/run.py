@@ -1,0 +1,171 @@
+"""Run a lockstep or real-time graph to its end: start the nodes and the plant as processes (graph/processes.py),
+listen to the topics a tool asks for, show progress, and stop everything in order, also when interrupted,
+when a node dies or when the graph stalls. The main job (tools/mission.py), the hover check (tools/hover.py)
+and the benchmarks (tools/bench_graph.py) all run their graphs through :func:`run_graph`.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+
+from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptions, Processes, listener
+
+
+def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topics=None, progress=True,
+              min_subscribers=2, label="", stall_timeout=60.0, modules=None, cpu=None, interruptions=None,
+              compose=()):
+    """Start ``nodes`` ({name: extra ROS args}) and the plant (``duration`` s sim, lockstep) as processes,
+    listen to ``topics`` ({topic: type}) until the plant ends; return (messages by topic, wall time).
+    ``node_args`` go to every node. ``compose`` names nodes that run together in one process "nuc"
+    (graph/compose.py; each gets the arguments of all of them), the others each in a process of its own.
+    ``modules`` ({name: [module, leading args]}) replaces a node's
+    program (default tiltrotor_ros.nodes.<name>). ``cpu``, a dict, receives each process's CPU seconds
+    at the first tick ("start") and at its last sample ("end"; every 0.2 s while it runs, so a process
+    that ended loses at most 0.2 s); "run_listener" is this process.
+
+    A SIGINT or SIGTERM to this process (``interruptions``, an :class:`Interruptions` this function arms
+    while the graph runs; one of its own if None), a node that dies or a graph that stalls raise
+    :class:`GraphStopped` after every node was stopped in order (plant, the others, the recorder last: its
+    bag is finished); a later signal cannot cut that short."""
+    own = interruptions is None
+    intr = Interruptions() if own else interruptions
+    if own:
+        intr.__enter__()
+    try:
+        return _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_subscribers, label,
+                    stall_timeout, modules, cpu, compose)
+    finally:
+        if own:
+            intr.__exit__(None, None, None)
+
+
+def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_subscribers, label, stall_timeout,
+         modules, cpu, compose):
+    from tiltrotor_ros.rosenv import ensure_local_ros_env
+
+    ensure_local_ros_env()                  # before rclpy is imported; the node processes inherit it
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Imu
+
+    from tiltrotor_msgs.msg import PlantStatus
+    from tiltrotor_ros.nodes.base import stamp_to_ns
+    from tiltrotor_ros.nodes.topics import RELIABLE
+
+    topics = {"/sim/plant_status": PlantStatus, "/sim/ground_truth": Odometry, **(topics or {})}
+    together = [n for n in nodes if n in compose]
+    programs = {n: (a, (modules or {}).get(n, [f"tiltrotor_ros.nodes.{n}"])) for n, a in nodes.items()
+                if n not in compose}
+    if together:
+        programs["nuc"] = ([x for n in together for x in nodes[n]], ["tiltrotor_ros.graph.compose", ",".join(together)])
+    msgs = {t: [] for t in topics}
+    truth = msgs["/sim/ground_truth"]
+    procs = Processes()
+    stop: GraphStopped | None = None
+    wall0 = time.monotonic()
+
+    def sim_t():
+        return stamp_to_ns(truth[-1].header.stamp) * 1e-9 if truth else 0.0
+
+    with listener("run_listener") as (node, ex):
+        for t, typ in topics.items():
+            node.create_subscription(typ, t, msgs[t].append, RELIABLE)
+        # an IMU subscriber: the plant starts (sim.lockstep_min_subscribers) once this listener is matched
+        node.create_subscription(Imu, "/pixhawk/imu", lambda m: None, RELIABLE)
+        try:
+            intr.armed = True
+            intr.check()                                       # one that came before the graph started
+            for n, (a, program) in programs.items():
+                procs.start(n, program, ["--ros-args", *node_args, *a])
+                intr.check()
+            # the plant's first tick waits until every node announced itself ready (the start-up handshake)
+            plant = procs.start("plant", (modules or {}).get("plant", ["tiltrotor_ros.nodes.plant"]), [
+                "--ros-args", *node_args, "-p", f"sim.duration:={duration}",
+                "-p", f"sim.lockstep_min_subscribers:={min_subscribers}",
+                "-p", "graph.await_ready:=" + ",".join(nodes), *plant_args])
+            next_report = wall0 + 2.0
+            last_count, last_progress = 0, time.monotonic()
+            cpu0, next_cpu = time.process_time(), 0.0
+
+            def sample_cpu(into):
+                into.update(procs.cpu_seconds())
+                into["run_listener"] = time.process_time() - cpu0
+
+            while plant.poll() is None:
+                intr.check()
+                if cpu is not None and truth and "start" not in cpu:
+                    cpu["start"] = {}
+                    sample_cpu(cpu["start"])                   # the first tick: start-up is behind every node
+                if cpu is not None and time.monotonic() > next_cpu:
+                    sample_cpu(cpu.setdefault("end", {}))
+                    next_cpu = time.monotonic() + 0.2
+                if len(truth) != last_count:
+                    last_count, last_progress = len(truth), time.monotonic()
+                elif time.monotonic() - last_progress > stall_timeout:
+                    stop = GraphStopped(f"the graph stalled at t = {sim_t():.2f} s: no tick for {stall_timeout:g} s "
+                                        "of wall time (the plant's log above says which topic it waits for)",
+                                        "stalled")
+                    break
+                dead = procs.dead(exclude=("plant",))
+                if dead:
+                    name, code = dead
+                    how = f"was killed by {signal.Signals(-code).name}" if code < 0 else f"exited with {code}"
+                    who = f"{name} ({', '.join(together)})" if name == "nuc" else name
+                    stop = GraphStopped(f"node {who} {how} at t = {sim_t():.2f} s of the run; its messages are "
+                                        "above", "node_died", node=name, exit_code=code)
+                    break
+                ex.spin_once(timeout_sec=0.05)
+                if progress and time.monotonic() > next_report and truth:
+                    extra = label(msgs) if callable(label) else ""
+                    print(f"  sim {sim_t():6.2f} / {duration:g} s{extra}", flush=True)
+                    next_report += 2.0
+            if stop is None:
+                end = time.monotonic() + 0.5
+                while time.monotonic() < end:
+                    intr.check()
+                    ex.spin_once(timeout_sec=0.05)
+                if cpu is not None:
+                    sample_cpu(cpu.setdefault("end", {}))    # the plant has ended: its last sample stays
+            intr.armed = False
+        except Interrupted as exc:
+            where = f"at t = {sim_t():.2f} s of the run" if truth else "before the first tick"
+            stop = GraphStopped(f"interrupted by {signal.Signals(exc.signum).name} {where}", "interrupted",
+                                signum=exc.signum)
+        finally:
+            intr.armed = False
+            intr.stage = "stopping"
+            if stop is not None and progress:
+                print("  stopping every node (the recorder last: its bag is finished) ...", file=sys.stderr,
+                      flush=True)
+            killed = procs.stop()
+            # what the nodes said while stopping
+            end = time.monotonic() + 0.2
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.05)
+    intr.stage = "after"
+    wall = time.monotonic() - wall0
+    msgs["plant_exit_code"] = procs.procs["plant"].returncode if "plant" in procs.procs else None
+    if stop is None and (not msgs["/sim/plant_status"] or not truth):
+        stop = GraphStopped(f"the plant run failed (exit {msgs['plant_exit_code']}) before it published anything",
+                            "node_died", node="plant", exit_code=msgs["plant_exit_code"])
+    if stop is not None:
+        stop.msgs, stop.wall, stop.killed = msgs, wall, killed
+        stop.exit_codes = procs.exit_codes()
+        raise stop
+    return msgs, wall
+
+
+def plant_figures(msgs, wall, duration) -> dict:
+    """The run's figures from the plant's last /sim/plant_status (``msgs`` of :func:`run_graph`)."""
+    s = msgs["/sim/plant_status"][-1]
+    t_end = s.header.stamp.sec + s.header.stamp.nanosec * 1e-9
+    return {"completed": t_end >= duration - 1e-9 and msgs.get("plant_exit_code", 0) == 0,
+            "plant_exit_code": msgs.get("plant_exit_code", 0), "sim_time_s": t_end, "wall_time_s": wall,
+            "real_time_factor": s.real_time_factor, "commands_accepted": s.commands_accepted,
+            "commands_rejected": s.commands_rejected, "commands_late": s.commands_late,
+            "commands_missing": s.commands_missing,
+            "ticks_resent": s.ticks_resent, "failsafe": s.failsafe,
+            # real time only (wall-clock figures): how late the ticks went out against their schedule
+            "tick_lag_s": None if s.mode == s.MODE_LOCKSTEP else {
+                "p50": s.tick_lag_p50, "p99": s.tick_lag_p99, "max": s.tick_lag_max}}

@@ -1,0 +1,180 @@
+"""What every node process shares: parameters from the schema (declared read-only, validated), stamps,
+the executor, and the main() of a node process (run_node, run_nodes)."""
+
+from __future__ import annotations
+
+import faulthandler
+import os
+import signal
+import sys
+from typing import Callable, Iterable
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from tiltrotor_ros.core import params as P
+from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.rosenv import use_dds_profile
+
+
+def params_files_from_argv(argv: Iterable[str]) -> list[str]:
+    """The ``--params-file`` arguments inside ``--ros-args`` sections of ``argv``."""
+    files, in_ros, it = [], False, iter(argv)
+    for a in it:
+        if a == "--ros-args":
+            in_ros = True
+        elif a == "--":
+            in_ros = False
+        elif in_ros and a == "--params-file":
+            files.append(next(it, ""))
+    return files
+
+
+def load_params(node_name: str, argv: Iterable[str]) -> P.Params:
+    """Defaults plus every --params-file of the command line, validated (ParameterError on a problem)."""
+    return P.load(extra_files=[f for f in params_files_from_argv(argv)], node_name=node_name)
+
+
+def _descriptor(key: str) -> ParameterDescriptor:
+    spec = P.SCHEMA[key]
+    d = ParameterDescriptor(description=spec.description + (f" [{spec.unit}]" if spec.unit else ""),
+                            additional_constraints=spec.allowed(), read_only=True)
+    if spec.size is None and spec.kind is float and spec.lo is not None and spec.hi is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.lo), to_value=float(spec.hi))]
+    if spec.size is None and spec.kind is int and spec.lo is not None and spec.hi is not None \
+            and spec.hi <= 2 ** 31:
+        d.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=1)]
+    return d
+
+
+def declare_params(node: Node, params: P.Params, sections: Iterable[str]) -> P.Params:
+    """Declare the keys of ``sections`` as read-only ROS parameters (description, range) with the
+    validated values; apply command-line ``-p`` overrides, re-validated. Returns the final Params."""
+    changed = {}
+    for key in P.SCHEMA:
+        if key.split(".")[0] not in sections:
+            continue
+        value = params[key]
+        default = list(value) if isinstance(value, tuple) else value
+        try:
+            got = node.declare_parameter(key, default, _descriptor(key)).value
+        except Exception as exc:  # rclpy raises several types for a bad override
+            raise ParameterError(f"command-line override refused by ROS: {exc}", key=key) from None
+        got = tuple(got) if isinstance(value, tuple) else got
+        if got != value:
+            changed[key] = got
+    return params.with_overrides(changed, source="--ros-args -p") if changed else params
+
+
+def ns_to_stamp(ns: int, stamp) -> None:
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+def stamp_to_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+class Answer:
+    """The messages a node published in answer to its newest tick (by stamp, ns), kept so that a tick the
+    plant sends again (lockstep without the start-up handshake: sim.lockstep_resend_after) gets the same
+    messages again while the node's state and counters never see the copy."""
+
+    def __init__(self, *publishers):
+        self._pubs = publishers
+        self.stamp: int | None = None
+        self._msgs: tuple | None = None
+
+    def repeat(self, stamp: int) -> bool:
+        """Publish the kept answer again if ``stamp`` is its tick's; whether it did."""
+        if self._msgs is None or stamp != self.stamp:
+            return False
+        self._publish()
+        return True
+
+    def send(self, stamp: int, *msgs) -> None:
+        """Publish ``msgs`` (one per publisher, in order; None: nothing on that one) as the answer to the
+        tick ``stamp``, and keep them."""
+        self.stamp, self._msgs = stamp, msgs
+        self._publish()
+
+    def _publish(self):
+        for pub, msg in zip(self._pubs, self._msgs):
+            if msg is not None:
+                pub.publish(msg)
+
+
+def make_executor(context=None):
+    """The executor of every node process: rclpy's EventsExecutor (an event queue in C++, in the pinned
+    rclpy since 7.1.4). Measured here it costs about a fifth of the SingleThreadedExecutor's CPU per
+    message, which rebuilds its wait set on every spin. No callback of this project is a coroutine (those
+    were fixed in it only in 7.1.11)."""
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor(context=context if context is not None else rclpy.get_default_context())
+
+
+def run_node(name: str, make: Callable[[list[str]], "Node"], argv=None) -> int:
+    """The main() of every node: :func:`run_nodes` with one node."""
+    return run_nodes(name, [make], argv)
+
+
+def run_nodes(name: str, makes: list, argv=None) -> int:
+    """The main() of a node process: check the environment (LOCALHOST, the run's domain), init, construct
+    each node (which loads and validates its parameters), run, clean shutdown. ``make(argv)`` builds a
+    node; a single node with ``run()`` is driven by it (its return value is the exit code), else every
+    node spins in one executor (several: a composed process, graph/compose.py).
+    Exit codes: 0 done or interrupted, 2 bad parameters or no ROS_DOMAIN_ID, run()'s own codes."""
+    argv = list(sys.argv if argv is None else argv)
+    # The hard rule: discovery stays on this machine, on the run's own domain. A node is one process of
+    # a graph, so it must not pick a domain of its own: it needs the one its run reserved.
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    use_dds_profile()
+    if not os.environ.get("ROS_DOMAIN_ID"):
+        print(f"{name}: ROS_DOMAIN_ID is not set; start nodes from a shell that sourced scripts/env.sh "
+              "(it reserves a domain for the run), or set ROS_DOMAIN_ID yourself", file=sys.stderr, flush=True)
+        return 2
+    # a supervisor about to kill a node that does not stop asks it for its Python stacks first
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+    # a node that handles SIGINT / SIGTERM itself (the plant: it ends its loop and delivers its last
+    # messages) gets no rclpy handlers, which would shut the context down at once
+    own = len(makes) == 1 and getattr(makes[0], "handles_signals", False)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO if own else SignalHandlerOptions.ALL)
+    nodes = []
+    executor = None
+    code = 0
+    try:
+        for make in makes:
+            nodes.append(make(argv))
+        if len(nodes) == 1 and hasattr(nodes[0], "run"):
+            code = nodes[0].run()
+        else:
+            executor = make_executor()
+            for node in nodes:
+                executor.add_node(node)
+            # not executor.spin(): the EventsExecutor's spin() does not return when a signal shuts the
+            # context down (rclpy 7.1.6); spin_once does, within its timeout
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+    except ParameterError as exc:
+        print(f"{name}: {exc}", file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    except Exception:
+        # a signal shut the context down between a check and a call (e.g. RCLError "context is not
+        # valid" from a publish): an interrupted node, not a failure; anything else is a real error
+        if rclpy.ok():
+            raise
+        code = 0
+    finally:
+        # executors first: one collected after rclpy's shutdown raises InvalidHandle in __del__
+        for ex in (executor, *(getattr(node, "executor_", None) for node in nodes)):
+            if ex is not None:
+                ex.shutdown()
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

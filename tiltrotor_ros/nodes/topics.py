@@ -1,0 +1,60 @@
+"""The graph's names: every topic with its message type, which nodes consume it, and the QoS profiles
+(README.md "Topics"). No node code here: tools import it to know the graph."""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+# The one documented list of topic names (README.md "Topics").
+TOPICS = {
+    "clock": "/clock",
+    "imu": "/pixhawk/imu",
+    "mocap": "/vicon/omav/pose",
+    "actuator_state": "/pixhawk/actuator_state",
+    "actuator_command": "/pixhawk/actuator_command",
+    "ground_truth": "/sim/ground_truth",
+    "ground_truth_accel": "/sim/ground_truth_acceleration",
+    "imu_bias": "/sim/imu_bias",
+    "plant_status": "/sim/plant_status",
+    "failsafe": "/sim/failsafe",
+    "odometry": "/nuc/odometry",
+    "acceleration": "/nuc/acceleration",
+    "estimator_status": "/nuc/estimator_status",
+    "reference": "/nuc/reference",
+    "jerk_command": "/nuc/jerk_command",
+    "controller_status": "/nuc/controller_status",
+    "allocation_status": "/nuc/allocation_status",
+}
+
+#: Message type of each topic of the graph (the recorder subscribes to these at once, before their
+#: publishers exist, so that no early message is lost to discovery).
+TOPIC_TYPES = {
+    "clock": "rosgraph_msgs/msg/Clock", "imu": "sensor_msgs/msg/Imu", "mocap": "geometry_msgs/msg/PoseStamped",
+    "actuator_state": "tiltrotor_msgs/msg/ActuatorState", "actuator_command": "tiltrotor_msgs/msg/ActuatorCommand",
+    "ground_truth": "nav_msgs/msg/Odometry", "ground_truth_accel": "tiltrotor_msgs/msg/AccelerationEstimate",
+    "imu_bias": "sensor_msgs/msg/Imu", "plant_status": "tiltrotor_msgs/msg/PlantStatus",
+    "failsafe": "tiltrotor_msgs/msg/FailsafeEvent",
+    "odometry": "nav_msgs/msg/Odometry", "acceleration": "tiltrotor_msgs/msg/AccelerationEstimate",
+    "estimator_status": "tiltrotor_msgs/msg/EstimatorStatus", "reference": "tiltrotor_msgs/msg/FullStateReference",
+    "jerk_command": "tiltrotor_msgs/msg/BodyJerk", "controller_status": "tiltrotor_msgs/msg/ControllerStatus",
+    "allocation_status": "tiltrotor_msgs/msg/AllocationStatus",
+}
+
+#: Which nodes of the graph subscribe to which topic (besides a recorder, which takes every topic). A node's
+#: start-up handshake waits for those of them that are among its graph.peers (ReadyGate).
+CONSUMERS = {
+    "imu": ("estimator",), "mocap": ("estimator",), "actuator_state": ("allocator",), "clock": ("trajectory",),
+    "odometry": ("controller",), "acceleration": ("controller",), "estimator_status": ("controller",),
+    "reference": ("controller",), "jerk_command": ("allocator",), "actuator_command": ("plant",),
+}
+
+#: Reliable, volatile, depth 100: nothing is lost between processes on one machine in lockstep.
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+#: The start-up handshake: each node announces its name here once it is ready (see ReadyGate). Transient
+#: local, so an announcement made before the plant's subscription matched still reaches it.
+READY_TOPIC = "/graph/ready"
+READY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -1,0 +1,81 @@
+"""A recorded run as the tools read it: the bag of a run directory (scripts/run.sh: bag/, run.json), a bag
+directory or an .mcap file, with every message's serialized bytes in log-time order. Used by the replay,
+the bag tool and the experiments."""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+class RecordingError(Exception):
+    """Not a readable recording: the message names the file and what to give instead (exit 2)."""
+
+
+@dataclass
+class Recording:
+    path: Path                       # the .mcap file
+    run_dir: Path | None             # the scripts/run.sh directory, if BAG is one (run.json, summary.json)
+    types: dict[str, str]            # topic -> pkg/msg/Type
+    messages: list                   # (log_time_ns, topic, data) in log-time order (stable)
+    complete: bool
+    run: dict | None = field(default=None)
+
+    def by_topic(self, topic):
+        return [(t, d) for t, tp, d in self.messages if tp == topic]
+
+
+def locate(path) -> tuple[Path, Path | None]:
+    """(the .mcap file, the run directory or None) of a run directory, a bag directory or an .mcap file."""
+    p = Path(path)
+    if not p.exists():
+        raise RecordingError(f"{p}: no such file or directory; give a run directory of scripts/run.sh, its bag/ "
+                          "directory or the .mcap file")
+    if p.is_dir():
+        run_dir = p if (p / "bag").is_dir() else (p.parent if (p.parent / "run.json").is_file() else None)
+        d = p / "bag" if (p / "bag").is_dir() else p
+        files = sorted(d.glob("*.mcap"))
+        if len(files) != 1:
+            raise RecordingError(f"{d}: {'no' if not files else len(files)} .mcap file(s) in it; give the .mcap file "
+                              "itself")
+        return files[0], run_dir
+    run_dir = p.parent.parent if (p.parent.parent / "run.json").is_file() else None
+    return p, run_dir
+
+
+def load(path, warn_as="recording") -> Recording:
+    """Read a bag (see locate); RecordingError on anything that is not a readable ROS 2 bag. An incomplete
+    bag is read as far as its complete chunks go, with a warning that starts with ``warn_as``."""
+    from tiltrotor_ros.bag import read_records
+
+    mcap, run_dir = locate(path)
+    try:
+        schemas, channels, messages, complete = read_records(mcap)
+    except ValueError as exc:
+        raise RecordingError(f"{exc}; only the MCAP bags scripts/run.sh writes (ROS 2, cdr) are read") from None
+    except OSError as exc:
+        raise RecordingError(f"{mcap}: cannot read it ({exc})") from None
+    foreign = sorted({f"{c.topic} ({c.message_encoding}"
+                      + (f", schema {schemas[c.schema_id].encoding})" if c.schema_id in schemas else ")")
+                      for c in channels.values()
+                      if c.message_encoding != "cdr" or (c.schema_id in schemas
+                                                          and schemas[c.schema_id].encoding != "ros2msg")})
+    if foreign:
+        raise RecordingError(f"{mcap}: not a ROS 2 bag: channel(s) {', '.join(foreign)}; a recording needs message "
+                             "encoding cdr with ros2msg schemas (MCAP profile ros2)")
+    if not channels:
+        raise RecordingError(f"{mcap}: the bag holds no channel (a recorder stopped before the first message?)")
+    types = {c.topic: schemas[c.schema_id].name for c in channels.values() if c.schema_id in schemas}
+    topic_of = {cid: c.topic for cid, c in channels.items()}
+    msgs = sorted(((m.log_time, topic_of[m.channel_id], bytes(m.data)) for m in messages
+                   if m.channel_id in topic_of), key=lambda r: r[0])
+    if not complete:
+        end = msgs[-1][0] * 1e-9 if msgs else 0.0
+        print(f"{warn_as}: warning: {mcap} is incomplete (its recorder was killed?): using the {len(msgs)} "
+              f"messages of its complete chunks, up to t = {end:.2f} s", file=sys.stderr, flush=True)
+    run = None
+    if run_dir is not None and (run_dir / "run.json").is_file():
+        run = json.loads((run_dir / "run.json").read_text())
+    return Recording(mcap, run_dir, types, msgs, complete, run)
