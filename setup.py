@@ -16,6 +16,7 @@ setup(
         ("share/" + package_name + "/params", sorted(glob("params/*.yaml") + glob("params/*.xml"))),
         ("share/" + package_name + "/params/trajectories", sorted(glob("params/trajectories/*.yaml"))),
         ("share/" + package_name + "/params/fasthex", sorted(glob("params/fasthex/*.yaml"))),
+        ("share/" + package_name + "/params/scenarios", sorted(glob("params/scenarios/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

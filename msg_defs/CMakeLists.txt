@@ -42,6 +42,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EstimatorStatus.msg"
   "msg/PlantStatus.msg"
   "msg/ControllerStatus.msg"
+  "msg/ScenarioEvent.msg"
+  "msg/LockstepTick.msg"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 

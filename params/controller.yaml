@@ -43,6 +43,15 @@
                                        # only (hover ~1, figure-eight (a) 3-15, cartwheel ~20 mean, flips 40-200).
       unwinding_quiet_time: 1.0        # s, low-pass time constant of that force rate.
       null_space: project              # project | eq36 (eq. 36 as printed, for comparison; core/allocation.py).
+      # Fault-tolerant allocation (not in the paper; core/allocation.py observe): each tick the measured
+      # rotor speeds (ESC telemetry) and tilts (servo feedback) of /pixhawk/actuator_state are compared
+      # with a model of the actuators driven by the commands sent; a rotor that stays 50 rad/s off it for
+      # 30 ms is allocated as stopped, a servo 0.05 rad off as stuck (latched).
+      fault_detection: true
+      fault_rotor_speed_tolerance: 50.0  # rad/s (a rotor at hover, ~700 rad/s, that stops: ~270 rad/s off
+                                       # after one 10 ms tick with the 20 ms lag).
+      fault_tilt_tolerance: 0.05       # rad.
+      fault_detection_time: 0.03       # s (three control ticks).
       target_feed_forward: true        # Not in the paper (core/allocation.py): u* also follows the motion
                                        # of the optimum (alpha*, w*) with the requested wrench rate.
       transit_angle: 1.0               # rad. Not in the paper (core/allocation.py): an arm whose efficient

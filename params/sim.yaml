@@ -27,20 +27,32 @@
                                        # (covers a message lost while nodes discover each other).
       lockstep_wall_timeout: 10.0      # s wall clock before a waiting plant says which topic it waits for.
       imu:
-        # ASSUMPTION (all imu values): the paper names the IMU (ADIS16448, Table 4) but no noise
-        # figures; these are of the order of that class of IMU. No vibration is modelled.
-        accel_noise_density: 2.3e-3    # m/s^2/sqrt(Hz) (~0.23 mg/sqrt(Hz)).
-        gyro_noise_density: 2.4e-4     # rad/s/sqrt(Hz) (~0.0135 deg/s/sqrt(Hz)).
-        accel_bias_random_walk: 1.0e-4 # m/s^3/sqrt(Hz).
-        gyro_bias_random_walk: 1.0e-5  # rad/s^2/sqrt(Hz).
-        accel_bias_initial_std: 0.05   # m/s^2, initial bias drawn once per run.
-        gyro_bias_initial_std: 0.005   # rad/s.
+        # The paper's IMU is an ADIS16448 (Table 4). Noise densities and bias random walks: that part as
+        # calibrated for the EuRoC MAV data set (Burri et al., IJRR 35(10), 2016, its sensor.yaml). Turn-on
+        # bias std: RotorS's defaults for the same part (rotors_gazebo_plugins gazebo_imu_plugin.h).
+        # No vibration is modelled.
+        accel_noise_density: 2.0e-3    # m/s^2/sqrt(Hz) (EuRoC).
+        gyro_noise_density: 1.6968e-4  # rad/s/sqrt(Hz) (EuRoC).
+        accel_bias_random_walk: 3.0e-3 # m/s^3/sqrt(Hz) (EuRoC).
+        gyro_bias_random_walk: 1.9393e-5  # rad/s^2/sqrt(Hz) (EuRoC).
+        accel_bias_initial_std: 0.196  # m/s^2, drawn once per run (RotorS: 20 mg).
+        gyro_bias_initial_std: 8.7266e-3  # rad/s (RotorS: 0.5 deg/s).
       mocap:
         # ASSUMPTION (all mocap values): Vicon noise and latency are not given in the paper.
         position_std: 5.0e-4           # m (sub-millimetre marker tracking).
         attitude_std: 1.7e-3           # rad (0.1 deg).
         latency: 0.02                  # s (processing plus the wireless link of section 5.2); a whole
                                        # number of control ticks (the plant publishes on ticks).
+      scenario: ""                     # off-nominal events (params/scenarios/, sim/scenario.py); "": none.
+      aero:
+        # Off unless a scenario has wind or gusts (or enabled is set): with it off the plant is the
+        # nominal one, bit for bit.
+        enabled: false
+        rotor_drag_coefficient: 8.06428e-5  # N/(m/s)/(rad/s). RotorS's rotor drag (its Firefly hexacopter,
+                                       # rotors of c_f 8.55e-6 against the OMAV's 7.1e-6): force = -c |w| v_perp.
+        body_drag_area: 0.1            # m^2, C_d A. ASSUMPTION: C_d ~ 1 of a bluff body over ~0.1 m^2, the
+                                       # core's and arms' frontal area; no measured figure of the OMAV.
+        air_density: 1.204             # kg/m^3, dry air at 20 deg C and sea-level pressure.
       initial:
         position: [0.0, 0.0, 1.0]      # m, world ENU: 1 m above the floor of the 4 x 4 x 3 m volume.
         rpy_deg: [0.0, 0.0, 0.0]       # deg, roll, pitch, yaw.

@@ -34,10 +34,10 @@ def test_trivial_graph_answers_every_tick_and_records_every_topic(tmp_path):
     assert status.commands_accepted == 201
     meta = yaml.safe_load((tmp_path / "run" / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
-    for topic in TOPICS.values():
-        if topic != TOPICS["failsafe"]:            # an event topic: nothing on it while nothing fails
-            assert counts.get(topic, 0) >= 20, (topic, counts.get(topic))
-    assert TOPICS["failsafe"] not in counts
+    events = {TOPICS["failsafe"], TOPICS["scenario"]}      # event topics: nothing on them while nothing happens
+    for topic in set(TOPICS.values()) - events:
+        assert counts.get(topic, 0) >= 20, (topic, counts.get(topic))
+    assert not events & set(counts)
     assert set(cpu["end"]) == {"recorder", *TRIVIAL, "run_listener"}
     assert all(cpu["end"][n] >= cpu["start"].get(n, 0.0) > 0 for n in TRIVIAL)
 

@@ -56,6 +56,23 @@ def errors(log, start=1.0):
     return pos, np.rad2deg(att), vel
 
 
+def test_alignment_at_rest_starts_the_biases_at_the_first_samples_value(params):
+    """The plant starts hovering still: with estimator.align_at_rest the filter's first bias estimates are the
+    true turn-on biases within a few noise standard deviations of one sample; without it they start at zero."""
+    sd_a = params["sim.imu.accel_noise_density"] * np.sqrt(params["sim.imu_rate"])
+    sd_g = params["sim.imu.gyro_noise_density"] * np.sqrt(params["sim.imu_rate"])
+    for align in (True, False):
+        p = params.with_overrides({"estimator.align_at_rest": align})
+        log, _ = run(p, 0.2)
+        o, e = next((o, e) for o, e in log if e is not None)
+        assert np.abs(o.accel_bias).max() > 10 * sd_a            # the turn-on bias is far above the noise
+        if align:
+            assert np.abs(e.accel_bias - o.accel_bias).max() < 5 * sd_a
+            assert np.abs(e.gyro_bias - o.gyro_bias).max() < 5 * sd_g
+        else:
+            assert np.abs(e.accel_bias - o.accel_bias).max() > 10 * sd_a
+
+
 @pytest.mark.parametrize("name,ref,seconds", [("hover", hold(), 20.0), ("figure-eight", figure_eight, 30.0)])
 def test_accuracy_with_the_estimator_in_the_loop(params, name, ref, seconds):
     log, est = run(params, seconds, ref=ref)

@@ -5,12 +5,13 @@ import math
 
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
 from graph import Listener, Procs
-from tiltrotor_msgs.msg import EstimatorStatus
+from tiltrotor_msgs.msg import EstimatorStatus, LockstepTick
 from tiltrotor_ros.nodes.base import ns_to_stamp
 from tiltrotor_ros.nodes.topics import RELIABLE
 
@@ -73,14 +74,21 @@ def test_lockstep_estimator_answers_a_resent_tick_with_the_same_answer(procs):
     listener = Listener({"/nuc/odometry": Odometry, "/nuc/estimator_status": EstimatorStatus})
     imu_pub = listener.node.create_publisher(Imu, "/pixhawk/imu", RELIABLE)
     pose_pub = listener.node.create_publisher(PoseStamped, "/vicon/omav/pose", RELIABLE)
+    tick_pub = listener.node.create_publisher(LockstepTick, "/sim/lockstep", RELIABLE)
     try:
         procs.start("estimator", "tiltrotor_ros.nodes.estimator")            # lockstep (default)
         listener.spin_until(lambda: imu_pub.get_subscription_count() >= 1 and pose_pub.get_subscription_count() >= 1
+                            and tick_pub.get_subscription_count() >= 1
                             and listener.subs["/nuc/estimator_status"].get_publisher_count() >= 1, 30.0, "matching")
 
         def tick(k):
             t = k * 10_000_000
             j = k - 2                                   # the pose measured 20 ms earlier is due now
+            manifest = LockstepTick()                   # the plant's list of the tick's poses
+            ns_to_stamp(t, manifest.header.stamp)
+            if j >= 0 and j % 5 == 0:
+                manifest.mocap_stamps.append(Time(sec=0, nanosec=j * 10_000_000))
+            tick_pub.publish(manifest)
             if j >= 0 and j % 5 == 0:
                 p = PoseStamped()
                 ns_to_stamp(j * 10_000_000, p.header.stamp)

@@ -133,3 +133,32 @@ def test_a_run_beyond_the_bounds_is_degraded_and_a_lost_one_exits_4(tmp_path):
         assert s["completed"] and s["verdict"] == verdict
         assert 0.05 < s["position_max_error_m"] < 0.5
         assert last.startswith(verdict.upper() + ": ") and ("position error" in last or "position RMSE" in last)
+
+
+def test_a_rotor_failure_scenario_is_flown_recorded_and_judged(tmp_path):
+    """The closed-loop graph with rotor 1 stopping at 1 s of a hop: the vehicle is not lost; the scenario and
+    the event are in the bag (/sim/scenario, decoded by rosbags) and in summary.json with the event's figures;
+    a bad scenario stops the job before anything starts."""
+    wp = tmp_path / "short.yaml"
+    wp.write_text(yaml.safe_dump(SHORT))
+    sc = tmp_path / "fail.yaml"
+    sc.write_text(yaml.safe_dump({"name": "fail", "events": [{"t": 1.0, "kind": "rotor_failure", "rotor": 1}]}))
+    out = tmp_path / "run"
+    r = mission("--trajectory", str(wp), "--scenario", str(sc), "--out", str(out))
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["completed"] and s["verdict"] in ("tracked", "degraded") and not s["failsafe_episodes"]
+    assert s["scenario"]["name"] == "fail" and s["scenario"]["events"][0]["rotor"] == 1
+    (e,) = s["scenario_events"]
+    assert (e["kind"], e["onset_s"], e["event"]["rotor"]) == ("rotor_failure", 1.0, 1)
+    assert e["verdict"] in ("tracked", "degraded") and 0.0 < e["peak_position_error_m"] < 0.1
+    assert "event 0 rotor_failure at 1.00 s" in r.stdout
+    with AnyReader([out / "bag"]) as reader:
+        conns = [c for c in reader.connections if c.topic == "/sim/scenario"]
+        got = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
+    assert [(m.index, m.phase, m.kind) for m in got] == [(-1, "loaded", "scenario"), (0, "onset", "rotor_failure")]
+    assert json.loads(got[1].detail)["rotor"] == 1 and got[1].header.stamp.sec == 1
+    sc.write_text(yaml.safe_dump({"events": [{"t": 1.0, "kind": "rotor_failure", "rotor": 0}]}))
+    r = mission("--trajectory", str(wp), "--scenario", str(sc), "--out", str(tmp_path / "bad"), timeout=60)
+    assert r.returncode == 2 and "fail.yaml: event 0 (rotor_failure): field 'rotor'" in r.stderr, r.stderr
+    assert not (tmp_path / "bad").exists()

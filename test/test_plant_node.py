@@ -9,7 +9,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
 from graph import Listener, Procs
-from tiltrotor_msgs.msg import AccelerationEstimate, ActuatorCommand, ActuatorState, FailsafeEvent, PlantStatus
+from tiltrotor_msgs.msg import (AccelerationEstimate, ActuatorCommand, ActuatorState, FailsafeEvent, PlantStatus,
+                                LockstepTick, ScenarioEvent)
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.nodes.base import stamp_to_ns
@@ -20,7 +21,8 @@ ECHO = "tiltrotor_ros.nodes.echo_commander"
 #: every topic the plant publishes (a listener that is one of graph.await_readers must take them all)
 TOPICS = {"/clock": Clock, "/pixhawk/imu": Imu, "/vicon/omav/pose": PoseStamped,
           "/pixhawk/actuator_state": ActuatorState, "/sim/ground_truth": Odometry, "/sim/plant_status": PlantStatus,
-          "/sim/failsafe": FailsafeEvent, "/sim/ground_truth_acceleration": AccelerationEstimate, "/sim/imu_bias": Imu}
+          "/sim/failsafe": FailsafeEvent, "/sim/ground_truth_acceleration": AccelerationEstimate, "/sim/imu_bias": Imu,
+          "/sim/scenario": ScenarioEvent, "/sim/lockstep": LockstepTick}
 
 
 @pytest.fixture

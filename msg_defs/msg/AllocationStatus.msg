@@ -23,3 +23,11 @@ bool singularity_bias_active
 # |requested - achieved| wrench derivative after saturation: force part N/s, torque part N m/s.
 float64 force_rate_error
 float64 torque_rate_error
+
+# Actuators the allocation no longer uses (allocation.fault_detection: the measured speeds and tilts of
+# /pixhawk/actuator_state against the commands): a rotor as stopped, a tilt servo as stuck at its angle;
+# latched. *_since: sim time in s when each was excluded, -1 while it is in use.
+bool[12] rotor_excluded
+bool[6] tilt_excluded
+float64[12] rotor_excluded_since
+float64[6] tilt_excluded_since

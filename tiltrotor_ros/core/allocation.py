@@ -135,7 +135,9 @@ class DifferentialAllocator:
                  rotor_acceleration_max: float, tilt_rate_max: float, efficient_configuration=True,
                  unwinding=True, singularity_bias=True, bias_angle=0.1, k_wrench=10.0,
                  lag_compensation=(0.0, 0.0), unwinding_max_force_rate=float("inf"), unwinding_quiet_time=0.2,
-                 feed_forward=True, transit_angle=1.0, transit_rate=5.0, null_space="project"):
+                 feed_forward=True, transit_angle=1.0, transit_rate=5.0, null_space="project",
+                 fault_detection=False, actuator_time_constants=(0.0, 0.0), rotor_fault_tolerance=50.0,
+                 tilt_fault_tolerance=0.05, fault_detection_time=0.03):
         self.v = vehicle
         # cost weights of eq. (34); the solution uses their inverse (see the module doc)
         self.W = np.concatenate([np.ones(vehicle.n_rotors), np.full(vehicle.n_arms, k_alpha)])
@@ -165,6 +167,21 @@ class DifferentialAllocator:
         if null_space not in ("project", "eq36"):
             raise ValueError(f"null_space must be 'project' or 'eq36', got {null_space!r}")
         self.eq36 = null_space == "eq36"
+        # actuator health (see observe): healthy masks, the time each exclusion began (s, nan: healthy)
+        self.fault_detection = bool(fault_detection)
+        self.actuator_tau = tuple(float(x) for x in actuator_time_constants)    # (rotor, tilt), s
+        self.rotor_tol, self.tilt_tol = float(rotor_fault_tolerance), float(tilt_fault_tolerance)
+        self.detection_time = float(fault_detection_time)
+        self.rotor_ok = np.ones(vehicle.n_rotors, bool)
+        self.tilt_ok = np.ones(vehicle.n_arms, bool)
+        self.rotor_excluded_since = np.full(vehicle.n_rotors, np.nan)
+        self.tilt_excluded_since = np.full(vehicle.n_arms, np.nan)
+        self._model = None             # (rotor speeds, tilts) the actuators should have now, from the commands
+        self._observed_t = None
+        self._sent = None              # the commands sent on the last step
+        self._over_w = np.zeros(vehicle.n_rotors)      # s each residual has been above its tolerance
+        self._over_a = np.zeros(vehicle.n_arms)
+        self._fault_pinv: dict = {}
 
     @classmethod
     def from_params(cls, vehicle, params):
@@ -179,7 +196,12 @@ class DifferentialAllocator:
                    unwinding_max_force_rate=a["unwinding_max_force_rate"],
                    unwinding_quiet_time=a["unwinding_quiet_time"],
                    feed_forward=a["target_feed_forward"], transit_angle=a["transit_angle"],
-                   transit_rate=a["transit_rate"], null_space=a["null_space"])
+                   transit_rate=a["transit_rate"], null_space=a["null_space"],
+                   fault_detection=a["fault_detection"],
+                   actuator_time_constants=(params["vehicle.rotor_time_constant"],
+                                            params["vehicle.tilt_time_constant"]),
+                   rotor_fault_tolerance=a["fault_rotor_speed_tolerance"],
+                   tilt_fault_tolerance=a["fault_tilt_tolerance"], fault_detection_time=a["fault_detection_time"])
 
     def reset(self, omega, alpha):
         self.omega = check_vector(omega, self.v.n_rotors, "omega").copy()
@@ -188,12 +210,111 @@ class DifferentialAllocator:
         self._transit[:] = False
         self.force_rate_filtered = 0.0
         self.wrench_intended = self.v.wrench(self.omega, self.alpha)
+        self._model, self._sent, self._observed_t = None, None, None
+
+    # ------------------------------------------------------------------ actuator health
+    @property
+    def faulty(self) -> bool:
+        """Whether any actuator is excluded from the allocation."""
+        return not (self.rotor_ok.all() and self.tilt_ok.all())
+
+    def exclude(self, rotors=(), tilts=(), t: float = float("nan")) -> None:
+        """Take rotors (0-based) out of the allocation as stopped (no thrust, speed 0) and tilts as stuck at
+        their current angle, from time ``t`` s; the null-space optimum, the tasks and the primary task then
+        use the others only. Latched for the rest of the run."""
+        for j in rotors:
+            if self.rotor_ok[j]:
+                self.rotor_ok[j] = False
+                self.rotor_excluded_since[j] = t
+                self.omega[j] = 0.0
+        for i in tilts:
+            if self.tilt_ok[i]:
+                self.tilt_ok[i] = False
+                self.tilt_excluded_since[i] = t
+        # the intended wrench is kept: the others make up for what the excluded actuators no longer give
+        # (the k_wrench pull of step), instead of waiting for the controller to see the error
+        self._fault_pinv.clear()
+
+    def observe(self, t: float, rotor_speed, tilt_angle) -> tuple[list, list]:
+        """Health from what the Pixhawk side reports (ESC speeds and servo angles, measured at ``t`` s;
+        called once per tick, before the tick's step): each actuator is compared with a model of it driven
+        by the commands sent (first-order lags vehicle.*_time_constant, the servo's rate limit). A rotor whose
+        speed, or a servo whose angle, stays beyond its tolerance of the model for
+        allocation.fault_detection_time is excluded (:meth:`exclude`): a rotor as stopped, a servo as stuck
+        at the measured angle. Returns the (rotors, tilts) excluded now. Off unless fault_detection.
+
+        A rotor that loses thrust but keeps turning (a damaged propeller) is not seen: its speed is right."""
+        w = check_vector(rotor_speed, self.v.n_rotors, "rotor_speed")
+        a = check_vector(tilt_angle, self.v.n_arms, "tilt_angle")
+        dt = t - self._observed_t if self._observed_t is not None else 0.0
+        self._observed_t = t
+        if not self.fault_detection or self._sent is None or self._model is None or dt <= 0.0:
+            self._model = (w.copy(), a.copy())
+            return [], []
+        (mw, ma), (cw, ca) = self._model, self._sent
+        tau_w, tau_a = self.actuator_tau
+        kw = np.exp(-dt / tau_w) if tau_w > 0 else 0.0
+        mw = cw + (mw - cw) * kw
+        step = (ca - ma) * ((1.0 - np.exp(-dt / tau_a)) if tau_a > 0 else 1.0)
+        ma = ma + np.clip(step, -self.tilt_rate_max * dt, self.tilt_rate_max * dt)
+        self._over_w = np.where(np.abs(w - mw) > self.rotor_tol, self._over_w + dt, 0.0)
+        self._over_a = np.where(np.abs(a - ma) > self.tilt_tol, self._over_a + dt, 0.0)
+        rotors = [int(j) for j in np.flatnonzero((self._over_w >= self.detection_time - 1e-9) & self.rotor_ok)]
+        tilts = [int(i) for i in np.flatnonzero((self._over_a >= self.detection_time - 1e-9) & self.tilt_ok)]
+        if tilts:
+            self.alpha[tilts] = a[tilts]                 # stuck where it is
+        if rotors or tilts:
+            self.exclude(rotors, tilts, t)
+        # the model runs on the commands alone (not re-anchored to the measurements: a servo stuck near its
+        # command would otherwise never be more than one tick's motion off); a healthy actuator follows the
+        # same commands with the same stable lag, so the two stay together
+        self._model = (mw, ma)
+        return rotors, tilts
+
+    def _optimum_faulty(self, wrench, arms):
+        """The pseudo-inverse optimum over the healthy actuators: a stopped rotor contributes nothing (its
+        arm's group column is its healthy rotors' only), a stuck servo's arm only its thrust along its fixed
+        axis (one variable, at least zero); an arm without a healthy rotor is left out."""
+        v, k, n = self.v, self.v.rotors_per_arm, self.v.n_arms
+        cols_per_rotor = np.repeat(self.rotor_ok, 2).astype(float)
+        A = (v.A_rotor * cols_per_rotor).reshape(6, k, n, 2).sum(axis=1) / k        # (6, n, 2)
+        alive = np.array([self.rotor_ok[v.arm_rotor == i].any() for i in range(n)])
+        use = alive if arms is None else (alive & arms)
+        key = (tuple(use), tuple(self.tilt_ok), tuple(np.round(self.alpha[~self.tilt_ok], 12)))
+        if key not in self._fault_pinv:
+            blocks, layout = [], []
+            for i in np.flatnonzero(use):
+                if self.tilt_ok[i]:
+                    blocks.append(A[:, i, :])
+                    layout.append((i, 2))
+                else:
+                    a = self.alpha[i]
+                    blocks.append((A[:, i, 0] * np.sin(a) + A[:, i, 1] * np.cos(a))[:, None])
+                    layout.append((i, 1))
+            M = np.hstack(blocks) if blocks else np.zeros((6, 0))
+            self._fault_pinv[key] = (np.linalg.pinv(M), layout)
+        pinv, layout = self._fault_pinv[key]
+        x = pinv @ wrench
+        a_star = self.alpha.copy()
+        group = np.zeros(n)                                   # k Omega of each arm
+        c = 0
+        for i, size in layout:
+            if size == 2:
+                a_star[i] = np.arctan2(x[c], x[c + 1])
+                group[i] = np.hypot(x[c], x[c + 1])
+            else:
+                group[i] = max(x[c], 0.0)
+            c += size
+        w_star = np.where(self.rotor_ok, np.sqrt(group / k)[v.arm_rotor], 0.0)
+        return w_star, a_star
 
     def optimum(self, wrench, arms=None):
         """The pseudo-inverse optimum (eq. 15) of ``wrench`` over the arms in the mask ``arms`` (all by
         default): (w* (12,), alpha* (6,)) with alpha* in (-pi, pi]; excluded arms get alpha* = their current
         tilt and w* = 0. Over all arms the singularity bias is added (and w* re-solved at the biased tilts)."""
         v = self.v
+        if self.faulty:
+            return self._optimum_faulty(wrench, None if arms is None or arms.all() else arms)
         if arms is None or arms.all():
             w_star, a_star = v.allocate(wrench)
             if self.bias:
@@ -252,7 +373,7 @@ class DifferentialAllocator:
         ff = np.zeros(v.n_rotors + v.n_arms)
         if wrench_rate is not None and dt > 0.0 and self.feed_forward:
             ff = self._target_rates(wrench, wrench_rate, dt, carry, w_star, a_star, share)
-        bias_on = self.bias and bool(carry.all())
+        bias_on = self.bias and bool(carry.all()) and not self.faulty
         a_target = np.where(carry, self.alpha + wrap_angle(a_star - self.alpha), self._transit_goal)
         a_target = np.where(unwind, wrap_angle(a_full), a_target)
         # an arm stays in the unwinding task until it has arrived (not merely until |alpha| < pi)
@@ -288,7 +409,7 @@ class DifferentialAllocator:
         0.95 w_max): one pair at a time, like the unwinding, for the same reason (measured: four arms in
         transit at once in the cartwheel left two to carry 42 N, and the vehicle was lost)."""
         v, n = self.v, self.v.n_arms
-        jumped = (gap > self.transit_angle) & ~self._transit
+        jumped = (gap > self.transit_angle) & ~self._transit & self.tilt_ok
         if self._transit.any():
             # a pair is in transit: only its other arm may join it
             k = int(np.flatnonzero(self._transit)[0])
@@ -351,7 +472,7 @@ class DifferentialAllocator:
             self._unwinding[:] = False          # a manoeuvre began: the pair takes its load again
         quiet = self.force_rate_filtered < self.unwind_rate_max and not self._transit.any()
         if not self._unwinding.any() and quiet:
-            wound = np.abs(self.alpha) > np.pi
+            wound = (np.abs(self.alpha) > np.pi) & self.tilt_ok     # a stuck servo cannot unwind
             # the next pair waits until the rotors are back at their efficient speeds (the pair just
             # unwound comes back from w_min), so no more than one pair is unloaded at a time
             if wound.any() and self._settled:
@@ -395,12 +516,16 @@ class DifferentialAllocator:
             u, arms = np.zeros_like(ff), unwind
         else:
             u, arms = ff.copy(), ~transit & np.full(v.n_arms, self.efficient)
-        rotors = (arms | transit)[v.arm_rotor]
+        arms = arms & self.tilt_ok
+        rotors = (arms | transit)[v.arm_rotor] & self.rotor_ok
         d = a_t - self.alpha
         u[v.n_rotors:] += self._toward(np.where(arms, d, 0.0), self.v_alpha, dt)
         # an arm in transit carries (almost) nothing: it turns at the transit rate, arm by arm
         u[v.n_rotors:] += np.where(transit, np.sign(d) * np.minimum(self.transit_rate, np.abs(d) / dt), 0.0)
         u[:v.n_rotors] += self._toward(np.where(rotors, w_t - self.omega, 0.0), self.v_omega, dt)
+        if self.faulty:                          # an excluded actuator has no rate (nor feed-forward)
+            u[:v.n_rotors] = np.where(self.rotor_ok, u[:v.n_rotors], 0.0)
+            u[v.n_rotors:] = np.where(self.tilt_ok, u[v.n_rotors:], 0.0)
         return u, bool(np.any(unwind)), bias_on
 
     @staticmethod
@@ -441,7 +566,8 @@ class DifferentialAllocator:
         # the tilts of arms in transit are not free: they turn at their preferred rate (the primary task would
         # otherwise hold them to make the force its rotors at w_min can hardly make), the rest realises wd
         free = np.ones(v.n_rotors + v.n_arms, bool)
-        free[v.n_rotors:] = ~self.transit
+        free[v.n_rotors:] = ~self.transit & self.tilt_ok
+        free[:v.n_rotors] = self.rotor_ok
         A_f = A_t[:, free]
         AW = A_f * self._W_inv[free]
         M, rhs = AW @ A_f.T, wd - A_t @ u_star
@@ -458,12 +584,15 @@ class DifferentialAllocator:
         u[:n] = np.clip(u[:n], -self.acc_max, self.acc_max)
         u[n:] = np.clip(u[n:], -self.tilt_rate_max, self.tilt_rate_max)
         omega = self.omega + u[:n] * dt
-        speed_sat = (omega <= v.w_min) | (omega >= v.w_max)
+        speed_sat = ((omega <= v.w_min) | (omega >= v.w_max)) & self.rotor_ok
         omega = np.clip(omega, v.w_min, v.w_max)
+        if self.faulty:
+            omega = np.where(self.rotor_ok, omega, 0.0)       # a stopped rotor stays stopped
         u[:n] = (omega - self.omega) / dt
         self.omega, self.alpha = omega, self.alpha + u[n:] * dt
         err = wd - A_t @ u
         cmd_omega, cmd_alpha = self.commands(u, dt)
+        self._sent = (cmd_omega, cmd_alpha.copy())
         return AllocationResult(
             omega=cmd_omega, alpha=cmd_alpha.copy(), rates=u,
             rotor_speed_saturated=speed_sat, rotor_acceleration_saturated=acc_sat, tilt_rate_saturated=tilt_sat,

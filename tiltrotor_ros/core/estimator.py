@@ -283,6 +283,7 @@ class Estimator:
         self.reset_count = e["outlier_reset_count"]
         self.coast_ns, self.invalid_ns = int(e["coast_after"] * 1e9), int(e["invalid_after"] * 1e9)
         self.blend_tau = e["reentry_blend_time"]
+        self.align_at_rest = e["align_at_rest"]
         self.max_future_ns = int(e["max_future"] * 1e9)
         self.max_jump = e["reentry_max_jump"]
         # a finite sample beyond any IMU's range (an ADIS16448 measures +-18 g, +-1000 deg/s) is corrupt
@@ -340,6 +341,10 @@ class Estimator:
         if not self.ekf.initialized:
             if self._pending_pose is not None:
                 self.ekf.initialize(self._pending_pose, imu)
+                if self.align_at_rest:
+                    # at rest f_m = -R^T g_W + b_a and w_m = b_g (plus noise): the first sample's biases
+                    self.ekf.ba = imu.accel + self._pending_pose.R.T @ self.ekf.g
+                    self.ekf.bg = imu.gyro.copy()
                 self.ekf.predict(imu)
                 self._last_mocap_ns = self._pending_pose.stamp_ns
                 self._pending_pose = None

@@ -167,6 +167,15 @@ SCHEMA: dict[str, Spec] = {
                               "(else at sim.initial.rotor_speed)"),
     "sim.initial.rotor_speed": _fa(_N_ROTORS, "initial rotor speeds when sim.initial.hover is false",
                                    "rad/s", lo=0.0),
+    "sim.scenario": Spec(str, "off-nominal events for the run: a name of params/scenarios/ or a scenario file "
+                         "(sim/scenario.py; empty: none)"),
+    "sim.aero.enabled": Spec(bool, "rotor drag and body drag against the air (on by itself in a scenario with "
+                             "wind or gusts)"),
+    "sim.aero.rotor_drag_coefficient": _f("rotor drag: force = -c |w| v_perp, v_perp the rotor's air-relative "
+                                          "velocity across its axis", "N/(m/s)/(rad/s)", lo=0.0, hi=1.0),
+    "sim.aero.body_drag_area": _f("body drag: C_d A of the core and arms, force = -1/2 rho C_d A |v| v", "m^2",
+                                  lo=0.0, hi=10.0),
+    "sim.aero.air_density": _f("air density rho", "kg/m^3", lo=0.0, lo_open=True, hi=2.0),
     # --- estimator (the filter's own noise model; the plant's truth is under sim.*) ---
     "estimator.accel_noise_density": _f("assumed accelerometer noise density", "m/s^2/sqrt(Hz)",
                                         lo=0.0, lo_open=True),
@@ -189,6 +198,8 @@ SCHEMA: dict[str, Spec] = {
                                 lo=0.0, lo_open=True),
     "estimator.invalid_after": _f("time without mocap after which the estimate is INVALID", "s",
                                   lo=0.0, lo_open=True),
+    "estimator.align_at_rest": Spec(bool, "the vehicle is at rest when the filter starts: the first IMU sample "
+                                    "gives the initial biases (b_a = f_m + R^T g_W, b_g = w_m) instead of zero"),
     "estimator.buffer_time": _f("IMU history kept for re-propagating delayed mocap poses", "s", lo=0.0, hi=10.0),
     "estimator.reentry_blend_time": _f("after a mocap dropout the published estimate blends into the "
                                        "corrected one with this time constant (0: jump)", "s", lo=0.0),
@@ -252,6 +263,15 @@ SCHEMA: dict[str, Spec] = {
     "allocation.transit_angle": _f("an arm whose efficient tilt jumps this far from its own is unloaded and turned "
                                    "there at transit_rate (0: never)", "rad", lo=0.0),
     "allocation.transit_rate": _f("tilt rate of an unloaded arm in transit", "rad/s", lo=0.0, lo_open=True),
+    "allocation.fault_detection": Spec(bool, "learn actuator health from /pixhawk/actuator_state (measured rotor "
+                                      "speeds and tilts against a model driven by the commands) and allocate "
+                                      "without a rotor that stopped or a servo that stuck"),
+    "allocation.fault_rotor_speed_tolerance": _f("a rotor whose measured speed stays this far from its model is "
+                                                 "excluded (as stopped)", "rad/s", lo=0.0, lo_open=True),
+    "allocation.fault_tilt_tolerance": _f("a servo whose measured tilt stays this far from its model is excluded "
+                                          "(as stuck)", "rad", lo=0.0, lo_open=True),
+    "allocation.fault_detection_time": _f("how long a residual must stay beyond its tolerance", "s", lo=0.0,
+                                          lo_open=True, hi=10.0),
     "allocation.null_space": Spec(str, "null-space tasks: project (efficient configuration with feed-forward, transit, "
                                   "sequential quiet unwinding) or eq36 (eq. 36 as printed: one task, targets in "
                                   "(-pi, pi], sign per entry; for comparison)", choices=("project", "eq36")),
@@ -272,6 +292,9 @@ SCHEMA: dict[str, Spec] = {
     "verdict.degraded_position_max_error": _f("largest position error above this: degraded", "m", lo=0.0,
                                               lo_open=True),
     "verdict.degraded_attitude_rmse_deg": _f("attitude RMSE above this: degraded", "deg", lo=0.0, lo_open=True),
+    "verdict.event_recovery_band": _f("a scenario event is degraded unless the position error comes back within "
+                                      "this band", "m", lo=0.0, lo_open=True),
+    "verdict.event_recovery_time": _f("... within this time after the event's onset", "s", lo=0.0, lo_open=True),
     # --- trajectory publisher ---
     "trajectory.file": Spec(str, "waypoint file: a name from params/trajectories/ (e.g. a_figure_eight) or a path"),
     "trajectory.max_rotor_speed_fraction": _f("a trajectory is refused before the flight if anywhere on it the "
@@ -379,14 +402,26 @@ def _flatten(tree, prefix, out, file):
             out[key] = v
 
 
-def _read_file(path: Path, node_name: str | None) -> dict[str, Any]:
-    """Flattened parameters of one ROS 2 parameter file, for ``node_name`` (``None``: every block)."""
+def read_yaml(path, what: str):
+    """The YAML document of the file ``path``; a ParameterError naming the file when it is missing, not
+    text, unreadable or not YAML, saying to give ``what`` instead (e.g. "a waypoint YAML file")."""
+    path = Path(path)
     if not path.is_file():
-        raise ParameterError("file not found; pass an existing ROS 2 parameter YAML file", file=path)
+        raise ParameterError(f"file not found; give {what}", file=path)
     try:
-        tree = yaml.safe_load(path.read_text())
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"not a text file (byte {exc.start} is not UTF-8); give {what}", file=path) from None
+    except OSError as exc:
+        raise ParameterError(f"cannot be read ({exc.strerror}); check the path and its permissions",
+                             file=path) from None
     except yaml.YAMLError as exc:
         raise ParameterError(f"not valid YAML: {exc}", file=path) from None
+
+
+def _read_file(path: Path, node_name: str | None) -> dict[str, Any]:
+    """Flattened parameters of one ROS 2 parameter file, for ``node_name`` (``None``: every block)."""
+    tree = read_yaml(path, "an existing ROS 2 parameter YAML file")
     layout = ("expected the ROS 2 parameter-file layout '<node name or /**>: {ros__parameters: {...}}'")
     if not isinstance(tree, dict) or not tree:
         raise ParameterError(f"empty or not a mapping; {layout}", file=path)

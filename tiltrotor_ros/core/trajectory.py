@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import so3
@@ -150,17 +149,10 @@ def _fail(path, msg, i=None):
 
 def load_trajectory(path) -> Trajectory:
     """Read and validate a waypoint YAML file (errors name the file, the waypoint and the problem)."""
+    from tiltrotor_ros.core.params import read_yaml
+
     path = Path(path)
-    if not path.is_file():
-        _fail(path, "file not found; give a waypoint YAML file or a name from params/trajectories/")
-    try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        _fail(path, f"not a text file (byte {exc.start} is not UTF-8); give a waypoint YAML file")
-    except OSError as exc:
-        _fail(path, f"cannot be read ({exc.strerror}); check the path and its permissions")
-    except yaml.YAMLError as exc:
-        _fail(path, f"not valid YAML: {exc}")
+    doc = read_yaml(path, "a waypoint YAML file or a name from params/trajectories/")
     if not isinstance(doc, dict) or not isinstance(doc.get("waypoints"), list) or len(doc["waypoints"]) < 2:
         _fail(path, "needs a mapping with a list 'waypoints' of at least two entries")
     unknown = set(doc) - {"name", "description", "waypoints"}

@@ -6,6 +6,9 @@
   the verdict.degraded_* bounds;
 - tracked: otherwise.
 
+Each event of a scenario gets a verdict of its own (:func:`judge_event`) from its window's peak error and
+how soon the vehicle came back within verdict.event_recovery_band.
+
 A run that did not reach its end (``completed`` false) is judged on what was flown, and says so in its
 reasons; ``completed`` keeps its own meaning.
 """
@@ -16,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Criteria", "judge", "outside_volume", "failsafe_episodes", "TRACKED", "DEGRADED", "LOST"]
+__all__ = ["Criteria", "judge", "judge_event", "outside_volume", "failsafe_episodes", "TRACKED", "DEGRADED", "LOST"]
 
 TRACKED, DEGRADED, LOST = "tracked", "degraded", "lost"
 
@@ -29,10 +32,36 @@ class Criteria:
     degraded_position_rmse: float = 0.02
     degraded_position_max_error: float = 0.10
     degraded_attitude_rmse_deg: float = 2.0
+    event_recovery_band: float = 0.02
+    event_recovery_time: float = 3.0
 
     @classmethod
     def from_params(cls, params) -> "Criteria":
         return cls(**params.section("verdict"))
+
+
+def judge_event(c: Criteria, figures: dict, failsafe_in_window: bool) -> tuple[str, list[str]]:
+    """(verdict, reasons) of one scenario event from its figures (sim/metrics.py event_figures): lost on a
+    peak position error above lost_position_error or a failsafe in its window; degraded on a peak above
+    degraded_position_max_error, or not back within event_recovery_band within event_recovery_time."""
+    lost, degraded = [], []
+    peak, rec = figures["peak_position_error_m"], figures["recovery_time_s"]
+    if peak is None:
+        return TRACKED, ["no tick was flown after the event"]
+    if peak > c.lost_position_error:
+        lost.append(f"peak position error {peak:.3f} m > {c.lost_position_error:g} m")
+    if failsafe_in_window:
+        lost.append("a failsafe episode began after it")
+    if c.degraded_position_max_error < peak <= c.lost_position_error:
+        degraded.append(f"peak position error {peak * 1e3:.0f} mm > {c.degraded_position_max_error * 1e3:g} mm")
+    band = f"{c.event_recovery_band * 1e3:g} mm"
+    if rec is None:
+        degraded.append(f"not back within {band} before the next event or the end")
+    elif rec > c.event_recovery_time:
+        degraded.append(f"back within {band} after {rec:.2f} s > {c.event_recovery_time:g} s")
+    if lost:
+        return LOST, lost + degraded
+    return (DEGRADED, degraded) if degraded else (TRACKED, [])
 
 
 def outside_volume(t, positions, volume):

@@ -6,7 +6,9 @@ Starts from the first /pixhawk/actuator_state (the measured rotor speeds and til
 /nuc/jerk_command it turns the wrench rate into actuator rates (null-space tasks, saturation),
 integrates them over the tick and publishes /pixhawk/actuator_command and /nuc/allocation_status with
 the command's stamp. A command seen again (same stamp) is answered with the same actuator command;
-a non-finite wrench rate is rejected (zero rate, counted in the log).
+a non-finite wrench rate is rejected (zero rate, counted in the log). Every /pixhawk/actuator_state after
+the first is checked against the commands sent (allocation.fault_*): a rotor that stopped or a servo that
+stuck is taken out of the allocation, said in the log and in the status (rotor_excluded, tilt_excluded).
 """
 
 from __future__ import annotations
@@ -45,12 +47,21 @@ class AllocatorNode(Node):
         self.rejected = 0
 
     def _on_state(self, msg: ActuatorState):
-        if self._ready:
-            return
         w, a = np.array(msg.rotor_speed), np.array(msg.tilt_angle)
         if not (np.all(np.isfinite(w)) and np.all(np.isfinite(a))):
             return
+        t = stamp_to_ns(msg.header.stamp) * 1e-9
+        if self._ready:
+            rotors, tilts = self.alloc.observe(t, w, a)          # actuator health (allocation.fault_*)
+            for j in rotors:
+                self.get_logger().error(f"rotor {j + 1} excluded at t = {t:.3f} s: measured {w[j]:.0f} rad/s is off "
+                                        "its commanded response; allocating without it")
+            for i in tilts:
+                self.get_logger().error(f"tilt servo of arm {i + 1} excluded at t = {t:.3f} s: stuck at "
+                                        f"{a[i]:.3f} rad; allocating with it fixed")
+            return
         self.alloc.reset(np.clip(w, self.alloc.v.w_min, self.alloc.v.w_max), a)
+        self.alloc.observe(t, w, a)
         self._ready = True
         self.get_logger().info(f"allocator starts from the measured actuators at t = "
                                f"{stamp_to_ns(msg.header.stamp) * 1e-9:.3f} s")
@@ -87,6 +98,10 @@ class AllocatorNode(Node):
         st.unwinding_active = res.unwinding_active
         st.singularity_bias_active = res.bias_active
         st.force_rate_error, st.torque_rate_error = res.force_rate_error, res.torque_rate_error
+        st.rotor_excluded = [not x for x in self.alloc.rotor_ok]
+        st.tilt_excluded = [not x for x in self.alloc.tilt_ok]
+        st.rotor_excluded_since = [float(x) if x == x else -1.0 for x in self.alloc.rotor_excluded_since]
+        st.tilt_excluded_since = [float(x) if x == x else -1.0 for x in self.alloc.tilt_excluded_since]
         self._last_stamp = stamp
         self.answer.send(stamp, cmd, st)
 

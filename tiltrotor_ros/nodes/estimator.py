@@ -6,12 +6,13 @@ Subscribes /vicon/omav/pose and /pixhawk/imu; for every IMU sample publishes /nu
 (nav_msgs/Odometry: pose in the world frame, twist in the body frame, covariances from the filter),
 /nuc/acceleration (linear world, angular body) and /nuc/estimator_status, stamped with the sample.
 
-Lockstep: a pose is due with an IMU sample when its measurement time (sample time minus
-sim.mocap.latency) falls on the mocap schedule (sim.mocap_rate). The node then waits for that
-pose before answering the sample, so that the output does not depend on which message the executor
-happened to see first; after sim.lockstep_wall_timeout of wall time it answers without it (counted as
-a missed pose, which the filter treats like any gap). A tick the plant sends again gets the same answer
-again (the filter never sees the copy). Real time: every message is used as it comes.
+Lockstep: the plant's /sim/lockstep message of each tick lists the poses it published in that tick
+(none in a mocap dropout, a late one in the tick it comes out). The node answers an IMU sample once it
+has that tick's list and every pose on it, and corrects with them in stamp order before the sample, so
+that the output does not depend on which message the executor happened to see first; after
+sim.lockstep_wall_timeout of wall time it answers without them (counted as missed poses, which the
+filter treats like any gap). A tick the plant sends again gets the same answer again (the filter never
+sees the copy). Real time: every message is used as it comes.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 
-from tiltrotor_msgs.msg import AccelerationEstimate, EstimatorStatus
+from tiltrotor_msgs.msg import AccelerationEstimate, EstimatorStatus, LockstepTick
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.estimator import Estimator, ImuMeasurement, PoseMeasurement
 from tiltrotor_ros.nodes.base import Answer, declare_params, load_params, ns_to_stamp, run_node, stamp_to_ns
@@ -49,8 +50,7 @@ class EstimatorNode(Node):
         self.est = Estimator(params)
         self.lockstep = params["sim.lockstep"]
         self.mocap_period_ns = int(round(1e9 / params["sim.mocap_rate"]))
-        # the plant's publishing schedule decides which pose comes with which IMU sample
-        self.latency_ns = int(round(params["sim.mocap.latency"] * 1e9))
+        self.tick_ns = int(round(1e9 / params["sim.control_rate"]))      # the IMU samples of a tick end at it
         # the plant re-sends a tick (pose included) after sim.lockstep_resend_after; give up only much later
         self.wait_s = params["sim.lockstep_wall_timeout"]
         rate = params["sim.imu_rate"]
@@ -58,13 +58,17 @@ class EstimatorNode(Node):
         # mocap first: when both are ready the executor serves subscriptions in creation order
         self.create_subscription(PoseStamped, TOPICS["mocap"], self._on_pose, RELIABLE)
         self.create_subscription(Imu, TOPICS["imu"], self._on_imu, RELIABLE)
+        self.create_subscription(LockstepTick, TOPICS["lockstep"], self._on_tick, RELIABLE)
         self.pub_odom = self.create_publisher(Odometry, TOPICS["odometry"], RELIABLE)
         self.pub_acc = self.create_publisher(AccelerationEstimate, TOPICS["acceleration"], RELIABLE)
         self.pub_status = self.create_publisher(EstimatorStatus, TOPICS["estimator_status"], RELIABLE)
         self.ready_gate = ReadyGate(self, params["graph.await_readers"])   # start-up handshake
-        self._pending: list = []                # IMU samples waiting for their pose (lockstep)
+        self._pending: list = []                # IMU samples waiting for their tick's poses (lockstep)
         self._pending_since = None
         self._poses_seen: set[int] = set()
+        self._poses: dict[int, PoseMeasurement] = {}     # lockstep: poses not yet applied, by stamp
+        self._ticks: dict[int, list[int]] = {}           # lockstep: the pose stamps of each tick's list
+        self._applied: set[int] = set()                  # lockstep: ticks whose poses were applied
         self.missed_poses = 0
         self.answer = Answer(self.pub_odom, self.pub_acc, self.pub_status)
         self._dropped_logged = 0
@@ -75,26 +79,28 @@ class EstimatorNode(Node):
     # ------------------------------------------------------------------ inputs
     def _on_pose(self, msg: PoseStamped):
         stamp = stamp_to_ns(msg.header.stamp)
-        if self.lockstep and stamp in self._poses_seen:
+        if self.lockstep and (stamp in self._poses_seen or stamp in self._poses):
             return          # the same pose again (the plant re-sent its tick): not new data, not counted
         try:
             R = rot(msg.pose.orientation)
         except ValueError:
             R = np.full((3, 3), np.nan)
-        self.est.correct(PoseMeasurement(stamp, vec(msg.pose.position), R))
-        self._poses_seen.add(stamp)
+        pose = PoseMeasurement(stamp, vec(msg.pose.position), R)
+        if not self.lockstep:
+            self.est.correct(pose)
+            return
+        self._poses[stamp] = pose               # applied with its tick, in stamp order (_drain)
         self._drain()
 
-    def _due_pose(self, imu_stamp: int) -> int | None:
-        t_m = imu_stamp - self.latency_ns
-        if not self.lockstep or t_m < 0 or t_m % self.mocap_period_ns != 0:
-            return None
-        return t_m
+    def _on_tick(self, msg: LockstepTick):
+        if self.lockstep:
+            self._ticks.setdefault(stamp_to_ns(msg.header.stamp), [stamp_to_ns(s) for s in msg.mocap_stamps])
+            self._drain()
 
     def _on_imu(self, msg: Imu):
         stamp = stamp_to_ns(msg.header.stamp)
         if any(stamp_to_ns(m.header.stamp) == stamp for m in self._pending):
-            return                                   # a re-sent tick while its pose is still awaited
+            return                                   # a re-sent tick while its poses are still awaited
         if self.lockstep and self.answer.repeat(stamp):
             # a tick the plant sent again (its answer was late or lost): the same answer again; the filter
             # and its counters never see the copy, so the outputs do not depend on the resend
@@ -107,23 +113,34 @@ class EstimatorNode(Node):
     def _drain(self, force=False):
         while self._pending:
             msg = self._pending[0]
-            due = self._due_pose(stamp_to_ns(msg.header.stamp))
-            if due is not None and due not in self._poses_seen and not force:
-                return
-            if due is not None and due not in self._poses_seen:
-                self.missed_poses += 1
+            stamp = stamp_to_ns(msg.header.stamp)
+            tick = -(-stamp // self.tick_ns) * self.tick_ns          # the tick the sample was published in
+            if self.lockstep and tick not in self._applied:
+                listed = self._ticks.get(tick)
+                if not force and (listed is None or any(s not in self._poses for s in listed)):
+                    return                      # this tick's list, or a pose on it, has not come yet
+                for s in sorted(listed or []):
+                    if s in self._poses:
+                        self.est.correct(self._poses.pop(s))
+                        self._poses_seen.add(s)
+                    else:
+                        self.missed_poses += 1
+                self._applied.add(tick)
             self._pending.pop(0)
             self._pending_since = time.monotonic() if self._pending else None
             self._process(msg)
             force = False
-        self._poses_seen = {s for s in self._poses_seen if s > self.est.ekf.stamp_ns - 10 * self.mocap_period_ns} \
-            if self.est.ekf.initialized else self._poses_seen
+        if self.est.ekf.initialized:
+            keep = self.est.ekf.stamp_ns - 10 * self.mocap_period_ns
+            self._poses_seen = {s for s in self._poses_seen if s > keep}
+            self._ticks = {s: v for s, v in self._ticks.items() if s > keep}
+            self._applied = {s for s in self._applied if s > keep}
 
     def _check_waiting(self):
         if self._pending_since is not None and time.monotonic() - self._pending_since > self.wait_s:
             self._drain(force=True)
-            self.get_logger().warn(f"lockstep: the mocap pose due with an IMU sample did not come; went on without "
-                                   f"it ({self.missed_poses} so far)", throttle_duration_sec=1.0)
+            self.get_logger().warn(f"lockstep: the tick's list (/sim/lockstep) or a pose on it did not come; went on "
+                                   f"without it ({self.missed_poses} poses missed so far)", throttle_duration_sec=1.0)
 
     # ------------------------------------------------------------------ output
     def _process(self, msg: Imu):

@@ -6,8 +6,9 @@ Publishes (each control tick, sensors at their own rates): /clock, /pixhawk/imu,
 /pixhawk/actuator_state, /sim/ground_truth (nav_msgs/Odometry: pose in world, twist in the body frame
 as nav_msgs defines), /sim/ground_truth_acceleration, /sim/imu_bias (true biases, sensor_msgs/Imu
 fields), /sim/plant_status; /sim/failsafe (FailsafeEvent) when the failsafe changes (sim/failsafe.py:
-a controlled descent after sim.command_timeout or outside the geofence, latched; "landed" on the floor).
-Subscribes /pixhawk/actuator_command.
+a controlled descent after sim.command_timeout or outside the geofence, latched; "landed" on the floor);
+/sim/scenario (ScenarioEvent) with sim.scenario: the scenario at the first tick, then each event's onset
+and end as they happen (sim/scenario.py). Subscribes /pixhawk/actuator_command.
 
 Lockstep (sim.lockstep true): publish tick k's messages, wait for the command stamped t_k, advance.
 The first tick waits for a command publisher and sim.lockstep_min_subscribers IMU subscribers. With the
@@ -33,12 +34,14 @@ Exit codes: 0 run ended (sim.duration reached, SIGINT/SIGTERM), 2 bad parameters
 
 from __future__ import annotations
 
+import json
 import signal
 import sys
 import time
 
 import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
@@ -49,7 +52,8 @@ from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import Imu
 from std_msgs.msg import String
 
-from tiltrotor_msgs.msg import AccelerationEstimate, ActuatorCommand, ActuatorState, FailsafeEvent, PlantStatus
+from tiltrotor_msgs.msg import (AccelerationEstimate, ActuatorCommand, ActuatorState, FailsafeEvent, PlantStatus,
+                                LockstepTick, ScenarioEvent)
 from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, ns_to_stamp, run_node, stamp_to_ns
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
 from tiltrotor_ros.nodes.topics import READY_QOS, READY_TOPIC, RELIABLE, TOPICS
@@ -95,7 +99,9 @@ class PlantNode(Node):
         self.pub_bias = pub(Imu, "imu_bias")
         self.pub_status = pub(PlantStatus, "plant_status")
         self.pub_failsafe = pub(FailsafeEvent, "failsafe")
-        self._events_sent = 0
+        self.pub_scenario = pub(ScenarioEvent, "scenario")
+        self.pub_lockstep = pub(LockstepTick, "lockstep")
+        self._events_sent = self._scenario_sent = 0
         self.create_subscription(ActuatorCommand, TOPICS["actuator_command"], self._on_command, RELIABLE)
         # start-up handshake: this node's publishers matched by graph.await_readers, and the announcements
         # of graph.await_ready heard (ReadyGate)
@@ -141,6 +147,13 @@ class PlantNode(Node):
         clock = Clock()
         ns_to_stamp(o.stamp_ns, clock.clock)
         self.pub_clock.publish(clock)
+        if self.lockstep:                   # the tick's manifest: which poses to wait for (LockstepTick.msg)
+            tick = LockstepTick()
+            tick.header.stamp = clock.clock
+            tick.header.frame_id = "world"
+            for s in o.mocap:
+                tick.mocap_stamps.append(Time(sec=s.stamp_ns // 1_000_000_000, nanosec=s.stamp_ns % 1_000_000_000))
+            self.pub_lockstep.publish(tick)
         for s in o.mocap:
             m = PoseStamped()
             ns_to_stamp(s.stamp_ns, m.header.stamp)
@@ -280,8 +293,8 @@ class PlantNode(Node):
         the recorder and the supervisor. The acknowledgements answer the writers' heartbeats (every 50 ms:
         params/fastdds.xml)."""
         end = time.monotonic() + timeout
-        for pub in (self.pub_status, self.pub_failsafe, self.pub_truth, self.pub_state, self.pub_clock, self.pub_imu,
-                    self.pub_mocap, self.pub_truth_acc, self.pub_bias):
+        for pub in (self.pub_status, self.pub_failsafe, self.pub_scenario, self.pub_lockstep, self.pub_truth,
+                    self.pub_state, self.pub_clock, self.pub_imu, self.pub_mocap, self.pub_truth_acc, self.pub_bias):
             left = end - time.monotonic()
             if left <= 0 or not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
                 self.get_logger().warn(f"{pub.topic_name}: not every subscriber acknowledged the last messages "
@@ -307,12 +320,32 @@ class PlantNode(Node):
                 self.get_logger().warn(f"failsafe: landed at t = {e.t:.3f} s at [{where}] m, rotors stopped")
         self._events_sent = len(self.plant.failsafe_events)
 
+    def _publish_scenario(self, loaded=False) -> None:
+        """The scenario itself (``loaded``, at the first tick), then its events since the last call, each
+        published and logged as it happens (sim/plant.py ScenarioRecord)."""
+        sc = self.plant.scenario
+        if sc is None:
+            return
+        if loaded:
+            m = ScenarioEvent(index=-1, phase="loaded", kind="scenario", detail=json.dumps(sc.describe()))
+            m.header.frame_id = "world"
+            self.pub_scenario.publish(m)
+            self.get_logger().info(f"scenario {sc.name} ({sc.source}): {len(sc.events)} event(s)")
+        for r in self.plant.scenario_log[self._scenario_sent:]:
+            m = ScenarioEvent(index=r.index, phase=r.phase, kind=r.kind, detail=json.dumps(r.detail))
+            ns_to_stamp(r.stamp_ns, m.header.stamp)
+            m.header.frame_id = "world"
+            self.pub_scenario.publish(m)
+            self.get_logger().warn(f"scenario: t = {r.t:.3f} s: {r.kind} {r.phase} (event {r.index}: {r.detail})")
+        self._scenario_sent = len(self.plant.scenario_log)
+
     def run(self) -> int:
         mode = "lockstep" if self.lockstep else "real time"
         self.get_logger().info(f"OMAV plant: {mode}, physics {self.params['sim.physics_rate']:g} Hz, control "
                                f"{self.params['sim.control_rate']:g} Hz, seed {self.params['sim.seed']}, "
                                f"duration {self.params['sim.duration']:g} s (0 = until stopped)")
         self._wait_for_peers()
+        self._publish_scenario(loaded=True)
         o = self.plant.observe()
         self._wall0 = time.monotonic()
         tick = self.plant.tick_ns * 1e-9
@@ -337,6 +370,8 @@ class PlantNode(Node):
                 o = self.plant.advance()
                 if len(self.plant.failsafe_events) > self._events_sent:
                     self._publish_failsafe_events()
+                if len(self.plant.scenario_log) > self._scenario_sent:
+                    self._publish_scenario()
                 k += 1
                 if k % 10 == 0:
                     self.publish_status()

@@ -17,6 +17,8 @@ TOPICS = {
     "imu_bias": "/sim/imu_bias",
     "plant_status": "/sim/plant_status",
     "failsafe": "/sim/failsafe",
+    "scenario": "/sim/scenario",
+    "lockstep": "/sim/lockstep",
     "odometry": "/nuc/odometry",
     "acceleration": "/nuc/acceleration",
     "estimator_status": "/nuc/estimator_status",
@@ -33,7 +35,8 @@ TOPIC_TYPES = {
     "actuator_state": "tiltrotor_msgs/msg/ActuatorState", "actuator_command": "tiltrotor_msgs/msg/ActuatorCommand",
     "ground_truth": "nav_msgs/msg/Odometry", "ground_truth_accel": "tiltrotor_msgs/msg/AccelerationEstimate",
     "imu_bias": "sensor_msgs/msg/Imu", "plant_status": "tiltrotor_msgs/msg/PlantStatus",
-    "failsafe": "tiltrotor_msgs/msg/FailsafeEvent",
+    "failsafe": "tiltrotor_msgs/msg/FailsafeEvent", "scenario": "tiltrotor_msgs/msg/ScenarioEvent",
+    "lockstep": "tiltrotor_msgs/msg/LockstepTick",
     "odometry": "nav_msgs/msg/Odometry", "acceleration": "tiltrotor_msgs/msg/AccelerationEstimate",
     "estimator_status": "tiltrotor_msgs/msg/EstimatorStatus", "reference": "tiltrotor_msgs/msg/FullStateReference",
     "jerk_command": "tiltrotor_msgs/msg/BodyJerk", "controller_status": "tiltrotor_msgs/msg/ControllerStatus",
@@ -43,7 +46,8 @@ TOPIC_TYPES = {
 #: Which nodes of the graph subscribe to which topic (besides a recorder, which takes every topic). A node's
 #: start-up handshake waits for those of them that are among its graph.peers (ReadyGate).
 CONSUMERS = {
-    "imu": ("estimator",), "mocap": ("estimator",), "actuator_state": ("allocator",), "clock": ("trajectory",),
+    "imu": ("estimator",), "mocap": ("estimator",), "lockstep": ("estimator",), "actuator_state": ("allocator",),
+    "clock": ("trajectory",),
     "odometry": ("controller",), "acceleration": ("controller",), "estimator_status": ("controller",),
     "reference": ("controller",), "jerk_command": ("allocator",), "actuator_command": ("plant",),
 }

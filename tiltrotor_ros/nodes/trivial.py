@@ -23,7 +23,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
 from tiltrotor_msgs.msg import (AccelerationEstimate, ActuatorCommand, ActuatorState, AllocationStatus, BodyJerk,
-                                ControllerStatus, EstimatorStatus, FullStateReference)
+                                ControllerStatus, EstimatorStatus, FullStateReference, LockstepTick)
 from tiltrotor_ros.nodes.base import declare_params, load_params, run_node, stamp_to_ns
 from tiltrotor_ros.nodes.handshake import ReadyGate
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
@@ -42,6 +42,7 @@ class NullPlant:
         self.counters = Counters()
         self.failsafe = "off"
         self.failsafe_events = []          # never: nothing flies
+        self.scenario, self.scenario_log = None, []
 
     @property
     def stamp_ns(self) -> int:
@@ -85,6 +86,7 @@ class TrivialEstimator(_Trivial):
     def __init__(self, argv):
         super().__init__("estimator", argv)
         self.create_subscription(PoseStamped, TOPICS["mocap"], lambda m: None, RELIABLE)
+        self.create_subscription(LockstepTick, TOPICS["lockstep"], lambda m: None, RELIABLE)
         self.create_subscription(Imu, TOPICS["imu"], self._on_imu, RELIABLE)
         self.pubs = [self.create_publisher(t, TOPICS[k], RELIABLE) for t, k in
                      ((Odometry, "odometry"), (AccelerationEstimate, "acceleration"),

@@ -86,6 +86,7 @@ def _loop(plant, o, ctl, alloc, est, reference, seconds, dt, ticks, fly_on_estim
             state = State(o.position, o.velocity, o.acceleration, Rotation.from_quat(o.quat_xyzw).as_matrix(),
                           o.angular_velocity, o.angular_acceleration)
         ref = reference(o.t)
+        alloc.observe(o.t, o.rotor_speed, o.tilt_angle)   # actuator health from the measured actuators
         cmd = ctl.update(o.t, state, ref)
         res = alloc.step(np.concatenate([cmd.force_rate, cmd.torque_rate]), dt)
         ticks.append(Tick(o, e, ref))

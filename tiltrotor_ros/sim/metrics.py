@@ -52,3 +52,29 @@ def estimation_errors(ticks, start=1.0):
     R = attitude_errors(Rotation.from_quat(np.array([t.obs.quat_xyzw for t in used])),
                         np.array([t.estimate.R for t in used]))
     return rmse(p), rmse(R), rmse(v)
+
+
+def event_figures(t, e_p, e_R, onset: float, until: float, band: float = 0.02) -> dict:
+    """Tracking figures of one scenario event over its window [``onset``, ``until``) s, from the run's times
+    ``t`` (N,), position errors ``e_p`` (N, 3) m and attitude errors ``e_R`` (N, 3) rad: the peak position
+    error (m) and when it came, the peak attitude error (deg), and the recovery time: s from the onset
+    until the position error stays within ``band`` m for the rest of the window (0.0 if it never left the
+    band, None if it is outside the band at the window's end). None figures when no sample falls in it."""
+    t = np.asarray(t, float)
+    k = (t >= onset) & (t < until)
+    if not k.any():
+        return {"peak_position_error_m": None, "peak_at_s": None, "peak_attitude_error_deg": None,
+                "recovery_time_s": None}
+    tt = t[k]
+    n = np.linalg.norm(np.asarray(e_p, float)[k], axis=1)
+    a = np.linalg.norm(np.asarray(e_R, float)[k], axis=1)
+    outside = np.flatnonzero(n > band)
+    if not outside.size:
+        recovery = 0.0
+    elif outside[-1] == len(n) - 1:
+        recovery = None
+    else:
+        recovery = float(tt[outside[-1] + 1] - onset)
+    i = int(np.argmax(n))
+    return {"peak_position_error_m": float(n[i]), "peak_at_s": float(tt[i]),
+            "peak_attitude_error_deg": float(np.rad2deg(a.max())), "recovery_time_s": recovery}

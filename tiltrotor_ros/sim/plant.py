@@ -34,6 +34,12 @@ Sensors
 Randomness comes from one seed (sim.seed) split into independent streams for the IMU and the mocap:
 the same seed gives identical streams, bit for bit.
 
+Scenarios (sim.scenario, sim/scenario.py): timed off-nominal events change the actuators (a rotor's
+thrust scaled or its motor stopped, a rotor or servo held, a servo's lag and rate limit), the sensors
+(mocap dropouts and latency spikes, IMU bias steps) and the air (wind with Dryden turbulence and gusts,
+acting through rotor drag and body drag, sim.aero.*). Each onset and end is kept in ``scenario_log``.
+Without a scenario none of this code changes a number: the physics is the nominal one, bit for bit.
+
 Faults: a non-finite state or any MuJoCo warning (e.g. bad accelerations, a diverging integrator)
 latches a :class:`PlantFault`; every later call raises it again.
 """
@@ -50,8 +56,10 @@ from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import ParameterError, TiltrotorError
 from tiltrotor_ros.sim.failsafe import actuator_targets, descent_wrench
 from tiltrotor_ros.sim.model import ROTOR_NAMES, TILT_NAMES, build_mjcf
+from tiltrotor_ros.sim.scenario import Scenario, load_scenario, resolve
+from tiltrotor_ros.sim.wind import DrydenTurbulence, gust, low_altitude, wind_axes
 
-__all__ = ["Plant", "PlantFault", "Observation", "ImuSample", "MocapSample", "FailsafeEvent"]
+__all__ = ["Plant", "PlantFault", "Observation", "ImuSample", "MocapSample", "FailsafeEvent", "ScenarioRecord"]
 
 
 _WARNINGS = [(name, int(w)) for name, w in mujoco.mjtWarning.__members__.items() if name != "mjNWARNING"]
@@ -117,6 +125,22 @@ class FailsafeEvent:
         return self.stamp_ns * 1e-9
 
 
+@dataclass(frozen=True)
+class ScenarioRecord:
+    """A scenario event as it happened: its "onset", or the "end" of one with a duration."""
+
+    stamp_ns: int
+    index: int               # the event's position in the scenario file
+    phase: str               # "onset" | "end"
+    kind: str
+    detail: dict             # the event as written (Event.describe), plus what the plant took (e.g. the
+                             # angle a stuck servo holds)
+
+    @property
+    def t(self) -> float:
+        return self.stamp_ns * 1e-9
+
+
 @dataclass
 class Counters:
     commands_accepted: int = 0
@@ -172,7 +196,9 @@ class Plant:
         self.failsafe_events: list[FailsafeEvent] = []
         # noise
         seed = params["sim.seed"] if seed is None else seed
-        self._imu_rng, self._mocap_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+        # streams 0 and 1 are the IMU's and the mocap's whether or not a scenario draws from stream 2
+        self._imu_rng, self._mocap_rng, self._wind_rng = (
+            np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
         rate = sp["imu_rate"]
         g = lambda k: params[f"sim.imu.{k}"]  # noqa: E731
         self._acc_sd, self._gyr_sd = g("accel_noise_density") * np.sqrt(rate), g("gyro_noise_density") * np.sqrt(rate)
@@ -184,7 +210,8 @@ class Plant:
         self.counters = Counters()
         self._fault: PlantFault | None = None
         self._step = 0
-        self._mocap_queue: list[MocapSample] = []
+        self._mocap_queue: list[tuple[int, MocapSample]] = []       # (due stamp, sample)
+        self._init_scenario(params)
         self._imu_pending: list[ImuSample] = []
         self._set_initial_state()
 
@@ -327,11 +354,143 @@ class Plant:
             self.start_failsafe(f"geofence: {'xyz'[axis]} = {pos[axis]:.2f} m is outside "
                                 f"[{lo[axis]:g}, {hi[axis]:g}] (sim.geofence_min/max)")
 
+    # ------------------------------------------------------------------ scenario
+    def _init_scenario(self, params):
+        """The off-nominal events of sim.scenario and the aerodynamics (sim.aero.*); without them every
+        fault field below stays None and the physics is the nominal one."""
+        name = params["sim.scenario"]
+        self.scenario: Scenario | None = load_scenario(resolve(name)) if name else None
+        self.scenario_log: list[ScenarioRecord] = []
+        events = sorted(self.scenario.events, key=lambda e: (e.t, e.index)) if self.scenario else []
+        self._events = [(int(round(e.t * 1e9)), e) for e in events]
+        self._ends: list[tuple[int, object]] = []
+        self._next_ns = self._events[0][0] if self._events else None
+        self._thrust_factor = None          # (12,) thrust fraction left, once a rotor failed
+        self._rotor_override: dict[int, float] = {}   # rotor -> speed it is held at (0: stopped)
+        self._tilt_hold: dict[int, float] = {}        # arm -> angle a stuck servo holds
+        self._dropout_until = self._latency_until = -1
+        self._extra_latency_ns = 0
+        self.aero = bool(params["sim.aero.enabled"] or (self.scenario is not None and self.scenario.windy))
+        self._c_rd = params["sim.aero.rotor_drag_coefficient"]
+        self._drag_k = 0.5 * params["sim.aero.air_density"] * params["sim.aero.body_drag_area"]
+        self._wind = None                   # (mean (3,), wind axes (3, 3), DrydenTurbulence or None)
+        self._gusts: list[tuple[float, object]] = []
+        self._rotor_sites = np.array([self.model.site(n).id for n in ROTOR_NAMES])
+        self.air_velocity = np.zeros(3)
+
+    def _run_events(self):
+        """Start the events due at this step and end those whose duration is over."""
+        now = self.stamp_ns
+        while self._events and self._events[0][0] <= now:
+            t_ns, e = self._events.pop(0)
+            self._start_event(e)
+        for end in [x for x in self._ends if x[0] <= now]:
+            self._ends.remove(end)
+            self._end_event(end[1])
+        times = [x[0] for x in self._events[:1] + self._ends]
+        self._next_ns = min(times) if times else None
+
+    def _log(self, e, phase, **extra):
+        self.scenario_log.append(ScenarioRecord(self.stamp_ns, e.index, phase, e.kind, {**e.describe(), **extra}))
+
+    def _start_event(self, e):
+        f, k, extra = e.fields, e.kind, {}
+        if k == "rotor_failure":
+            if self._thrust_factor is None:
+                self._thrust_factor = np.ones(self.vehicle.n_rotors)
+            self._thrust_factor[f["rotor"]] = f["thrust_fraction"]
+            if f["thrust_fraction"] == 0.0:
+                self._rotor_override[f["rotor"]] = 0.0          # the motor stops
+        elif k == "rotor_stuck":
+            self._rotor_override[f["rotor"]] = min(f["speed"], self.w_max)
+        elif k == "servo_stuck":
+            angle = float(self.data.qpos[self._tilt_qpos[f["arm"]]])
+            self._tilt_hold[f["arm"]] = angle
+            extra["angle"] = angle
+        elif k == "servo_slowed":
+            n = self.vehicle.n_arms
+            self._tilt_gain = np.broadcast_to(self._tilt_gain, (n,)).copy()
+            self.tilt_rate_max = np.broadcast_to(self.tilt_rate_max, (n,)).copy()
+            tau = f["time_constant"]
+            self._tilt_gain[f["arm"]] = (1.0 - np.exp(-self.dt / tau)) / self.dt if tau > 0 else 1.0 / self.dt
+            self.tilt_rate_max[f["arm"]] = f["rate_limit"]
+        elif k == "mocap_dropout":
+            self._dropout_until = self.stamp_ns + int(round(f["duration"] * 1e9))
+        elif k == "mocap_latency":
+            self._latency_until = self.stamp_ns + int(round(f["duration"] * 1e9))
+            self._extra_latency_ns = int(round(f["latency"] * 1e9))
+        elif k == "imu_bias_step":
+            self.accel_bias = self.accel_bias + np.asarray(f["accel"])
+            self.gyro_bias = self.gyro_bias + np.asarray(f["gyro"])
+        elif k == "wind":
+            mean = np.asarray(f["mean"])
+            turb = f.get("turbulence")
+            dryden = None
+            if turb is not None:
+                speed = float(np.hypot(mean[0], mean[1]))
+                sigma, L = ((np.asarray(turb["sigma"]), np.asarray(turb["scale_length"])) if "sigma" in turb
+                            else low_altitude(turb.get("intensity", speed), turb["altitude"]))
+                dryden = DrydenTurbulence(sigma, L, speed, self.dt, self._wind_rng)
+                extra.update(sigma=sigma.tolist(), scale_length=L.tolist())
+            self._wind = (mean, wind_axes(mean), dryden)
+        elif k == "gust":
+            self._gusts.append((self.t, e))
+        if e.duration is not None:
+            self._ends.append((self.stamp_ns + int(round(e.duration * 1e9)), e))
+        self._log(e, "onset", **extra)
+
+    def _end_event(self, e):
+        if e.kind == "wind":
+            self._wind = None
+        elif e.kind == "gust":
+            self._gusts = [g for g in self._gusts if g[1] is not e]
+        self._log(e, "end")
+
+    def _air(self) -> np.ndarray:
+        """The air's velocity at the vehicle now (world, m/s): mean wind, turbulence and gusts."""
+        v = np.zeros(3)
+        if self._wind is not None:
+            mean, axes, dryden = self._wind
+            v = v + mean + (axes @ dryden.step() if dryden is not None else 0.0)
+        for t0, e in self._gusts:
+            v = v + gust(self.t, t0, e.fields["amplitude"], e.fields["duration"])
+        return v
+
+    def _apply_aero(self):
+        """Rotor drag (RotorS form, at each rotor) and body drag (at O_B) against the air, as applied
+        forces for the coming step."""
+        m, d = self.model, self.data
+        self.air_velocity = air = self._air()
+        d.qfrc_applied[:] = 0.0
+        sites, bodies = self._rotor_sites, m.site_bodyid[self._rotor_sites]
+        # each site's linear velocity from its body's com-based velocity (as mj_objectVelocity computes it)
+        cvel = d.cvel[bodies]
+        pos = d.site_xpos[sites]
+        vel = cvel[:, 3:] + np.cross(cvel[:, :3], pos - d.subtree_com[m.body_rootid[bodies]])
+        n = d.site_xmat[sites].reshape(-1, 3, 3)[:, :, 2]
+        rel = vel - air
+        perp = rel - np.einsum("ij,ij->i", rel, n)[:, None] * n
+        force = -self._c_rd * np.abs(self.rotor_speed)[:, None] * perp
+        zero = np.zeros(3)
+        for j in range(len(sites)):
+            mujoco.mj_applyFT(m, d, force[j], zero, pos[j], bodies[j], d.qfrc_applied)
+        rel = d.qvel[self._qvel0:self._qvel0 + 3] - air
+        force = -self._drag_k * np.linalg.norm(rel) * rel
+        mujoco.mj_applyFT(m, d, force, zero, d.qpos[self._qpos0:self._qpos0 + 3].copy(), m.body("omav").id,
+                          d.qfrc_applied)
+
     # ------------------------------------------------------------------ stepping
     def _apply_actuators(self, w_cmd, a_ref, lag=True):
+        if self._rotor_override or self._tilt_hold:          # scenario faults: what the actuators really do
+            w_cmd, a_ref = np.array(w_cmd, dtype=float), np.array(a_ref, dtype=float)
+            for j, speed in self._rotor_override.items():
+                w_cmd[j] = speed
+            for i, angle in self._tilt_hold.items():
+                a_ref[i] = angle
         if lag:
             self.rotor_speed = w_cmd + (self.rotor_speed - w_cmd) * self._rotor_keep
-        self.data.ctrl[self._rotor_act] = self.c_f * self.rotor_speed ** 2
+        thrust = self.c_f * self.rotor_speed ** 2
+        self.data.ctrl[self._rotor_act] = thrust if self._thrust_factor is None else thrust * self._thrust_factor
         alpha = self.data.qpos[self._tilt_qpos]
         self.data.ctrl[self._tilt_act] = np.clip((a_ref - alpha) * self._tilt_gain, -self.tilt_rate_max,
                                                  self.tilt_rate_max)
@@ -355,10 +514,16 @@ class Plant:
         self._raise_if_faulted()
         m, d = self.model, self.data
         for _ in range(self.steps_per_tick):
+            if self._next_ns is not None and self._next_ns <= self.stamp_ns:
+                self._run_events()
             w_cmd, a_ref = self._targets()
             self._apply_actuators(w_cmd, a_ref)
+            if self.aero:
+                self._apply_aero()
             mujoco.mj_step(m, d)
             self._step += 1
+            if self._next_ns is not None and self._next_ns <= self.stamp_ns:
+                self._run_events()               # an event at t acts on the sensors sampled at t
             if self._step % self.imu_every == 0:
                 mujoco.mj_forward(m, d)          # sensors and accelerations at the new time
                 self._sample_imu()
@@ -396,6 +561,8 @@ class Plant:
         self.gyro_bias = self.gyro_bias + rng.normal(0.0, self._gyr_rw, 3)
 
     def _sample_mocap(self):
+        if self.stamp_ns < self._dropout_until:
+            return                                        # scenario: mocap dropout
         d, rng = self.data, self._mocap_rng
         pos = d.qpos[self._qpos0:self._qpos0 + 3] + rng.normal(0.0, self._pos_sd, 3)
         w, x, y, z = d.qpos[self._qpos0 + 3:self._qpos0 + 7]
@@ -403,14 +570,15 @@ class Plant:
         q = R.as_quat()
         if q[3] < 0:
             q = -q
-        self._mocap_queue.append(MocapSample(self.stamp_ns, pos.copy(), q))
+        latency = self.mocap_latency_ns + (self._extra_latency_ns if self.stamp_ns < self._latency_until else 0)
+        self._mocap_queue.append((self.stamp_ns + latency, MocapSample(self.stamp_ns, pos.copy(), q)))
 
     def observe(self) -> Observation:
         """The observation at the current time; hands out (and clears) pending IMU and due mocap samples."""
         self._raise_if_faulted()
         d = self.data
-        due = [s for s in self._mocap_queue if s.stamp_ns + self.mocap_latency_ns <= self.stamp_ns]
-        self._mocap_queue = [s for s in self._mocap_queue if s.stamp_ns + self.mocap_latency_ns > self.stamp_ns]
+        due = sorted((s for t, s in self._mocap_queue if t <= self.stamp_ns), key=lambda s: s.stamp_ns)
+        self._mocap_queue = [(t, s) for t, s in self._mocap_queue if t > self.stamp_ns]
         imu, self._imu_pending = self._imu_pending, []
         w, x, y, z = d.qpos[self._qpos0 + 3:self._qpos0 + 7]
         return Observation(

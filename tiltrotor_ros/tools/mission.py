@@ -2,7 +2,7 @@
 
     python -m tiltrotor_ros.tools.mission [--trajectory a_figure_eight] [--controller lqri|pid] [--seed 0]
         [--out DIR] [--realtime] [--singularity on|off] [--unwinding on|off] [--params-file F ...]
-        [--nuc-process one|per-node]
+        [--nuc-process one|per-node] [--scenario NAME|FILE]
 
 The graph: the plant (world, Pixhawk, Vicon) and the recorder, each a process of its own, and the NUC
 nodes (estimator, controller, allocator, trajectory publisher), by default in one process with one
@@ -100,10 +100,36 @@ def summarise(msgs, wall, duration, meta, criteria=None):
                              left_volume=left, failsafe_episodes=episodes, diverged=summary["plant_exit_code"] == 3,
                              completed=summary["completed"])
     summary |= {"verdict": verdict, "verdict_reasons": reasons, "flight_volume_exit": left,
-                "failsafe_episodes": episodes}
+                "failsafe_episodes": episodes,
+                **scenario_summary(msgs.get("/sim/scenario", []), t, e_p, e_R, episodes, summary["sim_time_s"],
+                                   criteria or Criteria())}
     series = {"t": t, "pos": pos, "pref": pref, "e_p": e_p, "e_R": e_R, "rpy": R.as_euler("xyz"),
               "rpy_ref": Rr.as_euler("xyz")}
     return summary, series
+
+
+def scenario_summary(messages, t, e_p, e_R, episodes, t_end, criteria) -> dict:
+    """"scenario" (as loaded, or None) and "scenario_events": per event onset its figures over its window
+    (to the next onset or the end: sim/metrics.py event_figures) and its verdict (core/verdict.py judge_event)."""
+    import json
+
+    from tiltrotor_ros.core.verdict import judge_event
+    from tiltrotor_ros.sim.metrics import event_figures
+
+    loaded = next((json.loads(m.detail) for m in messages if m.phase == "loaded"), None)
+    onsets = [m for m in messages if m.phase == "onset"]
+    ends = {m.index: _stamp(m) * 1e-9 for m in messages if m.phase == "end"}
+    rows = []
+    for i, m in enumerate(onsets):
+        t0 = _stamp(m) * 1e-9
+        until = _stamp(onsets[i + 1]) * 1e-9 if i + 1 < len(onsets) else t_end + 1e-9
+        fig = event_figures(t, e_p, e_R, t0, until, criteria.event_recovery_band)
+        failsafe = any(t0 <= ep["start_s"] < until for ep in episodes)
+        verdict, reasons = judge_event(criteria, fig, failsafe)
+        rows.append({"index": m.index, "kind": m.kind, "onset_s": t0, "end_s": ends.get(m.index),
+                     "window_end_s": min(until, t_end), "event": json.loads(m.detail), **fig,
+                     "verdict": verdict, "verdict_reasons": reasons})
+    return {"scenario": loaded, "scenario_events": rows}
 
 
 def plot(out: Path, series, msgs, title):
@@ -152,9 +178,10 @@ def plot(out: Path, series, msgs, title):
 
 
 def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False, singularity=True, unwinding=True,
-               params_files=()):
+               params_files=(), scenario: Path | None = None):
     """(arguments for every node, {node: its own arguments}) of the main job's graph: the plant starts at
-    the trajectory's first pose; every publisher waits for the recorder (start-up handshake)."""
+    the trajectory's first pose, with the events of the ``scenario`` file if one is given; every publisher
+    waits for the recorder (start-up handshake)."""
     r0 = traj.sample(traj.times[0])
     rpy0 = Rotation.from_matrix(r0.R).as_euler("xyz", degrees=True)
     common = [a for f in params_files for a in ("--params-file", str(Path(f).resolve()))]
@@ -162,6 +189,8 @@ def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False,
     common += ["-p", "graph.await_readers:=recorder", "-p", "graph.peers:=plant," + ",".join(NUC_NODES)]
     common += ["-p", f"sim.seed:={seed}", "-p", f"sim.initial.position:={_fmt(r0.p)}",
                "-p", f"sim.initial.rpy_deg:={_fmt(rpy0)}", "-p", f"sim.lockstep:={'false' if realtime else 'true'}"]
+    if scenario is not None:
+        common += ["-p", f"sim.scenario:={Path(scenario).resolve()}"]
     from tiltrotor_ros.nodes.topics import TOPICS
 
     # the recorder is ready once its subscription has matched every publisher of every topic of the graph
@@ -176,8 +205,10 @@ def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False,
 
 
 def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None = None, realtime=False,
-                singularity=True, unwinding=True, params_files=(), progress=True, nuc_process="one") -> dict:
+                singularity=True, unwinding=True, params_files=(), progress=True, nuc_process="one",
+                scenario: str | None = None) -> dict:
     """Fly one mission with the whole graph; the summary (also written to out/summary.json).
+    ``scenario``: a name of params/scenarios/ or a scenario file (sim/scenario.py), validated first.
     ``nuc_process``: "one" runs the NUC nodes (estimator, controller, allocator, trajectory publisher) in
     one process (graph/compose.py), "per-node" each in its own; the plant and the recorder always have
     their own."""
@@ -193,6 +224,13 @@ def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None 
     path = resolve(trajectory)
     traj = load_trajectory(path)                           # ParameterError names file, waypoint, problem
     check_feasible(traj, Vehicle.from_params(params), params["trajectory.max_rotor_speed_fraction"])
+    if scenario:
+        from tiltrotor_ros.sim import scenario as S
+
+        scenario_path = S.resolve(scenario)
+        S.load_scenario(scenario_path)                     # ParameterError names file, event, field
+    else:
+        scenario_path = None
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     out = Path(out) if out else ROOT / "bags" / f"{stamp}_{path.stem}_{controller}"
     if (out / "bag").exists():
@@ -201,13 +239,12 @@ def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None 
     # later one can cut the bag or the summary short (Interruptions)
     with Interruptions("run") as intr:
         return _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
-                    nuc_process,
-                    progress)
+                    nuc_process, progress, scenario_path)
 
 
 def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
-         nuc_process, progress) -> dict:
-    from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus, FailsafeEvent, FullStateReference
+         nuc_process, progress, scenario) -> dict:
+    from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus, FailsafeEvent, FullStateReference, ScenarioEvent
     from tiltrotor_ros.core.verdict import Criteria
     from tiltrotor_ros.errors import ParameterError
     from tiltrotor_ros.graph.processes import GraphStopped
@@ -218,11 +255,13 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
     except OSError as exc:
         raise ParameterError(f"--out {out}: cannot create the run directory ({exc.strerror}); choose a writable "
                              "directory") from None
-    common, nodes = graph_args(traj, path, out, controller, seed, realtime, singularity, unwinding, params_files)
+    common, nodes = graph_args(traj, path, out, controller, seed, realtime, singularity, unwinding, params_files,
+                               scenario)
     # how every node was started, for a replay of the NUC side with the same parameters (tools/replay.py)
     write_json(out / "run.json", {"node_args": common, "nodes": nodes, "nuc_process": nuc_process})
     topics = {"/nuc/reference": FullStateReference, "/nuc/allocation_status": AllocationStatus,
-              "/pixhawk/actuator_command": ActuatorCommand, "/sim/failsafe": FailsafeEvent}
+              "/pixhawk/actuator_command": ActuatorCommand, "/sim/failsafe": FailsafeEvent,
+              "/sim/scenario": ScenarioEvent}
 
     def label(msgs):
         ref = {_stamp(m): m for m in msgs["/nuc/reference"][-50:]}
@@ -236,7 +275,7 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
 
     meta = {"trajectory": path.stem, "trajectory_file": str(path), "controller": controller, "seed": seed,
             "realtime": realtime, "singularity_handling": singularity, "unwinding": unwinding,
-            "nuc_process": nuc_process,
+            "nuc_process": nuc_process, "scenario_file": str(scenario) if scenario else None,
             "bag": str(Path("bag") / "bag.mcap")}
     stop = None
     try:
@@ -319,6 +358,8 @@ def main(argv=None) -> int:
     ap.add_argument("--unwinding", choices=("on", "off"), default="on", help="arm unwinding null-space task")
     ap.add_argument("--params-file", action="append", default=[], type=Path,
                     help="ROS 2 parameter file overriding params/*.yaml for every node (repeatable)")
+    ap.add_argument("--scenario", help="off-nominal events: a name of params/scenarios/ or a scenario file "
+                    "(faults, wind, sensor glitches; sim/scenario.py)")
     ap.add_argument("--nuc-process", choices=NUC_PROCESS, default="one",
                     help="the NUC nodes in one process (default) or each in its own (same recording)")
     args = ap.parse_args(argv)
@@ -332,7 +373,7 @@ def main(argv=None) -> int:
     try:
         s = fly_mission(args.trajectory, args.controller, seed=args.seed, out=args.out, realtime=args.realtime,
                         singularity=args.singularity == "on", unwinding=args.unwinding == "on",
-                        params_files=args.params_file, nuc_process=args.nuc_process)
+                        params_files=args.params_file, nuc_process=args.nuc_process, scenario=args.scenario)
     except (ParameterError, FileExistsError) as exc:
         print(f"run: {exc}", file=sys.stderr)
         return 2
@@ -356,6 +397,16 @@ def report(s: dict) -> str:
             f"eta_f {s['eta_f_mean']:.3f}; output in {s['out']}")
     else:
         lines.append(f"nothing was flown; output in {s['out']}")
+    for e in s.get("scenario_events", []):
+        rec = e["recovery_time_s"]
+        peak = e["peak_position_error_m"]
+        lines.append(f"event {e['index']} {e['kind']} at {e['onset_s']:.2f} s: "
+                     + ("no tick after it" if peak is None else
+                        f"peak {peak * 1e3:.1f} mm / {e['peak_attitude_error_deg']:.1f} deg, "
+                        + ("never left 2 cm" if rec == 0.0 else "not back within 2 cm" if rec is None
+                           else f"back within 2 cm after {rec:.2f} s"))
+                     + f": {e['verdict'].upper()}" + (f" ({'; '.join(e['verdict_reasons'])})" if e['verdict_reasons']
+                                                       else ""))
     if s["bag_note"]:
         lines.append(f"bag: {s['bag_note']}")
     why = "; ".join(s["verdict_reasons"])

@@ -11,8 +11,9 @@ possible). It starts after --wait seconds of discovery, once its publishers have
 subscription the graph lists, and after the nodes named in --await-ready announced themselves on
 /graph/ready (so they are discovered, and matched before the first message).
 
-NUC (--nuc): only the Pixhawk/Vicon side (/clock, /vicon/omav/pose, /pixhawk/imu, /pixhawk/actuator_state;
-and /nuc/reference when the controller is live, standing in for the trajectory publisher) is replayed,
+NUC (--nuc): only the Pixhawk/Vicon side (/clock, /sim/lockstep, /vicon/omav/pose, /pixhawk/imu,
+/pixhawk/actuator_state; and /nuc/reference when the controller is live, standing in for the trajectory
+publisher) is replayed,
 tick by tick in lockstep, into live NUC nodes started as processes (--nodes, default all three) with the
 run's own arguments (run.json beside the bag; --params-file adds files, e.g. other gains). Each tick
 waits for the answer of the last live node of the chain before the next. The live outputs are compared
@@ -47,7 +48,7 @@ from tiltrotor_ros.output import write_json
 
 SKIP = {"/rosout", "/parameter_events", "/graph/ready"}
 #: replayed in --nuc mode (the Pixhawk/Vicon side); the plant publishes them in this order in a tick
-PIXHAWK = ("/clock", "/vicon/omav/pose", "/pixhawk/imu", "/pixhawk/actuator_state")
+PIXHAWK = ("/clock", "/sim/lockstep", "/vicon/omav/pose", "/pixhawk/imu", "/pixhawk/actuator_state")
 #: the live nodes' outputs that are compared with the recording, by node
 OUTPUTS = {"estimator": ("/nuc/odometry", "/nuc/acceleration", "/nuc/estimator_status"),
            "controller": ("/nuc/jerk_command", "/nuc/controller_status"),
@@ -167,23 +168,29 @@ def run_params(rec: Recording, extra_files=()):
     return params, common + extra, node_args
 
 
-def _ticks(rec: Recording, params, with_reference: bool):
+def _ticks(rec: Recording, with_reference: bool):
     """[(stamp, [(topic, data) in the plant's order])] of the recorded Pixhawk/Vicon side, one per tick."""
     need = list(PIXHAWK) + (["/nuc/reference"] if with_reference else [])
     missing = [t for t in need if t not in rec.types]
     if missing:
         raise ReplayError(f"{rec.path}: no {', '.join(missing)} in the bag, which replaying into the NUC nodes "
                           "needs (record every topic: scripts/run.sh does)")
-    latency = int(round(params["sim.mocap.latency"] * 1e9))
+    from rclpy.serialization import deserialize_message
 
-    clock, imu, state = (_recorded_first(rec, t) for t in ("/clock", "/pixhawk/imu", "/pixhawk/actuator_state"))
-    pose = _recorded_first(rec, "/vicon/omav/pose", latency)     # published latency after it was measured
+    clock, imu, state, tick = (_recorded_first(rec, t) for t in
+                               ("/clock", "/pixhawk/imu", "/pixhawk/actuator_state", "/sim/lockstep"))
+    pose = _recorded_first(rec, "/vicon/omav/pose")                 # by measurement stamp
     ref = _recorded_first(rec, "/nuc/reference") if with_reference else {}
+    lockstep = message_class(rec.types["/sim/lockstep"])
     ticks = []
     for s in sorted(clock):
-        if s not in imu or s not in state or (with_reference and s not in ref):
+        if s not in imu or s not in state or s not in tick or (with_reference and s not in ref):
             break                                          # a truncated bag ends mid-tick
-        msgs = [("/clock", clock[s])] + ([("/vicon/omav/pose", pose[s])] if s in pose else [])
+        # the poses the plant published in this tick, as its /sim/lockstep message lists them
+        listed = [m.sec * 1_000_000_000 + m.nanosec for m in deserialize_message(tick[s], lockstep).mocap_stamps]
+        if any(p not in pose for p in listed):
+            break
+        msgs = [("/clock", clock[s]), ("/sim/lockstep", tick[s])] + [("/vicon/omav/pose", pose[p]) for p in listed]
         msgs += [("/pixhawk/imu", imu[s])] + ([("/nuc/reference", ref[s])] if with_reference else [])
         ticks.append((s, msgs + [("/pixhawk/actuator_state", state[s])]))
     if not ticks:
@@ -259,7 +266,7 @@ def replay_nuc(rec: Recording, nodes=CHAIN, out: Path | None = None, params_file
         print("replay: warning: no run.json beside the bag: the NUC nodes start with the default parameters (and "
               "--params-file), which may not be the recorded run's", file=sys.stderr)
     params, common, node_args = run_params(rec, params_files)
-    ticks = _ticks(rec, params, "controller" in nodes)
+    ticks = _ticks(rec, "controller" in nodes)
     outputs = [t for n in nodes for t in OUTPUTS[n]]
     if not rec.complete:
         # the cut can fall between a tick's inputs and its recorded answers: replay only the ticks whose

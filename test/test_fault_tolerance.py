@@ -1,0 +1,127 @@
+"""Fault-tolerant allocation (core/allocation.py exclude, observe): with an actuator excluded the allocation
+reproduces the requested wrench (rate) without it, checked against the vehicle model's wrench (finite
+differences of core/vehicle.py, not the allocator's differential matrix); health detection against
+actuators simulated with their closed-form lags; the closed loop through a rotor failure and a stuck servo."""
+
+import numpy as np
+import pytest
+
+from tiltrotor_ros.core import params as P
+from tiltrotor_ros.core.allocation import DifferentialAllocator
+from tiltrotor_ros.core.vehicle import Vehicle
+from tiltrotor_ros.sim import loop
+from tiltrotor_ros.sim.metrics import event_figures, tracking_errors
+
+
+@pytest.fixture(scope="module")
+def params():
+    return P.load()
+
+
+def hovering(params, **over):
+    p = params.with_overrides(over) if over else params
+    v = Vehicle.from_params(p)
+    al = DifferentialAllocator.from_params(v, p)
+    w, a = v.hover()
+    al.reset(w, a)
+    return v, al
+
+
+@pytest.mark.parametrize("rotors,tilts", [([0], []), ([4, 10], []), ([], [2]), ([7], [1])])
+def test_with_actuators_excluded_the_wrench_rate_is_met_without_them(params, rotors, tilts):
+    v, al = hovering(params)
+    al.exclude(rotors, tilts, t=0.0)
+    dt = 0.01
+    rng = np.random.default_rng(1)
+    for _ in range(40):                        # re-settle on the remaining actuators first
+        al.step(np.zeros(6), dt)
+    for _ in range(20):
+        wd = rng.normal(0.0, [3.0, 3.0, 3.0, 0.3, 0.3, 0.3])
+        w0, a0 = al.omega.copy(), al.alpha.copy()
+        # the step also pulls the commanded wrench back to the intended one (k_wrench): requested in all
+        target = wd + al.k_wrench * (al.wrench_intended - v.wrench(w0, a0))
+        res = al.step(wd, dt)
+        assert np.all(res.rates[rotors] == 0.0) and np.all(res.rates[12 + np.array(tilts, int)] == 0.0)
+        assert np.all(al.omega[rotors] == 0.0) and np.all(al.alpha[tilts] == a0[tilts])
+        if res.rotor_acceleration_saturated.any() or res.tilt_rate_saturated.any() or res.rotor_speed_saturated.any():
+            continue
+        # the wrench change over the tick, from the vehicle model, is the requested one to first order
+        achieved = (v.wrench(al.omega, al.alpha) - v.wrench(w0, a0)) / dt
+        assert np.allclose(achieved, target, atol=0.05 * np.abs(wd).max() + 0.05), (achieved, target)
+
+
+@pytest.mark.parametrize("rotors,tilts", [([0], []), ([3, 9], []), ([], [4])])
+def test_the_optimum_over_the_healthy_actuators_reproduces_the_wrench(params, rotors, tilts):
+    v, al = hovering(params)
+    al.alpha[tilts] = 0.3                               # a servo stuck at 0.3 rad
+    al.exclude(rotors, tilts, t=0.0)
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        wrench = np.concatenate([[0, 0, v.weight] + rng.normal(0, 5, 3), rng.normal(0, 0.5, 3)])
+        w_star, a_star = al.optimum(wrench)
+        assert np.all(w_star[rotors] == 0.0) and np.allclose(a_star[tilts], 0.3)
+        assert np.allclose(v.wrench(w_star, a_star), wrench, atol=1e-6 * np.abs(wrench).max())
+
+
+def _lagged(x, c, tau, dt):
+    return c + (x - c) * np.exp(-dt / tau)
+
+
+def test_health_detection_finds_a_stopped_rotor_and_a_stuck_servo_and_nothing_else(params):
+    """Actuators simulated in closed form from the commands the allocator sends: healthy ones are never
+    excluded over 10 s of varied commands; a rotor that stops and a servo that sticks are excluded within
+    the detection time plus a tick."""
+    v, al = hovering(params)
+    dt = 0.01
+    tau_w, tau_a = params["vehicle.rotor_time_constant"], params["vehicle.tilt_time_constant"]
+    w, a = al.omega.copy(), al.alpha.copy()
+    rng = np.random.default_rng(3)
+    t = 0.0
+    seen = {}
+    a_free = a.copy()                  # the servo of arm 5 as it would move unstuck
+    departed = None                    # when the stuck servo is first 0.05 rad from where it would be
+    for _ in range(1000):
+        al.observe(t, w, a)
+        res = al.step(rng.normal(0.0, [20, 20, 20, 2, 2, 2]), dt)
+        # the actuators during the next tick: rotor 3 stops at 6 s, the servo of arm 5 sticks at 7 s
+        w = _lagged(w, res.omega, tau_w, dt)
+        if t >= 6.0:
+            w[2] = _lagged(w[2], 0.0, tau_w, dt)
+        stuck = a[4]
+        a = a + np.clip((res.alpha - a) * (1 - np.exp(-dt / tau_a)), -al.tilt_rate_max * dt, al.tilt_rate_max * dt)
+        a_free = a_free + np.clip((res.alpha - a_free) * (1 - np.exp(-dt / tau_a)), -al.tilt_rate_max * dt,
+                                  al.tilt_rate_max * dt)
+        if t >= 7.0:
+            a[4] = stuck
+        t = round(t + dt, 9)
+        if departed is None and abs(a_free[4] - a[4]) > params["allocation.fault_tilt_tolerance"]:
+            departed = t
+        for j in np.flatnonzero(~al.rotor_ok):
+            seen.setdefault(("rotor", int(j)), t)
+        for i in np.flatnonzero(~al.tilt_ok):
+            seen.setdefault(("tilt", int(i)), t)
+    assert set(seen) == {("rotor", 2), ("tilt", 4)}, seen
+    assert 6.0 < seen[("rotor", 2)] <= 6.0 + params["allocation.fault_detection_time"] + 2 * dt
+    # once the commands would have moved the servo 0.05 rad from where it stuck, within the detection time
+    assert departed is not None and departed < 9.0
+    assert departed <= seen[("tilt", 4)] <= departed + params["allocation.fault_detection_time"] + 2 * dt
+    assert al.rotor_excluded_since[2] == pytest.approx(seen[("rotor", 2)] - dt)
+
+
+def test_hover_through_a_rotor_failure_and_trajectory_a_through_a_stuck_servo(params):
+    """The loop without ROS, estimator in it: a stopped rotor in hover and a stuck servo on trajectory (a)
+    are excluded and survived within the targets (peak < 10 cm, back within 2 cm in < 3 s)."""
+    from tiltrotor_ros.core.trajectory import load_trajectory
+    from tiltrotor_ros.nodes.trajectory import resolve
+
+    cases = [("rotor_failure", None, 8.0), ("servo_stuck", resolve("a_figure_eight"), None)]
+    for scenario, traj_file, seconds in cases:
+        p = params.with_overrides({"sim.scenario": scenario})
+        ref, seconds = (loop.hold(), seconds) if traj_file is None else \
+            (load_trajectory(traj_file).sample, load_trajectory(traj_file).duration)
+        ticks, _ = loop.simulate(p, seconds, ref, estimator=True)
+        e_p, e_R = tracking_errors(ticks)
+        t = np.array([k.obs.t for k in ticks])
+        f = event_figures(t, e_p, e_R, 3.0, t[-1] + 1.0)
+        assert f["peak_position_error_m"] < 0.10, (scenario, f)
+        assert f["recovery_time_s"] is not None and f["recovery_time_s"] < 3.0, (scenario, f)
