@@ -8,7 +8,7 @@ from rosbags.highlevel import AnyReader
 from tiltrotor_ros.core.trajectory import load_trajectory
 from tiltrotor_ros.tools.bench_graph import TRIVIAL
 from tiltrotor_ros.graph.run import run_graph
-from tiltrotor_ros.tools.mission import graph_args
+from tiltrotor_ros.graph.mission import graph_args
 from tiltrotor_ros.nodes.topics import TOPICS
 
 

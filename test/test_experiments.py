@@ -65,7 +65,7 @@ def test_an_interrupted_run_stops_the_sweep_and_is_not_reused(tmp_path, monkeypa
     import json
 
     from tiltrotor_ros.tools import experiments as ex
-    from tiltrotor_ros.tools import mission
+    from tiltrotor_ros.graph import mission
 
     flown = []
 

@@ -282,7 +282,7 @@ SCHEMA: dict[str, Spec] = {
                               "requested wrench rates (second-order drift of finite steps)", "1/s", lo=0.0),
     "allocation.singularity_bias_angle": _f("largest alternating tilt bias b of the singularity handling", "rad",
                                             lo=0.0, hi=1.5),
-    # --- verdict of a run (tools/mission.py) ---
+    # --- verdict of a run (graph/mission.py) ---
     "verdict.lost_position_error": _f("a run whose largest position error exceeds this is lost", "m", lo=0.0,
                                       lo_open=True),
     "verdict.lost_outside_flight_volume": Spec(bool, "a run whose vehicle leaves the flight volume is lost"),

@@ -39,6 +39,12 @@ class Criteria:
     def from_params(cls, params) -> "Criteria":
         return cls(**params.section("verdict"))
 
+    def bounds(self) -> dict:
+        """The tracking bounds (a run beyond them is degraded): per-axis position RMSE (m), largest position
+        error (m), attitude RMSE (deg); as the fidelity check and the experiments report them."""
+        return {"axis_rmse_m": self.degraded_position_rmse, "max_m": self.degraded_position_max_error,
+                "attitude_rmse_deg": self.degraded_attitude_rmse_deg}
+
 
 def judge_event(c: Criteria, figures: dict, failsafe_in_window: bool) -> tuple[str, list[str]]:
     """(verdict, reasons) of one scenario event from its figures (sim/metrics.py event_figures): lost on a

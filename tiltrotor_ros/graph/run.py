@@ -1,6 +1,6 @@
 """Run a lockstep or real-time graph to its end: start the nodes and the plant as processes (graph/processes.py),
 listen to the topics a tool asks for, show progress, and stop everything in order, also when interrupted,
-when a node dies or when the graph stalls. The main job (tools/mission.py), the hover check (tools/hover.py)
+when a node dies or when the graph stalls. The main job (graph/mission.py), the hover check (tools/hover.py)
 and the benchmarks (tools/bench_graph.py) all run their graphs through :func:`run_graph`.
 """
 

@@ -5,18 +5,20 @@ Its figures: sim/metrics.py.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.allocation import DifferentialAllocator
 from tiltrotor_ros.core.control import Reference, State, make_controller
 from tiltrotor_ros.core.estimator import Estimator, ImuMeasurement, PoseMeasurement
 from tiltrotor_ros.sim.plant import Plant
 
-__all__ = ["Tick", "simulate", "hold", "figure_eight"]
+__all__ = ["Tick", "simulate", "hold", "figure_eight", "step_times"]
 
 
 def hold(p=(0.0, 0.0, 1.0)):
@@ -92,3 +94,42 @@ def _loop(plant, o, ctl, alloc, est, reference, seconds, dt, ticks, fly_on_estim
         ticks.append(Tick(o, e, ref))
         plant.set_command(res.omega, res.alpha)
         o = plant.advance()
+
+
+#: the control iteration of the paper's onboard computer (section 6.5), s
+PAPER_ITERATION_S = 3e-3
+
+
+def step_times(kind: str, seconds: float) -> dict:
+    """Controller and allocator step times (perf_counter, s) over ``seconds`` of a 1 m step in closed loop with
+    the plant core, controller ``kind``: medians, 99th percentiles and the ratio to the paper's 3 ms per
+    iteration on the onboard NUC (section 6.5)."""
+    params = P.load().with_overrides({"controller.type": kind})
+    plant = Plant(params)
+    ctl = make_controller(plant.vehicle, params)
+    al = DifferentialAllocator.from_params(plant.vehicle, params)
+    o = plant.observe()
+    al.reset(o.rotor_speed, o.tilt_angle)
+    ref = Reference.hold([1.0, 0.0, 1.0], np.eye(3))
+    dt = 1.0 / params["sim.control_rate"]
+    t_ctl, t_alloc = [], []
+    for _ in range(int(seconds / dt)):
+        s = State(o.position, o.velocity, o.acceleration, Rotation.from_quat(o.quat_xyzw).as_matrix(),
+                  o.angular_velocity, o.angular_acceleration)
+        t0 = time.perf_counter_ns()
+        cmd = ctl.update(o.t, s, ref)
+        t1 = time.perf_counter_ns()
+        res = al.step(np.concatenate([cmd.force_rate, cmd.torque_rate]), dt)
+        t2 = time.perf_counter_ns()
+        t_ctl.append(t1 - t0)
+        t_alloc.append(t2 - t1)
+        plant.set_command(res.omega, res.alpha)
+        o = plant.advance()
+    c, a = np.array(t_ctl) * 1e-9, np.array(t_alloc) * 1e-9
+    it = c + a
+    return {"controller": kind, "iterations": len(c),
+            "controller_median_s": float(np.median(c)), "controller_p99_s": float(np.percentile(c, 99)),
+            "allocator_median_s": float(np.median(a)), "allocator_p99_s": float(np.percentile(a, 99)),
+            "iteration_median_s": float(np.median(it)), "iteration_p99_s": float(np.percentile(it, 99)),
+            "paper_iteration_s": PAPER_ITERATION_S,
+            "ratio_paper_over_median": PAPER_ITERATION_S / float(np.median(it))}

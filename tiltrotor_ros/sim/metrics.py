@@ -1,5 +1,5 @@
 """Tracking and estimation figures of a flight: one definition for the loop without ROS (sim/loop.py), the
-main job's summary (tools/mission.py) and the hover check (tools/hover.py).
+main job's summary (graph/mission.py) and the hover check (tools/hover.py).
 
 Position errors are world-frame metres (flown minus reference). Attitude errors are rotation vectors in
 rad of R_ref^-1 R, the rotation from the reference attitude to the flown one, in the reference's frame.

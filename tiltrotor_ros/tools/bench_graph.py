@@ -38,7 +38,7 @@ def fly_graph(trajectory: str, trivial: bool, tmp: Path, nuc_process="one") -> d
     from tiltrotor_ros.nodes.trajectory import resolve
     from tiltrotor_ros.graph.run import plant_figures, run_graph
     from tiltrotor_ros.graph.compose import NUC_NODES
-    from tiltrotor_ros.tools.mission import graph_args
+    from tiltrotor_ros.graph.mission import graph_args
 
     P.load()
     path = resolve(trajectory)
@@ -88,7 +88,7 @@ def fly_no_ros(trajectory: str) -> dict:
 
 
 def main(argv=None) -> int:
-    from tiltrotor_ros.tools.bench_control import measure
+    from tiltrotor_ros.sim.loop import step_times
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--trajectory", default="a_figure_eight")
@@ -109,7 +109,7 @@ def main(argv=None) -> int:
     print("3/4 the same mission without ROS (one loop)", flush=True)
     no_ros = fly_no_ros(args.trajectory)
     print("4/4 controller and allocator step times (no ROS)", flush=True)
-    steps = {kind: measure(kind, args.seconds) for kind in ("lqri", "pid")}
+    steps = {kind: step_times(kind, args.seconds) for kind in ("lqri", "pid")}
     for s in steps.values():
         s["controller_median_us"] = s["controller_median_s"] * 1e6
         s["allocator_median_us"] = s["allocator_median_s"] * 1e6

@@ -14,7 +14,7 @@ import mujoco
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.tools.common import finish, seconds_and_out
 from tiltrotor_ros.sim.plant import Plant
-from tiltrotor_ros.tools.hover import hover
+from tiltrotor_ros.graph.run import plant_figures, run_graph
 
 
 def bench_mujoco(params, steps: int) -> float:
@@ -37,8 +37,9 @@ def bench_core(params, ticks: int) -> float:
 
 
 def bench_node(params, sim_seconds: float) -> tuple[float, float]:
-    res = hover(sim_seconds, closed_loop=False, progress=False)
-    return res["real_time_factor"] * params["sim.physics_rate"], res["real_time_factor"]
+    msgs, wall = run_graph(sim_seconds, {"echo_commander": []}, progress=False, min_subscribers=1)
+    rtf = plant_figures(msgs, wall, sim_seconds)["real_time_factor"]
+    return rtf * params["sim.physics_rate"], rtf
 
 
 def main(argv=None) -> int:

@@ -73,7 +73,10 @@ RUNS = (
     Run("g_pid_eq36", "g_pitch_flip", "pid", null_space="eq36", what="Fig. 24 with eq. 36 as printed"),
 )
 
-from tiltrotor_ros.tools.fidelity import BOUNDS  # noqa: E402  (the tracking bounds, one definition)
+from tiltrotor_ros.core import params as P  # noqa: E402
+from tiltrotor_ros.core.verdict import Criteria  # noqa: E402
+
+BOUNDS = Criteria.from_params(P.load()).bounds()    # the tracking bounds of params/verdict.yaml
 
 
 # ---------------------------------------------------------------------------------------------- flying
@@ -106,7 +109,7 @@ class SweepInterrupted(Exception):
 
 def fly_all(out: Path, runs, reuse=False) -> dict:
     """Fly ``runs`` one after the other into out/runs/<id>/; their summaries (failed runs say why)."""
-    from tiltrotor_ros.tools.mission import fly_mission
+    from tiltrotor_ros.graph.mission import fly_mission
 
     results = {}
     t_start = time.monotonic()
@@ -151,7 +154,7 @@ def read_run(d: Path) -> dict | None:
     """Time series of one run from its bag: tracking errors, eta_f, actuator commands, reference rates."""
     from rclpy.serialization import deserialize_message
 
-    from tiltrotor_ros.tools.mission import summarise
+    from tiltrotor_ros.graph.mission import summarise
     from tiltrotor_ros.bag import message_class
     from tiltrotor_ros.recording import RecordingError, load
 

@@ -29,16 +29,9 @@ from tiltrotor_ros.sim.metrics import tracking_errors
 from tiltrotor_ros.sim.plant import PlantFault
 from tiltrotor_ros.output import write_json
 
-def bounds(params) -> dict:
-    """The tracking bounds of params/verdict.yaml (a run beyond them is degraded): per-axis position RMSE,
-    largest position error, attitude RMSE."""
-    c = Criteria.from_params(params)
-    return {"axis_rmse_m": c.degraded_position_rmse, "max_m": c.degraded_position_max_error,
-            "attitude_rmse_deg": c.degraded_attitude_rmse_deg}
-
 
 #: the default bounds (params/verdict.yaml as shipped)
-BOUNDS = bounds(P.load())
+BOUNDS = Criteria.from_params(P.load()).bounds()
 
 
 def fly_one(params, name: str, controller: str) -> dict:
@@ -138,7 +131,7 @@ def main(argv=None) -> int:
             rows.append(fly_one(params, name, c))
             print(f"[{len(rows)}/{len(names) * len(controllers)}] " + _line(rows[-1]), flush=True)
     n_ok = sum(r["within"] for r in rows)
-    b = bounds(params)
+    b = Criteria.from_params(params).bounds()
     print(f"{n_ok} of {len(rows)} runs within the bounds (per-axis position RMSE < {b['axis_rmse_m'] * 1e3:.0f} "
           f"mm, largest error < {b['max_m'] * 1e3:.0f} mm, attitude RMSE < {b['attitude_rmse_deg']:g} deg)")
     if args.out:
