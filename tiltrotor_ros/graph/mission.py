@@ -231,7 +231,7 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
                              "directory") from None
     common, nodes = graph_args(traj, path, out, controller, seed, realtime, singularity, unwinding, params_files,
                                scenario)
-    # how every node was started, for a replay of the NUC side with the same parameters (tools/replay.py)
+    # how every node was started, for a replay of the NUC side with the same parameters (graph/replay.py)
     write_json(out / "run.json", {"node_args": common, "nodes": nodes, "nuc_process": nuc_process})
     topics = {"/nuc/reference": FullStateReference, "/nuc/allocation_status": AllocationStatus,
               "/pixhawk/actuator_command": ActuatorCommand, "/sim/failsafe": FailsafeEvent,

@@ -1,7 +1,7 @@
 """Node processes of one graph, and the supervisor's side of signals: start each node in a session of its
 own, watch for one that dies, stop them in order; a ROS context for the supervisor's own listener.
 
-Used by every tool that starts nodes (graph/run.py for the main job and the benchmarks, tools/replay.py).
+Used by every tool that starts nodes (graph/run.py for the main job and the benchmarks, graph/replay.py).
 """
 
 from __future__ import annotations
