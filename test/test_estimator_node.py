@@ -52,9 +52,12 @@ def test_estimator_node_drops_bad_messages_and_reports_coasting(procs):
                 if bad.get(j) == "nan_pose":
                     p.pose.position.x = math.nan
                 pose_pub.publish(p)
-            listener.drain(0.004)
-        listener.spin_until(lambda: any(s.imu_received >= 300 for s in listener.msgs["/nuc/estimator_status"]),
-                            30.0, "all samples processed")
+            # each sample's answer before the next: the two topics are separate queues, and published faster
+            # than the node answers (beside two CPU hogs once) a pose can be handled before the IMU samples of
+            # its own time ("in the future") or behind more than estimator.buffer_time of them ("stale"), a
+            # fourth drop that is the test's doing
+            listener.spin_until(lambda n=k: len(listener.msgs["/nuc/estimator_status"]) > n, 30.0,
+                                f"the answer to {k}")
     finally:
         listener.close()
     status = listener.msgs["/nuc/estimator_status"]

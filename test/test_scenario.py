@@ -124,6 +124,7 @@ def test_a_stuck_rotor_holds_its_speed_whatever_it_is_commanded(tmp_path):
 def test_a_stuck_servo_holds_its_angle_and_a_slowed_one_turns_at_its_new_rate(tmp_path):
     plant = plant_with(tmp_path, {"t": 0.0, "kind": "servo_stuck", "arm": 2},
                        {"t": 0.0, "kind": "servo_slowed", "arm": 4, "rate_limit": 0.5, "time_constant": 0.0},
+                       {"t": 0.0, "kind": "servo_slowed", "arm": 6, "rate_limit": 100.0, "time_constant": 0.05},
                        **{"vehicle.gravity": 0.0})
     a0 = plant.observe().tilt_angle
     t0 = plant.t
@@ -135,6 +136,8 @@ def test_a_stuck_servo_holds_its_angle_and_a_slowed_one_turns_at_its_new_rate(tm
     assert o.tilt_angle[3] - a0[3] == pytest.approx(0.5 * (o.t - t0), rel=0.02)
     assert o.tilt_angle[0] == pytest.approx(a0[0] + 1.0, abs=0.01)
     assert plant.scenario_log[0].detail["angle"] == pytest.approx(a0[1])
+    # a servo is never made faster than it is
+    assert plant.scenario_log[2].detail["rate_limit_applied"] == plant.params["vehicle.tilt_rate_max"]
 
 
 def test_mocap_dropout_and_latency_spike(tmp_path):

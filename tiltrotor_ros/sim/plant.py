@@ -413,7 +413,9 @@ class Plant:
             self.tilt_rate_max = np.broadcast_to(self.tilt_rate_max, (n,)).copy()
             tau = f["time_constant"]
             self._tilt_gain[f["arm"]] = (1.0 - np.exp(-self.dt / tau)) / self.dt if tau > 0 else 1.0 / self.dt
-            self.tilt_rate_max[f["arm"]] = f["rate_limit"]
+            # a slowed servo: never faster than the servo itself (the MJCF velocity actuator's range)
+            self.tilt_rate_max[f["arm"]] = min(f["rate_limit"], self.params["vehicle.tilt_rate_max"])
+            extra["rate_limit_applied"] = float(self.tilt_rate_max[f["arm"]])
         elif k == "mocap_dropout":
             self._dropout_until = self.stamp_ns + int(round(f["duration"] * 1e9))
         elif k == "mocap_latency":

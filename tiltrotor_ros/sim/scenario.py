@@ -15,7 +15,7 @@ their fields (units in brackets; a field with a default may be left out):
 - ``rotor_stuck``: ``rotor``, ``speed`` [rad/s]: the rotor holds this speed whatever it is commanded.
 - ``servo_stuck``: ``arm``: the arm's tilt stays at its angle at the event.
 - ``servo_slowed``: ``arm``, ``rate_limit`` [rad/s] > 0, ``time_constant`` [s] >= 0: the servo's rate
-  limit and first-order time constant change to these.
+  limit and first-order time constant change to these (the rate limit at most vehicle.tilt_rate_max).
 - ``mocap_dropout``: ``duration`` [s] > 0: no pose is measured.
 - ``mocap_latency``: ``duration`` [s] > 0, ``latency`` [s] > 0: poses measured meanwhile arrive this much
   later than sim.mocap.latency.
