@@ -276,12 +276,12 @@ class DifferentialAllocator:
         arm's group column is its healthy rotors' only), a stuck servo's arm only its thrust along its fixed
         axis (one variable, at least zero); an arm without a healthy rotor is left out."""
         v, k, n = self.v, self.v.rotors_per_arm, self.v.n_arms
-        cols_per_rotor = np.repeat(self.rotor_ok, 2).astype(float)
-        A = (v.A_rotor * cols_per_rotor).reshape(6, k, n, 2).sum(axis=1) / k        # (6, n, 2)
         alive = np.array([self.rotor_ok[v.arm_rotor == i].any() for i in range(n)])
         use = alive if arms is None else (alive & arms)
         key = (tuple(use), tuple(self.tilt_ok), tuple(np.round(self.alpha[~self.tilt_ok], 12)))
         if key not in self._fault_pinv:
+            cols_per_rotor = np.repeat(self.rotor_ok, 2).astype(float)
+            A = (v.A_rotor * cols_per_rotor).reshape(6, k, n, 2).sum(axis=1) / k    # (6, n, 2)
             blocks, layout = [], []
             for i in np.flatnonzero(use):
                 if self.tilt_ok[i]:

@@ -376,6 +376,9 @@ class Plant:
         self._wind = None                   # (mean (3,), wind axes (3, 3), DrydenTurbulence or None)
         self._gusts: list[tuple[float, object]] = []
         self._rotor_sites = np.array([self.model.site(n).id for n in ROTOR_NAMES])
+        self._rotor_bodies = self.model.site_bodyid[self._rotor_sites]
+        self._rotor_roots = self.model.body_rootid[self._rotor_bodies]
+        self._core_body = self.model.body("omav").id
         self.air_velocity = np.zeros(3)
 
     def _run_events(self):
@@ -464,11 +467,11 @@ class Plant:
         m, d = self.model, self.data
         self.air_velocity = air = self._air()
         d.qfrc_applied[:] = 0.0
-        sites, bodies = self._rotor_sites, m.site_bodyid[self._rotor_sites]
+        sites, bodies = self._rotor_sites, self._rotor_bodies
         # each site's linear velocity from its body's com-based velocity (as mj_objectVelocity computes it)
         cvel = d.cvel[bodies]
         pos = d.site_xpos[sites]
-        vel = cvel[:, 3:] + np.cross(cvel[:, :3], pos - d.subtree_com[m.body_rootid[bodies]])
+        vel = cvel[:, 3:] + np.cross(cvel[:, :3], pos - d.subtree_com[self._rotor_roots])
         n = d.site_xmat[sites].reshape(-1, 3, 3)[:, :, 2]
         rel = vel - air
         perp = rel - np.einsum("ij,ij->i", rel, n)[:, None] * n
@@ -478,7 +481,7 @@ class Plant:
             mujoco.mj_applyFT(m, d, force[j], zero, pos[j], bodies[j], d.qfrc_applied)
         rel = d.qvel[self._qvel0:self._qvel0 + 3] - air
         force = -self._drag_k * np.linalg.norm(rel) * rel
-        mujoco.mj_applyFT(m, d, force, zero, d.qpos[self._qpos0:self._qpos0 + 3].copy(), m.body("omav").id,
+        mujoco.mj_applyFT(m, d, force, zero, d.qpos[self._qpos0:self._qpos0 + 3].copy(), self._core_body,
                           d.qfrc_applied)
 
     # ------------------------------------------------------------------ stepping
