@@ -3,6 +3,8 @@ reproduces the requested wrench (rate) without it, checked against the vehicle m
 differences of core/vehicle.py, not the allocator's differential matrix); health detection against
 actuators simulated with their closed-form lags; the closed loop through a rotor failure and a stuck servo."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -61,6 +63,40 @@ def test_the_optimum_over_the_healthy_actuators_reproduces_the_wrench(params, ro
         w_star, a_star = al.optimum(wrench)
         assert np.all(w_star[rotors] == 0.0) and np.allclose(a_star[tilts], 0.3)
         assert np.allclose(v.wrench(w_star, a_star), wrench, atol=1e-6 * np.abs(wrench).max())
+
+
+@pytest.mark.parametrize("stuck", [[4], [1, 4]])
+def test_a_stuck_arm_that_would_push_negatively_is_left_out_and_the_wrench_still_reproduced(params, stuck):
+    """Lateral forces for which the pseudo-inverse asks a stuck arm for negative thrust along its axis: the
+    optimum leaves that arm out (its rotors at zero) and the others reproduce the wrench, with a norm no
+    equal to that of the minimum-norm solution with every stuck thrust >= 0 (found by enumeration)."""
+    v, al = hovering(params)
+    al.alpha[stuck] = 0.3
+    al.exclude([], stuck, t=0.0)
+    rng = np.random.default_rng(3)
+    left_out = 0
+    for _ in range(30):
+        d = rng.normal(size=3)
+        wrench = np.concatenate([25.0 * d / np.linalg.norm(d), np.zeros(3)])
+        w_star, a_star = al.optimum(wrench)
+        assert np.allclose(v.wrench(w_star, a_star), wrench, atol=1e-6 * np.abs(wrench).max())
+        assert np.allclose(a_star[stuck], 0.3)
+        left_out += int((w_star[np.isin(v.arm_rotor, stuck)] == 0.0).any())
+        # the same problem in the vehicle's own terms, solved by enumerating which stuck thrusts sit at their
+        # bound 0 (the minimum-norm solution of each choice, kept if its other stuck thrusts are >= 0)
+        A = v.A / v.c_f                    # (6, 12) per arm (lateral, vertical) force in N, two equal rotors
+        axis = np.array([np.sin(0.3), np.cos(0.3)])
+        free = [i for i in range(6) if i not in stuck]
+        best = np.inf
+        for bound in itertools.product([False, True], repeat=len(stuck)):
+            on = [i for i, b in zip(stuck, bound) if not b]
+            M = np.hstack([A[:, 2 * i:2 * i + 2] for i in free] + [A[:, 2 * i:2 * i + 2] @ axis[:, None] for i in on])
+            z = np.linalg.pinv(M) @ wrench
+            if np.allclose(M @ z, wrench, atol=1e-9) and np.all(z[2 * len(free):] >= -1e-12):
+                best = min(best, float(z @ z))
+        u_ours = (v.c_f * v.rotors_per_arm * w_star[:6] ** 2)[:, None] * np.stack([np.sin(a_star), np.cos(a_star)], 1)
+        assert np.sum(u_ours ** 2) == pytest.approx(best, rel=1e-9)
+    assert left_out >= 5                          # the case was met, not only the easy one
 
 
 def _lagged(x, c, tau, dt):

@@ -70,6 +70,7 @@ comes to that curve and to the exact singular directions.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,6 +110,12 @@ def alpha_bias(vehicle: Vehicle, force_body, angle: float) -> np.ndarray:
     scale = abs(2.0 * fz * fz - 1.0)
     signs = np.where(np.arange(vehicle.n_arms) % 2 == 0, 1.0, -1.0)
     return signs * angle * scale
+
+
+def _stuck_thrusts(x, layout) -> np.ndarray:
+    """The entries of a fault-masked solution ``x`` that are stuck arms' thrusts (layout entries of size 1)."""
+    starts = np.cumsum([0] + [size for _, size in layout])[:-1]
+    return np.array([x[c] for (_, size), c in zip(layout, starts) if size == 1])
 
 
 @dataclass(frozen=True)
@@ -274,10 +281,34 @@ class DifferentialAllocator:
     def _optimum_faulty(self, wrench, arms):
         """The pseudo-inverse optimum over the healthy actuators: a stopped rotor contributes nothing (its
         arm's group column is its healthy rotors' only), a stuck servo's arm only its thrust along its fixed
-        axis (one variable, at least zero); an arm without a healthy rotor is left out."""
-        v, k, n = self.v, self.v.rotors_per_arm, self.v.n_arms
+        axis (one variable, at least zero); an arm without a healthy rotor is left out. Where the
+        pseudo-inverse would make a stuck arm's thrust negative, the optimum is the minimum-norm solution
+        with the stuck thrusts >= 0: some of them at their bound 0 (those arms left out) and the rest solved
+        again, found by trying which ones (2^s - 1 cached pseudo-inverses for s stuck arms), so that the
+        wrench is still reproduced instead of the negative thrust being clamped away."""
+        v, n = self.v, self.v.n_arms
         alive = np.array([self.rotor_ok[v.arm_rotor == i].any() for i in range(n)])
         use = alive if arms is None else (alive & arms)
+        x, layout, _ = self._faulty_solution(wrench, use)
+        if _stuck_thrusts(x, layout).min(initial=0.0) >= 0.0:
+            return self._faulty_command(x, layout)
+        stuck = [i for i, size in layout if size == 1]
+        best, tol = None, 1e-9 * (1.0 + np.linalg.norm(wrench))
+        for r in range(1, len(stuck) + 1):
+            for drop in itertools.combinations(stuck, r):
+                u = use.copy()
+                u[list(drop)] = False
+                y, lay, M = self._faulty_solution(wrench, u)
+                if _stuck_thrusts(y, lay).min(initial=0.0) < -1e-12 or np.linalg.norm(M @ y - wrench) > tol:
+                    continue
+                if best is None or y @ y < best[0] @ best[0]:
+                    best = (y, lay)
+        return self._faulty_command(*(best or (x, layout)))        # none reproduces it: clamp, as before
+
+    def _faulty_solution(self, wrench, use):
+        """Pseudo-inverse solution over the arms in ``use`` (fault-masked columns, cached), its layout
+        ((arm, number of variables) in order) and its matrix."""
+        v, k, n = self.v, self.v.rotors_per_arm, self.v.n_arms
         key = (tuple(use), tuple(self.tilt_ok), tuple(np.round(self.alpha[~self.tilt_ok], 12)))
         if key not in self._fault_pinv:
             cols_per_rotor = np.repeat(self.rotor_ok, 2).astype(float)
@@ -292,9 +323,13 @@ class DifferentialAllocator:
                     blocks.append((A[:, i, 0] * np.sin(a) + A[:, i, 1] * np.cos(a))[:, None])
                     layout.append((i, 1))
             M = np.hstack(blocks) if blocks else np.zeros((6, 0))
-            self._fault_pinv[key] = (np.linalg.pinv(M), layout)
-        pinv, layout = self._fault_pinv[key]
-        x = pinv @ wrench
+            self._fault_pinv[key] = (np.linalg.pinv(M), layout, M)
+        pinv, layout, M = self._fault_pinv[key]
+        return pinv @ wrench, layout, M
+
+    def _faulty_command(self, x, layout):
+        """(w*, alpha*) of a solution ``x`` of :meth:`_faulty_solution`; arms outside it keep their tilt."""
+        v, k, n = self.v, self.v.rotors_per_arm, self.v.n_arms
         a_star = self.alpha.copy()
         group = np.zeros(n)                                   # k Omega of each arm
         c = 0
