@@ -2,7 +2,9 @@
 # The OMAV paper's experiments (section 6) in simulation: LQRI vs PID on (a)-(d), singularity handling on
 # (d), the cartwheel (e), unwinding four wound arms on (a), roll and pitch flips; then a report
 # (report.md + PNG + summary.json) into one directory. 20 runs of the whole graph (docs/experiments.md).
-#   scripts/experiments.sh [--out DIR] [--only ID,ID] [--reuse] [--list]      (--help for more)
+# --faults: the off-nominal set instead, 54 runs: each single rotor failure in hover and on (a), a stuck
+# servo, a mocap dropout and wind, LQRI and PID, with the wrench envelopes of the faults (docs/scenarios.md).
+#   scripts/experiments.sh [--faults] [--out DIR] [--only ID,ID] [--reuse] [--list]      (--help for more)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 SETUP_QUIET=1 "$root/scripts/setup.sh" >&2   # shows set-up steps only when they run

@@ -4,6 +4,7 @@ sequential and simultaneous unwinding, a flip with the unwinding task on or off,
 import math
 
 import numpy as np
+import pytest
 
 from tiltrotor_ros.tools.experiments import flip, lqri_vs_pid, unwinding
 
@@ -84,3 +85,43 @@ def test_an_interrupted_run_stops_the_sweep_and_is_not_reused(tmp_path, monkeypa
     assert flown == ["a_lqri"] and "the sweep stops here" in capsys.readouterr().err
     assert ex.main(["--out", str(out), "--only", "a_lqri,a_pid", "--reuse"]) == 2
     assert "interrupted" in capsys.readouterr().err and flown == ["a_lqri"]
+
+
+def test_fault_rows_check_the_targets_and_the_excluded_actuator(tmp_path):
+    """studies/faults.py on synthetic summaries: a rotor failure is met only when not lost, below 10 cm and
+    back within 2 cm in under 3 s with the failed rotor excluded; the wind target is the RMSE; the report
+    and its figures are written for whatever ran."""
+    from tiltrotor_ros.studies import faults
+
+    def run(peak, rec, verdict="degraded", rmse=0.004, completed=True):
+        return {"completed": completed, "verdict": verdict, "position_rmse_m": dict(x=rmse, y=0.0, z=0.0),
+                "scenario_events": [{"onset_s": 3.0, "verdict": verdict, "peak_position_error_m": peak,
+                                     "peak_attitude_error_deg": 2.0, "recovery_time_s": rec}]}
+
+    def series(rotors=(), tilts=()):
+        t = np.arange(0.0, 10.0, 0.01)
+        return {"t": t, "error_m": 0.01 * np.exp(-(t - 4.0) ** 2), "rotors_excluded": list(rotors),
+                "rotors_excluded_since_s": [3.03] * len(rotors), "tilts_excluded": list(tilts),
+                "tilts_excluded_since_s": [3.05] * len(tilts), "tilt_at_end_rad": [0.0, 0.3, 0, 0, 0, 0]}
+
+    summaries = {"hover_rotor01_lqri": run(0.02, 0.5), "hover_rotor02_lqri": run(0.12, 0.5),
+                 "hover_rotor03_lqri": run(0.02, 3.5), "hover_rotor04_lqri": run(0.02, None),
+                 "hover_rotor05_lqri": run(0.6, 1.0, verdict="lost"),
+                 "a_wind_moderate_lqri": run(0.03, 0.0, rmse=0.06), "a_wind_moderate_pid": run(0.03, 0.0, rmse=0.01),
+                 "a_servo_stuck_pid": run(0.01, 0.0)}
+    ser = {k: series(rotors=[int(k[11:13])]) for k in summaries if k.startswith("hover")}
+    ser["hover_rotor03_lqri"] = series(rotors=[4])                     # the wrong rotor
+    ser["a_servo_stuck_pid"] = series(tilts=[2])
+    table = {r["run"]: r for r in faults.rows(summaries, ser)}
+    assert [k for k, r in table.items() if r.get("target_met")] == ["hover_rotor01_lqri", "a_wind_moderate_pid"]
+    assert table["hover_rotor03_lqri"]["right_actuator_excluded"] is False
+    assert table["hover_rotor01_lqri"]["detected_after_s"] == pytest.approx(0.03)
+    assert table["a_servo_stuck_pid"]["right_actuator_excluded"] is True
+    tg = faults.targets(list(table.values()))
+    assert tg["rotor_failures_flown"] == 5 and tg["rotor_failures_met"] == 1 and tg["worst_recovery_s"] == math.inf
+    assert tg["wind_met"] == {"lqri": False, "pid": True}
+    found = faults.report(tmp_path, summaries, ser)
+    assert found["envelopes"]["servo2_pid"]["angle_rad"] == 0.3
+    text = (tmp_path / "report.md").read_text()
+    assert "1 of 5 runs met every target" in text and "hover_rotor05_lqri" in text
+    assert all((tmp_path / f).is_file() for f in found["figures"].values() if f)

@@ -158,6 +158,16 @@ def test_a_rotor_failure_scenario_is_flown_recorded_and_judged(tmp_path):
         got = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
     assert [(m.index, m.phase, m.kind) for m in got] == [(-1, "loaded", "scenario"), (0, "onset", "rotor_failure")]
     assert json.loads(got[1].detail)["rotor"] == 1 and got[1].header.stamp.sec == 1
+    # the reports' readers of that bag: the allocator excluded rotor 1 soon after the onset, and the error
+    # series gives the summary's peak; the experiments' reader reads a bag with a scenario too
+    from tiltrotor_ros.studies.faults import read_fault_run
+    from tiltrotor_ros.tools.experiments import read_run
+
+    x = read_fault_run(out)
+    assert x["rotors_excluded"] == [1] and x["tilts_excluded"] == []
+    assert 0.0 < x["rotors_excluded_since_s"][0] - 1.0 < 0.1
+    assert x["error_m"][x["t"] >= 1.0].max() == pytest.approx(e["peak_position_error_m"], rel=1e-12)
+    assert read_run(out)["eta_f"].size > 0
     sc.write_text(yaml.safe_dump({"events": [{"t": 1.0, "kind": "rotor_failure", "rotor": 0}]}))
     r = mission("--trajectory", str(wp), "--scenario", str(sc), "--out", str(tmp_path / "bad"), timeout=60)
     assert r.returncode == 2 and "fail.yaml: event 0 (rotor_failure): field 'rotor'" in r.stderr, r.stderr

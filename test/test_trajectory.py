@@ -102,9 +102,10 @@ def test_the_library_loads_and_is_feasible():
     v = Vehicle.from_params(p)
     lib = library()
     assert sorted(lib) == ["a_figure_eight", "b_figure_eight_80deg", "c_fast_figure_eight", "d_singular_translation",
-                           "e_cartwheel", "f_roll_flip", "g_pitch_flip"]
+                           "e_cartwheel", "f_roll_flip", "g_pitch_flip", "hover"]
     durations = {"a_figure_eight": 29.4, "b_figure_eight_80deg": 29.4, "c_fast_figure_eight": 10.7,
-                 "d_singular_translation": 36.1, "e_cartwheel": 35.5, "f_roll_flip": 16.0, "g_pitch_flip": 8.0}
+                 "d_singular_translation": 36.1, "e_cartwheel": 35.5, "f_roll_flip": 16.0, "g_pitch_flip": 8.0,
+                 "hover": 10.0}
     for name, path in lib.items():
         traj = load_trajectory(path)
         assert traj.duration == pytest.approx(durations[name])

@@ -26,6 +26,26 @@ class Recording:
     def by_topic(self, topic):
         return [(t, d) for t, tp, d in self.messages if tp == topic]
 
+    def decoded(self, topics) -> dict:
+        """topic -> its messages (deserialized, log-time order) for each of ``topics`` (a topic the bag lacks
+        gets an empty list), one per header stamp: bags of versions that re-sent lockstep ticks hold some
+        twice."""
+        from rclpy.serialization import deserialize_message
+
+        from tiltrotor_ros.bag import message_class
+
+        msgs = {t: [] for t in topics}
+        seen = {t: set() for t in topics}
+        classes = {t: message_class(self.types[t]) for t in topics if t in self.types}
+        for _, topic, data in self.messages:
+            if topic in classes:
+                m = deserialize_message(data, classes[topic])
+                st = (m.header.stamp.sec, m.header.stamp.nanosec)
+                if st not in seen[topic]:
+                    seen[topic].add(st)
+                    msgs[topic].append(m)
+        return msgs
+
 
 def locate(path) -> tuple[Path, Path | None]:
     """(the .mcap file, the run directory or None) of a run directory, a bag directory or an .mcap file."""

@@ -20,10 +20,8 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import json
 import math
 import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,6 +44,19 @@ class Run:
     wound: bool = False                    # four arms start at alpha = 2 pi
     what: str = ""
     null_space: str = "project"            # allocation.null_space (eq36: eq. 36 as printed)
+
+    def describe(self) -> str:
+        return f"{self.trajectory} with {self.controller}" \
+            + ("" if self.singularity else ", no singularity handling") + (", four arms wound" if self.wound else "") \
+            + ("" if self.unwinding else ", unwinding off") \
+            + ("" if self.null_space == "project" else f", null space {self.null_space}")
+
+    def mission(self, out: Path) -> dict:
+        """fly_mission's keyword arguments (graph/sweep.py), with the parameter files this run needs."""
+        files = ([_wound_params(out)] if self.wound else []) \
+            + ([_null_space_params(out, self.null_space)] if self.null_space != "project" else [])
+        return {"trajectory": self.trajectory, "controller": self.controller, "singularity": self.singularity,
+                "unwinding": self.unwinding, "params_files": files}
 
 
 RUNS = (
@@ -99,81 +110,18 @@ def _null_space_params(directory: Path, mode: str) -> Path:
     return f
 
 
-class SweepInterrupted(Exception):
-    """A run of the sweep was interrupted (SIGINT / SIGTERM): the sweep stops there."""
-
-    def __init__(self, message, code):
-        super().__init__(message)
-        self.code = code
-
-
-def fly_all(out: Path, runs, reuse=False) -> dict:
-    """Fly ``runs`` one after the other into out/runs/<id>/; their summaries (failed runs say why)."""
-    from tiltrotor_ros.graph.mission import fly_mission
-
-    results = {}
-    t_start = time.monotonic()
-    for i, r in enumerate(runs):
-        d = out / "runs" / r.id
-        head = f"[{i + 1}/{len(runs)}] {r.id}: {r.trajectory} with {r.controller}" \
-               + ("" if r.singularity else ", no singularity handling") + (", four arms wound" if r.wound else "") \
-               + ("" if r.unwinding else ", unwinding off") \
-               + ("" if r.null_space == "project" else f", null space {r.null_space}")
-        if reuse and (d / "summary.json").is_file():
-            results[r.id] = json.loads((d / "summary.json").read_text())
-            if (results[r.id].get("stopped") or {}).get("kind") == "interrupted":
-                raise FileExistsError(f"{d} holds a run that was interrupted; delete that directory to fly it again "
-                                      "(--reuse keeps only runs that ended by themselves)")
-            print(f"{head}: reused", flush=True)
-            continue
-        if (d / "bag").exists():
-            raise FileExistsError(f"{d / 'bag'} exists; pass --reuse to keep it or choose another --out")
-        print(f"{head} ({time.monotonic() - t_start:.0f} s into the sweep)", flush=True)
-        files = ([_wound_params(out)] if r.wound else []) \
-            + ([_null_space_params(out, r.null_space)] if r.null_space != "project" else [])
-        try:
-            s = fly_mission(r.trajectory, r.controller, seed=0, out=d, singularity=r.singularity, unwinding=r.unwinding,
-                            params_files=files)
-        except RuntimeError as exc:                          # a node died or the graph stalled
-            s = {"completed": False, "error": str(exc), "trajectory": r.trajectory, "controller": r.controller}
-            d.mkdir(parents=True, exist_ok=True)
-            write_json(d / "summary.json", s)
-        results[r.id] = s
-        stopped = s.get("stopped") or {}
-        if stopped.get("kind") == "interrupted":           # the user stopped the sweep: not the next run
-            raise SweepInterrupted(f"run {r.id} was {stopped['reason']}; the sweep stops here. The runs so far are "
-                                   f"in {out / 'runs'}; rerun with --reuse after deleting {d}", s["exit_code"])
-        state = "completed" if s.get("completed") else \
-            f"NOT completed ({s.get('error') or stopped.get('reason') or 'see its summary.json'})"
-        print(f"  -> {state}", flush=True)
-    return results
-
-
 # ---------------------------------------------------------------------------------------------- reading
 def read_run(d: Path) -> dict | None:
     """Time series of one run from its bag: tracking errors, eta_f, actuator commands, reference rates."""
-    from rclpy.serialization import deserialize_message
-
     from tiltrotor_ros.graph.mission import summarise
-    from tiltrotor_ros.bag import message_class
     from tiltrotor_ros.recording import RecordingError, load
 
     try:
         rec = load(d, warn_as="experiments")
     except RecordingError:
         return None
-    topics = ("/sim/ground_truth", "/nuc/reference", "/nuc/allocation_status", "/pixhawk/actuator_command",
-              "/sim/plant_status")
-    msgs = {t: [] for t in topics}
-    seen = {t: set() for t in topics}
-    classes = {t: message_class(rec.types[t]) for t in topics if t in rec.types}
-    for _, topic, data in rec.messages:
-        if topic in classes:
-            m = deserialize_message(data, classes[topic])
-            st = (m.header.stamp.sec, m.header.stamp.nanosec)
-            if st not in seen[topic]:       # bags of versions that re-sent lockstep ticks hold some twice
-                seen[topic].add(st)
-                msgs[topic].append(m)
+    msgs = rec.decoded(("/sim/ground_truth", "/nuc/reference", "/nuc/allocation_status", "/pixhawk/actuator_command",
+                        "/sim/plant_status", "/sim/failsafe", "/sim/scenario"))
     if not msgs["/sim/ground_truth"] or not msgs["/nuc/reference"] or not msgs["/sim/plant_status"]:
         return None
     _, s = summarise(msgs, 0.0, 0.0, {})
@@ -701,29 +649,40 @@ def report(out: Path, summaries, findings, figures) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", type=Path, help="report directory (default bags/experiments_<date-time>/)")
+    ap.add_argument("--out", type=Path, help="report directory (default bags/experiments_<date-time>/, "
+                                             "bags/faults_<date-time>/ with --faults)")
+    ap.add_argument("--faults", action="store_true",
+                    help="the off-nominal set instead (studies/faults.py): the 12 single rotor failures in hover "
+                         "and during (a), a stuck servo, a mocap dropout and wind, with LQRI and PID (54 runs)")
     ap.add_argument("--only", help="comma-separated run ids (see --list)")
     ap.add_argument("--reuse", action="store_true", help="keep runs whose summary.json exists in DIR/runs/")
     ap.add_argument("--list", action="store_true", help="list the runs and exit")
     args = ap.parse_args(argv)
+    from tiltrotor_ros.studies import faults
+
+    every = faults.RUNS if args.faults else RUNS
     if args.list:
-        for r in RUNS:
-            print(f"{r.id:20s} {r.trajectory:24s} {r.controller:5s} {r.what}")
+        for r in every:
+            print(f"{r.id:24s} {r.trajectory:24s} {r.controller:5s} {r.what}")
         return 0
-    runs = list(RUNS)
+    runs = list(every)
     if args.only:
         ids = [x.strip() for x in args.only.split(",") if x.strip()]
-        unknown = [i for i in ids if i not in {r.id for r in RUNS}]
+        unknown = [i for i in ids if i not in {r.id for r in every}]
         if unknown:
-            print(f"experiments: unknown run id(s) {', '.join(unknown)}; --list shows them", file=sys.stderr)
+            print(f"experiments: unknown run id(s) {', '.join(unknown)}; --list{' --faults' if args.faults else ''} "
+                  "shows them", file=sys.stderr)
             return 2
-        runs = [r for r in RUNS if r.id in ids]
-    out = args.out or ROOT / "bags" / f"experiments_{datetime.datetime.now():%Y%m%d-%H%M%S}"
+        runs = [r for r in every if r.id in ids]
+    kind = "faults" if args.faults else "experiments"
+    out = args.out or ROOT / "bags" / f"{kind}_{datetime.datetime.now():%Y%m%d-%H%M%S}"
     import signal
+
+    from tiltrotor_ros.graph.sweep import SweepInterrupted, fly_runs, read_summaries
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     try:
-        fly_all(out, runs, args.reuse)
+        fly_runs(out, runs, args.reuse)
     except FileExistsError as exc:
         print(f"experiments: {exc}", file=sys.stderr)
         return 2
@@ -735,14 +694,13 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 130
     # the report covers every run that exists in DIR (also ones flown by an earlier --only)
-    summaries, series = {}, {}
-    for r in RUNS:
-        d = out / "runs" / r.id
-        if (d / "summary.json").is_file():
-            summaries[r.id] = json.loads((d / "summary.json").read_text())
-            s = read_run(d)
-            if s is not None:
-                series[r.id] = s
+    summaries = read_summaries(out, every)
+    reader = faults.read_fault_run if args.faults else read_run
+    series = {k: s for k in summaries if (s := reader(out / "runs" / k)) is not None}
+    if args.faults:
+        findings = faults.report(out, summaries, series)
+        write_json(out / "summary.json", {"runs": summaries, "findings": findings})
+        return _done(out, summaries)
     findings = {"tracking_bounds": tracking_bounds(summaries), "lqri_vs_pid": lqri_vs_pid(summaries),
                 "singularity": singularity(summaries, series),
                 "unwinding": unwinding(summaries, series),
@@ -761,6 +719,10 @@ def main(argv=None) -> int:
     figures["singularity"] = fig_singularity(out, series)
     report(out, summaries, findings, figures)
     write_json(out / "summary.json", {"runs": summaries, "findings": findings, "figures": figures})
+    return _done(out, summaries)
+
+
+def _done(out: Path, summaries: dict) -> int:
     print(f"report: {out / 'report.md'}")
     failed = [k for k, s in summaries.items() if not s.get("completed")]
     if failed:
