@@ -5,6 +5,7 @@ closed form, rate limits, sensor timings, aerodynamic forces recomputed from the
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 import yaml
@@ -176,13 +177,30 @@ def test_wind_forces_are_rotor_drag_and_body_drag_from_the_vehicle_geometry(tmp_
     R = Rotation.from_quat(o.quat_xyzw).as_matrix()
     axes = R @ plant.vehicle.thrust_axes(o.tilt_angle).T            # (3, 12) world rotor axes
     rel = -wind
-    force = np.zeros(3)
-    for j in range(12):
-        n = axes[:, j]
-        force += -p["sim.aero.rotor_drag_coefficient"] * o.rotor_speed[j] * (rel - (rel @ n) * n)
+    per_rotor = [-p["sim.aero.rotor_drag_coefficient"] * o.rotor_speed[j] * (rel - (rel @ axes[:, j]) * axes[:, j])
+                 for j in range(12)]
+    force = np.sum(per_rotor, axis=0)
     force += -0.5 * p["sim.aero.air_density"] * p["sim.aero.body_drag_area"] * np.linalg.norm(rel) * rel
-    assert np.allclose(plant.data.qfrc_applied[:3], force, rtol=1e-9, atol=1e-12)
+    m, d = plant.model, plant.data
+    assert np.allclose(d.xfrc_applied.sum(axis=0)[:3], force, rtol=1e-9, atol=1e-12)
     assert np.allclose(plant.air_velocity, wind)
+    # the same forces applied at their points, rotor by rotor, by MuJoCo's mj_applyFT, give the same
+    # accelerations of every degree of freedom (tilt joints included) as the plant's applied wrenches
+    ref = np.zeros(m.nv)
+    pos = d.site_xpos[plant._rotor_sites]
+    for j, b in enumerate(plant._rotor_bodies):
+        mujoco.mj_applyFT(m, d, per_rotor[j], np.zeros(3), pos[j], b, ref)
+    body = -0.5 * p["sim.aero.air_density"] * p["sim.aero.body_drag_area"] * np.linalg.norm(rel) * rel
+    mujoco.mj_applyFT(m, d, body, np.zeros(3), d.qpos[:3].copy(), plant._core_body, ref)
+    mujoco.mj_forward(m, d)
+    qacc = d.qacc.copy()
+    d.xfrc_applied[:] = 0.0
+    d.qfrc_applied[:] = ref
+    mujoco.mj_forward(m, d)
+    assert np.allclose(qacc, d.qacc, rtol=1e-9, atol=1e-9)
+    d.qfrc_applied[:] = 0.0
+    mujoco.mj_forward(m, d)
+    assert not np.allclose(qacc, d.qacc, rtol=1e-9, atol=1e-9)       # the drag is large enough to show
 
 
 def test_a_gust_follows_the_one_minus_cosine_profile(tmp_path):

@@ -463,10 +463,11 @@ class Plant:
 
     def _apply_aero(self):
         """Rotor drag (RotorS form, at each rotor) and body drag (at O_B) against the air, as applied
-        forces for the coming step."""
-        m, d = self.model, self.data
+        forces for the coming step: Cartesian wrenches at the bodies' centres of mass (xfrc_applied), the
+        force at a point p carrying the moment (p - com) x f, which MuJoCo maps to the same generalized
+        forces as mj_applyFT at p (tests), in one array operation instead of a call per rotor."""
+        d = self.data
         self.air_velocity = air = self._air()
-        d.qfrc_applied[:] = 0.0
         sites, bodies = self._rotor_sites, self._rotor_bodies
         # each site's linear velocity from its body's com-based velocity (as mj_objectVelocity computes it)
         cvel = d.cvel[bodies]
@@ -476,13 +477,14 @@ class Plant:
         rel = vel - air
         perp = rel - np.einsum("ij,ij->i", rel, n)[:, None] * n
         force = -self._c_rd * np.abs(self.rotor_speed)[:, None] * perp
-        zero = np.zeros(3)
-        for j in range(len(sites)):
-            mujoco.mj_applyFT(m, d, force[j], zero, pos[j], bodies[j], d.qfrc_applied)
+        xf = d.xfrc_applied
+        xf[:] = 0.0
+        np.add.at(xf, bodies, np.hstack([force, np.cross(pos - d.xipos[bodies], force)]))   # two rotors per arm body
         rel = d.qvel[self._qvel0:self._qvel0 + 3] - air
         force = -self._drag_k * np.linalg.norm(rel) * rel
-        mujoco.mj_applyFT(m, d, force, zero, d.qpos[self._qpos0:self._qpos0 + 3].copy(), self._core_body,
-                          d.qfrc_applied)
+        core = self._core_body
+        xf[core, :3] += force
+        xf[core, 3:] += np.cross(d.qpos[self._qpos0:self._qpos0 + 3] - d.xipos[core], force)
 
     # ------------------------------------------------------------------ stepping
     def _apply_actuators(self, w_cmd, a_ref, lag=True):
