@@ -82,6 +82,27 @@ def summarise(msgs, wall, duration, meta, criteria=None):
     return summary, series
 
 
+#: the topics summarise reads
+SUMMARY_TOPICS = ("/sim/ground_truth", "/nuc/reference", "/nuc/allocation_status", "/sim/plant_status",
+                  "/sim/failsafe", "/sim/scenario")
+
+
+def read_flight(d, extra=(), warn_as="experiments"):
+    """(messages by topic, summarise's time series) of the bag of a run directory ``d``: the topics summarise
+    reads and ``extra``, one message per stamp (Recording.decoded). None if the bag cannot be read or holds
+    no flight (no ground truth, reference or plant status)."""
+    from tiltrotor_ros.recording import RecordingError, load
+
+    try:
+        rec = load(d, warn_as=warn_as)
+    except RecordingError:
+        return None
+    msgs = rec.decoded(SUMMARY_TOPICS + tuple(t for t in extra if t not in SUMMARY_TOPICS))
+    if not msgs["/sim/ground_truth"] or not msgs["/nuc/reference"] or not msgs["/sim/plant_status"]:
+        return None
+    return msgs, summarise(msgs, 0.0, 0.0, {})[1]
+
+
 def scenario_summary(messages, t, e_p, e_R, episodes, t_end, criteria) -> dict:
     """"scenario" (as loaded, or None) and "scenario_events": per event onset its figures over its window
     (to the next onset or the end: sim/metrics.py event_figures) and its verdict (core/verdict.py judge_event)."""

@@ -64,18 +64,12 @@ RUNS = tuple(FaultRun(f"{tag}_rotor{j:02d}_{c}", traj, c, rotor=j)
 def read_fault_run(d: Path) -> dict | None:
     """From a run's bag: the position error norm over time, what the allocator excluded and since when,
     and the measured tilts at the end (a stuck servo's angle). None without a readable bag."""
-    from tiltrotor_ros.graph.mission import summarise
-    from tiltrotor_ros.recording import RecordingError, load
+    from tiltrotor_ros.graph.mission import read_flight
 
-    try:
-        rec = load(d, warn_as="experiments")
-    except RecordingError:
+    flight = read_flight(d, extra=("/pixhawk/actuator_state",))
+    if flight is None:
         return None
-    msgs = rec.decoded(("/sim/ground_truth", "/nuc/reference", "/nuc/allocation_status", "/sim/plant_status",
-                        "/sim/failsafe", "/sim/scenario", "/pixhawk/actuator_state"))
-    if not msgs["/sim/ground_truth"] or not msgs["/nuc/reference"] or not msgs["/sim/plant_status"]:
-        return None
-    _, s = summarise(msgs, 0.0, 0.0, {})
+    msgs, s = flight
     out = {"t": s["t"], "error_m": np.linalg.norm(s["e_p"], axis=1)}
     alloc = msgs["/nuc/allocation_status"]
     last = alloc[-1] if alloc else None

@@ -113,18 +113,12 @@ def _null_space_params(directory: Path, mode: str) -> Path:
 # ---------------------------------------------------------------------------------------------- reading
 def read_run(d: Path) -> dict | None:
     """Time series of one run from its bag: tracking errors, eta_f, actuator commands, reference rates."""
-    from tiltrotor_ros.graph.mission import summarise
-    from tiltrotor_ros.recording import RecordingError, load
+    from tiltrotor_ros.graph.mission import read_flight
 
-    try:
-        rec = load(d, warn_as="experiments")
-    except RecordingError:
+    flight = read_flight(d, extra=("/pixhawk/actuator_command",))
+    if flight is None:
         return None
-    msgs = rec.decoded(("/sim/ground_truth", "/nuc/reference", "/nuc/allocation_status", "/pixhawk/actuator_command",
-                        "/sim/plant_status", "/sim/failsafe", "/sim/scenario"))
-    if not msgs["/sim/ground_truth"] or not msgs["/nuc/reference"] or not msgs["/sim/plant_status"]:
-        return None
-    _, s = summarise(msgs, 0.0, 0.0, {})
+    msgs, s = flight
     stamp = lambda m: m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # noqa: E731
     alloc, cmd, ref = msgs["/nuc/allocation_status"], msgs["/pixhawk/actuator_command"], msgs["/nuc/reference"]
     s["t_alloc"] = np.array([stamp(m) for m in alloc])
