@@ -52,7 +52,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from tiltrotor_ros.core.vehicle import Vehicle
+from tiltrotor_ros.core.vehicle import Vehicle, cross, cross_rows
 from tiltrotor_ros.errors import ParameterError, TiltrotorError
 from tiltrotor_ros.sim.failsafe import actuator_targets, descent_wrench
 from tiltrotor_ros.sim.model import ROTOR_NAMES, TILT_NAMES, build_mjcf
@@ -379,6 +379,8 @@ class Plant:
         self._rotor_bodies = self.model.site_bodyid[self._rotor_sites]
         self._rotor_roots = self.model.body_rootid[self._rotor_bodies]
         self._core_body = self.model.body("omav").id
+        self._aero_bodies = np.unique(self._rotor_bodies)
+        self._aero_sum = (self._aero_bodies[:, None] == self._rotor_bodies[None, :]).astype(float)
         self.air_velocity = np.zeros(3)
 
     def _run_events(self):
@@ -472,19 +474,20 @@ class Plant:
         # each site's linear velocity from its body's com-based velocity (as mj_objectVelocity computes it)
         cvel = d.cvel[bodies]
         pos = d.site_xpos[sites]
-        vel = cvel[:, 3:] + np.cross(cvel[:, :3], pos - d.subtree_com[self._rotor_roots])
+        vel = cvel[:, 3:] + cross_rows(cvel[:, :3], pos - d.subtree_com[self._rotor_roots])
         n = d.site_xmat[sites].reshape(-1, 3, 3)[:, :, 2]
         rel = vel - air
         perp = rel - np.einsum("ij,ij->i", rel, n)[:, None] * n
         force = -self._c_rd * np.abs(self.rotor_speed)[:, None] * perp
         xf = d.xfrc_applied
         xf[:] = 0.0
-        np.add.at(xf, bodies, np.hstack([force, np.cross(pos - d.xipos[bodies], force)]))   # two rotors per arm body
+        # summed per body (two rotors per arm body) by the 0/1 matrix of which rotor is on which body
+        xf[self._aero_bodies] = self._aero_sum @ np.hstack([force, cross_rows(pos - d.xipos[bodies], force)])
         rel = d.qvel[self._qvel0:self._qvel0 + 3] - air
         force = -self._drag_k * np.linalg.norm(rel) * rel
         core = self._core_body
         xf[core, :3] += force
-        xf[core, 3:] += np.cross(d.qpos[self._qpos0:self._qpos0 + 3] - d.xipos[core], force)
+        xf[core, 3:] += cross(d.qpos[self._qpos0:self._qpos0 + 3] - d.xipos[core], force)
 
     # ------------------------------------------------------------------ stepping
     def _apply_actuators(self, w_cmd, a_ref, lag=True):
