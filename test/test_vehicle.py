@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.core.vehicle import Vehicle, check_vector, cross
+from tiltrotor_ros.core.vehicle import Vehicle, check_vector, cross, cross_rows
 from tiltrotor_ros.errors import NonFiniteError, ShapeError
 
 
@@ -198,11 +198,13 @@ def test_bad_construction_is_refused():
         Vehicle(**{**good, "arm_angles": [], "arm_inclinations": [], "spin": []})
 
 
-def test_cross_is_numpys_cross_to_the_bit_and_check_vector_survives_an_overflowing_sum():
+def test_cross_and_cross_rows_are_numpys_cross_to_the_bit_and_check_vector_survives_an_overflowing_sum():
     rng = np.random.default_rng(3)
     for scale in (1e-9, 1.0, 1e6):
         for a, b in zip(rng.normal(0, scale, (500, 3)), rng.normal(0, scale, (500, 3))):
             assert cross(a, b).tobytes() == np.cross(a, b).tobytes()
+        a, b = rng.normal(0, scale, (12, 3)), rng.normal(0, scale, (12, 3))
+        assert cross_rows(a, b).tobytes() == np.cross(a, b).tobytes()
     assert cross([1, 0, 0], (0.0, 1.0, 0.0)).tolist() == [0.0, 0.0, 1.0]
     huge = [1e308, 1e308, -1e308]                      # finite, but the sum overflows to inf (numpy says so)
     with pytest.warns(RuntimeWarning, match="overflow"):
