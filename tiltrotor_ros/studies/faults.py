@@ -183,7 +183,7 @@ def fig_rotor_failures(out: Path, table: list[dict]) -> str | None:
         ax[1, col].set_xlabel("failed rotor (1-6 upper, 7-12 lower)")
         ax[1, col].set_xticks(range(1, 13))
     ax[0, 0].set_ylabel("peak position error after it [mm]")
-    ax[1, 0].set_ylabel("time back within 2 cm [s]")
+    ax[1, 0].set_ylabel("time back within 2 cm [s] (0: never left)")
     ax[0, 1].legend(loc="lower right")
     fig.tight_layout()
     name = "fig_rotor_failures.png"
