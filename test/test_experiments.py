@@ -120,7 +120,9 @@ def test_fault_rows_check_the_targets_and_the_excluded_actuator(tmp_path):
     tg = faults.targets(list(table.values()))
     assert tg["rotor_failures_flown"] == 5 and tg["rotor_failures_met"] == 1 and tg["worst_recovery_s"] == math.inf
     assert tg["wind_met"] == {"lqri": False, "pid": True}
-    found = faults.report(tmp_path, summaries, ser)
+    from tiltrotor_ros.studies.morphology.model import directions
+
+    found = faults.report(tmp_path, summaries, ser, dirs=directions(1.0), plane_points=13)   # coarse: quick
     assert found["envelopes"]["servo2_pid"]["angle_rad"] == 0.3
     text = (tmp_path / "report.md").read_text()
     assert "1 of 5 runs met every target" in text and "hover_rotor05_lqri" in text
