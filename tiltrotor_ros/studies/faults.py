@@ -2,12 +2,12 @@
 failure in hover and during trajectory (a), a stuck servo, a 2 s mocap dropout and 5 m/s wind with
 turbulence, each with LQRI and PID, with the wrench envelopes the faults leave (studies/morphology/faults.py).
 
-The rotor failures are scenarios written into the report directory (rotor j stops at 3 s, the library's
-params/scenarios/rotor_failure.yaml for each j); the others are the library's servo_stuck, mocap_dropout
+The rotor failures are scenarios written into the report directory (rotor j stops at 3 s, as the
+library's params/scenarios/rotor_failure.yaml does for rotor 1); the others are the library's servo_stuck, mocap_dropout
 and wind_moderate. Hover is params/trajectories/hover.yaml (10 s at 1.3 m). Targets (the issue's): every
 single rotor failure survived (never lost, peak position error < 10 cm, back within 2 cm in < 3 s), and
 position RMSE < 5 cm in the wind. The event figures are those of each run's summary.json
-(graph/mission.py scenario_summary); when the allocator excluded what from /nuc/allocation_status.
+(graph/mission.py scenario_summary); what the allocator excluded, and when, from /nuc/allocation_status.
 """
 
 from __future__ import annotations
@@ -151,7 +151,8 @@ def targets(table: list[dict]) -> dict:
     return {"rotor_failures_flown": len(rotor), "rotor_failures_met": sum(r["target_met"] for r in rotor),
             "rotor_failures_missed": [r["run"] for r in rotor if not r["target_met"]],
             "rotor_failures_right_rotor_excluded": sum(bool(r["right_actuator_excluded"]) for r in rotor),
-            "worst_peak_m": max((r["peak_position_error_m"] or math.inf for r in rotor), default=None),
+            "worst_peak_m": max((math.inf if r["peak_position_error_m"] is None else r["peak_position_error_m"]
+                                 for r in rotor), default=None),
             "worst_recovery_s": max((math.inf if r["recovery_time_s"] is None else r["recovery_time_s"]
                                      for r in rotor), default=None),
             "wind_met": {r["controller"]: r["target_met"] for r in wind},
