@@ -80,7 +80,8 @@ from tiltrotor_ros.core.vehicle import Vehicle, check_vector
 #: an arm's share of the load (its squared speed over the carrying arms' mean) below which its tilt
 #: feed-forward is zero, and the span over which it grows to full
 SHARE_LO, SHARE_SPAN = 0.2, 0.3
-__all__ = ["DifferentialAllocator", "AllocationResult", "differential_matrix", "wrap_angle", "alpha_bias"]
+__all__ = ["DifferentialAllocator", "AllocationResult", "differential_matrix", "wrap_angle", "alpha_bias",
+           "fault_columns", "stuck_least_norm", "fault_command"]
 
 
 def wrap_angle(a):
@@ -112,10 +113,72 @@ def alpha_bias(vehicle: Vehicle, force_body, angle: float) -> np.ndarray:
     return signs * angle * scale
 
 
-def _stuck_thrusts(x, layout) -> np.ndarray:
-    """The entries of a fault-masked solution ``x`` that are stuck arms' thrusts (layout entries of size 1)."""
-    starts = np.cumsum([0] + [size for _, size in layout])[:-1]
-    return np.array([x[c] for (_, size), c in zip(layout, starts) if size == 1])
+def fault_columns(vehicle: Vehicle, rotor_ok, tilt_ok, alpha, arms):
+    """The static allocation over the healthy actuators of the arms in the mask ``arms`` (those with a
+    healthy rotor): (M (6, 2 t + s), tilting arms (t), stuck arms (s)). Columns: each tilting arm's
+    (lateral, vertical) squared speed of its healthy rotors (they share one speed), then each stuck arm's
+    squared speed along its axis at its tilt ``alpha[i]``. A stopped rotor contributes nothing, so an arm
+    with one rotor left has a column half as strong whose drag torque no longer cancels."""
+    n = vehicle.n_arms
+    alive = np.array([rotor_ok[vehicle.arm_rotor == i].any() for i in range(n)])
+    use = alive & np.asarray(arms, bool)
+    A = (vehicle.A_rotor * np.repeat(rotor_ok, 2)).reshape(6, vehicle.rotors_per_arm, n, 2).sum(axis=1)
+    tilting = [int(i) for i in np.flatnonzero(use & tilt_ok)]
+    stuck = [int(i) for i in np.flatnonzero(use & ~np.asarray(tilt_ok, bool))]
+    cols = [A[:, i, :] for i in tilting] + [(A[:, i, 0] * np.sin(alpha[i]) + A[:, i, 1] * np.cos(alpha[i]))[:, None]
+                                            for i in stuck]
+    return (np.hstack(cols) if cols else np.zeros((6, 0))), tilting, stuck
+
+
+def stuck_least_norm(W, M, n_free: int, pinvs: dict | None = None) -> np.ndarray:
+    """Least-norm solutions X (N, m) of M x = w for the wrenches W (N, 6) with x[n_free:] >= 0 (the stuck arms'
+    thrusts): the pseudo-inverse solution where it keeps them >= 0, else the least-norm one among those with
+    some of them at their bound 0 and the rest solved again (every such choice tried: 2^s - 1 for s stuck
+    arms; exact, by the optimality conditions of the problem). Where no choice reproduces w, the
+    pseudo-inverse solution (the caller clamps). ``pinvs``: a cache of the pseudo-inverses, by the tuple of
+    the stuck columns set to 0, valid for this M only."""
+    pinvs = {} if pinvs is None else pinvs
+    W = np.asarray(W, float)
+
+    def pinv(drop):
+        if drop not in pinvs:
+            keep = np.ones(M.shape[1], bool)
+            keep[[n_free + c for c in drop]] = False
+            P = np.zeros((M.shape[1], 6))
+            P[keep] = np.linalg.pinv(M[:, keep])
+            pinvs[drop] = P
+        return pinvs[drop]
+
+    X = W @ pinv(()).T
+    bad = (X[:, n_free:] < 0.0).any(axis=1)
+    if not bad.any():
+        return X
+    s = M.shape[1] - n_free
+    best, norm = X.copy(), np.full(len(W), np.inf)
+    tol = 1e-9 * (1.0 + np.linalg.norm(W, axis=1))
+    for r in range(1, s + 1):
+        for drop in itertools.combinations(range(s), r):
+            Y = W @ pinv(drop).T
+            yy = np.einsum("ij,ij->i", Y, Y)
+            ok = bad & (Y[:, n_free:].min(axis=1) >= -1e-12) & (np.linalg.norm(Y @ M.T - W, axis=1) <= tol)
+            better = ok & (yy < norm)
+            best[better], norm[better] = Y[better], yy[better]
+    return best
+
+
+def fault_command(vehicle: Vehicle, rotor_ok, alpha, x, tilting, stuck):
+    """(rotor speeds (kn,), tilts (n,)) of a solution ``x`` over fault_columns' layout: each tilting arm at the
+    angle of its (lateral, vertical) vector, the others at ``alpha``; stopped rotors at 0; a stuck arm's
+    thrust clamped at 0."""
+    a = np.array(alpha, float)
+    sq = np.zeros(vehicle.n_arms)
+    t = 2 * len(tilting)
+    for c, i in enumerate(tilting):
+        a[i] = np.arctan2(x[2 * c], x[2 * c + 1])
+        sq[i] = np.hypot(x[2 * c], x[2 * c + 1])
+    for c, i in enumerate(stuck):
+        sq[i] = max(x[t + c], 0.0)
+    return np.where(rotor_ok, np.sqrt(sq)[vehicle.arm_rotor], 0.0), a
 
 
 @dataclass(frozen=True)
@@ -279,69 +342,19 @@ class DifferentialAllocator:
         return rotors, tilts
 
     def _optimum_faulty(self, wrench, arms):
-        """The pseudo-inverse optimum over the healthy actuators: a stopped rotor contributes nothing (its
-        arm's group column is its healthy rotors' only), a stuck servo's arm only its thrust along its fixed
-        axis (one variable, at least zero); an arm without a healthy rotor is left out. Where the
-        pseudo-inverse would make a stuck arm's thrust negative, the optimum is the minimum-norm solution
-        with the stuck thrusts >= 0: some of them at their bound 0 (those arms left out) and the rest solved
-        again, found by trying which ones (2^s - 1 cached pseudo-inverses for s stuck arms), so that the
-        wrench is still reproduced instead of the negative thrust being clamped away."""
-        v, n = self.v, self.v.n_arms
-        alive = np.array([self.rotor_ok[v.arm_rotor == i].any() for i in range(n)])
-        use = alive if arms is None else (alive & arms)
-        x, layout, _ = self._faulty_solution(wrench, use)
-        if _stuck_thrusts(x, layout).min(initial=0.0) >= 0.0:
-            return self._faulty_command(x, layout)
-        stuck = [i for i, size in layout if size == 1]
-        best, tol = None, 1e-9 * (1.0 + np.linalg.norm(wrench))
-        for r in range(1, len(stuck) + 1):
-            for drop in itertools.combinations(stuck, r):
-                u = use.copy()
-                u[list(drop)] = False
-                y, lay, M = self._faulty_solution(wrench, u)
-                if _stuck_thrusts(y, lay).min(initial=0.0) < -1e-12 or np.linalg.norm(M @ y - wrench) > tol:
-                    continue
-                if best is None or y @ y < best[0] @ best[0]:
-                    best = (y, lay)
-        return self._faulty_command(*(best or (x, layout)))        # none reproduces it: clamp, as before
-
-    def _faulty_solution(self, wrench, use):
-        """Pseudo-inverse solution over the arms in ``use`` (fault-masked columns, cached), its layout
-        ((arm, number of variables) in order) and its matrix."""
-        v, k, n = self.v, self.v.rotors_per_arm, self.v.n_arms
+        """The pseudo-inverse optimum over the healthy actuators (fault_columns): a stopped rotor contributes
+        nothing, a stuck servo's arm only its thrust along its fixed axis, an arm without a healthy rotor is
+        left out. Where the pseudo-inverse would make a stuck arm's thrust negative, the least-norm solution
+        with the stuck thrusts >= 0 (stuck_least_norm), so that the wrench is still reproduced instead of the
+        negative thrust being clamped away."""
+        v = self.v
+        use = np.ones(v.n_arms, bool) if arms is None else arms
         key = (tuple(use), tuple(self.tilt_ok), tuple(np.round(self.alpha[~self.tilt_ok], 12)))
-        if key not in self._fault_pinv:
-            cols_per_rotor = np.repeat(self.rotor_ok, 2).astype(float)
-            A = (v.A_rotor * cols_per_rotor).reshape(6, k, n, 2).sum(axis=1) / k    # (6, n, 2)
-            blocks, layout = [], []
-            for i in np.flatnonzero(use):
-                if self.tilt_ok[i]:
-                    blocks.append(A[:, i, :])
-                    layout.append((i, 2))
-                else:
-                    a = self.alpha[i]
-                    blocks.append((A[:, i, 0] * np.sin(a) + A[:, i, 1] * np.cos(a))[:, None])
-                    layout.append((i, 1))
-            M = np.hstack(blocks) if blocks else np.zeros((6, 0))
-            self._fault_pinv[key] = (np.linalg.pinv(M), layout, M)
-        pinv, layout, M = self._fault_pinv[key]
-        return pinv @ wrench, layout, M
-
-    def _faulty_command(self, x, layout):
-        """(w*, alpha*) of a solution ``x`` of :meth:`_faulty_solution`; arms outside it keep their tilt."""
-        v, k, n = self.v, self.v.rotors_per_arm, self.v.n_arms
-        a_star = self.alpha.copy()
-        group = np.zeros(n)                                   # k Omega of each arm
-        c = 0
-        for i, size in layout:
-            if size == 2:
-                a_star[i] = np.arctan2(x[c], x[c + 1])
-                group[i] = np.hypot(x[c], x[c + 1])
-            else:
-                group[i] = max(x[c], 0.0)
-            c += size
-        w_star = np.where(self.rotor_ok, np.sqrt(group / k)[v.arm_rotor], 0.0)
-        return w_star, a_star
+        if key not in self._fault_pinv:            # the matrix, its layout and its pseudo-inverses
+            self._fault_pinv[key] = (*fault_columns(v, self.rotor_ok, self.tilt_ok, self.alpha, use), {})
+        M, tilting, stuck, pinvs = self._fault_pinv[key]
+        x = stuck_least_norm(wrench[None], M, 2 * len(tilting), pinvs)[0]
+        return fault_command(v, self.rotor_ok, self.alpha, x, tilting, stuck)
 
     def optimum(self, wrench, arms=None):
         """The pseudo-inverse optimum (eq. 15) of ``wrench`` over the arms in the mask ``arms`` (all by

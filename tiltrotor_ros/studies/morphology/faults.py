@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from tiltrotor_ros.core.allocation import fault_columns, fault_command, stuck_least_norm
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.studies.morphology.model import _Envelopes, _radius_affine, _radius_interval, directions
 
@@ -55,9 +56,10 @@ class FaultyVehicle(_Envelopes):
                              f"{self.rotor_ok.shape}, {self.tilt_ok.shape}, {self.stuck_tilt.shape}")
         if not np.all(np.isfinite(self.stuck_tilt)):
             raise ValueError(f"stuck_tilt must be finite angles (rad), got {self.stuck_tilt.tolist()}")
-        self.arms = [i for i in range(n) if self.rotor_ok[vehicle.arm_rotor == i].any()]
-        self.tilting = [i for i in self.arms if self.tilt_ok[i]]
-        self.stuck = [i for i in self.arms if not self.tilt_ok[i]]
+        # the allocator's own columns over the healthy actuators (core/allocation.py)
+        self._columns, self.tilting, self.stuck = fault_columns(vehicle, self.rotor_ok, self.tilt_ok,
+                                                                self.stuck_tilt, np.ones(n, bool))
+        self._pinvs: dict = {}
 
     @classmethod
     def rotor_failure(cls, vehicle: Vehicle, rotor: int) -> "FaultyVehicle":
@@ -75,48 +77,19 @@ class FaultyVehicle(_Envelopes):
         tilt[arm - 1] = angle
         return cls(vehicle, tilt_ok=ok, stuck_tilt=tilt)
 
-    def _block(self, i):
-        """(6, 2): the summed (lateral, vertical) columns of arm i's healthy rotors, per unit w^2."""
-        v = self.vehicle
-        rotors = np.flatnonzero((v.arm_rotor == i) & self.rotor_ok)
-        return sum(v.A_rotor[:, 2 * j:2 * j + 2] for j in rotors)
-
     def allocation(self, R0=None) -> np.ndarray:
         """(6, 2 t + s) over the tilting arms' (lateral, vertical) w^2 then the stuck arms' w^2; ``R0``
         rotates the vehicle (the axes in which the wrenches are expressed)."""
-        cols = [self._block(i) for i in self.tilting]
-        cols += [self._block(i) @ np.array([[np.sin(self.stuck_tilt[i])], [np.cos(self.stuck_tilt[i])]])
-                 for i in self.stuck]
-        A = np.hstack(cols) if cols else np.zeros((6, 0))
+        A = self._columns
         if R0 is not None:
             R0 = np.asarray(R0, float)
             A = np.vstack([R0 @ A[:3], R0 @ A[3:]])
         return A
 
     def _solve(self, W):
-        """Commands (N, m) of the wrenches W (N, 6) as the allocator makes them: the pseudo-inverse, or where
-        it makes a stuck arm's thrust negative, the least-norm command with those thrusts >= 0 (trying which
-        of them sit at 0, as core/allocation.py does)."""
-        import itertools
-
-        A = self.allocation()
-        t = 2 * len(self.tilting)
-        X = W @ np.linalg.pinv(A).T
-        bad = (X[:, t:] < 0.0).any(axis=1)
-        if not bad.any():
-            return X
-        best, norm = X.copy(), np.full(len(W), np.inf)
-        tol = 1e-9 * (1.0 + np.linalg.norm(W, axis=1))
-        for r in range(1, len(self.stuck) + 1):
-            for drop in itertools.combinations(range(len(self.stuck)), r):
-                keep = np.ones(A.shape[1], bool)
-                keep[[t + c for c in drop]] = False
-                Y = np.zeros_like(X)
-                Y[:, keep] = W @ np.linalg.pinv(A[:, keep]).T
-                ok = bad & (Y[:, t:].min(axis=1) >= -1e-12) & (np.linalg.norm(Y @ A.T - W, axis=1) <= tol)
-                better = ok & (np.einsum("ij,ij->i", Y, Y) < norm)
-                best[better], norm[better] = Y[better], np.einsum("ij,ij->i", Y, Y)[better]
-        return best
+        """Commands (N, m) of the wrenches W (N, 6) as the allocator makes them (core/allocation.py
+        stuck_least_norm)."""
+        return stuck_least_norm(W, self._columns, 2 * len(self.tilting), self._pinvs)
 
     def _within(self, W):
         """Whether the command of each wrench (rows of W) is within the limits and reproduces it."""
@@ -193,17 +166,8 @@ class FaultyVehicle(_Envelopes):
         """Rotor speeds (12,) and tilts (6,) of the allocator's command of ``wrench`` (6,) (the pseudo-inverse,
         stuck arms that would thrust negatively left out): stopped rotors at 0, stuck servos at their angle.
         Not clamped to the limits."""
-        v = self.vehicle
         x = self._solve(np.asarray(wrench, float)[None])[0]
-        alpha = self.stuck_tilt.copy()
-        sq = np.zeros(v.n_arms)
-        for c, i in enumerate(self.tilting):
-            alpha[i] = np.arctan2(x[2 * c], x[2 * c + 1])
-            sq[i] = np.hypot(x[2 * c], x[2 * c + 1])
-        for c, i in enumerate(self.stuck):
-            sq[i] = x[2 * len(self.tilting) + c]
-        omega = np.where(self.rotor_ok, np.sqrt(np.clip(sq, 0.0, None))[v.arm_rotor], 0.0)
-        return omega, alpha
+        return fault_command(self.vehicle, self.rotor_ok, self.stuck_tilt, x, self.tilting, self.stuck)
 
 
 FIGURES = ("force_min_N", "force_max_N", "hover_margin_level", "hover_attitudes_fraction", "torque_min_Nm")
