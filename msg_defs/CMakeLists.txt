@@ -9,27 +9,9 @@ find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 
-# Work-around for the ROS 2 PyPI wheels (see shared notes): the exported
-# <pkg>__rosidl_generator_py targets carry the wheel build machine's Python
-# include directory, which does not exist here, and CMake's generate step then
-# fails. Drop include directories that do not exist from those imported
-# targets. In a regular colcon/apt workspace every listed path exists and this
-# loop changes nothing.
-foreach(_dep builtin_interfaces std_msgs geometry_msgs service_msgs)
-  set(_tgt "${_dep}::${_dep}__rosidl_generator_py")
-  if(TARGET ${_tgt})
-    get_target_property(_dirs ${_tgt} INTERFACE_INCLUDE_DIRECTORIES)
-    if(_dirs)
-      set(_kept "")
-      foreach(_d IN LISTS _dirs)
-        if(EXISTS "${_d}" OR _d MATCHES "^\\$<")
-          list(APPEND _kept "${_d}")
-        endif()
-      endforeach()
-      set_target_properties(${_tgt} PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_kept}")
-    endif()
-  endif()
-endforeach()
+# the PyPI wheels' exported Python include directories (msg_defs/cmake/wheel_include_dirs.cmake)
+include(${CMAKE_CURRENT_LIST_DIR}/cmake/wheel_include_dirs.cmake)
+prune_missing_include_dirs(builtin_interfaces std_msgs geometry_msgs service_msgs)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ActuatorCommand.msg"

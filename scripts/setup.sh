@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Build everything from nothing into .venv (idempotent; a second run with nothing changed skips every
 # step). Steps: python -> venv -> deps (scripts/requirements.txt, all pinned) -> msgs (msg_defs/ built
-# with CMake into the venv) -> package (tiltrotor_ros installed editable) -> check (imports).
+# with CMake into the venv) -> tf2_msgs (msg_defs/tf2_msgs, unless another ROS prefix has it) -> package
+# (tiltrotor_ros installed editable) -> check (imports).
 # A step re-runs when its inputs changed (fingerprints in .venv/.setup/); a failing step says which,
 # where its log is and how to retry.
 #
@@ -84,21 +85,41 @@ install_deps() {
 }
 run_step deps "$(fingerprint scripts/requirements.txt scripts/setup.sh)" install_deps
 
-# --- msgs: the rosidl interface package, built against the venv (the venv is the ROS prefix)
-build_msgs() {
-  local bdir="$venv/build/tiltrotor_msgs"
-  rm -rf "$bdir" "$venv/share/tiltrotor_msgs" &&
-  "$py" -c 'import glob, shutil, site
+# --- msgs: the rosidl interface packages, built against the venv (the venv is the ROS prefix)
+# build_interfaces NAME SRC: (re)build the interface package NAME from SRC into the venv
+build_interfaces() {
+  local name="$1" src="$2" bdir="$venv/build/$1"
+  rm -rf "$bdir" "$venv/share/$name" &&
+  "$py" -c 'import glob, shutil, site, sys
 for d in site.getsitepackages():
-    for p in glob.glob(d + "/tiltrotor_msgs*"):
-        shutil.rmtree(p, ignore_errors=True)' &&
+    for p in glob.glob(d + "/" + sys.argv[1] + "*"):
+        shutil.rmtree(p, ignore_errors=True)' "$name" &&
   mkdir -p "$bdir" &&
-  AMENT_PREFIX_PATH="$venv" cmake -S "$root/msg_defs" -B "$bdir" \
+  AMENT_PREFIX_PATH="$venv" cmake -S "$src" -B "$bdir" \
     -DCMAKE_PREFIX_PATH="$venv" -DCMAKE_INSTALL_PREFIX="$venv" \
     -DPython3_EXECUTABLE="$py" -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release &&
   AMENT_PREFIX_PATH="$venv" cmake --build "$bdir" --target install -- -j"$(nproc)"
 }
-run_step msgs "$(fingerprint msg_defs scripts/setup.sh "$state/deps")" build_msgs
+run_step msgs "$(fingerprint msg_defs/msg msg_defs/CMakeLists.txt msg_defs/package.xml msg_defs/cmake scripts/setup.sh "$state/deps")" \
+  build_interfaces tiltrotor_msgs "$root/msg_defs"
+
+# --- tf2_msgs: /tf's standard type (tf2_msgs/msg/TFMessage), which the ROS wheels do not ship. Built from
+# msg_defs/tf2_msgs only where no other ROS prefix (AMENT_PREFIX_PATH, e.g. a sourced /opt/ros/jazzy) has
+# tf2_msgs: a real Jazzy install keeps its own.
+other_tf2_msgs() {  # prints the other prefix that has tf2_msgs, if any
+  local p
+  IFS=: read -ra prefixes <<< "${AMENT_PREFIX_PATH:-}"
+  for p in "${prefixes[@]}"; do
+    [ -n "$p" ] && [ "$p" != "$venv" ] && [ -f "$p/share/tf2_msgs/package.xml" ] && { echo "$p"; return 0; }
+  done
+  return 1
+}
+if tf2_prefix=$(other_tf2_msgs); then
+  quiet_log "tf2_msgs: using the one of $tf2_prefix"
+else
+  run_step tf2_msgs "$(fingerprint msg_defs/tf2_msgs msg_defs/cmake scripts/setup.sh "$state/deps")" \
+    build_interfaces tf2_msgs "$root/msg_defs/tf2_msgs"
+fi
 
 # --- package: tiltrotor_ros editable (code edits take effect without re-running setup)
 install_package() {
@@ -116,7 +137,7 @@ run_step package "$(fingerprint setup.py setup.cfg package.xml resource scripts/
 # --- check: the environment imports (cheap; always runs)
 check_imports() {
   # shellcheck disable=SC1091
-  ( source "$root/scripts/env.sh" && python -c "import rclpy, mujoco, mcap, mcap_ros2, scipy, casadi, tiltrotor_msgs.msg, tiltrotor_ros.core.vehicle; from ament_index_python.packages import get_package_share_directory as g; g('tiltrotor_ros'); g('tiltrotor_msgs')" )
+  ( source "$root/scripts/env.sh" && python -c "import rclpy, mujoco, mcap, mcap_ros2, scipy, casadi, imageio, tiltrotor_msgs.msg, tf2_msgs.msg, visualization_msgs.msg, tiltrotor_ros.core.vehicle; from ament_index_python.packages import get_package_share_directory as g; g('tiltrotor_ros'); g('tiltrotor_msgs')" )
 }
 if ! out=$(check_imports 2>&1); then
   echo "$out" >&2
