@@ -40,3 +40,15 @@ def _check(phi):
     q = so3.quat_xyzw(R)
     assert q[3] >= 0 and np.abs(q - ref.as_quat(canonical=True)).max() < 1e-14 or \
         (abs(q[3]) < 1e-12 and np.abs(np.abs(q) - np.abs(ref.as_quat())).max() < 1e-12)
+
+
+def test_matrix_of_a_quaternion_agrees_with_scipy_also_unnormalised_and_refuses_zero():
+    rng = np.random.default_rng(5)
+    for q in rng.normal(size=(300, 4)) * rng.uniform(0.01, 10.0, size=(300, 1)):
+        assert np.abs(so3.matrix_xyzw(q) - Rotation.from_quat(q).as_matrix()).max() < 1e-14
+    for phi in _vectors()[::7]:
+        R = so3.exp(phi)
+        assert np.abs(so3.matrix_xyzw(so3.quat_xyzw(R)) - R).max() < 1e-14
+    for bad in ((0, 0, 0, 0), (math.nan, 0, 0, 1), (math.inf, 0, 0, 1)):
+        with pytest.raises(ValueError):
+            so3.matrix_xyzw(bad)

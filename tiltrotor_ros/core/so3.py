@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-__all__ = ["exp", "log", "angle", "quat_xyzw"]
+__all__ = ["exp", "log", "angle", "quat_xyzw", "matrix_xyzw"]
 
 _SMALL = 1e-6          # rad: below this the series forms are exact to double precision
 
@@ -79,3 +79,16 @@ def quat_xyzw(R) -> np.ndarray:
     q = np.array(q)
     q /= np.linalg.norm(q)
     return -q if q[3] < 0.0 else q
+
+
+def matrix_xyzw(q) -> np.ndarray:
+    """The rotation matrix of the quaternion (x, y, z, w), normalised first (ValueError if its norm is 0 or it
+    is not finite)."""
+    x, y, z, w = (float(c) for c in q)
+    n2 = x * x + y * y + z * z + w * w
+    if not (math.isfinite(n2) and n2 > 1e-18):
+        raise ValueError(f"quaternion {tuple(q)} is not finite or has zero norm")
+    s = 2.0 / n2
+    return np.array([[1 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
+                     [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
+                     [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)]])
