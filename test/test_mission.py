@@ -14,24 +14,17 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
+from conftest import SHORT
+
 ROOT = Path(__file__).resolve().parents[1]
-
-SHORT = {"name": "short", "description": "test: a 0.4 m hop with a 30 deg yaw",
-         "waypoints": [{"t": 0.0, "position": [0.0, 0.0, 1.0], "rpy_deg": [0, 0, 0]},
-                       {"t": 3.0, "position": [0.4, 0.0, 1.2], "rpy_deg": [0, 0, 30]},
-                       {"t": 5.0, "position": [0.4, 0.0, 1.2]}]}
-
 
 def mission(*args, timeout=300):
     return subprocess.run([sys.executable, "-m", "tiltrotor_ros.tools.mission", *args], capture_output=True, text=True,
                           timeout=timeout)
 
 
-def test_short_mission_end_to_end(tmp_path):
-    wp = tmp_path / "short.yaml"
-    wp.write_text(yaml.safe_dump(SHORT))
-    out = tmp_path / "run"
-    r = mission("--trajectory", str(wp), "--out", str(out))
+def test_short_mission_end_to_end(short_run):
+    out, r = short_run
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     s = json.loads((out / "summary.json").read_text())
     for key in ("trajectory", "controller", "seed", "completed", "sim_time_s", "wall_time_s", "real_time_factor",
@@ -118,7 +111,8 @@ DASH = {"name": "dash", "description": "test: 3 m sideways in 1.5 s, then hold",
 def test_a_run_beyond_the_bounds_is_degraded_and_a_lost_one_exits_4(tmp_path):
     """The same aggressive dash (about 8 cm off at its stop, 4 cm RMSE) judged by the shipped criteria
     (degraded: exit 0, last line DEGRADED) and by a parameter file whose lost threshold is 5 cm (lost: exit
-    4, last line LOST with the figure); completed keeps its meaning in both."""
+    4, last line LOST with the figure); completed keeps its meaning in both. Flown with --viz off: no
+    visualisation topic in the bag, and its recorder did not wait for one."""
     wp = tmp_path / "dash.yaml"
     wp.write_text(yaml.safe_dump(DASH))
     strict = tmp_path / "strict.yaml"
@@ -126,13 +120,17 @@ def test_a_run_beyond_the_bounds_is_degraded_and_a_lost_one_exits_4(tmp_path):
                       "      degraded_position_max_error: 0.03\n")
     for extra, code, verdict in (([], 0, "degraded"), (["--params-file", str(strict)], 4, "lost")):
         out = tmp_path / verdict
-        r = mission("--trajectory", str(wp), "--out", str(out), *extra)
+        r = mission("--trajectory", str(wp), "--out", str(out), "--viz", "off", *extra)
         assert r.returncode == code, r.stdout[-2000:] + r.stderr[-3000:]
         last = r.stdout.strip().splitlines()[-1]
         s = json.loads((out / "summary.json").read_text())
         assert s["completed"] and s["verdict"] == verdict
         assert 0.05 < s["position_max_error_m"] < 0.5
         assert last.startswith(verdict.upper() + ": ") and ("position error" in last or "position RMSE" in last)
+        meta = yaml.safe_load((out / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        recorded = {t["topic_metadata"]["name"] for t in meta["topics_with_message_count"]}
+        assert "/sim/ground_truth" in recorded and not recorded & {"/tf", "/tf_static", "/viz/vehicle", "/viz/path"}
+        assert s["viz"] is False
 
 
 def test_a_rotor_failure_scenario_is_flown_recorded_and_judged(tmp_path):

@@ -308,6 +308,13 @@ SCHEMA: dict[str, Spec] = {
     "recorder.discovery_period": _f("how often the recorder looks for new topics", "s", lo=0.01, hi=10.0),
     "recorder.flush_period": _f("how often (wall time) the recorder writes its chunk in progress to the file: "
                                 "what a killed recorder can lose", "s", lo=0.05, hi=60.0),
+    # --- visualisation (nodes/viz.py) ---
+    "viz.rate": _f("how often (sim time) /tf and /viz/vehicle are published; must divide sim.control_rate into "
+                   "a whole number of ticks", "Hz", lo=0.0, lo_open=True, hi=1000.0),
+    "viz.path_rate": _f("how often /viz/path (reference and flown path) is published; must divide viz.rate",
+                        "Hz", lo=0.0, lo_open=True, hi=1000.0),
+    "viz.path_window": _f("the paths' trailing window", "s", lo=0.0, lo_open=True, hi=3600.0),
+    "viz.thrust_scale": _f("length of a thrust arrow per newton of rotor thrust", "m/N", lo=0.0, hi=1.0),
     # --- start-up handshake (every node) ---
     "graph.await_readers": Spec(str, "comma-separated node names (e.g. recorder) that must be subscribed to every "
                                 "graph topic this node publishes, with each known subscription matched by the "
@@ -342,7 +349,7 @@ REMOVED = {
 }
 
 DEFAULT_FILES = ("vehicle.yaml", "sim.yaml", "estimator.yaml", "controller.yaml", "recorder.yaml", "trajectory.yaml",
-                 "graph.yaml", "verdict.yaml")
+                 "graph.yaml", "verdict.yaml", "viz.yaml")
 
 
 def default_files() -> list[Path]:
@@ -533,6 +540,13 @@ def _check_cross(values: dict[str, Any], sources: dict[str, str]) -> None:
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         fail("the IMU rate must be a whole multiple of the control rate (the estimator answers each control "
              "tick on an IMU sample)", "sim.imu_rate", "sim.control_rate")
+    ratio = values["sim.control_rate"] / values["viz.rate"]
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        fail(f"the visualisation rate must divide the control rate into a whole number of ticks (ratio {ratio:g})",
+             "viz.rate", "sim.control_rate")
+    ratio = values["viz.rate"] / values["viz.path_rate"]
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        fail(f"the path rate must divide the visualisation rate (ratio {ratio:g})", "viz.path_rate", "viz.rate")
     if values["verdict.degraded_position_max_error"] >= values["verdict.lost_position_error"]:
         fail("a degraded run's largest error must be below a lost run's", "verdict.degraded_position_max_error",
              "verdict.lost_position_error")

@@ -173,40 +173,43 @@ def plot(out: Path, series, msgs, title):
 
 
 def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False, singularity=True, unwinding=True,
-               params_files=(), scenario: Path | None = None):
+               params_files=(), scenario: Path | None = None, viz=True):
     """(arguments for every node, {node: its own arguments}) of the main job's graph: the plant starts at
     the trajectory's first pose, with the events of the ``scenario`` file if one is given; every publisher
-    waits for the recorder (start-up handshake)."""
+    waits for the recorder (start-up handshake). ``viz``: with the visualisation node (nodes/viz.py)."""
+    from tiltrotor_ros.nodes.topics import TOPICS, VIZ_TOPICS
+
     r0 = traj.sample(traj.times[0])
     rpy0 = Rotation.from_matrix(r0.R).as_euler("xyz", degrees=True)
     common = [a for f in params_files for a in ("--params-file", str(Path(f).resolve()))]
     # every publisher (the plant's too) waits until the recorder's subscription is matched: nothing is lost
-    common += ["-p", "graph.await_readers:=recorder", "-p", "graph.peers:=plant," + ",".join(NUC_NODES)]
+    peers = ["plant", *NUC_NODES, *(["viz"] if viz else [])]
+    common += ["-p", "graph.await_readers:=recorder", "-p", "graph.peers:=" + ",".join(peers)]
     common += ["-p", f"sim.seed:={seed}", "-p", f"sim.initial.position:={_fmt(r0.p)}",
                "-p", f"sim.initial.rpy_deg:={_fmt(rpy0)}", "-p", f"sim.lockstep:={'false' if realtime else 'true'}"]
     if scenario is not None:
         common += ["-p", f"sim.scenario:={Path(scenario).resolve()}"]
-    from tiltrotor_ros.nodes.topics import TOPICS
-
     # the recorder is ready once its subscription has matched every publisher of every topic of the graph
-    nodes = {"recorder": ["-p", f"recorder.output:={out / 'bag'}",
-                          "-p", "recorder.wait_for:=" + ",".join(TOPICS.values())],
+    topics = [t for k, t in TOPICS.items() if viz or k not in VIZ_TOPICS]
+    nodes = {"recorder": ["-p", f"recorder.output:={out / 'bag'}", "-p", "recorder.wait_for:=" + ",".join(topics)],
              "estimator": [],
              "controller": ["-p", f"controller.type:={controller}", "-p", "controller.wait_for_reference:=true"],
              "allocator": ["-p", f"allocation.singularity_bias:={'true' if singularity else 'false'}",
                            "-p", f"allocation.unwinding:={'true' if unwinding else 'false'}"],
              "trajectory": ["-p", f"trajectory.file:={path}"]}
+    if viz:
+        nodes["viz"] = []
     return common, nodes
 
 
 def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None = None, realtime=False,
                 singularity=True, unwinding=True, params_files=(), progress=True, nuc_process="one",
-                scenario: str | None = None) -> dict:
+                scenario: str | None = None, viz=True) -> dict:
     """Fly one mission with the whole graph; the summary (also written to out/summary.json).
     ``scenario``: a name of params/scenarios/ or a scenario file (sim/scenario.py), validated first.
     ``nuc_process``: "one" runs the NUC nodes (estimator, controller, allocator, trajectory publisher) in
     one process (graph/compose.py), "per-node" each in its own; the plant and the recorder always have
-    their own."""
+    their own. ``viz``: with the visualisation node (/tf, /tf_static, /viz/vehicle, /viz/path)."""
     if nuc_process not in NUC_PROCESS:
         raise ValueError(f"nuc_process {nuc_process!r}: one of {', '.join(NUC_PROCESS)}")
     from tiltrotor_ros.core import params as P
@@ -234,11 +237,11 @@ def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None 
     # later one can cut the bag or the summary short (Interruptions)
     with Interruptions("run") as intr:
         return _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
-                    nuc_process, progress, scenario_path)
+                    nuc_process, progress, scenario_path, viz)
 
 
 def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
-         nuc_process, progress, scenario) -> dict:
+         nuc_process, progress, scenario, viz) -> dict:
     from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus, FailsafeEvent, FullStateReference, ScenarioEvent
     from tiltrotor_ros.core.verdict import Criteria
     from tiltrotor_ros.errors import ParameterError
@@ -251,7 +254,7 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
         raise ParameterError(f"--out {out}: cannot create the run directory ({exc.strerror}); choose a writable "
                              "directory") from None
     common, nodes = graph_args(traj, path, out, controller, seed, realtime, singularity, unwinding, params_files,
-                               scenario)
+                               scenario, viz)
     # how every node was started, for a replay of the NUC side with the same parameters (graph/replay.py)
     write_json(out / "run.json", {"node_args": common, "nodes": nodes, "nuc_process": nuc_process})
     topics = {"/nuc/reference": FullStateReference, "/nuc/allocation_status": AllocationStatus,
@@ -270,7 +273,7 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
 
     meta = {"trajectory": path.stem, "trajectory_file": str(path), "controller": controller, "seed": seed,
             "realtime": realtime, "singularity_handling": singularity, "unwinding": unwinding,
-            "nuc_process": nuc_process, "scenario_file": str(scenario) if scenario else None,
+            "nuc_process": nuc_process, "scenario_file": str(scenario) if scenario else None, "viz": viz,
             "bag": str(Path("bag") / "bag.mcap")}
     stop = None
     try:

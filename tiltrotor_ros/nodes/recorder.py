@@ -41,6 +41,9 @@ _SKIP = {"/rosout", "/parameter_events", READY_TOPIC}
 #: keep everything: depth large enough for a burst of a lockstep graph
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+#: /tf_static is published once, transient local (tf2's convention): the recorder takes its history too
+STATIC_RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _qos_dict(q) -> dict:
@@ -96,8 +99,9 @@ class RecorderNode(Node):
             return
         self._types[topic] = type_name
         clock = topic == TOPICS["clock"]
+        qos = STATIC_RECORD_QOS if topic == TOPICS["tf_static"] else RECORD_QOS
         self._subs[topic] = self.create_subscription(
-            cls, topic, lambda data, t=topic, c=clock: self._on_message(t, data, c), RECORD_QOS, raw=True)
+            cls, topic, lambda data, t=topic, c=clock: self._on_message(t, data, c), qos, raw=True)
 
     def _discover(self):
         for topic, types in self.get_topic_names_and_types():

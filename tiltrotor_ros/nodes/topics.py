@@ -26,7 +26,14 @@ TOPICS = {
     "jerk_command": "/nuc/jerk_command",
     "controller_status": "/nuc/controller_status",
     "allocation_status": "/nuc/allocation_status",
+    "tf": "/tf",
+    "tf_static": "/tf_static",
+    "viz_vehicle": "/viz/vehicle",
+    "viz_path": "/viz/path",
 }
+
+#: The topics only the visualisation node publishes (nodes/viz.py; scripts/run.sh --viz off: none of them).
+VIZ_TOPICS = ("tf", "tf_static", "viz_vehicle", "viz_path")
 
 #: Message type of each topic of the graph (the recorder subscribes to these at once, before their
 #: publishers exist, so that no early message is lost to discovery).
@@ -41,15 +48,17 @@ TOPIC_TYPES = {
     "estimator_status": "tiltrotor_msgs/msg/EstimatorStatus", "reference": "tiltrotor_msgs/msg/FullStateReference",
     "jerk_command": "tiltrotor_msgs/msg/BodyJerk", "controller_status": "tiltrotor_msgs/msg/ControllerStatus",
     "allocation_status": "tiltrotor_msgs/msg/AllocationStatus",
+    "tf": "tf2_msgs/msg/TFMessage", "tf_static": "tf2_msgs/msg/TFMessage",
+    "viz_vehicle": "visualization_msgs/msg/MarkerArray", "viz_path": "visualization_msgs/msg/MarkerArray",
 }
 
 #: Which nodes of the graph subscribe to which topic (besides a recorder, which takes every topic). A node's
 #: start-up handshake waits for those of them that are among its graph.peers (ReadyGate).
 CONSUMERS = {
-    "imu": ("estimator",), "mocap": ("estimator",), "lockstep": ("estimator",), "actuator_state": ("allocator",),
-    "clock": ("trajectory",),
-    "odometry": ("controller",), "acceleration": ("controller",), "estimator_status": ("controller",),
-    "reference": ("controller",), "jerk_command": ("allocator",), "actuator_command": ("plant",),
+    "imu": ("estimator",), "mocap": ("estimator",), "lockstep": ("estimator",), "actuator_state": ("allocator", "viz"),
+    "clock": ("trajectory",), "ground_truth": ("viz",),
+    "odometry": ("controller", "viz"), "acceleration": ("controller",), "estimator_status": ("controller", "viz"),
+    "reference": ("controller", "viz"), "jerk_command": ("allocator",), "actuator_command": ("plant",),
 }
 
 #: Reliable, volatile, depth 100: nothing is lost between processes on one machine in lockstep.
@@ -62,3 +71,8 @@ RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=Re
 READY_TOPIC = "/graph/ready"
 READY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: /tf_static as tf2 expects it: reliable, transient local, so a listener that comes later still gets the fixed
+#: frames (published once).
+STATIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)

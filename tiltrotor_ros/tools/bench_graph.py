@@ -44,7 +44,7 @@ def fly_graph(trajectory: str, trivial: bool, tmp: Path, nuc_process="one") -> d
     path = resolve(trajectory)
     traj = load_trajectory(path)
     out = tmp / ("trivial" if trivial else "graph")
-    common, nodes = graph_args(traj, path, out)
+    common, nodes = graph_args(traj, path, out, viz=False)   # the control graph: the floor has no visualisation
     modules = {n: ["tiltrotor_ros.nodes.trivial", n] for n in TRIVIAL} if trivial else None
     cpu: dict = {}
     compose = NUC_NODES if nuc_process == "one" and not trivial else ()

@@ -2,7 +2,7 @@
 
     python -m tiltrotor_ros.tools.mission [--trajectory a_figure_eight] [--controller lqri|pid] [--seed 0]
         [--out DIR] [--realtime] [--singularity on|off] [--unwinding on|off] [--params-file F ...]
-        [--nuc-process one|per-node] [--scenario NAME|FILE]
+        [--nuc-process one|per-node] [--scenario NAME|FILE] [--viz on|off]
 
 The graph: the plant (world, Pixhawk, Vicon) and the recorder, each a process of its own, and the NUC
 nodes (estimator, controller, allocator, trajectory publisher), by default in one process with one
@@ -52,6 +52,9 @@ def main(argv=None) -> int:
                     "(faults, wind, sensor glitches; sim/scenario.py)")
     ap.add_argument("--nuc-process", choices=NUC_PROCESS, default="one",
                     help="the NUC nodes in one process (default) or each in its own (same recording)")
+    ap.add_argument("--viz", choices=("on", "off"), default="on",
+                    help="the visualisation node: /tf, /tf_static, /viz/vehicle and /viz/path in the bag, for "
+                    "Foxglove or RViz (off: one process less)")
     args = ap.parse_args(argv)
     from tiltrotor_ros.errors import ParameterError
 
@@ -63,7 +66,8 @@ def main(argv=None) -> int:
     try:
         s = fly_mission(args.trajectory, args.controller, seed=args.seed, out=args.out, realtime=args.realtime,
                         singularity=args.singularity == "on", unwinding=args.unwinding == "on",
-                        params_files=args.params_file, nuc_process=args.nuc_process, scenario=args.scenario)
+                        params_files=args.params_file, nuc_process=args.nuc_process, scenario=args.scenario,
+                        viz=args.viz == "on")
     except (ParameterError, FileExistsError) as exc:
         print(f"run: {exc}", file=sys.stderr)
         return 2

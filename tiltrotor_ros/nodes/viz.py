@@ -1,0 +1,244 @@
+"""Visualisation node: the vehicle as transforms and markers, for Foxglove and RViz, from what the graph says.
+
+    python -m tiltrotor_ros.nodes.viz --ros-args -p viz.rate:=25.0
+
+Publishes (tiltrotor_ros/scene.py has the frames and shapes):
+
+- /tf (tf2_msgs/TFMessage): world -> base_link (ground truth, /sim/ground_truth), world -> base_link_estimate
+  (the estimator's /nuc/odometry, once it has one), base_link -> arm_i at the measured tilt
+  (/pixhawk/actuator_state); /tf_static once, transient local: arm_i -> rotor_j.
+- /viz/vehicle (visualization_msgs/MarkerArray): core, arms, rotor discs coloured by measured speed, thrust
+  arrows scaled by c_f w^2, each in its own frame (frame-locked).
+- /viz/path (MarkerArray): the reference (/nuc/reference) and the flown path as line strips over the last
+  viz.path_window s, in world.
+
+It publishes one frame every 1 / viz.rate s of sim time, stamped with that tick, once every input of the
+tick has come: the ground truth and actuator state, and, where graph.peers has them, the estimator's status
+(and its odometry unless it is still initialising) and the reference. So its messages depend only on the
+run, not on how fast it or the machine is: two runs of a seed record the same /tf and markers. Nothing waits
+for it: the plant's lockstep does not count it, so visualisation costs the control loop no tick (its process
+takes some CPU: ``scripts/run.sh --viz off`` leaves it out). On SIGINT/SIGTERM it takes what has come, publishes
+the frames it completes, and waits until the recorder acknowledged them.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from collections import deque
+
+import rclpy
+from geometry_msgs.msg import TransformStamped
+from nav_msgs.msg import Odometry
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import Marker, MarkerArray
+
+from tiltrotor_msgs.msg import ActuatorState, EstimatorStatus, FullStateReference
+from tiltrotor_ros.cdr import serialize
+from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, ns_to_stamp, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.handshake import ReadyGate, names
+from tiltrotor_ros.nodes.topics import RELIABLE, STATIC_QOS, TOPICS
+from tiltrotor_ros.scene import BASE, ESTIMATE, WORLD, Scene, Transform
+
+NAME = "viz"
+
+#: a lockstep graph can run ahead of this node by many ticks: keep them all (volatile, reliable)
+INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+#: frames kept while an input is missing; beyond that the oldest goes out with what it has (a broken graph)
+MAX_PENDING = 250
+
+
+def _transform_msg(tf: Transform, stamp_ns: int) -> TransformStamped:
+    m = TransformStamped()
+    ns_to_stamp(stamp_ns, m.header.stamp)
+    m.header.frame_id, m.child_frame_id = tf.parent, tf.child
+    m.transform.translation.x, m.transform.translation.y, m.transform.translation.z = tf.t
+    r = m.transform.rotation
+    r.x, r.y, r.z, r.w = tf.q
+    return m
+
+
+def _pose_transform(odom: Odometry, child: str) -> Transform:
+    p, q = odom.pose.pose.position, odom.pose.pose.orientation
+    return Transform(WORLD, child, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+
+
+def _marker(shape, stamp_ns: int) -> Marker:
+    m = Marker()
+    ns_to_stamp(stamp_ns, m.header.stamp)
+    m.header.frame_id = shape.frame
+    m.ns, m.id, m.type, m.action = shape.ns, shape.id, getattr(Marker, shape.kind), Marker.ADD
+    (t, q) = shape.pose
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = t
+    m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = q
+    m.scale.x, m.scale.y, m.scale.z = shape.scale
+    m.color.r, m.color.g, m.color.b, m.color.a = shape.rgba
+    m.frame_locked = True
+    for p in shape.points:
+        pt = type(m.pose.position)()
+        pt.x, pt.y, pt.z = p
+        m.points.append(pt)
+    return m
+
+
+class VizNode(Node):
+    handles_signals = True
+
+    def __init__(self, argv):
+        super().__init__(NAME)
+        params = declare_params(self, load_params(NAME, argv), ("viz", "vehicle", "sim", "graph"))
+        self.scene = Scene(params)
+        peers = set(names(params["graph.peers"]))
+        self.want_estimate = "estimator" in peers
+        self.want_reference = "trajectory" in peers
+        self.every_ns = round(1e9 / params["viz.rate"])
+        self.path_every = round(params["viz.rate"] / params["viz.path_rate"])
+        self.path_len = max(2, round(params["viz.path_window"] * params["viz.rate"]))
+        self.flown: deque = deque(maxlen=self.path_len)
+        self.planned: deque = deque(maxlen=self.path_len)
+        self.frames_sent = self.frames_incomplete = 0
+        self.pending: dict[int, dict] = {}       # tick stamp -> {input: message}
+        self.sent_up_to = -1                     # newest stamp published (frames go out in stamp order)
+        self._heard = 0                          # inputs taken so far (the drain at the end watches it)
+        subs = [self._listen(Odometry, "ground_truth", "truth"), self._listen(ActuatorState, "actuator_state", "act")]
+        if self.want_estimate:
+            subs += [self._listen(EstimatorStatus, "estimator_status", "status"),
+                     self._listen(Odometry, "odometry", "estimate")]
+        if self.want_reference:
+            subs.append(self._listen(FullStateReference, "reference", "ref"))
+        self.pub_tf = self.create_publisher(TFMessage, TOPICS["tf"], RELIABLE)
+        self.pub_static = self.create_publisher(TFMessage, TOPICS["tf_static"], STATIC_QOS)
+        self.pub_vehicle = self.create_publisher(MarkerArray, TOPICS["viz_vehicle"], RELIABLE)
+        self.pub_path = self.create_publisher(MarkerArray, TOPICS["viz_path"], RELIABLE)
+        # every message goes out as CDR bytes with zeroed padding (tiltrotor_ros/cdr.py): the standard
+        # TransformStamped and Marker have aligned fields after strings, whose padding rclpy leaves as it finds it
+        self.pub_static.publish(serialize(TFMessage(transforms=[_transform_msg(t, 0)
+                                                                for t in self.scene.static_transforms()])))
+        self.ready_gate = ReadyGate(self, params["graph.await_readers"], subs)     # start-up handshake
+        self.executor_ = make_executor(self.context)
+        self.executor_.add_node(self)
+        self.stop_signal: int | None = None
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._on_signal)
+        self.get_logger().info(f"visualisation at {params['viz.rate']:g} Hz (sim time); paths at "
+                               f"{params['viz.path_rate']:g} Hz over {params['viz.path_window']:g} s")
+
+    # ------------------------------------------------------------------ inputs
+    def _listen(self, cls, topic_key: str, slot: str):
+        return self.create_subscription(cls, TOPICS[topic_key], lambda m, s=slot: self._on_input(s, m), INPUT_QOS)
+
+    def _on_input(self, slot: str, msg) -> None:
+        self._heard += 1
+        stamp = stamp_to_ns(msg.header.stamp)
+        if stamp % self.every_ns or stamp <= self.sent_up_to:
+            return                               # not a frame's tick, or one already out (a re-sent tick)
+        self.pending.setdefault(stamp, {})[slot] = msg
+        self._send_complete()
+
+    def _complete(self, frame: dict) -> bool:
+        if "truth" not in frame or "act" not in frame:
+            return False
+        if self.want_reference and "ref" not in frame:
+            return False
+        if self.want_estimate:
+            status = frame.get("status")
+            if status is None or (status.state != EstimatorStatus.STATE_INITIALIZING and "estimate" not in frame):
+                return False
+        return True
+
+    def _send_complete(self, final=False) -> None:
+        """Publish the pending frames in stamp order while the oldest is complete (at the end: every complete
+        one); a frame that waits too long goes out with what it has."""
+        while self.pending:
+            stamp = min(self.pending)
+            frame = self.pending[stamp]
+            if not self._complete(frame):
+                if final:
+                    self.pending.pop(stamp)
+                    self.frames_incomplete += 1
+                    continue
+                if len(self.pending) <= MAX_PENDING:
+                    return
+                self.get_logger().warn(f"frame at t = {stamp * 1e-9:.2f} s: inputs missing ({', '.join(frame)} "
+                                       "came); published without them", throttle_duration_sec=1.0)
+                if "truth" not in frame or "act" not in frame:
+                    self.pending.pop(stamp)
+                    continue
+            self.pending.pop(stamp)
+            self._publish(stamp, frame)
+
+    # ------------------------------------------------------------------ output
+    def _publish(self, stamp: int, frame: dict) -> None:
+        self.sent_up_to = stamp
+        truth, act = frame["truth"], frame["act"]
+        tfs = [_pose_transform(truth, BASE)]
+        if "estimate" in frame:
+            tfs.append(_pose_transform(frame["estimate"], ESTIMATE))
+        tfs += self.scene.arm_transforms(act.tilt_angle)
+        self.pub_tf.publish(serialize(TFMessage(transforms=[_transform_msg(t, stamp) for t in tfs])))
+        self.pub_vehicle.publish(serialize(MarkerArray(markers=[_marker(s, stamp)
+                                                                for s in self.scene.shapes(act.rotor_speed)])))
+        p = truth.pose.pose.position
+        self.flown.append((p.x, p.y, p.z))
+        if "ref" in frame:
+            r = frame["ref"].position
+            self.planned.append((r.x, r.y, r.z))
+        self.frames_sent += 1
+        if (self.frames_sent - 1) % self.path_every == 0:
+            self.pub_path.publish(serialize(MarkerArray(markers=[
+                self._strip("reference", self.planned, (0.1, 0.6, 1.0, 0.9), stamp),
+                self._strip("flown", self.flown, (1.0, 0.45, 0.0, 0.9), stamp)])))
+
+    def _strip(self, ns: str, points, rgba, stamp: int) -> Marker:
+        m = Marker()
+        ns_to_stamp(stamp, m.header.stamp)
+        m.header.frame_id, m.ns, m.id, m.type, m.action = WORLD, ns, 0, Marker.LINE_STRIP, Marker.ADD
+        m.pose.orientation.w = 1.0
+        m.scale.x = 0.01
+        m.color.r, m.color.g, m.color.b, m.color.a = rgba
+        for x, y, z in points:
+            pt = type(m.pose.position)()
+            pt.x, pt.y, pt.z = x, y, z
+            m.points.append(pt)
+        return m
+
+    # ------------------------------------------------------------------ life
+    def _on_signal(self, signum, frame):
+        self.stop_signal = signum                # the loop ends within one spin (run_nodes: handles_signals)
+
+    def run(self) -> int:
+        while self.stop_signal is None and rclpy.ok(context=self.context):
+            self.executor_.spin_once(timeout_sec=0.1)
+        if not rclpy.ok(context=self.context):
+            return 0
+        # stopped (the run has ended): take what has come (quiet for 0.2 s), publish what it completes, and wait
+        # until the recorder has it
+        quiet_since, heard = time.monotonic(), self._heard
+        while time.monotonic() - quiet_since < 0.2:
+            self.executor_.spin_once(timeout_sec=0.05)
+            if self._heard != heard:
+                quiet_since, heard = time.monotonic(), self._heard
+        self._send_complete(final=True)
+        end = time.monotonic() + 2.0
+        for pub in (self.pub_tf, self.pub_vehicle, self.pub_path, self.pub_static):
+            rest = end - time.monotonic()
+            if rest <= 0 or not pub.wait_for_all_acked(Duration(nanoseconds=int(rest * 1e9))):
+                self.get_logger().warn(f"{pub.topic_name}: not every subscriber acknowledged the last messages")
+                break
+        print(f"[viz] {signal.Signals(self.stop_signal).name}: {self.frames_sent} frames published "
+              f"({self.frames_incomplete} left out at the end: an input of theirs never came)", file=sys.stderr,
+              flush=True)
+        return 0
+
+
+def main(argv=None) -> int:
+    return run_node(NAME, VizNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
