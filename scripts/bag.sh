@@ -4,6 +4,8 @@
 #                                             metadata.yaml) into a complete one; the original is kept as
 #                                             <name>.mcap.truncated. Exit 0 repaired / nothing to do,
 #                                             1 writing failed, 2 bad input.
+#   scripts/bag.sh snapshot BAG [--t S] [--out PNG]   the vehicle at one instant, drawn from the bag's /tf and
+#                                             markers (PNG; default mid-run, into the run directory).
 # BAG: a run directory of scripts/run.sh, its bag/ directory or the .mcap file. docs/bags.md; --help for more.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

@@ -1,6 +1,11 @@
-"""Bag maintenance (scripts/bag.sh); docs/bags.md says what a bag holds.
+"""Bag maintenance and pictures (scripts/bag.sh); docs/bags.md says what a bag holds.
 
     scripts/bag.sh repair BAG [--dry-run]
+    scripts/bag.sh snapshot BAG [--t SECONDS] [--out PNG]
+
+snapshot: the vehicle at one instant drawn from the bag's /tf, /tf_static and markers (tiltrotor_ros/snapshot.py),
+at the visualisation frame nearest --t (default: mid-run), into --out (default: snapshot_<t>.png in the run
+directory, or beside the bag). Exit 0 drawn, 2 bad input (no such bag, no visualisation in it, --t outside it).
 
 BAG is a run directory of scripts/run.sh, a bag directory or its .mcap file.
 
@@ -30,6 +35,8 @@ import argparse
 import os
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from tiltrotor_ros import recording
 from tiltrotor_ros.bag import ROSBAG2_METADATA, BagWriter, bag_info, has_footer, scan, write_metadata_yaml
@@ -229,6 +236,24 @@ def _report(mcap: Path, s, kept: Path, dry_run: bool, out) -> dict:
             "lost": s.lost, "stop": s.stop}
 
 
+def snapshot(bag, t, out) -> int:
+    from tiltrotor_ros.snapshot import draw
+
+    rec = recording.load(bag, warn_as="bag")
+    if t is not None and not (np.isfinite(t) and t >= 0):
+        raise BagToolError(f"--t {t}: give a sim time in seconds, >= 0")
+    if t is not None:
+        end = max((lt for lt, tp, _ in rec.messages if tp == "/clock"), default=0) * 1e-9
+        if t > end + 1e-9:
+            raise BagToolError(f"--t {t:g}: the run ends at {end:.2f} s; give a time within it")
+    if out is None:
+        where = rec.run_dir if rec.run_dir is not None else rec.path.parent
+        out = where / f"snapshot_{'mid' if t is None else f'{t:g}s'}.png"
+    r = draw(rec, out, t)
+    print(f"bag: drew t = {r['t_s']:.2f} s into {r['out']}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/bag.sh", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -236,8 +261,14 @@ def main(argv=None) -> int:
     rp = sub.add_parser("repair", help="rewrite a truncated bag into a complete one (the original is kept)")
     rp.add_argument("bag", help="run directory, bag directory or .mcap file")
     rp.add_argument("--dry-run", action="store_true", help="report what would be recovered; write nothing")
+    sp = sub.add_parser("snapshot", help="draw the vehicle at one instant from the bag's /tf and markers (PNG)")
+    sp.add_argument("bag", help="run directory, bag directory or .mcap file")
+    sp.add_argument("--t", type=float, help="sim time, s (default: the middle of the run)")
+    sp.add_argument("--out", type=Path, help="PNG file (default: snapshot_<t>.png in the run directory)")
     args = ap.parse_args(argv)
     try:
+        if args.command == "snapshot":
+            return snapshot(args.bag, args.t, args.out)
         repair(args.bag, args.dry_run)
     except recording.RecordingError as exc:
         print(f"bag: {exc}", file=sys.stderr)
