@@ -2,7 +2,7 @@
 
     python -m tiltrotor_ros.tools.mission [--trajectory a_figure_eight] [--controller lqri|pid] [--seed 0]
         [--out DIR] [--realtime] [--singularity on|off] [--unwinding on|off] [--params-file F ...]
-        [--nuc-process one|per-node] [--scenario NAME|FILE]
+        [--nuc-process one|per-node] [--scenario NAME|FILE] [--video [--video-fps 30] [--video-size 640x480]]
 
 The graph: the plant (world, Pixhawk, Vicon) and the recorder, each a process of its own, and the NUC
 nodes (estimator, controller, allocator, trajectory publisher), by default in one process with one
@@ -12,7 +12,9 @@ into DIR (default bags/<date-time>_<trajectory>_<controller>/): bag/ (MCAP + met
 run.json (every node's arguments, for scripts/replay.sh), summary.json, tracking.png, errors.png,
 actuators.png. summary.json has "verdict": tracked | degraded | lost and "verdict_reasons" (criteria:
 params/verdict.yaml, core/verdict.py), the failsafe episodes and where the vehicle left the flight volume;
-the last line printed is the verdict and why.
+the last line printed is the verdict and why. --video: then video.mp4, rendered from the bag after the
+summary and plots (tiltrotor_ros/video.py, docs/video.md); its options and the GL context are checked
+before the flight (exit 2); a video that cannot be made is said, and the exit code stays the flight's.
 
 Interruptions: Ctrl-C (SIGINT, once or more), SIGTERM (e.g. ``timeout``), a node that dies or a graph
 that stalls stop every node in order, the recorder last, so the bag is finished (footer, summary,
@@ -52,12 +54,24 @@ def main(argv=None) -> int:
                     "(faults, wind, sensor glitches; sim/scenario.py)")
     ap.add_argument("--nuc-process", choices=NUC_PROCESS, default="one",
                     help="the NUC nodes in one process (default) or each in its own (same recording)")
+    ap.add_argument("--video", action="store_true", help="after the flight, render video.mp4 into the run "
+                    "directory (docs/video.md)")
+    ap.add_argument("--video-fps", type=float, default=30.0, help="--video: frames per second")
+    ap.add_argument("--video-size", default="640x480", help="--video: WIDTHxHEIGHT of each of its two views")
     args = ap.parse_args(argv)
     from tiltrotor_ros.errors import ParameterError
 
     if not 0 <= args.seed <= 2 ** 32 - 1:
         print(f"run: --seed {args.seed}: the seed must be an integer in 0 .. {2 ** 32 - 1}", file=sys.stderr)
         return 2
+    if args.video:
+        from tiltrotor_ros.video import VideoError, after_flight, video_options
+
+        try:
+            video_size = video_options(args.video_fps, args.video_size)
+        except VideoError as exc:
+            print(f"run: {exc}", file=sys.stderr)
+            return 2
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # before the graph: nothing to stop yet
     try:
@@ -70,6 +84,8 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:                    # before the graph started: nothing was flown or written
         print("run: interrupted before the graph started; nothing was flown", file=sys.stderr)
         return 130
+    if args.video:
+        print(after_flight(s["out"], args.video_fps, video_size))
     print(report(s))
     return s["exit_code"]
 

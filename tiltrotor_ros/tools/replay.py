@@ -2,6 +2,7 @@
 
     scripts/replay.sh BAG [--rate 1.0] [--topics T,T]          every topic on its own timeline, /clock included
     scripts/replay.sh BAG --nuc [--nodes estimator,controller,allocator] [--out DIR] [--check]
+    scripts/replay.sh BAG --video [--out FILE.mp4] [--fps 30] [--size 640x480]
 
 BAG is a run directory of scripts/run.sh, a bag directory or its .mcap file.
 
@@ -22,6 +23,10 @@ counted too: CDR alignment padding is not initialised, so equal messages can dif
 largest difference of each numeric field; DIR (default <run>/replay_<date-time>/) gets compare.json,
 replay.png and bag/ (the live outputs and the replayed inputs). With --check the exit code is 1 unless
 every output is identical.
+
+Video (--video): no ROS graph; the run is rendered from the bag to an MP4 (default <run>/video.mp4, or
+beside a bare .mcap): the chase and the fixed camera side by side, each --size pixels (tiltrotor_ros/video.py,
+docs/video.md). It needs an offscreen OpenGL context (MUJOCO_GL=egl by default; scripts/setup.sh --video).
 
 A missing file, a file that is not MCAP or not a ROS 2 (cdr) bag, and a bag without the topics a mode
 needs are refused with the reason (exit 2); a truncated bag (a killed recorder) replays what its
@@ -53,14 +58,20 @@ def main(argv=None) -> int:
     ap.add_argument("--nuc", action="store_true", help="replay the Pixhawk/Vicon side into live NUC nodes")
     ap.add_argument("--nodes", default=",".join(CHAIN), help="--nuc: live nodes (a head of "
                     "estimator,controller,allocator)")
-    ap.add_argument("--out", type=Path, help="--nuc: output directory (default <run>/replay_<date-time>/)")
+    ap.add_argument("--out", type=Path, help="--nuc: output directory (default <run>/replay_<date-time>/); "
+                    "--video: the MP4 file (default <run>/video.mp4)")
     ap.add_argument("--params-file", action="append", default=[], type=Path,
                     help="--nuc: a parameter file for the live nodes, over the run's (repeatable)")
     ap.add_argument("--check", action="store_true", help="--nuc: exit 1 unless every output is identical")
+    ap.add_argument("--video", action="store_true", help="render the run to an MP4 (no ROS graph)")
+    ap.add_argument("--fps", type=float, default=30.0, help="--video: frames per second")
+    ap.add_argument("--size", default="640x480", help="--video: WIDTHxHEIGHT of each of the two views")
     args = ap.parse_args(argv)
     if args.rate < 0:
         ap.error("--rate must be >= 0")
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    if args.video:
+        return _video(args)
     from tiltrotor_ros.errors import ParameterError
     from tiltrotor_ros.graph.processes import GraphStopped, exit_code
 
@@ -90,6 +101,23 @@ def main(argv=None) -> int:
         return 1 if args.check and not r["identical"] else 0
     print(f"done: {r['messages']} messages on {len(r['topics'])} topics, {r['sim_span_s']:.2f} s of the run in "
           f"{r['wall_time_s']:.2f} s (rate {r['achieved_rate']:.2f})")
+    return 0
+
+
+def _video(args) -> int:
+    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.video import VideoError, parse_size, render_video
+
+    try:
+        r = render_video(args.bag, args.out, args.fps, parse_size(args.size), warn_as="replay")
+    except (RecordingError, VideoError, ParameterError) as exc:
+        print(f"replay: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("replay: interrupted; no video was written", file=sys.stderr)
+        return 130
+    print(f"done: {r['frames']} frames ({r['duration_s']:.2f} s at {r['fps']:g} fps, {r['size'][0]}x{r['size'][1]}) "
+          f"in {r['wall_s']:.1f} s ({r['frames_per_s']:.1f} frames/s); video in {r['out']}")
     return 0
 
 
