@@ -5,10 +5,23 @@
 # A step re-runs when its inputs changed (fingerprints in .venv/.setup/); a failing step says which,
 # where its log is and how to retry.
 #
+# --video: also the Debian packages of headless OpenGL (Mesa EGL) that the video renderer needs
+# (tiltrotor_ros/video.py, docs/video.md), installed with apt-get when missing (as root; otherwise it says the
+# command to run). Without it nothing outside .venv is touched.
+#
 # Environment: PYTHON (default python3.11; the ROS 2 wheels are cp311), SETUP_FORCE=1 redoes every step,
 # SETUP_QUIET=1 says only the steps that run (the other scripts call it so: a first run shows its set-up,
 # later ones print nothing).
 set -euo pipefail
+
+video=""
+for arg in "$@"; do
+  case "$arg" in
+    --video) video=1 ;;
+    *) printf 'setup.sh: unknown option %s; the only option is --video (also the OpenGL packages of the video renderer)\n' "$arg" >&2
+       exit 2 ;;
+  esac
+done
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -122,5 +135,35 @@ if ! out=$(check_imports 2>&1); then
   echo "$out" >&2
   log "step 'check' FAILED: the venv does not import rclpy / tiltrotor_msgs / tiltrotor_ros. Run SETUP_FORCE=1 scripts/setup.sh to redo every step, or rm -rf .venv && scripts/setup.sh." >&2
   exit 1
+fi
+
+# --- video (--video only): headless OpenGL for MuJoCo's offscreen renderer (MUJOCO_GL=egl); system packages,
+# so no fingerprint: what dpkg says is installed is the state
+if [ -n "$video" ]; then
+  gl_packages=(libegl1 libegl-mesa0 libgl1-mesa-dri)
+  if ! command -v dpkg >/dev/null 2>&1; then
+    log "step 'video' FAILED: no dpkg (not Debian/Ubuntu): install the EGL loader and the Mesa EGL and DRI drivers (${gl_packages[*]} on Debian) with the system's package manager" >&2
+    exit 1
+  fi
+  missing=()
+  for p in "${gl_packages[@]}"; do
+    dpkg -s "$p" 2>/dev/null | grep -q '^Status: install ok installed' || missing+=("$p")
+  done
+  if [ ${#missing[@]} -eq 0 ]; then
+    quiet_log "video: up to date (${gl_packages[*]} installed)"
+  elif [ "$(id -u)" -ne 0 ]; then
+    log "step 'video' FAILED: missing Debian packages ${missing[*]}; as root run: apt-get install -y --no-install-recommends ${missing[*]} (then scripts/setup.sh --video again)" >&2
+    exit 1
+  else
+    log "video: installing ${missing[*]}"
+    mkdir -p "$state/logs"
+    # an image without package lists (apt-get update never ran) needs them first
+    if ! { apt-get install -y --no-install-recommends "${missing[@]}" || { apt-get update && apt-get install -y --no-install-recommends "${missing[@]}"; }; } > "$state/logs/video.log" 2>&1; then
+      tail -n 25 "$state/logs/video.log" >&2 || true
+      log "step 'video' FAILED: apt-get install ${missing[*]} did not work (log: $state/logs/video.log); fix the cause shown above and run scripts/setup.sh --video again" >&2
+      exit 1
+    fi
+    log "video: installed ${missing[*]}"
+  fi
 fi
 quiet_log "ready: source scripts/env.sh to use the environment"
