@@ -4,6 +4,8 @@
 #   scripts/replay.sh BAG --nuc [--nodes estimator,controller,allocator] [--out DIR] [--params-file F] [--check]
 #                                                                 the Pixhawk/Vicon side into live NUC nodes,
 #                                                                 their outputs compared with the recording
+#   scripts/replay.sh BAG --video [--out FILE.mp4] [--fps 30] [--size 640x480]
+#                                                                 the run rendered to an MP4 (docs/video.md)
 # BAG: a run directory of scripts/run.sh, its bag/ directory or the .mcap file. --help for more.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
