@@ -8,7 +8,8 @@
 # SIGINT / SIGTERM (the bag is finished and summary.json written all the same), 2 bad input.
 #   scripts/run.sh [--trajectory NAME|FILE] [--controller lqri|pid] [--seed N] [--out DIR] [--realtime]
 #                  [--singularity on|off] [--unwinding on|off] [--params-file FILE ...]
-#                  [--scenario NAME|FILE] [--video [--video-fps N] [--video-size WxH]]   (--help for more)
+#                  [--scenario NAME|FILE] [--viz on|off] [--video [--video-fps N] [--video-size WxH]]
+#                                                                                        (--help for more)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 SETUP_QUIET=1 "$root/scripts/setup.sh" >&2   # shows set-up steps only when they run
