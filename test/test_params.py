@@ -145,6 +145,8 @@ def test_missing_key_is_named(tmp_path):
     ({"vehicle.inertia": [0.01, 0.01, 0.1]}, "triangle inequality"),
     ({"estimator.savgol_window": 2, "estimator.savgol_order": 3}, "order must be below"),
     ({"estimator.coast_after": 2.0}, "coast_after must be shorter"),
+    ({"viz.rate": 30.0}, "visualisation rate must divide the control rate"),
+    ({"viz.path_rate": 10.0}, "path rate must divide the visualisation rate"),
 ])
 def test_cross_field_constraints_name_every_key(tmp_path, overrides, fragment):
     with pytest.raises(ParameterError) as e:

@@ -34,12 +34,14 @@ from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
 from tiltrotor_msgs.msg import ActuatorState, EstimatorStatus, FullStateReference
+from tiltrotor_ros.bag import cdr_stamp_ns
 from tiltrotor_ros.cdr import serialize
-from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, ns_to_stamp, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, ns_to_stamp, run_node
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
 from tiltrotor_ros.nodes.topics import RELIABLE, STATIC_QOS, TOPICS
 from tiltrotor_ros.scene import BASE, ESTIMATE, WORLD, Scene, Transform
@@ -68,21 +70,23 @@ def _pose_transform(odom: Odometry, child: str) -> Transform:
     return Transform(WORLD, child, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
 
 
-def _marker(shape, stamp_ns: int) -> Marker:
-    m = Marker()
+def _marker(shape, stamp_ns: int, m: Marker | None = None) -> Marker:
+    """The Marker of ``shape`` at ``stamp_ns``: a new one, or ``m`` (the same shape's of an earlier frame) set to
+    it in place, which costs a fifth of a new one."""
+    if m is None:
+        m = Marker()
+        m.header.frame_id = shape.frame
+        m.ns, m.id, m.type, m.action = shape.ns, shape.id, getattr(Marker, shape.kind), Marker.ADD
+        m.frame_locked = True
+        m.points = [type(m.pose.position)() for _ in shape.points]
     ns_to_stamp(stamp_ns, m.header.stamp)
-    m.header.frame_id = shape.frame
-    m.ns, m.id, m.type, m.action = shape.ns, shape.id, getattr(Marker, shape.kind), Marker.ADD
     (t, q) = shape.pose
     m.pose.position.x, m.pose.position.y, m.pose.position.z = t
     m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = q
     m.scale.x, m.scale.y, m.scale.z = shape.scale
     m.color.r, m.color.g, m.color.b, m.color.a = shape.rgba
-    m.frame_locked = True
-    for p in shape.points:
-        pt = type(m.pose.position)()
+    for pt, p in zip(m.points, shape.points):
         pt.x, pt.y, pt.z = p
-        m.points.append(pt)
     return m
 
 
@@ -102,6 +106,7 @@ class VizNode(Node):
         self.flown: deque = deque(maxlen=self.path_len)
         self.planned: deque = deque(maxlen=self.path_len)
         self.frames_sent = self.frames_incomplete = 0
+        self._vehicle: MarkerArray | None = None     # the markers, set to each frame in place
         self.pending: dict[int, dict] = {}       # tick stamp -> {input: message}
         self.sent_up_to = -1                     # newest stamp published (frames go out in stamp order)
         self._heard = 0                          # inputs taken so far (the drain at the end watches it)
@@ -130,14 +135,17 @@ class VizNode(Node):
 
     # ------------------------------------------------------------------ inputs
     def _listen(self, cls, topic_key: str, slot: str):
-        return self.create_subscription(cls, TOPICS[topic_key], lambda m, s=slot: self._on_input(s, m), INPUT_QOS)
+        # raw: the stamp is read from the CDR bytes, and only a frame's tick (one in viz.rate / control rate) is
+        # deserialised
+        return self.create_subscription(cls, TOPICS[topic_key], lambda d, s=slot, c=cls: self._on_input(s, c, d),
+                                        INPUT_QOS, raw=True)
 
-    def _on_input(self, slot: str, msg) -> None:
+    def _on_input(self, slot: str, cls, data: bytes) -> None:
         self._heard += 1
-        stamp = stamp_to_ns(msg.header.stamp)
+        stamp = cdr_stamp_ns(data)
         if stamp % self.every_ns or stamp <= self.sent_up_to:
             return                               # not a frame's tick, or one already out (a re-sent tick)
-        self.pending.setdefault(stamp, {})[slot] = msg
+        self.pending.setdefault(stamp, {})[slot] = deserialize_message(data, cls)
         self._send_complete()
 
     def _complete(self, frame: dict) -> bool:
@@ -181,8 +189,13 @@ class VizNode(Node):
             tfs.append(_pose_transform(frame["estimate"], ESTIMATE))
         tfs += self.scene.arm_transforms(act.tilt_angle)
         self.pub_tf.publish(serialize(TFMessage(transforms=[_transform_msg(t, stamp) for t in tfs])))
-        self.pub_vehicle.publish(serialize(MarkerArray(markers=[_marker(s, stamp)
-                                                                for s in self.scene.shapes(act.rotor_speed)])))
+        shapes = self.scene.shapes(act.rotor_speed)
+        if self._vehicle is None:
+            self._vehicle = MarkerArray(markers=[_marker(x, stamp) for x in shapes])
+        else:
+            for x, m in zip(shapes, self._vehicle.markers):
+                _marker(x, stamp, m)
+        self.pub_vehicle.publish(serialize(self._vehicle))
         p = truth.pose.pose.position
         self.flown.append((p.x, p.y, p.z))
         if "ref" in frame:
