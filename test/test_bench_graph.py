@@ -9,7 +9,7 @@ from tiltrotor_ros.core.trajectory import load_trajectory
 from tiltrotor_ros.tools.bench_graph import TRIVIAL
 from tiltrotor_ros.graph.run import run_graph
 from tiltrotor_ros.graph.mission import graph_args
-from tiltrotor_ros.nodes.topics import TOPICS
+from tiltrotor_ros.nodes.topics import TOPICS, VIZ_TOPICS
 
 
 def test_trivial_graph_answers_every_tick_and_records_every_topic(tmp_path):
@@ -17,7 +17,7 @@ def test_trivial_graph_answers_every_tick_and_records_every_topic(tmp_path):
     wp.write_text(yaml.safe_dump({"waypoints": [{"t": 0.0, "position": [0.0, 0.0, 1.0]},
                                                 {"t": 2.0, "position": [0.0, 0.0, 1.0]}]}))
     traj = load_trajectory(wp)
-    common, nodes = graph_args(traj, wp, tmp_path / "run")
+    common, nodes = graph_args(traj, wp, tmp_path / "run", viz=False)      # as scripts/bench.sh graph flies it
     cpu = {}
     msgs, _ = run_graph(traj.duration, nodes, node_args=common, progress=False, min_subscribers=3,
                         modules={n: ["tiltrotor_ros.nodes.trivial", n] for n in TRIVIAL}, cpu=cpu)
@@ -35,9 +35,10 @@ def test_trivial_graph_answers_every_tick_and_records_every_topic(tmp_path):
     meta = yaml.safe_load((tmp_path / "run" / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
     events = {TOPICS["failsafe"], TOPICS["scenario"]}      # event topics: nothing on them while nothing happens
-    for topic in set(TOPICS.values()) - events:
+    viz = {TOPICS[k] for k in VIZ_TOPICS}
+    for topic in set(TOPICS.values()) - events - viz:
         assert counts.get(topic, 0) >= 20, (topic, counts.get(topic))
-    assert not events & set(counts)
+    assert not (events | viz) & set(counts)
     assert set(cpu["end"]) == {"recorder", *TRIVIAL, "run_listener"}
     assert all(cpu["end"][n] >= cpu["start"].get(n, 0.0) > 0 for n in TRIVIAL)
 

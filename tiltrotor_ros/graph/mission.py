@@ -202,46 +202,73 @@ def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False,
     return common, nodes
 
 
-def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None = None, realtime=False,
-                singularity=True, unwinding=True, params_files=(), progress=True, nuc_process="one",
-                scenario: str | None = None, viz=True) -> dict:
-    """Fly one mission with the whole graph; the summary (also written to out/summary.json).
-    ``scenario``: a name of params/scenarios/ or a scenario file (sim/scenario.py), validated first.
-    ``nuc_process``: "one" runs the NUC nodes (estimator, controller, allocator, trajectory publisher) in
-    one process (graph/compose.py), "per-node" each in its own; the plant and the recorder always have
-    their own. ``viz``: with the visualisation node (/tf, /tf_static, /viz/vehicle, /viz/path)."""
-    if nuc_process not in NUC_PROCESS:
-        raise ValueError(f"nuc_process {nuc_process!r}: one of {', '.join(NUC_PROCESS)}")
+def _prepare(trajectory: str, params_files, scenario):
+    """(params, trajectory path, trajectory, scenario path or None), each validated before anything starts
+    (ParameterError naming the file, the waypoint or event and the problem)."""
     from tiltrotor_ros.core import params as P
     from tiltrotor_ros.core.trajectory import check_feasible, load_trajectory
     from tiltrotor_ros.core.vehicle import Vehicle
     from tiltrotor_ros.nodes.trajectory import resolve
-    from tiltrotor_ros.graph.processes import Interruptions
 
     params = P.load(extra_files=params_files)
     path = resolve(trajectory)
-    traj = load_trajectory(path)                           # ParameterError names file, waypoint, problem
+    traj = load_trajectory(path)
     check_feasible(traj, Vehicle.from_params(params), params["trajectory.max_rotor_speed_fraction"])
+    scenario_path = None
     if scenario:
         from tiltrotor_ros.sim import scenario as S
 
         scenario_path = S.resolve(scenario)
-        S.load_scenario(scenario_path)                     # ParameterError names file, event, field
-    else:
-        scenario_path = None
+        S.load_scenario(scenario_path)
+    return params, path, traj, scenario_path
+
+
+def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None = None, realtime=False,
+                singularity=True, unwinding=True, params_files=(), progress=True, nuc_process="one",
+                scenario: str | None = None, viz=True, host_role="all", peers=(), peer_timeout=60.0) -> dict:
+    """Fly one mission with the whole graph; the summary (also written to out/summary.json).
+    ``scenario``: a name of params/scenarios/ or a scenario file (sim/scenario.py), validated first.
+    ``nuc_process``: "one" runs the NUC nodes (estimator, controller, allocator, trajectory publisher) in
+    one process (graph/compose.py), "per-node" each in its own; the plant and the recorder always have
+    their own. ``viz``: with the visualisation node (/tf, /tf_static, /viz/vehicle, /viz/path).
+    ``host_role`` "world": only the world side runs here, the NUC nodes on the host of ``peers``
+    (graph/hosts.py: the environment must be set by hosts.enter_role first)."""
+    if nuc_process not in NUC_PROCESS:
+        raise ValueError(f"nuc_process {nuc_process!r}: one of {', '.join(NUC_PROCESS)}")
+    if host_role not in ("all", "world"):
+        raise ValueError(f"host_role {host_role!r}: fly_mission runs all or the world side (serve_nuc: the NUC side)")
+    from tiltrotor_ros.graph.processes import Interruptions
+
+    params, path, traj, scenario_path = _prepare(trajectory, params_files, scenario)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     out = Path(out) if out else ROOT / "bags" / f"{stamp}_{path.stem}_{controller}"
     if (out / "bag").exists():
         raise FileExistsError(f"{out / 'bag'} exists; choose another --out (nothing was overwritten)")
+    hosts = {"role": host_role, "peers": list(peers), "peer_timeout": peer_timeout}
     # from here on a SIGINT / SIGTERM stops the graph in order (or, before it starts, right away), and no
     # later one can cut the bag or the summary short (Interruptions)
     with Interruptions("run") as intr:
         return _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
-                    nuc_process, progress, scenario_path, viz)
+                    nuc_process, progress, scenario_path, viz, hosts)
+
+
+def serve_nuc_side(trajectory: str, controller="lqri", *, seed=0, realtime=False, singularity=True, unwinding=True,
+                   params_files=(), progress=True, nuc_process="one", scenario: str | None = None, peers=(),
+                   peer_timeout=60.0) -> dict:
+    """The NUC side of a mission whose world side runs on the host of ``peers`` (graph/hosts.py): the same
+    validated arguments as fly_mission (so both sides fly the same mission), the NUC nodes only, until the
+    world's plant has gone."""
+    from tiltrotor_ros.graph.hosts import serve_nuc
+
+    params, path, traj, scenario_path = _prepare(trajectory, params_files, scenario)
+    common, nodes = graph_args(traj, path, Path("on-the-world-host"), controller, seed, realtime, singularity,
+                               unwinding, params_files, scenario_path)
+    return serve_nuc(traj.duration, common, nodes, list(peers), peer_timeout=peer_timeout,
+                     compose=nuc_process == "one", progress=progress)
 
 
 def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
-         nuc_process, progress, scenario, viz) -> dict:
+         nuc_process, progress, scenario, viz, hosts) -> dict:
     from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus, FailsafeEvent, FullStateReference, ScenarioEvent
     from tiltrotor_ros.core.verdict import Criteria
     from tiltrotor_ros.errors import ParameterError
@@ -274,12 +301,17 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
     meta = {"trajectory": path.stem, "trajectory_file": str(path), "controller": controller, "seed": seed,
             "realtime": realtime, "singularity_handling": singularity, "unwinding": unwinding,
             "nuc_process": nuc_process, "scenario_file": str(scenario) if scenario else None, "viz": viz,
+            "host_role": hosts["role"], "peers": hosts["peers"],
             "bag": str(Path("bag") / "bag.mcap")}
     stop = None
     try:
-        msgs, wall = run_graph(traj.duration, nodes, node_args=common, topics=topics, progress=progress,
+        world = hosts["role"] == "world"        # the NUC nodes run on the other host (graph/hosts.py)
+        local = {n: a for n, a in nodes.items() if not (world and n in NUC_NODES)}
+        msgs, wall = run_graph(traj.duration, local, node_args=common, topics=topics, progress=progress,
                                min_subscribers=3, label=label, interruptions=intr,  # estimator, recorder, us
-                               compose=NUC_NODES if nuc_process == "one" else ())
+                               compose=NUC_NODES if nuc_process == "one" and not world else (),
+                               remote=NUC_NODES if world else (), peer_timeout=hosts["peer_timeout"],
+                               peers=",".join(hosts["peers"]))
     except GraphStopped as exc:
         stop, msgs, wall = exc, exc.msgs, exc.wall
     bag = bag_state(out / "bag", stop)

@@ -15,13 +15,16 @@ from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptio
 
 def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topics=None, progress=True,
               min_subscribers=2, label="", stall_timeout=60.0, modules=None, cpu=None, interruptions=None,
-              compose=()):
+              compose=(), remote=(), peer_timeout=60.0, peers=""):
     """Start ``nodes`` ({name: extra ROS args}) and the plant (``duration`` s sim, lockstep) as processes,
     listen to ``topics`` ({topic: type}) until the plant ends; return (messages by topic, wall time).
     ``node_args`` go to every node. ``compose`` names nodes that run together in one process "nuc"
     (graph/compose.py; each gets the arguments of all of them), the others each in a process of its own.
     ``modules`` ({name: [module, leading args]}) replaces a node's
-    program (default tiltrotor_ros.nodes.<name>). ``cpu``, a dict, receives each process's CPU seconds
+    program (default tiltrotor_ros.nodes.<name>). ``remote`` names nodes that run on another host (``peers``,
+    graph/hosts.py): they are not started here, but the plant starts only once each of them has announced
+    itself (GraphStopped "peer_missing" naming them after ``peer_timeout`` s). ``cpu``, a dict, receives each
+    process's CPU seconds
     at the first tick ("start") and at its last sample ("end"; every 0.2 s while it runs, so a process
     that ended loses at most 0.2 s); "run_listener" is this process.
 
@@ -35,23 +38,25 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
         intr.__enter__()
     try:
         return _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_subscribers, label,
-                    stall_timeout, modules, cpu, compose)
+                    stall_timeout, modules, cpu, compose, remote, peer_timeout, peers)
     finally:
         if own:
             intr.__exit__(None, None, None)
 
 
 def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_subscribers, label, stall_timeout,
-         modules, cpu, compose):
+         modules, cpu, compose, remote, peer_timeout, peers):
     from tiltrotor_ros.rosenv import ensure_local_ros_env
 
     ensure_local_ros_env()                  # before rclpy is imported; the node processes inherit it
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import Imu
 
+    from std_msgs.msg import String
+
     from tiltrotor_msgs.msg import PlantStatus
     from tiltrotor_ros.nodes.base import stamp_to_ns
-    from tiltrotor_ros.nodes.topics import RELIABLE
+    from tiltrotor_ros.nodes.topics import READY_QOS, READY_TOPIC, RELIABLE
 
     topics = {"/sim/plant_status": PlantStatus, "/sim/ground_truth": Odometry, **(topics or {})}
     together = [n for n in nodes if n in compose]
@@ -73,6 +78,9 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
             node.create_subscription(typ, t, msgs[t].append, RELIABLE)
         # an IMU subscriber: the plant starts (sim.lockstep_min_subscribers) once this listener is matched
         node.create_subscription(Imu, "/pixhawk/imu", lambda m: None, RELIABLE)
+        announced: set[str] = set()
+        if remote:
+            node.create_subscription(String, READY_TOPIC, lambda m: announced.add(m.data), READY_QOS)
         try:
             intr.armed = True
             intr.check()                                       # one that came before the graph started
@@ -83,7 +91,11 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
             plant = procs.start("plant", (modules or {}).get("plant", ["tiltrotor_ros.nodes.plant"]), [
                 "--ros-args", *node_args, "-p", f"sim.duration:={duration}",
                 "-p", f"sim.lockstep_min_subscribers:={min_subscribers}",
-                "-p", "graph.await_ready:=" + ",".join(nodes), *plant_args])
+                "-p", "graph.await_ready:=" + ",".join([*nodes, *remote]), *plant_args])
+            if remote:      # (the remote nodes announce themselves only once the plant's subscriptions exist)
+                stop = _await_remote(node, ex, intr, procs, remote, announced, peer_timeout, peers, progress)
+                if stop is not None:
+                    raise _Stop()
             next_report = wall0 + 2.0
             last_count, last_progress = 0, time.monotonic()
             cpu0, next_cpu = time.process_time(), 0.0
@@ -128,6 +140,8 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
                 if cpu is not None:
                     sample_cpu(cpu.setdefault("end", {}))    # the plant has ended: its last sample stays
             intr.armed = False
+        except _Stop:
+            pass                                               # ``stop`` says why
         except Interrupted as exc:
             where = f"at t = {sim_t():.2f} s of the run" if truth else "before the first tick"
             stop = GraphStopped(f"interrupted by {signal.Signals(exc.signum).name} {where}", "interrupted",
@@ -154,6 +168,36 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
         stop.exit_codes = procs.exit_codes()
         raise stop
     return msgs, wall
+
+
+class _Stop(Exception):
+    """The run ends before the plant started (``stop`` in _run says why)."""
+
+
+def _await_remote(node, ex, intr, procs, remote, announced, timeout, peers, progress):
+    """Spin until every node of ``remote`` (on the other host) announced itself ready; a GraphStopped
+    ("peer_missing", naming the nodes and ``peers``) after ``timeout`` s, or ("node_died") if a local node
+    ends meanwhile; None once all are there."""
+    end = time.monotonic() + timeout
+    said = False
+    while not set(remote) <= announced:
+        intr.check()
+        dead = procs.dead()
+        if dead:
+            return GraphStopped(f"node {dead[0]} exited with {dead[1]} while waiting for the other host", "node_died",
+                                node=dead[0], exit_code=dead[1])
+        if time.monotonic() > end:
+            missing = sorted(set(remote) - announced)
+            return GraphStopped(f"the other host never appeared: no announcement from {', '.join(missing)} within "
+                                f"{timeout:g} s (peers {peers or '?'}); start its side there (scripts/run.sh "
+                                "--host-role nuc --peers <this host's address> with the same --domain, trajectory and "
+                                "seed), check that each host can reach the other's address", "peer_missing")
+        if progress and not said and time.monotonic() > end - timeout + 2.0:
+            print(f"  waiting for {', '.join(sorted(set(remote) - announced))} on the other host ({peers}) ...",
+                  flush=True)
+            said = True
+        ex.spin_once(timeout_sec=0.05)
+    return None
 
 
 def plant_figures(msgs, wall, duration) -> dict:

@@ -17,7 +17,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.errors import ParameterError
-from tiltrotor_ros.rosenv import use_dds_profile
+from tiltrotor_ros.rosenv import apply_discovery
 
 
 def params_files_from_argv(argv: Iterable[str]) -> list[str]:
@@ -128,10 +128,10 @@ def run_nodes(name: str, makes: list, argv=None) -> int:
     node spins in one executor (several: a composed process, graph/compose.py).
     Exit codes: 0 done or interrupted, 2 bad parameters or no ROS_DOMAIN_ID, run()'s own codes."""
     argv = list(sys.argv if argv is None else argv)
-    # The hard rule: discovery stays on this machine, on the run's own domain. A node is one process of
-    # a graph, so it must not pick a domain of its own: it needs the one its run reserved.
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    use_dds_profile()
+    # The hard rule: discovery stays on this machine (or, on a side of a graph that spans hosts, reaches the
+    # named peers only: rosenv.apply_discovery), on the run's own domain. A node is one process of a graph, so
+    # it must not pick a domain of its own: it needs the one its run reserved.
+    apply_discovery()
     if not os.environ.get("ROS_DOMAIN_ID"):
         print(f"{name}: ROS_DOMAIN_ID is not set; start nodes from a shell that sourced scripts/env.sh "
               "(it reserves a domain for the run), or set ROS_DOMAIN_ID yourself", file=sys.stderr, flush=True)

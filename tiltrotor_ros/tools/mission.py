@@ -37,7 +37,8 @@ import signal
 import sys
 from pathlib import Path
 
-from tiltrotor_ros.graph.mission import NUC_PROCESS, fly_mission, report
+from tiltrotor_ros.graph.hosts import ROLES, check_role, enter_role
+from tiltrotor_ros.graph.mission import NUC_PROCESS, fly_mission, report, serve_nuc_side
 
 
 def main(argv=None) -> int:
@@ -62,12 +63,34 @@ def main(argv=None) -> int:
                     "directory (docs/video.md)")
     ap.add_argument("--video-fps", type=float, default=30.0, help="--video: frames per second")
     ap.add_argument("--video-size", default="640x480", help="--video: WIDTHxHEIGHT of each of its two views")
+    ap.add_argument("--host-role", choices=ROLES, default="all",
+                    help="all: the whole graph on this machine (default); world: the plant, recorder and "
+                    "visualisation here, the NUC nodes on the host of --peers; nuc: the NUC nodes here "
+                    "(graph/hosts.py, docs/hosts.md)")
+    ap.add_argument("--peers", help="--host-role world|nuc: the other host's address(es), comma-separated")
+    ap.add_argument("--domain", type=int, help="--host-role world|nuc: the ROS domain ID, the same on both hosts")
+    ap.add_argument("--peer-timeout", type=float, default=60.0,
+                    help="--host-role world|nuc: how long to wait for the other host before giving up, s")
     args = ap.parse_args(argv)
     from tiltrotor_ros.errors import ParameterError
 
     if not 0 <= args.seed <= 2 ** 32 - 1:
         print(f"run: --seed {args.seed}: the seed must be an integer in 0 .. {2 ** 32 - 1}", file=sys.stderr)
         return 2
+    try:
+        peers = check_role(args.host_role, args.peers, args.domain)
+        if not args.peer_timeout > 0:
+            raise ParameterError(f"--peer-timeout {args.peer_timeout:g}: give a positive number of seconds")
+        if args.host_role == "nuc" and (args.video or args.out):
+            raise ParameterError("--host-role nuc records nothing (the bag, summary and video are made on the world "
+                                 "host): give --out and --video there")
+    except ParameterError as exc:
+        print(f"run: {exc}", file=sys.stderr)
+        return 2
+    if args.host_role != "all":
+        enter_role(args.host_role, peers, args.domain)
+    if args.host_role == "nuc":
+        return _nuc_side(args, peers)
     if args.video:
         from tiltrotor_ros.video import VideoError, after_flight, video_options
 
@@ -82,7 +105,8 @@ def main(argv=None) -> int:
         s = fly_mission(args.trajectory, args.controller, seed=args.seed, out=args.out, realtime=args.realtime,
                         singularity=args.singularity == "on", unwinding=args.unwinding == "on",
                         params_files=args.params_file, nuc_process=args.nuc_process, scenario=args.scenario,
-                        viz=args.viz == "on")
+                        viz=args.viz == "on", host_role=args.host_role, peers=peers,
+                        peer_timeout=args.peer_timeout)
     except (ParameterError, FileExistsError) as exc:
         print(f"run: {exc}", file=sys.stderr)
         return 2
@@ -93,6 +117,33 @@ def main(argv=None) -> int:
         print(after_flight(s["out"], args.video_fps, video_size))
     print(report(s))
     return s["exit_code"]
+
+
+def _nuc_side(args, peers) -> int:
+    """--host-role nuc: the NUC nodes until the world host's plant has gone. Exit 0 when the plant reached the
+    mission's end, 1 when it went away before (or never came: said), 130 / 143 interrupted, 2 bad input."""
+    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.graph.processes import GraphStopped, exit_code
+
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # before the nodes: nothing to stop yet
+    try:
+        r = serve_nuc_side(args.trajectory, args.controller, seed=args.seed, realtime=args.realtime,
+                           singularity=args.singularity == "on", unwinding=args.unwinding == "on",
+                           params_files=args.params_file, nuc_process=args.nuc_process, scenario=args.scenario,
+                           peers=peers, peer_timeout=args.peer_timeout)
+    except ParameterError as exc:
+        print(f"run: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("run: interrupted before the NUC nodes started", file=sys.stderr)
+        return 130
+    except GraphStopped as exc:
+        print(f"STOPPED: {exc} (after {exc.msgs.get('ticks', 0)} ticks); the NUC nodes are stopped", flush=True)
+        return exit_code(exc)
+    how = "the world host's mission ended" if r["completed"] else "the world host's plant went away early"
+    print(f"nuc: answered {r['ticks']} ticks up to t = {r['sim_time_s']:.2f} s in {r['wall_time_s']:.1f} s; {how}; "
+          "the bag and summary.json are on the world host")
+    return 0 if r["completed"] else 1
 
 
 if __name__ == "__main__":
