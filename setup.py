@@ -34,6 +34,7 @@ setup(
             "recorder = tiltrotor_ros.nodes.recorder:main",
             "trajectory = tiltrotor_ros.nodes.trajectory:main",
             "echo_commander = tiltrotor_ros.nodes.echo_commander:main",
+            "viz = tiltrotor_ros.nodes.viz:main",
             "vehicle_report = tiltrotor_ros.tools.vehicle_report:main",
             # the command-line tools (scripts/*.sh run the same main()s)
             "mission = tiltrotor_ros.tools.mission:main",

@@ -20,6 +20,33 @@ SHORT = {"name": "short", "description": "test: a 0.4 m hop with a 30 deg yaw",
                        {"t": 3.0, "position": [0.4, 0.0, 1.2], "rpy_deg": [0, 0, 30]},
                        {"t": 5.0, "position": [0.4, 0.0, 1.2]}]}
 
+HOP = {"name": "hop", "description": "test: a 0.3 m hop with a 20 deg roll",
+       "waypoints": [{"t": 0.0, "position": [0.0, 0.0, 1.0], "rpy_deg": [0, 0, 0]},
+                     {"t": 2.0, "position": [0.3, 0.0, 1.1], "rpy_deg": [20, 0, 0]},
+                     {"t": 3.0, "position": [0.3, 0.0, 1.1]}]}
+
+
+def fly(waypoint_file, out, *args, timeout=400):
+    """The main job on ``waypoint_file`` with ``args``, into ``out``: CompletedProcess."""
+    return subprocess.run([sys.executable, "-m", "tiltrotor_ros.tools.mission", "--trajectory", str(waypoint_file),
+                           "--out", str(out), *args], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="session")
+def hop_file(tmp_path_factory):
+    """HOP as a waypoint file, one for the session: runs that compare summaries fly the same file."""
+    wp = tmp_path_factory.mktemp("hop") / "hop.yaml"
+    wp.write_text(yaml.safe_dump(HOP))
+    return wp
+
+
+@pytest.fixture(scope="session")
+def hop_seed7(tmp_path_factory, hop_file):
+    """(run directory, CompletedProcess) of HOP with seed 7, the whole graph on this machine, the NUC nodes in
+    one process: the reference recording of test_determinism and test_two_hosts."""
+    out = tmp_path_factory.mktemp("hop_seed7") / "run"
+    return out, fly(hop_file, out, "--seed", "7", "--nuc-process", "one")
+
 
 @pytest.fixture(scope="session")
 def short_run(tmp_path_factory):
@@ -27,7 +54,4 @@ def short_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("short_run")
     wp = d / "short.yaml"
     wp.write_text(yaml.safe_dump(SHORT))
-    out = d / "run"
-    r = subprocess.run([sys.executable, "-m", "tiltrotor_ros.tools.mission", "--trajectory", str(wp),
-                        "--out", str(out)], capture_output=True, text=True, timeout=300)
-    return out, r
+    return d / "run", fly(wp, d / "run", timeout=300)

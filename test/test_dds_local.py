@@ -8,16 +8,15 @@ range); nothing touches the machine's own interfaces.
 """
 
 import os
-import shutil
 import subprocess
 import sys
 import textwrap
 
 import pytest
 
-pytestmark = pytest.mark.skipif(
-    os.geteuid() != 0 or shutil.which("ip") is None,
-    reason="needs root and iproute2 to create network namespaces")
+from netns import NEEDS_ROOT, veth_pair
+
+pytestmark = NEEDS_ROOT
 
 CAPTURE = textwrap.dedent("""
     import select, socket, struct, sys
@@ -62,30 +61,10 @@ TALKERS = textwrap.dedent("""
 """)
 
 
-def sh(*args):
-    subprocess.run(args, check=True, capture_output=True, timeout=30)
-
-
 @pytest.fixture
 def namespaces():
-    tag = f"{os.getpid() % 100000}"
-    a, b = f"trdds-a{tag}", f"trdds-b{tag}"
-    try:
-        sh("ip", "netns", "add", a)
-        sh("ip", "netns", "add", b)
-        sh("ip", "link", "add", "vA", "netns", a, "type", "veth", "peer", "name", "vB", "netns", b)
-        for ns, dev, addr in ((a, "vA", "192.0.2.1/24"), (b, "vB", "192.0.2.2/24")):
-            sh("ip", "-n", ns, "link", "set", "lo", "up")
-            sh("ip", "-n", ns, "addr", "add", addr, "dev", dev)
-            sh("ip", "-n", ns, "link", "set", dev, "up", "multicast", "on")
-        sh("ip", "-n", a, "route", "add", "default", "dev", "vA")   # A looks like a host on a network
-    except subprocess.CalledProcessError as e:
-        subprocess.run(["ip", "netns", "del", a], capture_output=True)
-        subprocess.run(["ip", "netns", "del", b], capture_output=True)
-        pytest.skip(f"cannot create network namespaces here: {e.stderr.decode().strip()}")
-    yield a, b
-    subprocess.run(["ip", "netns", "del", a], capture_output=True)
-    subprocess.run(["ip", "netns", "del", b], capture_output=True)
+    with veth_pair("trdds", default_route_a=True) as (a, b, _, _):
+        yield a, b
 
 
 def run_and_capture(namespaces, discovery_range):

@@ -57,7 +57,9 @@ def _mujoco():
         ours = "mujoco" not in sys.modules and keep["MUJOCO_GL"] is None
         if ours:
             os.environ["MUJOCO_GL"] = "egl"
-        backend = "egl" if ours else (keep["MUJOCO_GL"] or "").lower() or "glfw"
+        # without a choice of the user's, EGL, also when mujoco was imported before with its default
+        # (_gl_renderer then makes the EGL context itself)
+        backend = (keep["MUJOCO_GL"] or "egl").lower()
         try:
             import mujoco  # noqa: F401
         except Exception as exc:  # noqa: BLE001 - mujoco imports its GL backend's libraries at once
@@ -271,7 +273,23 @@ def _gl_renderer(model, height, width):
     mujoco = _mujoco()
     backend = _GL["backend"]
     try:
-        return mujoco.Renderer(model, height, width)
+        from mujoco.rendering.classic import gl_context
+
+        if backend != "egl" or getattr(gl_context.GLContext, "__module__", "") == "mujoco.egl":
+            return mujoco.Renderer(model, height, width)
+        # mujoco was imported before without MUJOCO_GL (e.g. by the plant's code in this process) and chose its
+        # default backend, which needs a display: the Renderer gets an EGL context instead, the class that
+        # MUJOCO_GL=egl would have chosen (mujoco.egl sets PYOPENGL_PLATFORM on import: restored)
+        platform = os.environ.get("PYOPENGL_PLATFORM")
+        from mujoco.egl import GLContext
+
+        if platform is None:
+            os.environ.pop("PYOPENGL_PLATFORM", None)
+        chosen, gl_context.GLContext = gl_context.GLContext, GLContext
+        try:
+            return mujoco.Renderer(model, height, width)
+        finally:
+            gl_context.GLContext = chosen
     except Exception as exc:  # noqa: BLE001 - every failure to get a context means the same to the user
         raise _gl_error(backend, exc) from None
 

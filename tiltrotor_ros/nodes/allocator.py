@@ -9,6 +9,9 @@ the command's stamp. A command seen again (same stamp) is answered with the same
 a non-finite wrench rate is rejected (zero rate, counted in the log). Every /pixhawk/actuator_state after
 the first is checked against the commands sent (allocation.fault_*): a rotor that stopped or a servo that
 stuck is taken out of the allocation, said in the log and in the status (rotor_excluded, tilt_excluded).
+In lockstep a tick's command waits for that tick's actuator state, so the health check always sees the
+measurement before the step that follows it, whichever of the two messages comes first (the plant's and
+the controller's are different writers; under load the controller's can arrive first).
 """
 
 from __future__ import annotations
@@ -41,14 +44,18 @@ class AllocatorNode(Node):
         self.create_subscription(ActuatorState, TOPICS["actuator_state"], self._on_state, RELIABLE)
         self.create_subscription(BodyJerk, TOPICS["jerk_command"], self._on_jerk, RELIABLE)
         self._ready = False
-        self._pending: list = []
+        self.lockstep = params["sim.lockstep"]
+        self._state_stamp = -1                   # the newest actuator state's stamp, ns
+        self._pending: list = []                 # jerk commands waiting for their tick's actuator state
         self._last_stamp = None
         self.answer = Answer(self.pub_cmd, self.pub_status)
         self.rejected = 0
 
     def _on_state(self, msg: ActuatorState):
         w, a = np.array(msg.rotor_speed), np.array(msg.tilt_angle)
+        self._state_stamp = max(self._state_stamp, stamp_to_ns(msg.header.stamp))
         if not (np.all(np.isfinite(w)) and np.all(np.isfinite(a))):
+            self._drain()                            # its tick's command goes on without it
             return
         t = stamp_to_ns(msg.header.stamp) * 1e-9
         if self._ready:
@@ -59,23 +66,31 @@ class AllocatorNode(Node):
             for i in tilts:
                 self.get_logger().error(f"tilt servo of arm {i + 1} excluded at t = {t:.3f} s: stuck at "
                                         f"{a[i]:.3f} rad; allocating with it fixed")
-            return
-        self.alloc.reset(np.clip(w, self.alloc.v.w_min, self.alloc.v.w_max), a)
-        self.alloc.observe(t, w, a)
-        self._ready = True
-        self.get_logger().info(f"allocator starts from the measured actuators at t = "
-                               f"{stamp_to_ns(msg.header.stamp) * 1e-9:.3f} s")
-        for m in self._pending:
-            self._on_jerk(m)
-        self._pending.clear()
+        else:
+            self.alloc.reset(np.clip(w, self.alloc.v.w_min, self.alloc.v.w_max), a)
+            self.alloc.observe(t, w, a)
+            self._ready = True
+            self.get_logger().info(f"allocator starts from the measured actuators at t = {t:.3f} s")
+        self._drain()
 
     def _on_jerk(self, msg: BodyJerk):
-        if not self._ready:
-            self._pending.append(msg)
-            return
         stamp = stamp_to_ns(msg.header.stamp)
         if self.answer.repeat(stamp) or (self._last_stamp is not None and stamp < self._last_stamp):
             return                                  # a tick sent again (answered again), or an older one
+        self._pending.append(msg)
+        self._drain()
+
+    def _drain(self):
+        """Step on the waiting commands, in order, each once its tick's actuator state has been taken (lockstep;
+        in real time as soon as the allocator has started)."""
+        while self._ready and self._pending and (not self.lockstep or
+                                                 stamp_to_ns(self._pending[0].header.stamp) <= self._state_stamp):
+            self._step(self._pending.pop(0))
+
+    def _step(self, msg: BodyJerk):
+        stamp = stamp_to_ns(msg.header.stamp)
+        if self._last_stamp is not None and stamp <= self._last_stamp:
+            return                                  # queued twice before its answer went out
         dt = self.dt_nominal if self._last_stamp is None else (stamp - self._last_stamp) * 1e-9
         rate = np.concatenate([vec(msg.force_rate), vec(msg.torque_rate)])
         if not np.all(np.isfinite(rate)):

@@ -1,0 +1,132 @@
+"""A graph that spans two hosts (graph/hosts.py), on two network namespaces this test makes (a veth pair with
+addresses of its own, test/netns.py): the world side in one, the NUC side in the other. Its recording equals the
+one-host run of the same seed (conftest hop_seed7), payload by payload (the plant status's wall-clock real-time
+factor aside); not one DDS packet appears on the machine's own interfaces meanwhile (captured; the capture
+proves itself on a LOCALHOST talker's loopback traffic); a side whose peer never comes ends with the reason,
+naming who is missing."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from netns import NEEDS_ROOT, veth_pair
+from recorded import WALL_FIELDS, recorded, status_fields
+
+pytestmark = NEEDS_ROOT
+
+#: counts UDP frames carrying RTPS on every interface of this (the root) namespace: loopback apart from the rest
+CAPTURE = textwrap.dedent("""
+    import select, socket, struct, sys
+    s = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(0x0003))
+    print("ready", flush=True)
+    lo = other = frames = 0
+    while True:
+        r, _, _ = select.select([s, sys.stdin], [], [], 60.0)
+        if sys.stdin in r or not r:
+            break
+        frame, addr = s.recvfrom(65535)
+        if addr[0] != "lo":
+            frames += 1
+        eth = struct.unpack("!H", frame[12:14])[0]
+        if eth == 0x0800 and frame[23] == 17:
+            payload = frame[14 + (frame[14] & 0x0F) * 4 + 8:]
+        elif eth == 0x86DD and frame[20] == 17:
+            payload = frame[14 + 40 + 8:]
+        else:
+            continue
+        if payload[:4] == b"RTPS":
+            if addr[0] == "lo":
+                lo += 1
+            else:
+                other += 1
+    print(lo, other, frames, flush=True)
+""")
+
+
+def _mission(*args, ns=None, timeout=300):
+    cmd = [sys.executable, "-m", "tiltrotor_ros.tools.mission", *args]
+    return subprocess.Popen((["ip", "netns", "exec", ns] if ns else []) + cmd, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def _finish(p, timeout=300):
+    out, err = p.communicate(timeout=timeout)
+    return p.returncode, out, err
+
+
+#: a second of ROS traffic on this machine (LOCALHOST): its discovery on loopback proves the capture sees RTPS
+TALKER = textwrap.dedent("""
+    import time, rclpy
+    from std_msgs.msg import String
+    rclpy.init()
+    node = rclpy.create_node("capture_check")
+    pub = node.create_publisher(String, "capture_check", 10)
+    end = time.monotonic() + 1.5
+    while time.monotonic() < end:
+        pub.publish(String(data="x"))
+        rclpy.spin_once(node, timeout_sec=0.05)
+    rclpy.try_shutdown()
+""")
+
+
+def test_two_hosts_record_what_one_host_records_and_nothing_leaves_the_machine(tmp_path, hop_file, hop_seed7):
+    one, r = hop_seed7
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    mission = ["--trajectory", str(hop_file), "--seed", "7"]
+    domain = os.environ["ROS_DOMAIN_ID"]
+    cap = subprocess.Popen([sys.executable, "-c", CAPTURE], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)
+    try:
+        assert cap.stdout.readline().strip() == "ready", cap.stderr.read()
+        subprocess.run([sys.executable, "-c", TALKER], check=True, capture_output=True, timeout=60)
+        with veth_pair("trhost") as (world_ns, nuc_ns, world_addr, nuc_addr):
+            nuc = _mission(*mission, "--host-role", "nuc", "--peers", world_addr, "--domain", domain, ns=nuc_ns)
+            world = _mission(*mission, "--host-role", "world", "--peers", nuc_addr, "--domain", domain,
+                             "--out", str(tmp_path / "two"), ns=world_ns)
+            wcode, wout, werr = _finish(world)
+            ncode, nout, nerr = _finish(nuc)
+        cap.stdin.close()
+        lo, other, frames = map(int, cap.stdout.readline().split())
+    finally:
+        cap.kill()
+        cap.wait(timeout=10)
+    assert wcode == 0, wout[-2000:] + werr[-3000:]
+    assert ncode == 0, nout[-2000:] + nerr[-3000:]
+    assert nout.strip().splitlines()[-1].startswith("nuc: answered 301 ticks up to t = 3.00 s")
+    # the capture saw the talker's discovery on loopback, and nothing of the two-host run anywhere else
+    assert lo > 0, "the capture saw no RTPS on loopback: it would miss DDS traffic"
+    assert other == 0, f"{other} RTPS packets on the machine's own interfaces ({frames} frames there in all)"
+    a, sa = recorded(one)
+    b, sb = recorded(tmp_path / "two")
+    assert sorted(a) == sorted(b) and len(a["/clock"]) == 301
+    for topic in sorted(a):
+        if topic == "/sim/plant_status":
+            assert [status_fields(d) for d in a[topic]] == [status_fields(d) for d in b[topic]]
+        else:
+            assert a[topic] == b[topic], topic
+    assert (sa["host_role"], sb["host_role"], sb["peers"]) == ("all", "world", [nuc_addr])
+    host = {"host_role", "peers", "out"}
+    assert {k: v for k, v in sa.items() if k not in WALL_FIELDS | host} == \
+        {k: v for k, v in sb.items() if k not in WALL_FIELDS | host}
+
+
+@pytest.mark.parametrize("role", ["world", "nuc"])
+def test_a_side_whose_peer_never_comes_says_who_is_missing(tmp_path, hop_file, role):
+    with veth_pair("trlone") as (here, _, _, there):
+        args = ["--trajectory", str(hop_file), "--host-role", role, "--peers", there, "--domain",
+                os.environ["ROS_DOMAIN_ID"], "--peer-timeout", "4"]
+        code, out, err = _finish(_mission(*args, *(["--out", str(tmp_path / "run")] if role == "world" else []),
+                                          ns=here), timeout=120)
+    last = out.strip().splitlines()[-1]
+    assert code == 1 and "Traceback" not in err, out[-2000:] + err[-3000:]
+    assert last.startswith("STOPPED: the other host never appeared" if role == "world" else
+                           "STOPPED: the world host never appeared"), last
+    assert there in last and "within 4 s" in last
+    if role == "world":
+        assert all(n in last for n in ("estimator", "controller", "allocator", "trajectory"))
+        s = json.loads((tmp_path / "run" / "summary.json").read_text())
+        assert s["completed"] is False and s["stopped"]["kind"] == "peer_missing" and s["bag_complete"]
