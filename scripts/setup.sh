@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Build everything from nothing into .venv (idempotent; a second run with nothing changed skips every
 # step). Steps: python -> venv -> deps (scripts/requirements.txt, all pinned) -> msgs (msg_defs/ built
-# with CMake into the venv) -> tf2_msgs (msg_defs/tf2_msgs, unless another ROS prefix has it) -> package
+# with CMake into the venv) -> tf2_msgs (msg_defs/tf2_msgs, unless another ROS prefix provides it) -> package
 # (tiltrotor_ros installed editable) -> check (imports).
 # A step re-runs when its inputs changed (fingerprints in .venv/.setup/); a failing step says which,
 # where its log is and how to retry.
@@ -117,18 +117,15 @@ run_step msgs "$(fingerprint msg_defs/msg msg_defs/CMakeLists.txt msg_defs/packa
   build_interfaces tiltrotor_msgs "$root/msg_defs"
 
 # --- tf2_msgs: /tf's standard type (tf2_msgs/msg/TFMessage), which the ROS wheels do not ship. Built from
-# msg_defs/tf2_msgs only where no other ROS prefix (AMENT_PREFIX_PATH, e.g. a sourced /opt/ros/jazzy) has
-# tf2_msgs: a real Jazzy install keeps its own.
-other_tf2_msgs() {  # prints the other prefix that has tf2_msgs, if any
-  local p
-  IFS=: read -ra prefixes <<< "${AMENT_PREFIX_PATH:-}"
-  for p in "${prefixes[@]}"; do
-    [ -n "$p" ] && [ "$p" != "$venv" ] && [ -f "$p/share/tf2_msgs/package.xml" ] && { echo "$p"; return 0; }
-  done
-  return 1
+# msg_defs/tf2_msgs unless the venv's Python already imports a tf2_msgs from another ROS prefix (e.g. a sourced
+# /opt/ros/jazzy, on AMENT_PREFIX_PATH and PYTHONPATH): a real Jazzy install keeps its own.
+other_tf2_msgs() {  # prints where the other tf2_msgs is, if the venv's Python imports one from outside the venv
+  "$py" -c 'import os, sys, tf2_msgs.msg as m
+where = os.path.dirname(m.__file__)
+sys.exit(1 if where.startswith(os.path.realpath(sys.argv[1])) else print(where))' "$venv" 2>/dev/null
 }
-if tf2_prefix=$(other_tf2_msgs); then
-  quiet_log "tf2_msgs: using the one of $tf2_prefix"
+if tf2_where=$(other_tf2_msgs) && [ -n "$tf2_where" ]; then
+  quiet_log "tf2_msgs: using the one at $tf2_where"
 else
   run_step tf2_msgs "$(fingerprint msg_defs/tf2_msgs msg_defs/cmake scripts/setup.sh "$state/deps")" \
     build_interfaces tf2_msgs "$root/msg_defs/tf2_msgs"
