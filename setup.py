@@ -50,6 +50,7 @@ setup(
             "bench_graph = tiltrotor_ros.tools.bench_graph:main",
             "hover = tiltrotor_ros.tools.hover:main",
             "step_response = tiltrotor_ros.tools.step_response:main",
+            "link = tiltrotor_ros.tools.link:main",
         ],
     },
 )

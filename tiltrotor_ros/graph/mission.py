@@ -225,14 +225,16 @@ def _prepare(trajectory: str, params_files, scenario):
 
 def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None = None, realtime=False,
                 singularity=True, unwinding=True, params_files=(), progress=True, nuc_process="one",
-                scenario: str | None = None, viz=True, host_role="all", peers=(), peer_timeout=60.0) -> dict:
+                scenario: str | None = None, viz=True, host_role="all", peers=(), peer_timeout=60.0,
+                link: dict | None = None) -> dict:
     """Fly one mission with the whole graph; the summary (also written to out/summary.json).
     ``scenario``: a name of params/scenarios/ or a scenario file (sim/scenario.py), validated first.
     ``nuc_process``: "one" runs the NUC nodes (estimator, controller, allocator, trajectory publisher) in
     one process (graph/compose.py), "per-node" each in its own; the plant and the recorder always have
     their own. ``viz``: with the visualisation node (/tf, /tf_static, /viz/vehicle, /viz/path).
     ``host_role`` "world": only the world side runs here, the NUC nodes on the host of ``peers``
-    (graph/hosts.py: the environment must be set by hosts.enter_role first)."""
+    (graph/hosts.py: the environment must be set by hosts.enter_role first); ``link``, the link profile
+    between the two (graph/link.py), goes into the summary."""
     if nuc_process not in NUC_PROCESS:
         raise ValueError(f"nuc_process {nuc_process!r}: one of {', '.join(NUC_PROCESS)}")
     if host_role not in ("all", "world"):
@@ -244,7 +246,7 @@ def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None 
     out = Path(out) if out else ROOT / "bags" / f"{stamp}_{path.stem}_{controller}"
     if (out / "bag").exists():
         raise FileExistsError(f"{out / 'bag'} exists; choose another --out (nothing was overwritten)")
-    hosts = {"role": host_role, "peers": list(peers), "peer_timeout": peer_timeout}
+    hosts = {"role": host_role, "peers": list(peers), "peer_timeout": peer_timeout, "link": link}
     # from here on a SIGINT / SIGTERM stops the graph in order (or, before it starts, right away), and no
     # later one can cut the bag or the summary short (Interruptions)
     with Interruptions("run") as intr:
@@ -301,7 +303,7 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
     meta = {"trajectory": path.stem, "trajectory_file": str(path), "controller": controller, "seed": seed,
             "realtime": realtime, "singularity_handling": singularity, "unwinding": unwinding,
             "nuc_process": nuc_process, "scenario_file": str(scenario) if scenario else None, "viz": viz,
-            "host_role": hosts["role"], "peers": hosts["peers"],
+            "host_role": hosts["role"], "peers": hosts["peers"], "link": hosts["link"],
             "bag": str(Path("bag") / "bag.mcap")}
     stop = None
     try:

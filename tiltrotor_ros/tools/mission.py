@@ -71,6 +71,8 @@ def main(argv=None) -> int:
     ap.add_argument("--domain", type=int, help="--host-role world|nuc: the ROS domain ID, the same on both hosts")
     ap.add_argument("--peer-timeout", type=float, default=60.0,
                     help="--host-role world|nuc: how long to wait for the other host before giving up, s")
+    ap.add_argument("--link", help="--host-role world|nuc: the link profile between the hosts (params/links/ or a "
+                    "file), said in summary.json; it is put on the link by tools/link.py (netem or relay)")
     args = ap.parse_args(argv)
     from tiltrotor_ros.errors import ParameterError
 
@@ -81,6 +83,13 @@ def main(argv=None) -> int:
         peers = check_role(args.host_role, args.peers, args.domain)
         if not args.peer_timeout > 0:
             raise ParameterError(f"--peer-timeout {args.peer_timeout:g}: give a positive number of seconds")
+        link = None
+        if args.link:
+            if args.host_role == "all":
+                raise ParameterError("--link names the link between two hosts: give it with --host-role world|nuc")
+            from tiltrotor_ros.graph.link import load_link
+
+            link = load_link(args.link).as_dict()
         if args.host_role == "nuc" and (args.video or args.out):
             raise ParameterError("--host-role nuc records nothing (the bag, summary and video are made on the world "
                                  "host): give --out and --video there")
@@ -106,7 +115,7 @@ def main(argv=None) -> int:
                         singularity=args.singularity == "on", unwinding=args.unwinding == "on",
                         params_files=args.params_file, nuc_process=args.nuc_process, scenario=args.scenario,
                         viz=args.viz == "on", host_role=args.host_role, peers=peers,
-                        peer_timeout=args.peer_timeout)
+                        peer_timeout=args.peer_timeout, link=link)
     except (ParameterError, FileExistsError) as exc:
         print(f"run: {exc}", file=sys.stderr)
         return 2
