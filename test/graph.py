@@ -12,7 +12,7 @@ from pathlib import Path
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
-from tiltrotor_ros.nodes.topics import RELIABLE
+from tiltrotor_ros.nodes.recorder import RECORD_QOS
 
 
 class Procs:
@@ -54,14 +54,17 @@ class Procs:
 
 
 class Listener:
-    """A node in a private context that records every message of some topics."""
+    """A node in a private context that records every message of some topics. Its subscriptions keep 1000
+    messages, as the recorder's do (nodes/recorder.py RECORD_QOS): a lockstep graph runs ahead of a listener
+    that a loaded machine starves, and with the graph's depth of 100 its queue overflowed (seen: 39 ticks of
+    /clock lost in a loaded suite)."""
 
     def __init__(self, topics: dict[str, type], name="test_listener"):
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node(name, context=self.ctx)
         self.msgs: dict[str, list] = {t: [] for t in topics}
-        self.subs = {topic: self.node.create_subscription(typ, topic, self.msgs[topic].append, RELIABLE)
+        self.subs = {topic: self.node.create_subscription(typ, topic, self.msgs[topic].append, RECORD_QOS)
                      for topic, typ in topics.items()}
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
