@@ -4,7 +4,7 @@
 #   scripts/link.sh netem apply --profile wifi --dev eth1     put one on an interface with tc netem (root)
 #   scripts/link.sh netem clear --dev eth1
 #   scripts/link.sh relay --profile wifi --between vA,vB      the same in user space, between two interfaces
-#   scripts/link.sh study [--profiles wired,wifi,bad-wifi] [--modes lockstep,realtime] [--out DIR]
+#   scripts/link.sh study [--profiles one-host,direct,wired,wifi,bad-wifi] [--modes lockstep,realtime] [--out DIR]
 #                                                             the mission on two hosts of this machine (network
 #                                                             namespaces, root) over each profile: report.md
 set -euo pipefail

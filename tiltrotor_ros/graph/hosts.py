@@ -114,8 +114,9 @@ def serve_nuc(duration: float, common: list, nodes: dict, peers: list[str], *, p
                 if not seen_plant and time.monotonic() - t0 > peer_timeout:
                     stop = GraphStopped(f"the world host never appeared: no plant within {peer_timeout:g} s (peers "
                                         f"{', '.join(peers)}); start its side there (scripts/run.sh --host-role "
-                                        "world --peers <this host's address> with the same --domain, trajectory "
-                                        "and seed), check that each host can reach the other's address",
+                                        "world --peers <this host's address> with the same --domain and mission "
+                                        "options: trajectory, seed, --viz), check that each host can reach the "
+                                        "other's address",
                                         "peer_missing")
                     break
                 if seen_plant and not plant_there:

@@ -256,15 +256,16 @@ def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None 
 
 def serve_nuc_side(trajectory: str, controller="lqri", *, seed=0, realtime=False, singularity=True, unwinding=True,
                    params_files=(), progress=True, nuc_process="one", scenario: str | None = None, peers=(),
-                   peer_timeout=60.0) -> dict:
+                   peer_timeout=60.0, viz=True) -> dict:
     """The NUC side of a mission whose world side runs on the host of ``peers`` (graph/hosts.py): the same
     validated arguments as fly_mission (so both sides fly the same mission), the NUC nodes only, until the
-    world's plant has gone."""
+    world's plant has gone. ``viz`` must be the world side's: with it the NUC nodes also wait for the
+    visualisation node's subscriptions before they announce themselves."""
     from tiltrotor_ros.graph.hosts import serve_nuc
 
     params, path, traj, scenario_path = _prepare(trajectory, params_files, scenario)
     common, nodes = graph_args(traj, path, Path("on-the-world-host"), controller, seed, realtime, singularity,
-                               unwinding, params_files, scenario_path)
+                               unwinding, params_files, scenario_path, viz)
     return serve_nuc(traj.duration, common, nodes, list(peers), peer_timeout=peer_timeout,
                      compose=nuc_process == "one", progress=progress)
 

@@ -190,8 +190,9 @@ def _await_remote(node, ex, intr, procs, remote, announced, timeout, peers, prog
             missing = sorted(set(remote) - announced)
             return GraphStopped(f"the other host never appeared: no announcement from {', '.join(missing)} within "
                                 f"{timeout:g} s (peers {peers or '?'}); start its side there (scripts/run.sh "
-                                "--host-role nuc --peers <this host's address> with the same --domain, trajectory and "
-                                "seed), check that each host can reach the other's address", "peer_missing")
+                                "--host-role nuc --peers <this host's address> with the same --domain and mission "
+                                "options: trajectory, seed, --viz), check that each host can reach the other's "
+                                "address", "peer_missing")
         if progress and not said and time.monotonic() > end - timeout + 2.0:
             print(f"  waiting for {', '.join(sorted(set(remote) - announced))} on the other host ({peers}) ...",
                   flush=True)

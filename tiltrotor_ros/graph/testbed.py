@@ -34,9 +34,9 @@ def _ip(*args):
 
 
 @contextmanager
-def linked_hosts(profile: str, prefix: str = "trlink", seed: int = 0):
+def linked_hosts(profile: str | None, prefix: str = "trlink", seed: int = 0):
     """A :class:`Testbed` with the relay running ``profile`` (a name of params/links/ or a file) between the two
-    hosts; everything is removed afterwards."""
+    hosts, or (None) the two joined by one veth pair, no relay; everything is removed afterwards."""
     if os.geteuid() != 0:
         raise RuntimeError("the two-host testbed makes network namespaces: run it as root")
     tag = os.getpid() % 100000
@@ -48,14 +48,20 @@ def linked_hosts(profile: str, prefix: str = "trlink", seed: int = 0):
             _ip("netns", "add", ns)
             made.append(ns)
             _ip("-n", ns, "link", "set", "lo", "up")
-        _ip("link", "add", "vW", "netns", w, "type", "veth", "peer", "name", "vRw", "netns", r)
-        _ip("link", "add", "vN", "netns", n, "type", "veth", "peer", "name", "vRn", "netns", r)
+        if profile is None:
+            _ip("link", "add", "vW", "netns", w, "type", "veth", "peer", "name", "vN", "netns", n)
+        else:
+            _ip("link", "add", "vW", "netns", w, "type", "veth", "peer", "name", "vRw", "netns", r)
+            _ip("link", "add", "vN", "netns", n, "type", "veth", "peer", "name", "vRn", "netns", r)
         subprocess.run(["ip", "netns", "exec", r, "sysctl", "-qw", "net.ipv6.conf.all.disable_ipv6=1"],
                        capture_output=True)
         _ip("-n", w, "addr", "add", f"{WORLD_ADDR}/24", "dev", "vW")
         _ip("-n", n, "addr", "add", f"{NUC_ADDR}/24", "dev", "vN")
         for ns, dev in ((w, "vW"), (n, "vN")):
             _ip("-n", ns, "link", "set", dev, "up")
+        if profile is None:
+            yield tb
+            return
         for dev in ("vRw", "vRn"):
             _ip("-n", r, "link", "set", dev, "up", "promisc", "on")
         relay = subprocess.Popen(["ip", "netns", "exec", r, sys.executable, "-m", "tiltrotor_ros.tools.link", "relay",

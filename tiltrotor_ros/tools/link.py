@@ -4,7 +4,7 @@
     python -m tiltrotor_ros.tools.link netem apply --profile wifi --dev eth1     (as root, on each host)
     python -m tiltrotor_ros.tools.link netem clear --dev eth1
     python -m tiltrotor_ros.tools.link relay --profile wifi --between vA,vB      (in a namespace in the middle)
-    python -m tiltrotor_ros.tools.link study [--out DIR] [--profiles wired,wifi,bad-wifi] [--modes lockstep,realtime]
+    python -m tiltrotor_ros.tools.link study [--out DIR] [--profiles one-host,direct,wired,wifi,bad-wifi]
                                              [--trajectory a_figure_eight]              (as root; scripts/link.sh)
 
 netem: the profile as Linux tc netem on the outgoing side of DEV (each host delays what it sends; run it on both).
@@ -46,7 +46,9 @@ def main(argv=None) -> int:
     re_.add_argument("--seed", type=int, default=0, help="seed of the delays and losses")
     st = sub.add_parser("study", help="fly the mission over each profile, lockstep and real time (as root)")
     st.add_argument("--out", type=Path, help="output directory (default bags/links_<date-time>/)")
-    st.add_argument("--profiles", default="wired,wifi,bad-wifi", help="link profiles, comma-separated")
+    st.add_argument("--profiles", default="one-host,direct,wired,wifi,bad-wifi",
+                    help="link profiles, comma-separated; one-host (no split) and direct (a veth pair, no relay) "
+                    "are the baselines")
     st.add_argument("--modes", default="lockstep,realtime", help="lockstep and/or realtime")
     st.add_argument("--trajectory", default="a_figure_eight", help="the mission's trajectory")
     args = ap.parse_args(argv)
@@ -107,13 +109,17 @@ def _relay(args) -> int:
     return 0
 
 
+#: the study's reference rows: the whole graph on one host, and the two hosts on a plain veth pair (no relay)
+BASELINES = ("one-host", "direct")
+
+
 def _study(args) -> int:
     from tiltrotor_ros.graph.mission import ROOT
-    from tiltrotor_ros.graph.testbed import linked_hosts
     from tiltrotor_ros.output import write_json
     from tiltrotor_ros.rosenv import ensure_local_ros_env
 
-    profiles = [load_link(p) for p in args.profiles.split(",") if p.strip()]
+    names = [p.strip() for p in args.profiles.split(",") if p.strip()]
+    profiles = [(n, None if n in BASELINES else load_link(n)) for n in names]
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     if not profiles or not modes or set(modes) - {"lockstep", "realtime"}:
         raise ParameterError(f"--profiles {args.profiles} --modes {args.modes}: give profiles and lockstep|realtime")
@@ -122,33 +128,59 @@ def _study(args) -> int:
     ensure_local_ros_env()                                     # a domain of this machine's pool for the runs
     out = args.out or ROOT / "bags" / f"links_{datetime.datetime.now():%Y%m%d-%H%M%S}"
     out.mkdir(parents=True, exist_ok=True)
+    # SIGTERM as Ctrl-C: the testbed's namespaces are removed on the way out
+    signal.signal(signal.SIGTERM, _as_interrupt)
     rows = []
-    for prof in profiles:
-        for mode in modes:
-            run = out / "runs" / f"{prof.name}_{mode}"
-            common = ["--trajectory", args.trajectory, "--seed", "0", "--domain", os.environ["ROS_DOMAIN_ID"],
-                      "--link", prof.name, *(["--realtime"] if mode == "realtime" else [])]
-            print(f"link study: {args.trajectory} over {prof.name}, {mode} ...", flush=True)
-            with linked_hosts(prof.name) as tb:
-                mission = [sys.executable, "-m", "tiltrotor_ros.tools.mission"]
-                with open(out / f"{prof.name}_{mode}_nuc.log", "w") as log:
-                    nuc = subprocess.Popen(["ip", "netns", "exec", tb.nuc, *mission, *common, "--host-role", "nuc",
-                                            "--peers", tb.world_addr], stdout=log, stderr=subprocess.STDOUT)
-                    world = subprocess.run(["ip", "netns", "exec", tb.world, *mission, *common, "--host-role", "world",
-                                            "--peers", tb.nuc_addr, "--out", str(run)], capture_output=True, text=True)
-                    nuc.wait(timeout=120)
-            (out / f"{prof.name}_{mode}_world.log").write_text(world.stdout + world.stderr)
-            rows.append(_row(prof, mode, run, world.returncode, nuc.returncode, tb.relay))
-            print(f"  {world.stdout.strip().splitlines()[-1] if world.stdout.strip() else world.stderr[-300:]}",
-                  flush=True)
+    try:
+        for name, prof in profiles:
+            for mode in modes:
+                print(f"link study: {args.trajectory} over {name}, {mode} ...", flush=True)
+                rows.append(_study_run(args, out, name, prof, mode))
+    except KeyboardInterrupt:
+        print(f"link study: interrupted; {len(rows)} runs done, the testbed removed; report of those in {out}",
+              file=sys.stderr)
     write_json(out / "summary.json", {"trajectory": args.trajectory, "runs": rows})
     (out / "report.md").write_text(_report(args.trajectory, rows))
     _plot(out / "links.png", rows)
     print(f"link study: report in {out / 'report.md'}")
-    return 0
+    return 0 if len(rows) == len(profiles) * len(modes) else 130
 
 
-def _row(prof, mode, run, world_code, nuc_code, relay) -> dict:
+def _as_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _study_run(args, out, name, prof, mode) -> dict:
+    """One row of the study: the mission over ``prof`` (None: a baseline) in ``mode``."""
+    from tiltrotor_ros.graph.testbed import linked_hosts
+
+    run = out / "runs" / f"{name}_{mode}"
+    mission = [sys.executable, "-m", "tiltrotor_ros.tools.mission", "--trajectory", args.trajectory, "--seed", "0",
+               # two cores: the visualisation's CPU would be measured, not the link
+               "--viz", "off", *(["--realtime"] if mode == "realtime" else [])]
+    if name == "one-host":
+        world = subprocess.run([*mission, "--out", str(run)], capture_output=True, text=True)
+        nuc_code, relay = None, {}
+    else:
+        common = ["--domain", os.environ["ROS_DOMAIN_ID"], *(["--link", prof.name] if prof else [])]
+        with linked_hosts(prof.name if prof else None) as tb, open(out / f"{name}_{mode}_nuc.log", "w") as log:
+            nuc = subprocess.Popen(["ip", "netns", "exec", tb.nuc, *mission, *common, "--host-role", "nuc", "--peers",
+                                    tb.world_addr], stdout=log, stderr=subprocess.STDOUT)
+            try:
+                world = subprocess.run(["ip", "netns", "exec", tb.world, *mission, *common, "--host-role", "world",
+                                        "--peers", tb.nuc_addr, "--out", str(run)], capture_output=True, text=True)
+                nuc_code = nuc.wait(timeout=120)
+            finally:
+                if nuc.poll() is None:
+                    nuc.terminate()
+                    nuc.wait(timeout=30)
+        relay = tb.relay
+    (out / f"{name}_{mode}_world.log").write_text(world.stdout + world.stderr)
+    print(f"  {world.stdout.strip().splitlines()[-1] if world.stdout.strip() else world.stderr[-300:]}", flush=True)
+    return _row(name, prof, mode, run, world.returncode, nuc_code, relay)
+
+
+def _row(name, prof, mode, run, world_code, nuc_code, relay) -> dict:
     import numpy as np
 
     try:
@@ -156,7 +188,8 @@ def _row(prof, mode, run, world_code, nuc_code, relay) -> dict:
     except (OSError, ValueError):
         s = {}
     rmse = s.get("position_rmse_m")
-    return {"profile": prof.name, "mode": mode, "link": prof.as_dict(), "world_exit": world_code, "nuc_exit": nuc_code,
+    return {"profile": name, "mode": mode, "link": prof.as_dict() if prof else None, "world_exit": world_code,
+            "nuc_exit": nuc_code,
             "completed": s.get("completed"), "verdict": s.get("verdict"),
             "position_rmse_m": float(np.linalg.norm(list(rmse.values()))) if rmse else None,
             "position_max_error_m": s.get("position_max_error_m"), "commands_late": s.get("commands_late"),
@@ -171,8 +204,9 @@ def _report(trajectory, rows) -> str:
 
     lines = [f"# {trajectory} on two hosts over each link profile", "",
              "World side and NUC side in two network namespaces of this machine, joined through the user-space "
-             "relay (graph/link.py) with the profile; seed 0. Late and missing commands are the plant's "
-             "(real time only: a command that came after its tick, a tick without a new command).", "",
+             "relay (graph/link.py) with the profile; one-host: the whole graph on one host; direct: the two "
+             "namespaces on a veth pair, no relay. Seed 0, visualisation off. Late and missing commands are the "
+             "plant's (real time only: a command that came after its tick, a tick without a new command).", "",
              "| link | mode | verdict | position RMSE | max error | late | missing | failsafe | RTF | tick lag p99 "
              "| relay dropped |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:

@@ -139,7 +139,7 @@ def _nuc_side(args, peers) -> int:
         r = serve_nuc_side(args.trajectory, args.controller, seed=args.seed, realtime=args.realtime,
                            singularity=args.singularity == "on", unwinding=args.unwinding == "on",
                            params_files=args.params_file, nuc_process=args.nuc_process, scenario=args.scenario,
-                           peers=peers, peer_timeout=args.peer_timeout)
+                           peers=peers, peer_timeout=args.peer_timeout, viz=args.viz == "on")
     except ParameterError as exc:
         print(f"run: {exc}", file=sys.stderr)
         return 2
