@@ -127,6 +127,10 @@ def _study(args) -> int:
         raise ParameterError("study makes network namespaces: run it as root")
     ensure_local_ros_env()                                     # a domain of this machine's pool for the runs
     out = args.out or ROOT / "bags" / f"links_{datetime.datetime.now():%Y%m%d-%H%M%S}"
+    taken = [f"{n}_{m}" for n, _ in profiles for m in modes if (out / "runs" / f"{n}_{m}").exists()]
+    if taken:
+        raise ParameterError(f"--out {out}: runs {', '.join(taken)} are there from an earlier study; choose another "
+                             "--out (nothing was overwritten)")
     out.mkdir(parents=True, exist_ok=True)
     # SIGTERM as Ctrl-C: the testbed's namespaces are removed on the way out
     signal.signal(signal.SIGTERM, _as_interrupt)
