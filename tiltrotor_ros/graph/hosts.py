@@ -70,8 +70,9 @@ def enter_role(role: str, peers: list[str], domain: int) -> None:
 def serve_nuc(duration: float, common: list, nodes: dict, peers: list[str], *, peer_timeout=60.0,
               stall_timeout=60.0, compose=True, progress=True) -> dict:
     """Run the NUC side: its nodes (one process, or each its own) with ``common`` and their ``nodes`` arguments,
-    until the world host's plant has gone. Returns {"ticks", "sim_time_s", "completed", "stopped"}; raises
-    GraphStopped ("peer_missing") if no plant appears within ``peer_timeout`` s of the start."""
+    until the world host's plant has gone. Returns {"ticks", "sim_time_s", "completed", "wall_time_s"} (ticks:
+    the /clock messages heard); raises GraphStopped: "peer_missing" if no plant appears within ``peer_timeout``
+    s of the start, "stalled" without a tick for ``stall_timeout`` s, "node_died", "interrupted"."""
     from tiltrotor_ros.graph.compose import NUC_NODES
     from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptions, Processes, listener
     from tiltrotor_ros.rosenv import ensure_local_ros_env
