@@ -180,3 +180,42 @@ def test_a_killed_recorder_is_reported_with_the_repair(tmp_path):
     assert all(b - a == 10_000_000 for a, b in zip(t, t[1:])), t[:5]
     last = t[-1] * 1e-9 if t else 0.0
     assert last >= s["sim_time_s"] - 2 * 0.5 - 0.5, (last, s["sim_time_s"])
+
+
+#: a node whose timer callback is half-way through when the signal comes: it publishes after its sleep
+SLOW_NODE = """
+import sys, time
+from rclpy.node import Node
+from std_msgs.msg import String
+from tiltrotor_ros.nodes.base import run_nodes
+
+class Slow(Node):
+    def __init__(self, argv):
+        super().__init__("slow")
+        self.pub = self.create_publisher(String, "slow", 10)
+        self.create_timer(0.05, self.tick)
+
+    def tick(self):
+        print("in callback", flush=True)
+        time.sleep(1.0)
+        self.pub.publish(String(data="x"))
+        print("published", flush=True)
+
+sys.exit(run_nodes("slow", [Slow]))
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_under_a_running_callback_lets_it_finish(sig):
+    """A node process stops between callbacks: the context stays valid until the callback under way has
+    published (rclpy's own handlers shut it down at once, and that publish failed, logged FATAL)."""
+    p = subprocess.Popen([sys.executable, "-c", SLOW_NODE], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        assert p.stdout.readline().strip() == "in callback", p.stderr.read()
+        p.send_signal(sig)
+        out, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == 0 and out.splitlines()[:1] == ["published"], out + err
+    assert "FATAL" not in err and "context is invalid" not in err and "Traceback" not in err, err

@@ -10,6 +10,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 
 import pytest
 
@@ -122,7 +123,7 @@ def test_a_side_whose_peer_never_comes_says_who_is_missing(tmp_path, hop_file, r
         code, out, err = _finish(_mission(*args, *(["--out", str(tmp_path / "run")] if role == "world" else []),
                                           ns=here), timeout=120)
     last = out.strip().splitlines()[-1]
-    assert code == 1 and "Traceback" not in err, out[-2000:] + err[-3000:]
+    assert code == 1 and "Traceback" not in err and "FATAL" not in err, out[-2000:] + err[-3000:]
     assert last.startswith("STOPPED: the other host never appeared" if role == "world" else
                            "STOPPED: the world host never appeared"), last
     assert there in last and "within 4 s" in last
@@ -130,3 +131,66 @@ def test_a_side_whose_peer_never_comes_says_who_is_missing(tmp_path, hop_file, r
         assert all(n in last for n in ("estimator", "controller", "allocator", "trajectory"))
         s = json.loads((tmp_path / "run" / "summary.json").read_text())
         assert s["completed"] is False and s["stopped"]["kind"] == "peer_missing" and s["bag_complete"]
+
+
+def _toward(ns, peer, expect, timeout=10.0):
+    """network_toward(peer) in ``ns`` once ``expect``(interface, what) holds (a link's carrier follows its
+    state with a delay: right after veth_pair, vB was still without carrier), else the last answer."""
+    end = time.monotonic() + timeout
+    while True:
+        r = subprocess.run(["ip", "netns", "exec", ns, sys.executable, "-c", "import sys; from tiltrotor_ros.graph."
+                            "hosts import network_toward; print(*network_toward(sys.argv[1]), sep='|')", peer],
+                           capture_output=True, text=True, timeout=60, check=True)
+        name, what = r.stdout.strip().split("|")
+        if expect(name, what) or time.monotonic() > end:
+            return name, what
+        time.sleep(0.2)
+
+
+def test_the_network_toward_a_peer_is_judged_by_the_route_and_the_interface():
+    """network_toward, on links this test sets: up, down at the other end only (this end up without carrier),
+    down at this end (no route), and a peer that is not on any network here."""
+    with veth_pair("trnet") as (a, b, addr_a, addr_b):
+        assert _toward(b, addr_a, lambda n, w: n == "vB") == ("vB", f"{addr_a} through vB ({addr_b})")
+        subprocess.run(["ip", "-n", a, "link", "set", "vA", "down"], check=True)
+        name, what = _toward(b, addr_a, lambda n, w: n == "None")
+        assert name == "None" and what == f"the interface toward {addr_a}, vB ({addr_b}), is up but not running " \
+                                          "(no carrier)", what
+        subprocess.run(["ip", "-n", b, "link", "set", "vB", "down"], check=True)
+        name, what = _toward(b, addr_a, lambda n, w: w.startswith("no route"))
+        assert name == "None" and what.startswith(f"no route toward {addr_a}"), what
+        name, what = _toward(a, "198.51.100.7", lambda n, w: True)
+        assert name == "None" and what.startswith("no route toward 198.51.100.7"), what
+
+
+def test_a_side_started_before_its_link_waits_for_it(tmp_path, hop_file):
+    """The NUC side started while its link is down waits for it before any node exists (hosts.await_network):
+    a participant made then would announce no reachable address and never be found, even once the link is up
+    (the CI failure of 2026-12-16: the NUC supervisor's own listener never saw the plant)."""
+    mission = ["--trajectory", str(hop_file), "--seed", "7"]
+    domain = os.environ["ROS_DOMAIN_ID"]
+    with veth_pair("trlate") as (world_ns, nuc_ns, world_addr, nuc_addr):
+        subprocess.run(["ip", "-n", nuc_ns, "link", "set", "vB", "down"], check=True)
+        nuc = _mission(*mission, "--host-role", "nuc", "--peers", world_addr, "--domain", domain, ns=nuc_ns)
+        line = nuc.stdout.readline()
+        assert line.startswith(f"  waiting for the network: no route toward {world_addr}"), line
+        subprocess.run(["ip", "-n", nuc_ns, "link", "set", "vB", "up"], check=True)
+        world = _mission(*mission, "--host-role", "world", "--peers", nuc_addr, "--domain", domain,
+                         "--out", str(tmp_path / "run"), ns=world_ns)
+        wcode, wout, werr = _finish(world)
+        ncode, nout, nerr = _finish(nuc)
+    assert wcode == 0, wout[-2000:] + werr[-3000:]
+    assert ncode == 0 and nout.strip().splitlines()[-1].startswith("nuc: answered 301 ticks"), nout + nerr[-3000:]
+    assert "FATAL" not in nerr + werr and "Traceback" not in nerr + werr
+
+
+def test_a_side_without_a_network_says_so_and_starts_nothing(tmp_path, hop_file):
+    with veth_pair("trnonet") as (_, nuc_ns, world_addr, _):
+        subprocess.run(["ip", "-n", nuc_ns, "link", "set", "vB", "down"], check=True)
+        code, out, err = _finish(_mission("--trajectory", str(hop_file), "--host-role", "nuc", "--peers", world_addr,
+                                          "--domain", os.environ["ROS_DOMAIN_ID"], "--peer-timeout", "3",
+                                          ns=nuc_ns), timeout=60)
+    last = out.strip().splitlines()[-1]
+    assert code == 1 and last.startswith("STOPPED: no network toward the other host within 3 s: no route toward "
+                                         f"{world_addr}") and last.endswith("nothing was started"), out + err
+    assert "[INFO]" not in out + err and "Traceback" not in err, out + err

@@ -16,10 +16,13 @@ has gone and says how many ticks it answered.
 
 from __future__ import annotations
 
+import fcntl
 import ipaddress
 import os
 import re
 import signal
+import socket
+import struct
 import time
 
 from tiltrotor_ros.errors import ParameterError
@@ -47,12 +50,84 @@ def check_role(role: str, peers: str | None, domain: int | None) -> list[str]:
     out = []
     for p in (x.strip() for x in peers.split(",")):
         try:
-            ipaddress.ip_address(p)
+            addr = ipaddress.ip_address(p)
         except ValueError:
             if not _HOSTNAME.match(p):
                 raise ParameterError(f"--peers: {p!r} is neither an IP address nor a host name") from None
+        else:
+            if addr.version != 4:
+                raise ParameterError(f"--peers: {p} is an IPv6 address; the two hosts talk UDP over IPv4 "
+                                     "(params/fastdds_hosts.xml): give the peer's IPv4 address")
         out.append(p)
     return out
+
+
+_SIOCGIFFLAGS, _SIOCGIFADDR = 0x8913, 0x8915
+_IFF_UP, _IFF_RUNNING = 0x1, 0x40
+
+
+def _interfaces() -> dict[str, tuple[str | None, int]]:
+    """{interface name: (its IPv4 address or None, its flags)} of this host (network namespace)."""
+    out = {}
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for _, name in socket.if_nameindex():
+            req = struct.pack("256s", name.encode()[:15])
+            flags = struct.unpack("H", fcntl.ioctl(s.fileno(), _SIOCGIFFLAGS, req)[16:18])[0]
+            try:
+                addr = socket.inet_ntoa(fcntl.ioctl(s.fileno(), _SIOCGIFADDR, req)[20:24])
+            except OSError:                                    # no IPv4 address on it
+                addr = None
+            out[name] = (addr, flags)
+    return out
+
+
+def network_toward(peer: str) -> tuple[str | None, str]:
+    """(the interface this host reaches ``peer`` through, None when it cannot now, and what was found). No packet
+    is sent: the kernel's route lookup (a UDP socket's connect) gives the local address, whose interface must be
+    up and running (carrier). Fast DDS lists only running interfaces when a participant is created and never
+    looks again: a node started while its link was down announces no address the other host can reach, and
+    stays unreachable after the link came up (measured here: the NUC side started 4 s before its link, then
+    nothing was discovered either way in 40 s)."""
+    try:
+        addr = socket.getaddrinfo(peer, 7400, socket.AF_INET, socket.SOCK_DGRAM)[0][4][0]
+    except socket.gaierror as exc:
+        return None, f"{peer} does not resolve to an IPv4 address ({exc.strerror})"
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect((addr, 7400))
+        except OSError as exc:
+            return None, f"no route toward {peer} ({exc.strerror}: is the interface toward it up?)"
+        local = s.getsockname()[0]
+    for name, (a, flags) in _interfaces().items():
+        if a == local:
+            if not flags & _IFF_UP:
+                return None, f"the interface toward {peer}, {name} ({local}), is down"
+            if not flags & _IFF_RUNNING:
+                return None, f"the interface toward {peer}, {name} ({local}), is up but not running (no carrier)"
+            return name, f"{peer} through {name} ({local})"
+    return None, f"no interface holds {local}, the address toward {peer}"
+
+
+def await_network(peers: list[str], timeout: float, progress=True) -> list[str]:
+    """Wait until every peer is reachable through a running interface (:func:`network_toward`), before anything
+    on this side creates a DDS participant. Returns the interfaces; raises GraphStopped ("peer_missing", saying what is
+    wrong) after ``timeout`` s."""
+    from tiltrotor_ros.graph.processes import GraphStopped
+
+    t0 = time.monotonic()
+    next_report = t0 + 2.0
+    while True:
+        found = [network_toward(p) for p in peers]
+        if all(name for name, _ in found):
+            return [name for name, _ in found]
+        why = "; ".join(what for name, what in found if not name)
+        if time.monotonic() - t0 > timeout:
+            raise GraphStopped(f"no network toward the other host within {timeout:g} s: {why}; bring the link up "
+                               "(or give the address this host reaches it by) and start again", "peer_missing")
+        if progress and time.monotonic() >= next_report:
+            print(f"  waiting for the network: {why} ...", flush=True)
+            next_report += 2.0
+        time.sleep(0.1)
 
 
 def enter_role(role: str, peers: list[str], domain: int) -> None:

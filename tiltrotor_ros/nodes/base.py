@@ -138,9 +138,17 @@ def run_nodes(name: str, makes: list, argv=None) -> int:
         return 2
     # a supervisor about to kill a node that does not stop asks it for its Python stacks first
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    # a node that handles SIGINT / SIGTERM itself (the plant: it ends its loop and delivers its last
-    # messages) gets no rclpy handlers, which would shut the context down at once
-    own = len(makes) == 1 and getattr(makes[0], "handles_signals", False)
+    # Nodes spun here get no rclpy signal handlers: those shut the context down at once, under callbacks still
+    # running (a timer's publish then failed with "publisher's context is invalid", logged FATAL with a
+    # traceback); a signal ends the spin loop below, between callbacks. A node with its own run() that handles
+    # SIGINT / SIGTERM itself (the plant, viz: they end their loop and deliver their last messages) installs
+    # its own handlers; one that does not keeps rclpy's.
+    single = len(makes) == 1 and hasattr(makes[0], "run")
+    stopped: list[int] = []
+    if not single:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda signum, _frame: stopped.append(signum))
+    own = not single or getattr(makes[0], "handles_signals", False)
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO if own else SignalHandlerOptions.ALL)
     nodes = []
     executor = None
@@ -148,15 +156,14 @@ def run_nodes(name: str, makes: list, argv=None) -> int:
     try:
         for make in makes:
             nodes.append(make(argv))
-        if len(nodes) == 1 and hasattr(nodes[0], "run"):
+        if single:
             code = nodes[0].run()
         else:
             executor = make_executor()
             for node in nodes:
                 executor.add_node(node)
-            # not executor.spin(): the EventsExecutor's spin() does not return when a signal shuts the
-            # context down (rclpy 7.1.6); spin_once does, within its timeout
-            while rclpy.ok():
+            # spin_once, not spin(): a signal is seen within the timeout
+            while rclpy.ok() and not stopped:
                 executor.spin_once(timeout_sec=0.1)
     except ParameterError as exc:
         print(f"{name}: {exc}", file=sys.stderr, flush=True)

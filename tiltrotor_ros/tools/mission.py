@@ -37,7 +37,7 @@ import signal
 import sys
 from pathlib import Path
 
-from tiltrotor_ros.graph.hosts import ROLES, check_role, enter_role
+from tiltrotor_ros.graph.hosts import ROLES, await_network, check_role, enter_role
 from tiltrotor_ros.graph.mission import NUC_PROCESS, fly_mission, report, serve_nuc_side
 
 
@@ -70,7 +70,8 @@ def main(argv=None) -> int:
     ap.add_argument("--peers", help="--host-role world|nuc: the other host's address(es), comma-separated")
     ap.add_argument("--domain", type=int, help="--host-role world|nuc: the ROS domain ID, the same on both hosts")
     ap.add_argument("--peer-timeout", type=float, default=60.0,
-                    help="--host-role world|nuc: how long to wait for the other host before giving up, s")
+                    help="--host-role world|nuc: how long to wait for the network toward the other host, then "
+                    "for the other host itself, before giving up, s")
     ap.add_argument("--link", help="--host-role world|nuc: the link profile between the hosts (params/links/ or a "
                     "file), said in summary.json; it is put on the link by tools/link.py (netem or relay)")
     args = ap.parse_args(argv)
@@ -98,6 +99,9 @@ def main(argv=None) -> int:
         return 2
     if args.host_role != "all":
         enter_role(args.host_role, peers, args.domain)
+        code = _await_network(peers, args.peer_timeout)
+        if code is not None:
+            return code
     if args.host_role == "nuc":
         return _nuc_side(args, peers)
     if args.video:
@@ -126,6 +130,23 @@ def main(argv=None) -> int:
         print(after_flight(s["out"], args.video_fps, video_size))
     print(report(s))
     return s["exit_code"]
+
+
+def _await_network(peers, timeout) -> int | None:
+    """Wait for a running interface toward every peer before any participant exists (hosts.await_network): None
+    when there is one, else the exit code (1 no network within ``timeout`` s, 130 / 143 interrupted), said."""
+    from tiltrotor_ros.graph.processes import GraphStopped
+
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    try:
+        await_network(peers, timeout)
+    except GraphStopped as exc:
+        print(f"STOPPED: {exc}; nothing was started", flush=True)
+        return 1
+    except KeyboardInterrupt:
+        print("run: interrupted while waiting for the network; nothing was started", file=sys.stderr)
+        return 130
+    return None
 
 
 def _nuc_side(args, peers) -> int:
