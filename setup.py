@@ -51,6 +51,7 @@ setup(
             "hover = tiltrotor_ros.tools.hover:main",
             "step_response = tiltrotor_ros.tools.step_response:main",
             "link = tiltrotor_ros.tools.link:main",
+            "campaign = tiltrotor_ros.tools.campaign:main",
         ],
     },
 )

@@ -147,7 +147,7 @@ run_step package "$(fingerprint setup.py setup.cfg package.xml resource scripts/
 # --- check: the environment imports (cheap; always runs)
 check_imports() {
   # shellcheck disable=SC1091
-  ( source "$root/scripts/env.sh" && python -c "import rclpy, mujoco, mcap, mcap_ros2, scipy, casadi, imageio, tiltrotor_msgs.msg, tf2_msgs.msg, visualization_msgs.msg, tiltrotor_ros.core.vehicle; from ament_index_python.packages import get_package_share_directory as g; g('tiltrotor_ros'); g('tiltrotor_msgs')" )
+  ( source "$root/scripts/env.sh" && python -c "import rclpy, mujoco, mcap, mcap_ros2, scipy, casadi, imageio, ray, tiltrotor_msgs.msg, tf2_msgs.msg, visualization_msgs.msg, tiltrotor_ros.core.vehicle; from ament_index_python.packages import get_package_share_directory as g; g('tiltrotor_ros'); g('tiltrotor_msgs')" )
 }
 if ! out=$(check_imports 2>&1); then
   echo "$out" >&2

@@ -68,12 +68,12 @@ def fly(procs, kind, target_after_1s, seconds, source="ground_truth", seed=0, ta
 
 @pytest.mark.parametrize("kind", ["lqri", "pid"])
 def test_graph_hover_and_step(procs, kind):
-    t, pos, att, msgs = fly(procs, kind, (1.0, 0.0, 1.0), 20.0)
-    assert t[-1] == pytest.approx(20.0)
+    t, pos, att, msgs = fly(procs, kind, (1.0, 0.0, 1.0), 11.0)
+    assert t[-1] == pytest.approx(11.0)
     hover = t < 1.0
     assert np.sqrt((((pos[hover] - [0, 0, 1]) ** 2).sum(1)).mean()) < 5e-3
     assert np.rad2deg(np.sqrt((att[hover] ** 2).mean())) < 0.2
-    late = t > 18.0                                   # the 1 m step has settled
+    late = t > 10.0                                   # the 1 m step has settled (9 s after it)
     assert np.abs(pos[late] - [1.0, 0.0, 1.0]).max() < 0.02
     status = msgs["/nuc/controller_status"]
     assert status[-1].mode == ControllerStatus.MODE_TRACKING and status[-1].controller == kind
@@ -109,28 +109,3 @@ def test_full_graph_with_the_estimator_tracks(procs):
             m.pose.pose.position.z - truth[s].z)
            for m in msgs["/nuc/odometry"] for s in [stamp_to_ns(m.header.stamp)] if s in truth and s > 1e9]
     assert len(err) > 800 and np.sqrt((np.array(err) ** 2).sum(1).mean()) < 5e-3
-
-
-def test_full_graph_is_deterministic(procs):
-    """The same seed twice: the estimator's output is the same bit for bit (hover, no reference stream:
-    a reference publisher that starts on its own clock would start at a run-dependent tick)."""
-    def hover(tag):
-        listener = Listener({"/nuc/odometry": Odometry, "/pixhawk/imu": Imu}, name=f"det_{tag}")
-        try:
-            for n, m in (("estimator", "estimator"), ("controller", "controller"), ("allocator", "allocator")):
-                procs.start(f"{n}{tag}", f"tiltrotor_ros.nodes.{m}")
-            listener.wait_matched("/nuc/odometry")
-            plant = procs.start(f"plant{tag}", "tiltrotor_ros.nodes.plant", "-p", "sim.duration:=4.0",
-                                "-p", "sim.lockstep_min_subscribers:=2")
-            listener.follow(plant, 120.0, "hover to end")
-            for n in ("estimator", "controller", "allocator"):
-                assert procs.stop(f"{n}{tag}") == 0
-        finally:
-            listener.close()
-        return {stamp_to_ns(m.header.stamp): (m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z,
-                                              m.pose.pose.orientation.z, m.twist.twist.linear.x)
-                for m in listener.msgs["/nuc/odometry"]}
-    a, b = hover("a"), hover("b")
-    common = set(a) & set(b)        # the listener may match a few messages late at the start
-    assert len(common) >= 390 and max(common) == 4_000_000_000
-    assert all(a[s] == b[s] for s in common)

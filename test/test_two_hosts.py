@@ -2,8 +2,9 @@
 addresses of its own, test/netns.py): the world side in one, the NUC side in the other. Its recording equals the
 one-host run of the same seed (conftest hop_seed7), payload by payload (the plant status's wall-clock real-time
 factor aside); not one DDS packet appears on the machine's own interfaces meanwhile (captured; the capture
-proves itself on a LOCALHOST talker's loopback traffic); a side whose peer never comes ends with the reason,
-naming who is missing."""
+proves itself on a LOCALHOST talker's loopback traffic); its NUC side starts before its link is up and waits for
+the network; a side whose peer never comes, or that has no network toward it, ends with the reason, naming who
+or what is missing."""
 
 import json
 import os
@@ -85,7 +86,14 @@ def test_two_hosts_record_what_one_host_records_and_nothing_leaves_the_machine(t
         assert cap.stdout.readline().strip() == "ready", cap.stderr.read()
         subprocess.run([sys.executable, "-c", TALKER], check=True, capture_output=True, timeout=60)
         with veth_pair("trhost") as (world_ns, nuc_ns, world_addr, nuc_addr):
+            # the NUC side starts before its link is up: it waits for the network before any node exists
+            # (hosts.await_network; a participant made without carrier would announce no reachable address
+            # and never be found, even once the link is up: the CI failure of 2026-12-16)
+            subprocess.run(["ip", "-n", nuc_ns, "link", "set", "vB", "down"], check=True)
             nuc = _mission(*mission, "--host-role", "nuc", "--peers", world_addr, "--domain", domain, ns=nuc_ns)
+            line = nuc.stdout.readline()
+            assert line.startswith(f"  waiting for the network: no route toward {world_addr}"), line
+            subprocess.run(["ip", "-n", nuc_ns, "link", "set", "vB", "up"], check=True)
             world = _mission(*mission, "--host-role", "world", "--peers", nuc_addr, "--domain", domain,
                              "--out", str(tmp_path / "two"), ns=world_ns)
             wcode, wout, werr = _finish(world)
@@ -98,6 +106,7 @@ def test_two_hosts_record_what_one_host_records_and_nothing_leaves_the_machine(t
     assert wcode == 0, wout[-2000:] + werr[-3000:]
     assert ncode == 0, nout[-2000:] + nerr[-3000:]
     assert nout.strip().splitlines()[-1].startswith("nuc: answered 301 ticks up to t = 3.00 s")
+    assert "FATAL" not in nerr + werr and "Traceback" not in nerr + werr
     # the capture saw the talker's discovery on loopback, and nothing of the two-host run anywhere else
     assert lo > 0, "the capture saw no RTPS on loopback: it would miss DDS traffic"
     assert other == 0, f"{other} RTPS packets on the machine's own interfaces ({frames} frames there in all)"
@@ -161,27 +170,6 @@ def test_the_network_toward_a_peer_is_judged_by_the_route_and_the_interface():
         assert name == "None" and what.startswith(f"no route toward {addr_a}"), what
         name, what = _toward(a, "198.51.100.7", lambda n, w: True)
         assert name == "None" and what.startswith("no route toward 198.51.100.7"), what
-
-
-def test_a_side_started_before_its_link_waits_for_it(tmp_path, hop_file):
-    """The NUC side started while its link is down waits for it before any node exists (hosts.await_network):
-    a participant made then would announce no reachable address and never be found, even once the link is up
-    (the CI failure of 2026-12-16: the NUC supervisor's own listener never saw the plant)."""
-    mission = ["--trajectory", str(hop_file), "--seed", "7"]
-    domain = os.environ["ROS_DOMAIN_ID"]
-    with veth_pair("trlate") as (world_ns, nuc_ns, world_addr, nuc_addr):
-        subprocess.run(["ip", "-n", nuc_ns, "link", "set", "vB", "down"], check=True)
-        nuc = _mission(*mission, "--host-role", "nuc", "--peers", world_addr, "--domain", domain, ns=nuc_ns)
-        line = nuc.stdout.readline()
-        assert line.startswith(f"  waiting for the network: no route toward {world_addr}"), line
-        subprocess.run(["ip", "-n", nuc_ns, "link", "set", "vB", "up"], check=True)
-        world = _mission(*mission, "--host-role", "world", "--peers", nuc_addr, "--domain", domain,
-                         "--out", str(tmp_path / "run"), ns=world_ns)
-        wcode, wout, werr = _finish(world)
-        ncode, nout, nerr = _finish(nuc)
-    assert wcode == 0, wout[-2000:] + werr[-3000:]
-    assert ncode == 0 and nout.strip().splitlines()[-1].startswith("nuc: answered 301 ticks"), nout + nerr[-3000:]
-    assert "FATAL" not in nerr + werr and "Traceback" not in nerr + werr
 
 
 def test_a_side_without_a_network_says_so_and_starts_nothing(tmp_path, hop_file):

@@ -202,7 +202,7 @@ def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False,
     return common, nodes
 
 
-def _prepare(trajectory: str, params_files, scenario):
+def prepare(trajectory: str, params_files, scenario):
     """(params, trajectory path, trajectory, scenario path or None), each validated before anything starts
     (ParameterError naming the file, the waypoint or event and the problem)."""
     from tiltrotor_ros.core import params as P
@@ -241,7 +241,7 @@ def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None 
         raise ValueError(f"host_role {host_role!r}: fly_mission runs all or the world side (serve_nuc: the NUC side)")
     from tiltrotor_ros.graph.processes import Interruptions
 
-    params, path, traj, scenario_path = _prepare(trajectory, params_files, scenario)
+    params, path, traj, scenario_path = prepare(trajectory, params_files, scenario)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     out = Path(out) if out else ROOT / "bags" / f"{stamp}_{path.stem}_{controller}"
     if (out / "bag").exists():
@@ -263,7 +263,7 @@ def serve_nuc_side(trajectory: str, controller="lqri", *, seed=0, realtime=False
     visualisation node's subscriptions before they announce themselves."""
     from tiltrotor_ros.graph.hosts import serve_nuc
 
-    params, path, traj, scenario_path = _prepare(trajectory, params_files, scenario)
+    params, path, traj, scenario_path = prepare(trajectory, params_files, scenario)
     common, nodes = graph_args(traj, path, Path("on-the-world-host"), controller, seed, realtime, singularity,
                                unwinding, params_files, scenario_path, viz)
     return serve_nuc(traj.duration, common, nodes, list(peers), peer_timeout=peer_timeout,

@@ -1,0 +1,278 @@
+"""Campaigns (graph/campaign.py, graph/engine.py, scripts/campaign.sh): a campaign file is checked whole before
+anything flies; its missions run as Ray tasks, the main job unchanged, on a local Ray that stays on loopback;
+concurrent missions get distinct ROS domains; a mission that fails is reported and the others complete; a rerun
+resumes (nothing flown twice); Ctrl-C stops it all and leaves no process behind; --address joins a running Ray
+head (started here, on loopback, with a second node)."""
+
+import csv
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import HOP
+from tiltrotor_ros.bag import has_footer
+from tiltrotor_ros.core import params as P
+from tiltrotor_ros.graph.campaign import load_campaign
+
+ROOT = Path(__file__).resolve().parents[1]
+ray = pytest.importorskip("ray")
+
+
+def _campaign(tmp_path, doc, name="c.yaml"):
+    (tmp_path / "hop.yaml").write_text(yaml.safe_dump(HOP))
+    f = tmp_path / name
+    f.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return f
+
+
+def _cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "tiltrotor_ros.tools.campaign", *map(str, args)],
+                          capture_output=True, text=True, **kw)
+
+
+BAD = [
+    ({"name": "x", "matrix": {"trajectories": ["hop.yaml"], "controllers": ["lqr"]}}, "matrix.controllers",
+     "one of lqri, pid"),
+    ({"name": "x", "matrix": {"trajectory": ["hop.yaml"]}}, "unknown axis trajectory", "the axes are"),
+    ({"name": "x", "overrides": {"soft": {"lqri.kp": [1.0, 1.0, 1.0]}},
+      "matrix": {"trajectories": ["hop.yaml"], "overrides": ["soft"]}}, "overrides.soft", "did you mean 'lqri.k_p'"),
+    ({"name": "x", "overrides": {"soft": {"lqri.k_p": [1.0, 1.0]}},
+      "matrix": {"trajectories": ["hop.yaml"], "overrides": ["soft"]}}, "parameter 'lqri.k_p'", "exactly 3"),
+    ({"name": "x", "matrix": {"trajectories": ["hop.yaml"], "seeds": [-1]}}, "matrix.seeds", "seed -1"),
+    ({"name": "x", "matrix": {"trajectories": "gentle"}}, "matrix.trajectories", "no list of 'lists'"),
+    ({"name": "x", "matrix": {"trajectories": ["nofile.yaml"]}}, "matrix.trajectories", "nor a file"),
+    ({"name": "x", "matrix": {"trajectories": ["hop.yaml"], "scenarios": ["gale"]}}, "matrix.scenarios",
+     "params/scenarios/"),
+    ({"name": "x", "options": {"realtime": True}, "matrix": {"trajectories": ["hop.yaml"]}}, "options",
+     "unknown option 'realtime'"),
+    ({"name": "x", "matrix": {"trajectories": ["hop.yaml"]}, "missions": [{"trajectory": "hop.yaml"}]},
+     "missions[0]", "already in the campaign"),
+    ({"name": "x", "overrides": {"heavy": {"vehicle.mass": 30.0}},
+      "matrix": {"trajectories": ["hop.yaml"], "overrides": ["heavy"]}}, "hop-lqri-s0-heavy would not start",
+     "overrides.heavy"),
+    ({"name": "two words", "matrix": {"trajectories": ["hop.yaml"]}}, "'name'", "one word"),
+]
+
+
+@pytest.mark.parametrize("doc,field,fix", BAD, ids=[b[1].split()[0] for b in BAD])
+def test_a_bad_campaign_file_is_refused_naming_the_file_and_the_field(tmp_path, doc, field, fix):
+    f = _campaign(tmp_path, doc)
+    r = _cli(f, "--out", tmp_path / "out", timeout=120)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert str(f) in r.stderr and field in r.stderr and fix in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
+
+
+def test_the_matrix_is_every_combination_and_an_override_is_a_parameter_file(tmp_path):
+    f = _campaign(tmp_path, {
+        "name": "m", "lists": {"both": ["lqri", "pid"]},
+        "overrides": {"soft": {"lqri": {"k_p": [20.0, 20.0, 20.0]}}},
+        "matrix": {"trajectories": ["hop.yaml", "hover"], "controllers": "both", "seeds": {"from": 3, "count": 2},
+                   "scenarios": ["nominal", "wind_moderate"], "overrides": ["none", "soft"]},
+        "missions": [{"trajectory": "g_pitch_flip", "controller": "pid", "seed": 9}]})
+    c = load_campaign(f)
+    ids = [m.id for m in c.missions]
+    assert len(ids) == len(set(ids)) == 2 * 2 * 2 * 2 * 2 + 1
+    assert "hop-pid-s4-wind_moderate-soft" in ids and "hover-lqri-s3" in ids and ids[-1] == "g_pitch_flip-pid-s9"
+    m = next(m for m in c.missions if m.id == "hop-pid-s4-wind_moderate-soft")
+    assert (m.trajectory, m.controller, m.seed, m.scenario) == (str(tmp_path / "hop.yaml"), "pid", 4, "wind_moderate")
+    pf = tmp_path / "p.yaml"
+    pf.write_text(m.params_file_text())
+    assert tuple(P.load(extra_files=[pf])["lqri.k_p"]) == (20.0, 20.0, 20.0)
+    args = m.mission_args(tmp_path / "run")
+    assert args[args.index("--params-file") + 1] == str(tmp_path / "run" / "params.yaml")
+    assert args[args.index("--scenario") + 1] == "wind_moderate" and args[args.index("--viz") + 1] == "off"
+    assert "--params-file" not in next(x for x in c.missions if x.id == "hover-lqri-s3").mission_args(tmp_path)
+
+
+def _ray_listeners():
+    """(address, process name) of every listening TCP socket of a Ray process on this machine."""
+    out = subprocess.run(["ss", "-Htlnp"], capture_output=True, text=True).stdout
+    found = []
+    for line in out.splitlines():
+        m = re.search(r'users:\(\("([^"]+)"', line)
+        name = m.group(1) if m else ""
+        if name in ("gcs_server", "raylet") or name.startswith("ray::"):
+            found.append((line.split()[3], name))
+    return found
+
+
+def _pids_naming(path) -> list[int]:
+    key = str(path).encode()
+    pids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if key in (d / "cmdline").read_bytes():
+                    pids.append(int(d.name))
+            except OSError:
+                pass
+    return pids
+
+
+def _pids_with_env(entry: str) -> list[int]:
+    """PIDs of this machine's processes whose environment holds ``entry`` (NAME=value): all that a process started
+    with it left behind, whatever their titles (Ray's agents rename themselves)."""
+    key = entry.encode()
+    pids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit() and int(d.name) != os.getpid():
+            try:
+                if key in (d / "environ").read_bytes().split(b"\0"):
+                    pids.append(int(d.name))
+            except OSError:
+                pass
+    return pids
+
+
+def _wait_for(cond, timeout, what, proc=None):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = cond()
+        if v:
+            return v
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"the campaign ended (exit {proc.returncode}) before {what}: "
+                                 + proc.stdout.read()[-2000:] + proc.stderr.read()[-2000:])
+        time.sleep(0.2)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def _rows(out):
+    with open(out / "campaign.csv") as f:
+        return {r["id"]: r for r in csv.DictReader(f)}
+
+
+def test_a_campaign_on_a_local_ray_completes_resumes_and_reports_a_failed_mission(tmp_path):
+    f = _campaign(tmp_path, {"name": "four", "matrix": {"trajectories": ["hop.yaml"], "controllers": ["lqri", "pid"],
+                                                        "seeds": [0, 1]}})
+    out = tmp_path / "out"
+    mark = f"TILTROTOR_TEST_MARK={os.urandom(8).hex()}"
+    p = subprocess.Popen([sys.executable, "-m", "tiltrotor_ros.tools.campaign", str(f), "--out", str(out),
+                          "--num-cpus", "2", "--cpus-per-mission", "1"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=dict(os.environ, TILTROTOR_TEST_MARK=mark[20:]))
+    try:
+        # the mission made to fail: its recorder is killed once it runs (a node that crashes)
+        victim = _wait_for(lambda: [q for q in _pids_naming(out / "runs" / "hop-pid-s0" / "bag")], 240,
+                           "hop-pid-s0's recorder", p)
+        listeners = _ray_listeners()
+        os.kill(victim[0], signal.SIGKILL)
+        stdout, stderr = p.communicate(timeout=400)
+    finally:
+        p.kill()
+    assert p.returncode == 1, stdout[-3000:] + stderr[-3000:]
+    assert listeners and all(a.startswith(("127.0.0.1:", "[::ffff:127.0.0.1]:")) for a, _ in listeners), listeners
+    rows = _rows(out)
+    assert sorted(rows) == ["hop-lqri-s0", "hop-lqri-s1", "hop-pid-s0", "hop-pid-s1"]
+    assert {i: r["status"] for i, r in rows.items()} == {"hop-lqri-s0": "completed", "hop-lqri-s1": "completed",
+                                                         "hop-pid-s0": "failed", "hop-pid-s1": "completed"}
+    assert "recorder" in rows["hop-pid-s0"]["reason"] and rows["hop-pid-s0"]["exit_code"] == "1", rows["hop-pid-s0"]
+    for i in ("hop-lqri-s0", "hop-lqri-s1", "hop-pid-s1"):
+        s = json.loads((out / "runs" / i / "summary.json").read_text())
+        assert s["completed"] and rows[i]["verdict"] == s["verdict"] and float(rows[i]["sim_time_s"]) == 3.0
+        assert has_footer(out / "runs" / i / "bag" / "bag.mcap")
+    recs = [json.loads((out / "runs" / i / "mission.json").read_text()) for i in rows]
+    overlapping = [(a, b) for k, a in enumerate(recs) for b in recs[k + 1:]
+                   if a["started"] < b["ended"] and b["started"] < a["ended"]]
+    assert overlapping, "no two missions ran at once on 2 CPUs with 1 CPU each"
+    assert all(a["ros_domain_id"] != b["ros_domain_id"] for a, b in overlapping), recs
+    assert all(isinstance(r["ros_domain_id"], int) and r["ros_domain_id"] != int(os.environ["ROS_DOMAIN_ID"])
+               for r in recs)
+    assert "FAILED" in stdout and "NOT ALL COMPLETED: 3 of 4 completed, 1 failed" in stdout, stdout
+    assert (out / "report.md").is_file() and (out / "rmse_by_controller.png").is_file()
+    assert (out / "verdicts.png").is_file()
+    s = json.loads((out / "campaign.json").read_text())
+    assert (s["completed"], s["failed"], s["flown_now"]) == (3, 1, 4) and s["missions_per_hour"] > 0
+    assert not _pids_with_env(mark), "processes the campaign started still run"
+    before = {i: (out / "runs" / i / "mission.json").stat().st_mtime_ns for i in rows}
+
+    # a rerun resumes: nothing is flown again (the failed mission stays failed)
+    r = _cli(f, "--out", out, "--num-cpus", "2", "--cpus-per-mission", "1", timeout=300)
+    assert r.returncode == 1 and "0 flown" in r.stdout, r.stdout[-3000:] + r.stderr[-3000:]
+    assert {i: (out / "runs" / i / "mission.json").stat().st_mtime_ns for i in rows} == before
+    # and flies the failed one again when asked
+    r = _cli(f, "--out", out, "--num-cpus", "2", "--cpus-per-mission", "1", "--retry-failed", timeout=300)
+    assert r.returncode == 0 and "DONE: 4 of 4 completed" in r.stdout and "1 flown" in r.stdout, r.stdout[-3000:]
+    assert _rows(out)["hop-pid-s0"]["status"] == "completed"
+
+
+def test_ctrl_c_stops_a_campaign_finishes_its_bags_and_leaves_nothing_running(tmp_path):
+    f = _campaign(tmp_path, {"name": "stop", "matrix": {"trajectories": ["hover"], "controllers": ["lqri", "pid"]}})
+    out = tmp_path / "out"
+    mark = f"TILTROTOR_TEST_MARK={os.urandom(8).hex()}"
+    p = subprocess.Popen([sys.executable, "-m", "tiltrotor_ros.tools.campaign", str(f), "--out", str(out),
+                          "--num-cpus", "2", "--cpus-per-mission", "1"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True,
+                         env=dict(os.environ, TILTROTOR_TEST_MARK=mark[20:]))
+    try:
+        _wait_for(lambda: len({q for d in (out / "runs").glob("*") for q in _pids_naming(d / "bag")}) >= 2
+                  and all("sim " in (d / "mission.log").read_text() for d in (out / "runs").glob("*")
+                          if (d / "mission.log").exists()), 240, "two missions in flight", p)
+        os.killpg(p.pid, signal.SIGINT)                  # as a terminal's Ctrl-C: the whole process group
+        stdout, stderr = p.communicate(timeout=300)
+    finally:
+        p.kill()
+    assert p.returncode == 130, stdout[-3000:] + stderr[-3000:]
+    assert "STOPPED by SIGINT" in stdout and f"Resume with: scripts/campaign.sh {f} --out {out}" in stdout, stdout
+    assert not _pids_with_env(mark), "processes the campaign started (its Ray, missions, nodes) still run"
+    rows = _rows(out)
+    flying = [i for i, r in rows.items() if (out / "runs" / i / "bag").exists()]
+    assert len(flying) >= 2 and all(rows[i]["status"] == "interrupted" for i in flying), rows
+    for i in flying:
+        assert has_footer(out / "runs" / i / "bag" / "bag.mcap"), i
+        assert json.loads((out / "runs" / i / "summary.json").read_text())["stopped"]["kind"] == "interrupted"
+
+
+def test_address_flies_on_a_running_ray_head(tmp_path):
+    """A Ray head started here on loopback with a token of its own, as a user starts one from the project's
+    environment; the campaign joins it with --address (a second node on the same host is refused by Ray on
+    loopback: "Multi-node Ray clusters are not supported", so this cluster has one node)."""
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0", RAY_AUTH_MODE="token",
+               RAY_AUTH_TOKEN=os.urandom(16).hex())
+    ray_bin = Path(sys.executable).parent / "ray"
+    temp = Path(f"/tmp/trhead-{os.getpid()}")
+    port = 6400 + os.getpid() % 1000
+    head = subprocess.run([ray_bin, "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port),
+                           "--num-cpus", "2", "--include-dashboard", "false", "--disable-usage-stats",
+                           "--temp-dir", str(temp)], capture_output=True, text=True, env=env, timeout=120)
+    client = {k: v for k, v in env.items() if k != "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"}   # as a user's shell
+    try:
+        assert head.returncode == 0, head.stdout + head.stderr
+        f = _campaign(tmp_path, {"name": "remote", "matrix": {"trajectories": ["hop.yaml"],
+                                                               "controllers": ["lqri", "pid"]}})
+        out = tmp_path / "out"
+        r = _cli(f, "--out", out, "--address", f"127.0.0.1:{port}", "--cpus-per-mission", "1", timeout=400,
+                 env=client)
+        assert r.returncode == 0 and "DONE: 2 of 2 completed" in r.stdout, r.stdout[-3000:] + r.stderr[-3000:]
+        assert f"on the Ray cluster at 127.0.0.1:{port}" in r.stdout
+        recs = [json.loads((out / "runs" / i / "mission.json").read_text()) for i in ("hop-lqri-s0", "hop-pid-s0")]
+        assert all(x["status"] == "completed" for x in recs)
+        # a request larger than any node of the cluster is refused before anything flies
+        r = _cli(f, "--out", tmp_path / "big", "--address", f"127.0.0.1:{port}", "--cpus-per-mission", "3",
+                 timeout=120, env=client)
+        assert r.returncode == 2 and "no node of the cluster has that many CPUs (the largest has 2)" in r.stderr, \
+            r.stderr
+        assert not (tmp_path / "big" / "runs").exists() or not any((tmp_path / "big" / "runs").iterdir())
+    finally:
+        token = f"RAY_AUTH_TOKEN={env['RAY_AUTH_TOKEN']}"         # every process of the test's head has it
+        for q in _pids_with_env(token):
+            try:
+                os.kill(q, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        _wait_for(lambda: not _pids_with_env(token), 60, "the test's Ray head to stop")
+
+
+def test_an_address_that_answers_nothing_is_said_at_once(tmp_path):
+    f = _campaign(tmp_path, {"name": "none", "matrix": {"trajectories": ["hop.yaml"]}})
+    r = _cli(f, "--out", tmp_path / "out", "--address", "127.0.0.1:9", timeout=60)
+    assert r.returncode == 2 and "--address 127.0.0.1:9: nothing answers there" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr

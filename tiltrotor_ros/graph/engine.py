@@ -1,0 +1,425 @@
+"""The campaign engine: each mission of a campaign (graph/campaign.py) is one task on Ray, the main job unchanged.
+
+- **Where.** Without an address, a Ray instance of this machine only: every Ray process binds 127.0.0.1
+  (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``, Ray's switch for a loopback-only node), no dashboard, and it ends
+  with the campaign. With ``address``, a running Ray cluster. Usage statistics are off
+  (``RAY_USAGE_STATS_ENABLED=0``) wherever the project starts or joins Ray.
+- **A mission** is a task asking for ``cpus_per_mission`` CPUs (default 2: a 2-core host flies one at a time). It
+  runs ``scripts/env.sh`` and the main job (tools/mission.py) of the checkout at the same path on the worker's
+  host, in a session of its own, into runs/<id>/ (mission.log: its output). env.sh reserves a ROS domain on that
+  host (its flock pool), so concurrent missions on a host never share one. The task writes runs/<id>/mission.json
+  (status completed | failed | interrupted, the reason, the exit code, host, domain, start and end) and returns it
+  with the summary. A worker that does not see the campaign's directory (no shared file system) flies into a
+  directory of its own and returns the run directory as an archive, unpacked here.
+- **Stopping.** The first Ctrl-C (or SIGTERM) cancels the missions not started and interrupts the running ones:
+  each gets SIGTERM, stops its graph in order (the bag is finished) and is marked interrupted; nothing is left
+  running (a mission whose worker dies gets SIGTERM from the kernel too: PR_SET_PDEATHSIG). Rerunning the same
+  command resumes.
+"""
+
+from __future__ import annotations
+
+import io
+import ipaddress
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+from tiltrotor_ros.graph.campaign import Mission
+
+TOKEN = ".campaign-token"
+#: finished missions: a rerun skips them (failed ones only without retry_failed)
+FINISHED = ("completed", "failed")
+#: the environment of the shell that started the campaign that must not reach a mission: env.sh reserves a
+#: domain of its own for each, on its host, and a mission of a campaign is always a one-host run
+_NOT_INHERITED = ("ROS_DOMAIN_ID", "TILTROTOR_DOMAIN_LOCK_FD", "TILTROTOR_HOST_ROLE", "ROS_STATIC_PEERS",
+                  "FASTRTPS_DEFAULT_PROFILES_FILE")
+_SHELL = ('source "$0/scripts/env.sh" >/dev/null || exit 3; '
+          'echo "campaign: host $(hostname) ROS_DOMAIN_ID=$ROS_DOMAIN_ID"; '
+          'exec python -m tiltrotor_ros.tools.mission "$@"')
+
+
+class CampaignError(RuntimeError):
+    """The engine cannot run the campaign (Ray missing, an address that answers nothing, too few CPUs)."""
+
+
+def ray_env(local: bool) -> None:
+    """The environment Ray is started or joined with (before ray is imported)."""
+    os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
+    if local:
+        os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"   # every Ray process of this node on 127.0.0.1
+    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
+
+
+def _orphan_guard():
+    """In the mission's process: signals as a fresh process has them (a Ray worker blocks SIGINT), and SIGTERM
+    when the worker dies."""
+    import ctypes
+
+    signal.pthread_sigmask(signal.SIG_SETMASK, set())
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)       # PR_SET_PDEATHSIG
+
+
+def _status(code: int | None, summary: dict | None, log_tail: str) -> tuple[str, str]:
+    """(status, reason) of a mission that ended with ``code``."""
+    if code in (0, 4) and summary is not None:
+        return "completed", ""
+    stopped = (summary or {}).get("stopped") or {}
+    if code in (130, 143) or stopped.get("kind") == "interrupted":
+        return "interrupted", stopped.get("reason") or f"exit {code}"
+    reason = stopped.get("reason") or (summary or {}).get("error")
+    if not reason:
+        lines = [ln for ln in log_tail.strip().splitlines() if ln.strip()]
+        reason = lines[-1] if lines else "no output"
+    return "failed", f"exit {code}: {reason}"
+
+
+def fly_task(spec: dict, root: str, run_dir: str, token: str, progress=None) -> dict:
+    """Fly one mission (the body of the Ray task): its record (mission.json), with the summary; and "archive"
+    (the run directory as a .tar) when this worker does not see the campaign's directory."""
+    mission = Mission.from_dict(spec)
+    run_dir = Path(run_dir)
+    token_file = run_dir.parent.parent / TOKEN
+    shared = token_file.is_file() and token_file.read_text().strip() == token
+    here = run_dir if shared else Path(tempfile.mkdtemp(prefix="campaign-")) / mission.id
+    host = socket.gethostname()
+    record = {"id": mission.id, "spec": spec, "host": host, "ros_domain_id": None, "started": time.time()}
+    if not (Path(root) / "scripts" / "env.sh").is_file():
+        record.update(status="failed", exit_code=None, ended=time.time(),
+                      reason=f"no tiltrotor_ros checkout at {root} on {host}: set it up there at the same path "
+                             "(scripts/setup.sh) or run the campaign from where the workers have it")
+        record["wall_s"] = 0.0
+        return _finish(record, here, shared)
+    if here.exists():
+        shutil.rmtree(here)                      # an earlier attempt (interrupted, or failed and retried)
+    here.mkdir(parents=True)
+    text = mission.params_file_text()
+    if text:
+        (here / "params.yaml").write_text(text)
+    env = {k: v for k, v in os.environ.items() if k not in _NOT_INHERITED}
+    log = here / "mission.log"
+    interrupted = False
+    with open(log, "w") as out:
+        p = subprocess.Popen(["bash", "-c", _SHELL, root, *mission.mission_args(here)], stdout=out,
+                             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, cwd=root,
+                             start_new_session=True, preexec_fn=_orphan_guard)
+        if progress is not None:
+            progress.started.remote(mission.id, host)
+        while True:
+            try:
+                # short waits: ray.cancel raises KeyboardInterrupt in this thread only between Python
+                # instructions, never inside one blocking wait
+                while p.poll() is None:
+                    time.sleep(0.2)
+                code = p.returncode
+                break
+            except KeyboardInterrupt:            # ray.cancel: stop the mission as SIGTERM stops the main job
+                interrupted = True
+                p.send_signal(signal.SIGTERM)
+                try:
+                    code = p.wait(timeout=120)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.pid, signal.SIGKILL)
+                    code = p.wait()
+                break
+    text = log.read_text(errors="replace")
+    tail = text[-4000:]
+    for line in text.splitlines()[:5]:
+        value = line.rsplit("ROS_DOMAIN_ID=", 1)[-1]
+        if line.startswith("campaign: host ") and value.isdigit():
+            record["ros_domain_id"] = int(value)
+    summary = None
+    if (here / "summary.json").is_file():
+        try:
+            summary = json.loads((here / "summary.json").read_text())
+        except ValueError:
+            summary = None
+    status, reason = _status(code, summary, tail)
+    if interrupted and status != "completed":
+        status = "interrupted"
+    record.update(status=status, reason=reason, exit_code=code, ended=time.time())
+    record["wall_s"] = record["ended"] - record["started"]
+    record["summary"] = summary
+    return _finish(record, here, shared)
+
+
+def _finish(record, here: Path, shared: bool) -> dict:
+    here.mkdir(parents=True, exist_ok=True)
+    (here / "mission.json").write_text(json.dumps({k: v for k, v in record.items() if k != "summary"}, indent=2))
+    if not shared:
+        buf = io.BytesIO()
+        with tarfile.open(fileobj=buf, mode="w") as tar:
+            tar.add(here, arcname=here.name)
+        record["archive"] = buf.getvalue()
+        shutil.rmtree(here.parent, ignore_errors=True)
+    return record
+
+
+def unpack(record: dict, runs: Path) -> None:
+    """A record from a worker without the campaign's directory: its run directory, into ``runs``."""
+    data = record.pop("archive", None)
+    if data is None:
+        return
+    target = runs / record["id"]
+    if target.exists():
+        shutil.rmtree(target)
+    with tarfile.open(fileobj=io.BytesIO(data), mode="r") as tar:
+        tar.extractall(runs, filter="data")
+
+
+def read_record(run_dir: Path) -> dict | None:
+    f = run_dir / "mission.json"
+    if not f.is_file():
+        return None
+    try:
+        return json.loads(f.read_text())
+    except ValueError:
+        return None
+
+
+def _split(address: str) -> tuple[str, int] | None:
+    """(host, port) of a "host:port" address (None for another form, e.g. ray://)."""
+    host, _, port = address.rpartition(":")
+    if "://" in address or not host or not port.isdigit():
+        return None
+    return host.strip("[]"), int(port)
+
+
+def _loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(socket.gethostbyname(host)).is_loopback
+    except (OSError, ValueError):
+        return False
+
+
+def start(address: str | None, num_cpus: int | None, temp_dir: Path | None):
+    """Start a local Ray (or join the cluster at ``address``): the ray module. A head on a loopback address is a
+    Ray of this machine only: joined with the loopback switch too (else Ray would look for it at the machine's
+    network address)."""
+    hostport = _split(address) if address else None
+    ray_env(local=address is None or (hostport is not None and _loopback(hostport[0])))
+    if address and "RAY_AUTH_MODE" not in os.environ and (
+            os.environ.get("RAY_AUTH_TOKEN") or os.environ.get("RAY_AUTH_TOKEN_PATH")
+            or (Path.home() / ".ray" / "auth_token").is_file()):
+        # Ray sends its token only to a cluster it found itself; one named by address gets it when asked for
+        os.environ["RAY_AUTH_MODE"] = "token"
+    if hostport is not None:            # Ray retries an address that answers nothing for minutes: ask first
+        try:
+            socket.create_connection(hostport, timeout=5.0).close()
+        except OSError as exc:
+            raise CampaignError(f"--address {address}: nothing answers there ({exc.strerror or exc}); start the "
+                                "head first (ray start --head, docs/campaigns.md) or check the address") from None
+    try:
+        import ray
+    except ImportError:
+        raise CampaignError("Ray is not installed in this environment: run scripts/setup.sh (it installs ray, "
+                            "pinned)") from None
+    kw = dict(log_to_driver=False, logging_level="ERROR", namespace="tiltrotor_campaign")
+    try:
+        if address is None:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, _temp_dir=str(temp_dir) if temp_dir else None,
+                     **kw)
+        else:
+            ray.init(address=address, **kw)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        where = f"the Ray cluster at {address}" if address else "a local Ray instance"
+        raise CampaignError(f"cannot start or join {where}: {str(exc).strip().splitlines()[0]}"
+                            + ("; is a head running there (ray start --head)?" if address else "")) from None
+    return ray
+
+
+def node_cpus(ray) -> list[float]:
+    """The CPUs of each live node of the cluster."""
+    return [n["Resources"].get("CPU", 0.0) for n in ray.nodes() if n.get("Alive")]
+
+
+def _processes_under(path: Path) -> list[int]:
+    """PIDs of this host's processes whose command line names ``path`` (a campaign's missions and nodes)."""
+    key = str(path).encode()
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit() or int(d.name) == os.getpid():
+            continue
+        try:
+            if key in (d / "cmdline").read_bytes():
+                out.append(int(d.name))
+        except OSError:
+            continue
+    return out
+
+
+class Progress:
+    """What the driver prints: missions done / running / failed of the total, and an ETA."""
+
+    def __init__(self, total: int, skipped: int, stream=sys.stdout):
+        self.total, self.skipped = total, skipped
+        self.done = self.failed = 0
+        self.running: dict[str, str] = {}
+        self.walls: list[float] = []
+        self.t0 = time.monotonic()
+        self.stream = stream
+        self._last = 0.0
+        self.tty = stream.isatty()
+
+    def line(self) -> str:
+        left = self.total - self.skipped - self.done - self.failed
+        eta = "?"
+        if self.walls:
+            per = sum(self.walls) / len(self.walls)
+            lanes = max(1, len(self.running))
+            eta = f"{max(0.0, (left - 0.5 * len(self.running)) * per / lanes) / 60:.1f} min"
+        before = f" ({self.skipped} from before)" if self.skipped else ""
+        return (f"campaign: {self.done + self.skipped}/{self.total} done{before}, {len(self.running)} running, "
+                f"{self.failed} failed; {time.monotonic() - self.t0:.0f} s, ETA {eta}")
+
+    def show(self, force=False):
+        now = time.monotonic()
+        if force or now - self._last > (1.0 if self.tty else 10.0):
+            self._last = now
+            self.stream.write(("\r\033[K" if self.tty else "") + self.line() + ("" if self.tty else "\n"))
+            self.stream.flush()
+
+    def say(self, text: str):
+        self.stream.write(("\r\033[K" if self.tty else "") + text + "\n")
+        self.show(force=True)
+
+
+def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.0, num_cpus=None,
+        retry_failed=False, root: Path | None = None) -> dict:
+    """Fly ``missions`` into out/runs/ on Ray: {"records": {id: mission.json}, "flown", "skipped", "wall_s",
+    "interrupted": signal number or None, "left_running": PIDs still alive after an interruption}."""
+    root = Path(root or os.environ.get("TILTROTOR_ROOT") or Path(__file__).resolve().parents[2])
+    runs = out / "runs"
+    runs.mkdir(parents=True, exist_ok=True)
+    token_file = out / TOKEN
+    if not token_file.is_file():
+        token_file.write_text(uuid.uuid4().hex)
+    token = token_file.read_text().strip()
+    records, todo = {}, []
+    for m in missions:
+        rec = read_record(runs / m.id)
+        if rec is not None and rec.get("spec") != m.as_dict():
+            raise CampaignError(f"{runs / m.id} holds mission {m.id} as an earlier campaign file defined it (other "
+                                "parameters or options); give another --out, or delete that directory to fly it anew")
+        if rec is not None and rec.get("status") in FINISHED and not (retry_failed and rec["status"] == "failed"):
+            records[m.id] = rec
+        else:
+            todo.append(m)
+    prog = Progress(len(missions), len(records))
+    temp = Path(tempfile.mkdtemp(prefix="trray-", dir="/tmp")) if address is None else None
+    ray = start(address, num_cpus, temp)
+    stop: list[int] = []
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    t0, t0_epoch = time.monotonic(), time.time()
+    left: list[int] = []
+    try:
+        biggest = max(node_cpus(ray) or [0.0])
+        if todo and biggest < cpus_per_mission:
+            raise CampaignError(f"--cpus-per-mission {cpus_per_mission:g}: no node of the cluster has that many CPUs "
+                                f"(the largest has {biggest:g}); ask for fewer")
+
+        @ray.remote(num_cpus=0)
+        class Started:
+            def __init__(self):
+                self.where = {}
+
+            def started(self, mid, host):
+                self.where[mid] = host
+
+            def get(self):
+                return dict(self.where)
+
+        started = Started.remote()
+        task = ray.remote(num_cpus=cpus_per_mission, max_retries=0)(fly_task)
+        refs = {task.remote(m.as_dict(), str(root), str(runs / m.id), token, started): m for m in todo}
+
+        def on_signal(signum, _frame):
+            if stop:
+                prog.say(f"campaign: {signal.Signals(signum).name} again: still stopping the running missions "
+                         "(each finishes its bag)")
+            stop.append(signum)
+        for s in old:
+            signal.signal(s, on_signal)
+        prog.show(force=True)
+        while refs and not stop:
+            ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
+            for ref in ready:
+                _collect(ray, ref, refs.pop(ref), records, runs, prog)
+            try:
+                where = ray.get(started.get.remote(), timeout=5)
+            except Exception:                                  # noqa: BLE001 - progress only
+                where = {}
+            prog.running = {k: v for k, v in where.items() if k not in records}
+            prog.show()
+        if stop:
+            prog.say(f"campaign: {signal.Signals(stop[0]).name}: cancelling {len(refs)} mission(s); the running ones "
+                     "stop their graph and finish their bag")
+            for ref in refs:
+                ray.cancel(ref)
+            end = time.monotonic() + 180
+            while refs and time.monotonic() < end:
+                ready, _ = ray.wait(list(refs), num_returns=len(refs), timeout=1.0)
+                for ref in ready:
+                    _collect(ray, ref, refs.pop(ref), records, runs, prog, cancelled=True)
+                if len(ready) == 0 and not any(read_record(runs / m.id) is None and (runs / m.id).exists()
+                                               for m in refs.values()):
+                    break
+    finally:
+        ray.shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)
+        if address is None:
+            end = time.monotonic() + 60
+            while time.monotonic() < end and _processes_under(runs):
+                time.sleep(0.5)
+            left = _processes_under(runs)
+            shutil.rmtree(temp, ignore_errors=True)
+    prog.show(force=True)
+    if prog.tty:
+        prog.stream.write("\n")
+    return {"records": records, "flown": len(todo), "skipped": prog.skipped, "wall_s": time.monotonic() - t0,
+            "t_start_epoch": t0_epoch, "interrupted": stop[0] if stop else None, "left_running": left}
+
+
+def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelled=False):
+    """The result of a finished task (or what its mission.json says, or why there is none)."""
+    from ray.exceptions import RayError, TaskCancelledError
+
+    try:
+        rec = ray.get(ref)
+        unpack(rec, runs)
+    except TaskCancelledError:
+        rec = read_record(runs / m.id) or {"id": m.id, "spec": m.as_dict(), "status": "interrupted",
+                                           "reason": "cancelled before it started", "exit_code": None}
+    except RayError as exc:                                      # the worker died, the node went away
+        rec = {"id": m.id, "spec": m.as_dict(), "status": "failed", "exit_code": None,
+               "reason": f"the Ray task failed: {str(exc).strip().splitlines()[0][:300]}"}
+        (runs / m.id).mkdir(parents=True, exist_ok=True)
+        (runs / m.id / "mission.json").write_text(json.dumps(rec, indent=2))
+    rec.pop("summary", None)
+    if cancelled and rec.get("status") not in ("completed",):
+        rec["status"] = "interrupted"
+    records[m.id] = rec
+    prog.running.pop(m.id, None)
+    if rec["status"] == "completed":
+        prog.done += 1
+        prog.walls.append(rec.get("wall_s") or 0.0)
+        prog.say(f"  {m.id}: completed in {rec.get('wall_s', 0):.0f} s on {rec.get('host')} "
+                 f"(domain {rec.get('ros_domain_id')})")
+    elif rec["status"] == "failed":
+        prog.failed += 1
+        prog.walls.append(rec.get("wall_s") or 0.0)
+        prog.say(f"  {m.id}: FAILED: {rec.get('reason')}")
+    else:
+        prog.say(f"  {m.id}: interrupted")

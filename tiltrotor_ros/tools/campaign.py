@@ -1,0 +1,109 @@
+"""Many missions of the main job from one campaign file, on Ray (scripts/campaign.sh; docs/campaigns.md).
+
+    python -m tiltrotor_ros.tools.campaign FILE [--out DIR] [--address ADDR] [--cpus-per-mission N]
+        [--num-cpus N] [--retry-failed] [--list]
+
+FILE: a campaign (params/campaigns/*.yaml; the format: graph/campaign.py), a name of params/campaigns/ or a path.
+Every mission is checked before anything flies. Each mission is one Ray task running the main job unchanged (its
+own processes, its own ROS domain) into DIR/runs/<id>/; then DIR/campaign.csv, campaign.json, report.md and plots.
+Without --address, a Ray instance of this machine only (127.0.0.1, no dashboard), ended with the campaign; with
+it, a running Ray cluster (each node set up with the project at the same path). --cpus-per-mission (default 2)
+is each mission's CPU request: a 2-core host flies one at a time.
+
+Rerunning with the same --out resumes: finished missions (completed, or failed: --retry-failed flies those again)
+are kept, interrupted ones are flown again. The first Ctrl-C stops the running missions (each finishes its bag)
+and says how to resume.
+
+Exit codes: 0 every mission completed (whatever its verdict); 1 some failed or were not flown; 130 / 143
+interrupted; 2 bad input (nothing flown).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import shlex
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def resolve(name: str) -> Path:
+    lib = {p.stem: p for p in sorted((ROOT / "params" / "campaigns").glob("*.yaml"))}
+    return lib.get(name, Path(name))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("file", help="campaign file: a name of params/campaigns/ or a path")
+    ap.add_argument("--out", type=Path, help="output directory (default bags/campaign_<name>_<date-time>/)")
+    ap.add_argument("--address", help="a running Ray cluster (e.g. 10.0.0.5:6379 or ray://...); default: a Ray "
+                    "instance of this machine only")
+    ap.add_argument("--cpus-per-mission", type=float, default=2.0, help="CPUs each mission asks Ray for (default 2)")
+    ap.add_argument("--num-cpus", type=int, help="without --address: the CPUs of the local Ray (default: this "
+                    "machine's)")
+    ap.add_argument("--retry-failed", action="store_true", help="fly failed missions of an earlier run again")
+    ap.add_argument("--list", action="store_true", help="list the missions and exit")
+    args = ap.parse_args(argv)
+    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.graph.campaign import load_campaign
+
+    try:
+        if not args.cpus_per_mission > 0:
+            raise ParameterError(f"--cpus-per-mission {args.cpus_per_mission:g}: give a positive number")
+        if args.num_cpus is not None and (args.address or args.num_cpus < 1):
+            raise ParameterError("--num-cpus is the size of the local Ray (at least 1); a cluster has its own"
+                                 if args.address else f"--num-cpus {args.num_cpus}: give at least 1")
+        campaign = load_campaign(resolve(args.file))
+    except ParameterError as exc:
+        print(f"campaign: {exc}", file=sys.stderr)
+        return 2
+    if args.list:
+        for m in campaign.missions:
+            print(m.id)
+        print(f"{len(campaign.missions)} missions", file=sys.stderr)
+        return 0
+    out = args.out or ROOT / "bags" / f"campaign_{campaign.name}_{datetime.datetime.now():%Y%m%d-%H%M%S}"
+    if out.exists() and not out.is_dir():
+        print(f"campaign: --out {out} is a file; give a directory", file=sys.stderr)
+        return 2
+    from tiltrotor_ros.graph import engine
+    from tiltrotor_ros.graph.campaign_report import report
+
+    where = f"the Ray cluster at {args.address}" if args.address else "a local Ray (127.0.0.1)"
+    print(f"campaign {campaign.name}: {len(campaign.missions)} missions on {where}, {args.cpus_per_mission:g} CPU(s) "
+          f"each; into {out}", flush=True)
+    try:
+        result = engine.run(campaign.missions, out, address=args.address, cpus_per_mission=args.cpus_per_mission,
+                            num_cpus=args.num_cpus, retry_failed=args.retry_failed)
+    except engine.CampaignError as exc:
+        print(f"campaign: {exc}", file=sys.stderr)
+        return 2
+    s = report(campaign, out, result)
+    print(f"wrote {out / 'campaign.csv'}, {out / 'report.md'}, {out / 'campaign.json'}"
+          + (f" and {', '.join(s['plots'])}" if s["plots"] else ""))
+    again = " ".join(shlex.quote(a) for a in ["scripts/campaign.sh", args.file, "--out", str(out)]
+                     + (["--address", args.address] if args.address else [])
+                     + (["--cpus-per-mission", f"{args.cpus_per_mission:g}"] if args.cpus_per_mission != 2 else []))
+    if result["left_running"]:
+        print(f"campaign: WARNING: processes of its missions still run: {result['left_running']}", file=sys.stderr)
+    rate = f", {s['missions_per_hour']:.1f} missions/h" if s["missions_per_hour"] else ""
+    head = (f"{s['completed']} of {s['missions']} completed, {s['failed']} failed, {s['interrupted']} interrupted, "
+            f"{s['not_flown']} not flown; {s['flown_now']} flown in {s['wall_time_s']:.0f} s{rate}")
+    if result["interrupted"]:
+        import signal
+
+        name = signal.Signals(result["interrupted"]).name
+        print(f"STOPPED by {name}: {head}. Resume with: {again}")
+        return 128 + result["interrupted"]
+    if s["failed"] or s["not_flown"] or s["interrupted"]:
+        print(f"NOT ALL COMPLETED: {head}. The reasons are in {out / 'report.md'}; "
+              f"fly the failed ones again with: {again} --retry-failed")
+        return 1
+    print(f"DONE: {head}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
