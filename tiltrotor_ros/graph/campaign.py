@@ -206,32 +206,26 @@ def load_campaign(path) -> Campaign:
     if options["nuc_process"] not in ("one", "per-node"):
         _fail(path, f"options.nuc_process must be one or per-node (got {options['nuc_process']!r})")
 
-    library = trajectories()
-    scenarios = S.library()
+    def named_or_file(where, what, value, names, folder, nominal=False):
+        """A name of params/<folder>/ as it is, or a file relative to the campaign file as an absolute path."""
+        either = f"{'nominal, ' if nominal else ''}a name of params/{folder}/"
+        if not isinstance(value, str):
+            _fail(path, f"{where}: {what} {value!r} must be {either} or a file")
+        if value in names:
+            return value
+        f = (path.parent / value).resolve()
+        if not f.is_file():
+            _fail(path, f"{where}: {what} {value!r} is neither {either} ({', '.join(sorted(names))}) nor a file "
+                  f"(relative to the campaign file: {f})")
+        return str(f)
+
+    library, scenarios = trajectories(), S.library()
 
     def trajectory(where, t):
-        if not isinstance(t, str):
-            _fail(path, f"{where}: trajectory {t!r} must be a name of params/trajectories/ or a file")
-        if t in library:
-            return t
-        f = (path.parent / t).resolve()
-        if not f.is_file():
-            _fail(path, f"{where}: trajectory {t!r} is neither a name of params/trajectories/ "
-                  f"({', '.join(sorted(library))}) nor a file (relative to the campaign file: {f})")
-        return str(f)
+        return named_or_file(where, "trajectory", t, library, "trajectories")
 
     def scenario(where, s):
-        if s == "nominal" or s is None:
-            return None
-        if not isinstance(s, str):
-            _fail(path, f"{where}: scenario {s!r} must be nominal, a name of params/scenarios/ or a file")
-        if s in scenarios:
-            return s
-        f = (path.parent / s).resolve()
-        if not f.is_file():
-            _fail(path, f"{where}: scenario {s!r} is neither nominal, a name of params/scenarios/ "
-                  f"({', '.join(sorted(scenarios))}) nor a file (relative to the campaign file: {f})")
-        return str(f)
+        return None if s in ("nominal", None) else named_or_file(where, "scenario", s, scenarios, "scenarios", True)
 
     def controller(where, c):
         if c not in CONTROLLERS:
