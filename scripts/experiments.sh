@@ -4,7 +4,8 @@
 # (report.md + PNG + summary.json) into one directory. 20 runs of the whole graph (docs/experiments.md).
 # --faults: the off-nominal set instead, 54 runs: each single rotor failure in hover and on (a), a stuck
 # servo, a mocap dropout and wind, LQRI and PID, with the wrench envelopes of the faults (docs/scenarios.md).
-#   scripts/experiments.sh [--faults] [--out DIR] [--only ID,ID] [--reuse] [--list]      (--help for more)
+# Each run is a task of the campaign engine (docs/campaigns.md): a local Ray, or a cluster with --address.
+#   scripts/experiments.sh [--faults] [--out DIR] [--only ID,ID] [--reuse] [--list] [--address ADDR]
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 SETUP_QUIET=1 "$root/scripts/setup.sh" >&2   # shows set-up steps only when they run

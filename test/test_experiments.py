@@ -1,6 +1,7 @@
 """The experiments report's criteria (tools/experiments.py) on synthetic runs whose answer is known:
 sequential and simultaneous unwinding, a flip with the unwinding task on or off, LQRI vs PID verdicts."""
 
+import json
 import math
 
 import numpy as np
@@ -60,31 +61,53 @@ def test_lqri_vs_pid_verdicts_and_lost_runs():
     assert c["lost"] == {"lqri": True, "pid": True}
 
 
-def test_an_interrupted_run_stops_the_sweep_and_is_not_reused(tmp_path, monkeypatch, capsys):
-    """fly_mission (here a stand-in that writes what an interrupted run writes) says a run was stopped by
-    SIGINT: the sweep stops there with 130 and flies nothing after it; --reuse refuses that run's directory."""
-    import json
-
+def test_a_sweep_refuses_the_runs_it_cannot_keep_before_anything_flies(tmp_path, capsys):
+    """An interrupted run of an earlier sweep is not reused; an existing run is not overwritten without --reuse."""
     from tiltrotor_ros.tools import experiments as ex
-    from tiltrotor_ros.graph import mission
 
-    flown = []
-
-    def interrupted(trajectory, controller, *, out, **k):
-        d = out
-        flown.append(d.name)
-        d.mkdir(parents=True)
-        s = {"completed": False, "exit_code": 130,
-             "stopped": {"kind": "interrupted", "reason": "interrupted by SIGINT at t = 1.00 s of the run"}}
-        (d / "summary.json").write_text(json.dumps(s))
-        return s
-
-    monkeypatch.setattr(mission, "fly_mission", interrupted)
     out = tmp_path / "sweep"
-    assert ex.main(["--out", str(out), "--only", "a_lqri,a_pid"]) == 130
-    assert flown == ["a_lqri"] and "the sweep stops here" in capsys.readouterr().err
+    (out / "runs" / "a_lqri").mkdir(parents=True)
+    (out / "runs" / "a_lqri" / "summary.json").write_text(json.dumps(
+        {"completed": False, "stopped": {"kind": "interrupted", "reason": "interrupted by SIGINT"}}))
     assert ex.main(["--out", str(out), "--only", "a_lqri,a_pid", "--reuse"]) == 2
-    assert "interrupted" in capsys.readouterr().err and flown == ["a_lqri"]
+    assert "holds a run that was interrupted" in capsys.readouterr().err
+    assert ex.main(["--out", str(out), "--only", "a_lqri"]) == 2
+    assert "exists; pass --reuse" in capsys.readouterr().err
+    assert sorted(p.name for p in (out / "runs").iterdir()) == ["a_lqri"]
+
+
+class _Hop:
+    """A sweep's run (graph/sweep.py): the test hop with a parameter file of its own."""
+
+    id, what = "hop_soft", "the hop with a softer LQRI position weight"
+
+    def __init__(self, waypoints):
+        self.waypoints = waypoints
+
+    def describe(self):
+        return self.what
+
+    def mission(self, out):
+        f = out / "soft.yaml"
+        f.write_text("/**:\n  ros__parameters:\n    lqri:\n      k_p: [20.0, 20.0, 20.0]\n")
+        return {"trajectory": str(self.waypoints), "controller": "lqri", "unwinding": False, "params_files": [f]}
+
+
+def test_a_sweep_flies_on_the_engine_and_resumes_with_reuse(tmp_path, hop_file):
+    from tiltrotor_ros.graph.sweep import fly_runs
+
+    out = tmp_path / "sweep"
+    run = _Hop(hop_file)
+    s = fly_runs(out, [run])["hop_soft"]
+    assert s["completed"] and s["unwinding"] is False and s["sim_time_s"] == 3.0, s
+    args = " ".join(json.loads((out / "runs" / "hop_soft" / "run.json").read_text())["node_args"])
+    assert str(out / "soft.yaml") in args, args
+    rec = out / "runs" / "hop_soft" / "mission.json"
+    assert json.loads(rec.read_text())["status"] == "completed"
+    before = rec.stat().st_mtime_ns
+    assert fly_runs(out, [run], reuse=True)["hop_soft"] == s and rec.stat().st_mtime_ns == before
+    with pytest.raises(FileExistsError, match="pass --reuse"):
+        fly_runs(out, [run])
 
 
 def test_fault_rows_check_the_targets_and_the_excluded_actuator(tmp_path):

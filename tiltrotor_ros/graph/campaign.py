@@ -60,6 +60,7 @@ class Mission:
     override: str                            # "none": the defaults
     params: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)
+    files: list = field(default_factory=list)  # parameter files of its own, absolute (graph/sweep.py's runs)
 
     def coords(self) -> dict:
         """The mission's place in the matrix, as the table's first columns."""
@@ -70,7 +71,7 @@ class Mission:
     def as_dict(self) -> dict:
         return {"id": self.id, "trajectory": self.trajectory, "controller": self.controller, "seed": self.seed,
                 "scenario": self.scenario, "override": self.override, "params": self.params,
-                "options": self.options}
+                "options": self.options, "files": list(self.files)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Mission":
@@ -99,6 +100,8 @@ class Mission:
                 "--nuc-process", o["nuc_process"]]
         if self.scenario:
             args += ["--scenario", self.scenario]
+        for f in self.files:
+            args += ["--params-file", str(f)]
         if self.params:
             args += ["--params-file", str(run_dir / "params.yaml")]
         return args

@@ -104,6 +104,7 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, progress=None) -> 
     if here.exists():
         shutil.rmtree(here)                      # an earlier attempt (interrupted, or failed and retried)
     here.mkdir(parents=True)
+    (here / "mission.json").write_text(json.dumps(dict(record, status="running"), indent=2))
     text = mission.params_file_text()
     if text:
         (here / "params.yaml").write_text(text)
@@ -262,8 +263,9 @@ def _processes_under(path: Path) -> list[int]:
 class Progress:
     """What the driver prints: missions done / running / failed of the total, and an ETA."""
 
-    def __init__(self, total: int, skipped: int, stream=sys.stdout):
+    def __init__(self, total: int, skipped: int, stream=None):
         self.total, self.skipped = total, skipped
+        stream = sys.stdout if stream is None else stream
         self.done = self.failed = 0
         self.running: dict[str, str] = {}
         self.walls: list[float] = []
@@ -312,6 +314,9 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
         if rec is not None and rec.get("spec") != m.as_dict():
             raise CampaignError(f"{runs / m.id} holds mission {m.id} as an earlier campaign file defined it (other "
                                 "parameters or options); give another --out, or delete that directory to fly it anew")
+        if rec is None and (runs / m.id / "bag").exists():
+            raise CampaignError(f"{runs / m.id} holds a run that this engine did not fly (no mission.json); delete it "
+                                "or give another --out (nothing was overwritten)")
         if rec is not None and rec.get("status") in FINISHED and not (retry_failed and rec["status"] == "failed"):
             records[m.id] = rec
         else:
@@ -367,14 +372,11 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
                      "stop their graph and finish their bag")
             for ref in refs:
                 ray.cancel(ref)
-            end = time.monotonic() + 180
+            end = time.monotonic() + 180           # a mission stops its graph within seconds (the main job)
             while refs and time.monotonic() < end:
-                ready, _ = ray.wait(list(refs), num_returns=len(refs), timeout=1.0)
+                ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
                 for ref in ready:
                     _collect(ray, ref, refs.pop(ref), records, runs, prog, cancelled=True)
-                if len(ready) == 0 and not any(read_record(runs / m.id) is None and (runs / m.id).exists()
-                                               for m in refs.values()):
-                    break
     finally:
         ray.shutdown()
         for s, h in old.items():

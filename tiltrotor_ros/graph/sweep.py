@@ -1,66 +1,85 @@
-"""A sweep of missions flown one after the other into one directory (scripts/experiments.sh and its
---faults set): each run into out/runs/<id>/, resumable with ``reuse``, stopped as a whole by Ctrl-C.
+"""A sweep of missions into one directory (scripts/experiments.sh and its --faults set), flown by the campaign
+engine (graph/engine.py: each run one Ray task, the main job unchanged, on a local Ray or a cluster): each run into
+out/runs/<id>/, resumable with ``reuse``, stopped as a whole by Ctrl-C.
 
-A run is any object with ``id`` (str), ``describe()`` (one line for the progress) and ``mission(out)``:
-the keyword arguments of graph/mission.py fly_mission (trajectory and controller included); ``mission``
-may write the files it needs (parameter or scenario files) under ``out``.
+A run is any object with ``id`` (str), ``describe()`` (one line) and ``mission(out)``: the main job's options as
+graph/mission.py fly_mission's keyword arguments (trajectory, controller; singularity, unwinding, params_files,
+scenario), with seed 0; ``mission`` may write the files it needs (parameter or scenario files) under ``out``.
 """
 
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.graph.campaign import Mission
 
-__all__ = ["SweepInterrupted", "fly_runs", "read_summaries"]
+__all__ = ["SweepInterrupted", "fly_runs", "read_summaries", "as_mission"]
 
 
 class SweepInterrupted(Exception):
-    """A run of the sweep was interrupted (SIGINT / SIGTERM): the sweep stops there."""
+    """The sweep was interrupted (SIGINT / SIGTERM): it stops there."""
 
     def __init__(self, message, code):
         super().__init__(message)
         self.code = code
 
 
-def fly_runs(out: Path, runs, reuse=False) -> dict:
-    """Fly ``runs`` one after the other into out/runs/<id>/; their summaries (failed runs say why)."""
-    from tiltrotor_ros.graph.mission import fly_mission
+def as_mission(run, out: Path) -> Mission:
+    """The engine's mission for a sweep's run (no visualisation: the sweeps read the flight topics only)."""
+    kw = run.mission(out)
+    return Mission(id=run.id, trajectory=str(kw["trajectory"]), controller=kw["controller"], seed=0,
+                   scenario=str(kw["scenario"]) if kw.get("scenario") else None, override="none",
+                   options={"viz": False, "singularity": kw.get("singularity", True),
+                            "unwinding": kw.get("unwinding", True), "nuc_process": "one"},
+                   files=[str(Path(f).resolve()) for f in kw.get("params_files", ())])
 
-    results = {}
-    t_start = time.monotonic()
-    for i, r in enumerate(runs):
+
+def _adopt(out: Path, runs, reuse: bool) -> None:
+    """Runs of ``out`` flown before the engine (a summary.json, no mission.json): kept with ``reuse`` unless they
+    were interrupted; without it, refused like any existing run (FileExistsError: nothing is overwritten)."""
+    for r in runs:
         d = out / "runs" / r.id
-        head = f"[{i + 1}/{len(runs)}] {r.id}: {r.describe()}"
-        if reuse and (d / "summary.json").is_file():
-            results[r.id] = json.loads((d / "summary.json").read_text())
-            if (results[r.id].get("stopped") or {}).get("kind") == "interrupted":
-                raise FileExistsError(f"{d} holds a run that was interrupted; delete that directory to fly it again "
-                                      "(--reuse keeps only runs that ended by themselves)")
-            print(f"{head}: reused", flush=True)
+        if (d / "mission.json").is_file() or not d.exists():
+            if (d / "mission.json").is_file() and not reuse:
+                raise FileExistsError(f"{d} exists; pass --reuse to keep it or choose another --out")
             continue
-        if (d / "bag").exists():
-            raise FileExistsError(f"{d / 'bag'} exists; pass --reuse to keep it or choose another --out")
-        print(f"{head} ({time.monotonic() - t_start:.0f} s into the sweep)", flush=True)
-        kwargs = r.mission(out)
-        try:
-            s = fly_mission(seed=0, out=d, **kwargs)
-        except RuntimeError as exc:                          # a node died or the graph stalled
-            s = {"completed": False, "error": str(exc), "trajectory": kwargs["trajectory"],
-                 "controller": kwargs["controller"]}
-            d.mkdir(parents=True, exist_ok=True)
-            write_json(d / "summary.json", s)
-        results[r.id] = s
-        stopped = s.get("stopped") or {}
-        if stopped.get("kind") == "interrupted":           # the user stopped the sweep: not the next run
-            raise SweepInterrupted(f"run {r.id} was {stopped['reason']}; the sweep stops here. The runs so far are "
-                                   f"in {out / 'runs'}; rerun with --reuse after deleting {d}", s["exit_code"])
-        state = "completed" if s.get("completed") else \
-            f"NOT completed ({s.get('error') or stopped.get('reason') or 'see its summary.json'})"
-        print(f"  -> {state}", flush=True)
-    return results
+        summary = d / "summary.json"
+        if not reuse or not summary.is_file():
+            raise FileExistsError(f"{d} exists; pass --reuse to keep it (it needs its summary.json) or choose "
+                                  "another --out")
+        s = json.loads(summary.read_text())
+        if (s.get("stopped") or {}).get("kind") == "interrupted":
+            raise FileExistsError(f"{d} holds a run that was interrupted; delete that directory to fly it again "
+                                  "(--reuse keeps only runs that ended by themselves)")
+        record = {"id": r.id, "spec": as_mission(r, out).as_dict(), "adopted": True,
+                  "status": "completed" if s.get("completed") else "failed",
+                  "reason": "" if s.get("completed") else (s.get("stopped") or {}).get("reason", "")}
+        (d / "mission.json").write_text(json.dumps(record, indent=2))
+
+
+def fly_runs(out: Path, runs, reuse=False, *, address=None, cpus_per_mission=2.0) -> dict:
+    """Fly ``runs`` into out/runs/<id>/ on the engine; their summaries (failed runs say why)."""
+    from tiltrotor_ros.graph import engine
+
+    out.mkdir(parents=True, exist_ok=True)
+    _adopt(out, runs, reuse)
+    missions = [as_mission(r, out) for r in runs]
+    result = engine.run(missions, out, address=address, cpus_per_mission=cpus_per_mission)
+    if result["interrupted"]:
+        import signal
+
+        raise SweepInterrupted(f"{signal.Signals(result['interrupted']).name}: the sweep stops here. The runs so "
+                               f"far are in {out / 'runs'}; rerun with --reuse to go on (interrupted runs are "
+                               "flown again)", 128 + result["interrupted"])
+    found = read_summaries(out, runs)
+    for r in runs:
+        rec = result["records"].get(r.id) or {}
+        if r.id not in found or rec.get("status") == "failed" and not found[r.id].get("completed"):
+            found[r.id] = dict(found.get(r.id) or {}, completed=False,
+                               error=rec.get("reason") or "no summary", trajectory=r.mission(out)["trajectory"],
+                               controller=r.mission(out)["controller"])
+    return found
 
 
 def read_summaries(out: Path, runs) -> dict:

@@ -1,12 +1,14 @@
 """The OMAV paper's experiments (section 6) in simulation, with a report (scripts/experiments.sh).
 
     python -m tiltrotor_ros.tools.experiments [--out DIR] [--only ID,ID] [--reuse] [--list]
+        [--address ADDR] [--cpus-per-mission N]
 
-Flies every run below with the main job (tools/mission.py: every node its own process, lockstep,
-recorded), then reads the bags and writes into DIR (default bags/experiments_<date-time>/):
-report.md, summary.json (every run's figures and every comparison), fig*.png, runs/<id>/ (the
-mission's own directory: bag, summary, plots). --reuse keeps runs whose summary.json exists (resume a
-sweep); --only flies a subset (the report then covers what exists).
+Flies every run below with the main job (tools/mission.py, lockstep, recorded, no visualisation), each a task
+of the campaign engine (graph/engine.py: a Ray of this machine only, or the cluster at --address), then reads
+the bags and writes into DIR (default bags/experiments_<date-time>/): report.md, summary.json (every run's
+figures and every comparison), fig*.png, runs/<id>/ (the mission's own directory: bag, summary, plots).
+--reuse keeps the runs that ended by themselves (resume a sweep; interrupted runs are flown again); --only
+flies a subset (the report then covers what exists).
 
 Which controller: the paper compares LQRI and PID on (a)-(c) (Figs. 13-15) and on (d) (Fig. 16);
 singularity handling (Figs. 19-20) is shown with PID, so (d) without it, the cartwheel (Fig. 21), the
@@ -651,7 +653,14 @@ def main(argv=None) -> int:
     ap.add_argument("--only", help="comma-separated run ids (see --list)")
     ap.add_argument("--reuse", action="store_true", help="keep runs whose summary.json exists in DIR/runs/")
     ap.add_argument("--list", action="store_true", help="list the runs and exit")
+    ap.add_argument("--address", help="fly on a running Ray cluster (docs/campaigns.md); default: a Ray of this "
+                    "machine only")
+    ap.add_argument("--cpus-per-mission", type=float, default=2.0,
+                    help="CPUs each run asks Ray for (default 2: one run at a time on 2 cores)")
     args = ap.parse_args(argv)
+    if not args.cpus_per_mission > 0:
+        print(f"experiments: --cpus-per-mission {args.cpus_per_mission:g}: give a positive number", file=sys.stderr)
+        return 2
     from tiltrotor_ros.studies import faults
 
     every = faults.RUNS if args.faults else RUNS
@@ -672,19 +681,20 @@ def main(argv=None) -> int:
     out = args.out or ROOT / "bags" / f"{kind}_{datetime.datetime.now():%Y%m%d-%H%M%S}"
     import signal
 
+    from tiltrotor_ros.graph.engine import CampaignError
     from tiltrotor_ros.graph.sweep import SweepInterrupted, fly_runs, read_summaries
 
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))    # before the engine: nothing to stop yet
     try:
-        fly_runs(out, runs, args.reuse)
-    except FileExistsError as exc:
+        fly_runs(out, runs, args.reuse, address=args.address, cpus_per_mission=args.cpus_per_mission)
+    except (FileExistsError, CampaignError) as exc:
         print(f"experiments: {exc}", file=sys.stderr)
         return 2
     except SweepInterrupted as exc:
         print(f"experiments: {exc}", file=sys.stderr)
         return exc.code
-    except KeyboardInterrupt:                              # between two runs: nothing is half-written
-        print(f"experiments: interrupted between runs; the runs so far are in {out / 'runs'} (--reuse continues)",
+    except KeyboardInterrupt:                              # before the engine started: nothing was flown
+        print(f"experiments: interrupted before the runs started; nothing was flown into {out / 'runs'}",
               file=sys.stderr)
         return 130
     # the report covers every run that exists in DIR (also ones flown by an earlier --only)
