@@ -8,6 +8,7 @@ import csv
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -133,6 +134,22 @@ def _pids_with_env(entry: str) -> list[int]:
     return pids
 
 
+def _ray_processes() -> set:
+    """(pid, start time) of every Ray process on this machine, by the names Ray gives them (its agents overwrite
+    their environment with their titles, so they cannot be told apart by it)."""
+    out = set()
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                title = (d / "cmdline").read_bytes().split(b"\0")[0].decode(errors="replace")
+                start = (d / "stat").read_text().rsplit(")", 1)[1].split()[19]
+            except (OSError, IndexError):
+                continue
+            if title.startswith("ray::") or title.endswith(("/raylet", "/gcs_server")):
+                out.add((int(d.name), start))
+    return out
+
+
 def _wait_for(cond, timeout, what, proc=None):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -156,6 +173,7 @@ def test_a_campaign_on_a_local_ray_completes_resumes_and_reports_a_failed_missio
                                                         "seeds": [0, 1]}})
     out = tmp_path / "out"
     mark = f"TILTROTOR_TEST_MARK={os.urandom(8).hex()}"
+    rays = _ray_processes()
     p = subprocess.Popen([sys.executable, "-m", "tiltrotor_ros.tools.campaign", str(f), "--out", str(out),
                           "--num-cpus", "2", "--cpus-per-mission", "1"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, env=dict(os.environ, TILTROTOR_TEST_MARK=mark[20:]))
@@ -192,6 +210,7 @@ def test_a_campaign_on_a_local_ray_completes_resumes_and_reports_a_failed_missio
     s = json.loads((out / "campaign.json").read_text())
     assert (s["completed"], s["failed"], s["flown_now"]) == (3, 1, 4) and s["missions_per_hour"] > 0
     assert not _pids_with_env(mark), "processes the campaign started still run"
+    assert not _ray_processes() - rays, "Ray processes of the campaign still run"
     before = {i: (out / "runs" / i / "mission.json").stat().st_mtime_ns for i in rows}
 
     # a rerun resumes: nothing is flown again (the failed mission stays failed)
@@ -205,9 +224,15 @@ def test_a_campaign_on_a_local_ray_completes_resumes_and_reports_a_failed_missio
 
 
 def test_ctrl_c_stops_a_campaign_finishes_its_bags_and_leaves_nothing_running(tmp_path):
-    f = _campaign(tmp_path, {"name": "stop", "matrix": {"trajectories": ["hover"], "controllers": ["lqri", "pid"]}})
+    # a minute of hover: the missions are in flight whenever the interruption comes, however loaded the machine
+    (tmp_path / "long_hover.yaml").write_text(yaml.safe_dump({
+        "name": "long_hover", "description": "test: hover for a minute",
+        "waypoints": [{"t": 0.0, "position": [0.0, 0.0, 1.3]}, {"t": 60.0, "position": [0.0, 0.0, 1.3]}]}))
+    f = _campaign(tmp_path, {"name": "stop", "matrix": {"trajectories": ["long_hover.yaml"],
+                                                        "controllers": ["lqri", "pid"]}})
     out = tmp_path / "out"
     mark = f"TILTROTOR_TEST_MARK={os.urandom(8).hex()}"
+    rays = _ray_processes()
     p = subprocess.Popen([sys.executable, "-m", "tiltrotor_ros.tools.campaign", str(f), "--out", str(out),
                           "--num-cpus", "2", "--cpus-per-mission", "1"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True,
@@ -222,7 +247,8 @@ def test_ctrl_c_stops_a_campaign_finishes_its_bags_and_leaves_nothing_running(tm
         p.kill()
     assert p.returncode == 130, stdout[-3000:] + stderr[-3000:]
     assert "STOPPED by SIGINT" in stdout and f"Resume with: scripts/campaign.sh {f} --out {out}" in stdout, stdout
-    assert not _pids_with_env(mark), "processes the campaign started (its Ray, missions, nodes) still run"
+    assert not _pids_with_env(mark), "processes the campaign started (missions, nodes) still run"
+    assert not _ray_processes() - rays, "Ray processes of the campaign still run"
     rows = _rows(out)
     flying = [i for i, r in rows.items() if (out / "runs" / i / "bag").exists()]
     assert len(flying) >= 2 and all(rows[i]["status"] == "interrupted" for i in flying), rows
@@ -240,6 +266,7 @@ def test_address_flies_on_a_running_ray_head(tmp_path):
     ray_bin = Path(sys.executable).parent / "ray"
     temp = Path(f"/tmp/trhead-{os.getpid()}")
     port = 6400 + os.getpid() % 1000
+    rays = _ray_processes()
     head = subprocess.run([ray_bin, "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port),
                            "--num-cpus", "2", "--include-dashboard", "false", "--disable-usage-stats",
                            "--temp-dir", str(temp)], capture_output=True, text=True, env=env, timeout=120)
@@ -262,13 +289,13 @@ def test_address_flies_on_a_running_ray_head(tmp_path):
             r.stderr
         assert not (tmp_path / "big" / "runs").exists() or not any((tmp_path / "big" / "runs").iterdir())
     finally:
-        token = f"RAY_AUTH_TOKEN={env['RAY_AUTH_TOKEN']}"         # every process of the test's head has it
-        for q in _pids_with_env(token):
+        for q, _ in _ray_processes() - rays:                     # the test's head and its agents
             try:
                 os.kill(q, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-        _wait_for(lambda: not _pids_with_env(token), 60, "the test's Ray head to stop")
+        _wait_for(lambda: not _ray_processes() - rays, 60, "the test's Ray head to stop")
+        shutil.rmtree(temp, ignore_errors=True)
 
 
 def test_an_address_that_answers_nothing_is_said_at_once(tmp_path):

@@ -13,7 +13,8 @@
   directory of its own and returns the run directory as an archive, unpacked here.
 - **Stopping.** The first Ctrl-C (or SIGTERM) cancels the missions not started and interrupts the running ones:
   each gets SIGTERM, stops its graph in order (the bag is finished) and is marked interrupted; nothing is left
-  running (a mission whose worker dies gets SIGTERM from the kernel too: PR_SET_PDEATHSIG). Rerunning the same
+  running: a local run waits for every process it started (marked in their environment) to end, a mission
+  whose worker dies gets SIGTERM from the kernel too (PR_SET_PDEATHSIG). Rerunning the same
   command resumes.
 """
 
@@ -85,7 +86,40 @@ def _status(code: int | None, summary: dict | None, log_tail: str) -> tuple[str,
     return "failed", f"exit {code}: {reason}"
 
 
-def fly_task(spec: dict, root: str, run_dir: str, token: str, progress=None) -> dict:
+class Board:
+    """The campaign's board (a Ray actor of no CPU): tasks say when their mission started; the driver says when
+    to stop, and every running task asks about once a second. (ray.cancel alone did not reach running tasks on
+    a loaded machine: both missions of the Ctrl-C test flew to their end.)"""
+
+    def __init__(self):
+        self.where, self.stop = {}, False
+
+    def started(self, mid, host):
+        self.where[mid] = host
+
+    def get(self):
+        return dict(self.where)
+
+    def request_stop(self):
+        self.stop = True
+
+    def stopping(self):
+        return self.stop
+
+
+def _told_to_stop(board) -> bool:
+    """The board says stop, or cannot be asked (the campaign's driver is gone): either way the mission stops."""
+    if board is None:
+        return False
+    import ray
+
+    try:
+        return bool(ray.get(board.stopping.remote(), timeout=30))
+    except Exception:                                           # noqa: BLE001 - the actor or its driver is gone
+        return True
+
+
+def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None) -> dict:
     """Fly one mission (the body of the Ray task): its record (mission.json), with the summary; and "archive"
     (the run directory as a .tar) when this worker does not see the campaign's directory."""
     mission = Mission.from_dict(spec)
@@ -101,6 +135,10 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, progress=None) -> 
                              "(scripts/setup.sh) or run the campaign from where the workers have it")
         record["wall_s"] = 0.0
         return _finish(record, here, shared)
+    if _told_to_stop(board):                     # the campaign stopped while this task waited for a worker
+        record.update(status="interrupted", reason="stopped before it started", exit_code=None, ended=time.time(),
+                      wall_s=0.0)
+        return _finish(record, here, shared)
     if here.exists():
         shutil.rmtree(here)                      # an earlier attempt (interrupted, or failed and retried)
     here.mkdir(parents=True)
@@ -115,17 +153,22 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, progress=None) -> 
         p = subprocess.Popen(["bash", "-c", _SHELL, root, *mission.mission_args(here)], stdout=out,
                              stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, cwd=root,
                              start_new_session=True, preexec_fn=_orphan_guard)
-        if progress is not None:
-            progress.started.remote(mission.id, host)
+        if board is not None:
+            board.started.remote(mission.id, host)
         while True:
             try:
-                # short waits: ray.cancel raises KeyboardInterrupt in this thread only between Python
-                # instructions, never inside one blocking wait
+                # short waits, and the board asked once a second (ray.cancel's KeyboardInterrupt comes only
+                # between Python instructions)
+                ask = time.monotonic() + 1.0
                 while p.poll() is None:
                     time.sleep(0.2)
+                    if time.monotonic() > ask:
+                        if _told_to_stop(board):
+                            raise KeyboardInterrupt
+                        ask = time.monotonic() + 1.0
                 code = p.returncode
                 break
-            except KeyboardInterrupt:            # ray.cancel: stop the mission as SIGTERM stops the main job
+            except KeyboardInterrupt:            # stop the mission as SIGTERM stops the main job
                 interrupted = True
                 p.send_signal(signal.SIGTERM)
                 try:
@@ -245,19 +288,67 @@ def node_cpus(ray) -> list[float]:
     return [n["Resources"].get("CPU", 0.0) for n in ray.nodes() if n.get("Alive")]
 
 
-def _processes_under(path: Path) -> list[int]:
-    """PIDs of this host's processes whose command line names ``path`` (a campaign's missions and nodes)."""
-    key = str(path).encode()
-    out = []
+MARK = "TILTROTOR_CAMPAIGN_RUN"
+
+
+def _table() -> dict[int, tuple[int, int]]:
+    """{pid: (parent pid, start time)} of this host's processes."""
+    out = {}
     for d in Path("/proc").iterdir():
-        if not d.name.isdigit() or int(d.name) == os.getpid():
-            continue
-        try:
-            if key in (d / "cmdline").read_bytes():
-                out.append(int(d.name))
-        except OSError:
-            continue
+        if d.name.isdigit():
+            try:
+                fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+                out[int(d.name)] = (int(fields[1]), int(fields[19]))
+            except (OSError, IndexError, ValueError):
+                continue
     return out
+
+
+def _marked(value: str) -> set[tuple[int, int]]:
+    """(pid, start time) of every process under the mark (the missions and their nodes inherit it; Ray's
+    processes overwrite their environment with their titles, so they are found as descendants instead)."""
+    key = f"{MARK}={value}".encode()
+    out = set()
+    for pid, (_, start) in _table().items():
+        if pid != os.getpid():
+            try:
+                if key in (Path("/proc") / str(pid) / "environ").read_bytes().split(b"\0"):
+                    out.add((pid, start))
+            except OSError:
+                continue
+    return out
+
+
+def _descendants() -> set[tuple[int, int]]:
+    """(pid, start time) of every process below this one (a local Ray, its workers, the missions, their nodes)."""
+    table = _table()
+    children: dict[int, list[int]] = {}
+    for pid, (ppid, _) in table.items():
+        children.setdefault(ppid, []).append(pid)
+    out, todo = set(), [os.getpid()]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            out.add((c, table[c][1]))
+            todo.append(c)
+    return out
+
+
+def _reap(known: set[tuple[int, int]], value: str, timeout: float) -> list[int]:
+    """Wait up to ``timeout`` s for ``known`` processes and those under the mark to end (a mission finishes its
+    bag, Ray stops its processes in its own time); then SIGKILL what is left. The PIDs that were still there."""
+    def alive():
+        table = _table()
+        return {(p, t) for p, t in known | _marked(value) if table.get(p, (0, None))[1] == t}
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and alive():
+        time.sleep(0.5)
+    left = sorted(p for p, _ in alive())
+    for pid in left:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    return left
 
 
 class Progress:
@@ -300,14 +391,10 @@ class Progress:
 def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.0, num_cpus=None,
         retry_failed=False, root: Path | None = None) -> dict:
     """Fly ``missions`` into out/runs/ on Ray: {"records": {id: mission.json}, "flown", "skipped", "wall_s",
-    "interrupted": signal number or None, "left_running": PIDs still alive after an interruption}."""
+    "interrupted": signal number or None, "left_running": PIDs of a local run still alive 60 s after the end,
+    then killed}."""
     root = Path(root or os.environ.get("TILTROTOR_ROOT") or Path(__file__).resolve().parents[2])
     runs = out / "runs"
-    runs.mkdir(parents=True, exist_ok=True)
-    token_file = out / TOKEN
-    if not token_file.is_file():
-        token_file.write_text(uuid.uuid4().hex)
-    token = token_file.read_text().strip()
     records, todo = {}, []
     for m in missions:
         rec = read_record(runs / m.id)
@@ -322,32 +409,32 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
         else:
             todo.append(m)
     prog = Progress(len(missions), len(records))
+    t0, t0_epoch = time.monotonic(), time.time()
+    if not todo:                                      # all finished before: no Ray needed
+        prog.show(force=True)
+        return {"records": records, "flown": 0, "skipped": prog.skipped, "wall_s": time.monotonic() - t0,
+                "t_start_epoch": t0_epoch, "interrupted": None, "left_running": []}
     temp = Path(tempfile.mkdtemp(prefix="trray-", dir="/tmp")) if address is None else None
+    if address is None:
+        os.environ[MARK] = uuid.uuid4().hex         # inherited by the local Ray and every mission it starts
     ray = start(address, num_cpus, temp)
     stop: list[int] = []
     old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    t0, t0_epoch = time.monotonic(), time.time()
     left: list[int] = []
     try:
         biggest = max(node_cpus(ray) or [0.0])
-        if todo and biggest < cpus_per_mission:
+        if biggest < cpus_per_mission:
             raise CampaignError(f"--cpus-per-mission {cpus_per_mission:g}: no node of the cluster has that many CPUs "
                                 f"(the largest has {biggest:g}); ask for fewer")
+        runs.mkdir(parents=True, exist_ok=True)       # only now: bad input writes nothing
+        token_file = out / TOKEN
+        if not token_file.is_file():
+            token_file.write_text(uuid.uuid4().hex)
+        token = token_file.read_text().strip()
 
-        @ray.remote(num_cpus=0)
-        class Started:
-            def __init__(self):
-                self.where = {}
-
-            def started(self, mid, host):
-                self.where[mid] = host
-
-            def get(self):
-                return dict(self.where)
-
-        started = Started.remote()
+        board = ray.remote(num_cpus=0)(Board).remote()
         task = ray.remote(num_cpus=cpus_per_mission, max_retries=0)(fly_task)
-        refs = {task.remote(m.as_dict(), str(root), str(runs / m.id), token, started): m for m in todo}
+        refs = {task.remote(m.as_dict(), str(root), str(runs / m.id), token, board): m for m in todo}
 
         def on_signal(signum, _frame):
             if stop:
@@ -362,7 +449,7 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
             for ref in ready:
                 _collect(ray, ref, refs.pop(ref), records, runs, prog)
             try:
-                where = ray.get(started.get.remote(), timeout=5)
+                where = ray.get(board.get.remote(), timeout=5)
             except Exception:                                  # noqa: BLE001 - progress only
                 where = {}
             prog.running = {k: v for k, v in where.items() if k not in records}
@@ -370,22 +457,21 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
         if stop:
             prog.say(f"campaign: {signal.Signals(stop[0]).name}: cancelling {len(refs)} mission(s); the running ones "
                      "stop their graph and finish their bag")
+            board.request_stop.remote()                # the running ones see it within a second or two
             for ref in refs:
-                ray.cancel(ref)
+                ray.cancel(ref)                        # the waiting ones do not start
             end = time.monotonic() + 180           # a mission stops its graph within seconds (the main job)
             while refs and time.monotonic() < end:
                 ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
                 for ref in ready:
                     _collect(ray, ref, refs.pop(ref), records, runs, prog, cancelled=True)
     finally:
+        below = _descendants() if address is None else set()
         ray.shutdown()
         for s, h in old.items():
             signal.signal(s, h)
         if address is None:
-            end = time.monotonic() + 60
-            while time.monotonic() < end and _processes_under(runs):
-                time.sleep(0.5)
-            left = _processes_under(runs)
+            left = _reap(below, os.environ.pop(MARK), 60.0)
             shutil.rmtree(temp, ignore_errors=True)
     prog.show(force=True)
     if prog.tty:

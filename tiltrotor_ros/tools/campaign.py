@@ -80,6 +80,9 @@ def main(argv=None) -> int:
     except engine.CampaignError as exc:
         print(f"campaign: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:                     # while Ray was starting: no mission had started
+        print("campaign: interrupted before any mission started; nothing was flown", file=sys.stderr)
+        return 130
     s = report(campaign, out, result)
     print(f"wrote {out / 'campaign.csv'}, {out / 'report.md'}, {out / 'campaign.json'}"
           + (f" and {', '.join(s['plots'])}" if s["plots"] else ""))
@@ -87,7 +90,8 @@ def main(argv=None) -> int:
                      + (["--address", args.address] if args.address else [])
                      + (["--cpus-per-mission", f"{args.cpus_per_mission:g}"] if args.cpus_per_mission != 2 else []))
     if result["left_running"]:
-        print(f"campaign: WARNING: processes of its missions still run: {result['left_running']}", file=sys.stderr)
+        print(f"campaign: WARNING: processes it started had not ended 60 s after it stopped and were killed: "
+              f"{result['left_running']}", file=sys.stderr)
     rate = f", {s['missions_per_hour']:.1f} missions/h" if s["missions_per_hour"] else ""
     head = (f"{s['completed']} of {s['missions']} completed, {s['failed']} failed, {s['interrupted']} interrupted, "
             f"{s['not_flown']} not flown; {s['flown_now']} flown in {s['wall_time_s']:.0f} s{rate}")
