@@ -303,3 +303,28 @@ def test_an_address_that_answers_nothing_is_said_at_once(tmp_path):
     r = _cli(f, "--out", tmp_path / "out", "--address", "127.0.0.1:9", timeout=60)
     assert r.returncode == 2 and "--address 127.0.0.1:9: nothing answers there" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_a_worker_that_does_not_see_the_campaign_directory_sends_the_run_back(tmp_path):
+    """fly_task (the body of a Ray task, called here without Ray) on a host where --out is not the campaign's
+    (its token differs): it flies into a directory of its own and returns the run as an archive; unpack puts
+    it where the campaign keeps it."""
+    from tiltrotor_ros.graph import engine
+
+    f = _campaign(tmp_path, {"name": "far", "matrix": {"trajectories": ["hop.yaml"]}})
+    (m,) = load_campaign(f).missions
+    runs = tmp_path / "out" / "runs"
+    runs.mkdir(parents=True)
+    (tmp_path / "out" / engine.TOKEN).write_text("the campaign's")
+    env = {k: v for k, v in os.environ.items()}
+    try:
+        rec = engine.fly_task(m.as_dict(), str(ROOT), str(runs / m.id), "another campaign's")
+    finally:
+        os.environ.clear()
+        os.environ.update(env)
+    assert rec["status"] == "completed" and rec["archive"] and not (runs / m.id).exists(), rec.get("reason")
+    engine.unpack(rec, runs)
+    assert "archive" not in rec
+    s = json.loads((runs / m.id / "summary.json").read_text())
+    assert s["completed"] and s["sim_time_s"] == 3.0 and has_footer(runs / m.id / "bag" / "bag.mcap")
+    assert json.loads((runs / m.id / "mission.json").read_text())["status"] == "completed"

@@ -108,14 +108,18 @@ class Board:
 
 
 def _told_to_stop(board) -> bool:
-    """The board says stop, or cannot be asked (the campaign's driver is gone): either way the mission stops."""
+    """The board says stop, or is gone with the campaign's driver: either way the mission stops."""
     if board is None:
         return False
     import ray
 
+    from ray.exceptions import GetTimeoutError, RayActorError
+
     try:
         return bool(ray.get(board.stopping.remote(), timeout=30))
-    except Exception:                                           # noqa: BLE001 - the actor or its driver is gone
+    except GetTimeoutError:                                     # a busy machine: ask again next time
+        return False
+    except RayActorError:                                       # the board, so the campaign's driver, is gone
         return True
 
 
