@@ -276,12 +276,14 @@ def test_address_flies_on_a_running_ray_head(tmp_path):
         f = _campaign(tmp_path, {"name": "remote", "matrix": {"trajectories": ["hop.yaml"],
                                                                "controllers": ["lqri", "pid"]}})
         out = tmp_path / "out"
-        r = _cli(f, "--out", out, "--address", f"127.0.0.1:{port}", "--cpus-per-mission", "1", timeout=400,
-                 env=client)
+        r = _cli(f, "--out", out, "--address", f"127.0.0.1:{port}", timeout=400, env=client)
         assert r.returncode == 0 and "DONE: 2 of 2 completed" in r.stdout, r.stdout[-3000:] + r.stderr[-3000:]
         assert f"on the Ray cluster at 127.0.0.1:{port}" in r.stdout
-        recs = [json.loads((out / "runs" / i / "mission.json").read_text()) for i in ("hop-lqri-s0", "hop-pid-s0")]
-        assert all(x["status"] == "completed" for x in recs)
+        a, b = (json.loads((out / "runs" / i / "mission.json").read_text()) for i in ("hop-lqri-s0", "hop-pid-s0"))
+        assert a["status"] == b["status"] == "completed"
+        # the default request, 2 CPUs, on a node of 2: one mission at a time (a task waiting on Ray would give
+        # its CPUs back meanwhile: a first version asked an actor every second, and two missions flew at once)
+        assert a["ended"] <= b["started"] or b["ended"] <= a["started"], (a, b)
         # a request larger than any node of the cluster is refused before anything flies
         r = _cli(f, "--out", tmp_path / "big", "--address", f"127.0.0.1:{port}", "--cpus-per-mission", "3",
                  timeout=120, env=client)

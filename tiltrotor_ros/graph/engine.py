@@ -11,8 +11,10 @@
   (status completed | failed | interrupted, the reason, the exit code, host, domain, start and end) and returns it
   with the summary. A worker that does not see the campaign's directory (no shared file system) flies into a
   directory of its own and returns the run directory as an archive, unpacked here.
-- **Stopping.** The first Ctrl-C (or SIGTERM) cancels the missions not started and interrupts the running ones:
-  each gets SIGTERM, stops its graph in order (the bag is finished) and is marked interrupted; nothing is left
+- **Stopping.** The first Ctrl-C (or SIGTERM) cancels the missions not started and interrupts the running ones
+  (they watch for the campaign's stop file; a worker without the campaign's directory gets ray.cancel's
+  KeyboardInterrupt): each gets SIGTERM, stops its graph in order (the bag is finished) and is marked
+  interrupted; nothing is left
   running: a local run waits for every process it started (marked in their environment) to end, a mission
   whose worker dies gets SIGTERM from the kernel too (PR_SET_PDEATHSIG). Rerunning the same
   command resumes.
@@ -87,12 +89,11 @@ def _status(code: int | None, summary: dict | None, log_tail: str) -> tuple[str,
 
 
 class Board:
-    """The campaign's board (a Ray actor of no CPU): tasks say when their mission started; the driver says when
-    to stop, and every running task asks about once a second. (ray.cancel alone did not reach running tasks on
-    a loaded machine: both missions of the Ctrl-C test flew to their end.)"""
+    """The campaign's board (a Ray actor of no CPU): tasks say when their mission started (a call they do not
+    wait for: a task that waits on Ray gives its CPUs back meanwhile, and Ray would start another mission)."""
 
     def __init__(self):
-        self.where, self.stop = {}, False
+        self.where = {}
 
     def started(self, mid, host):
         self.where[mid] = host
@@ -100,27 +101,8 @@ class Board:
     def get(self):
         return dict(self.where)
 
-    def request_stop(self):
-        self.stop = True
 
-    def stopping(self):
-        return self.stop
-
-
-def _told_to_stop(board) -> bool:
-    """The board says stop, or is gone with the campaign's driver: either way the mission stops."""
-    if board is None:
-        return False
-    import ray
-
-    from ray.exceptions import GetTimeoutError, RayActorError
-
-    try:
-        return bool(ray.get(board.stopping.remote(), timeout=30))
-    except GetTimeoutError:                                     # a busy machine: ask again next time
-        return False
-    except RayActorError:                                       # the board, so the campaign's driver, is gone
-        return True
+STOP = ".campaign-stop"
 
 
 def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None) -> dict:
@@ -139,7 +121,8 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None) -> dic
                              "(scripts/setup.sh) or run the campaign from where the workers have it")
         record["wall_s"] = 0.0
         return _finish(record, here, shared)
-    if _told_to_stop(board):                     # the campaign stopped while this task waited for a worker
+    stop_file = run_dir.parent.parent / STOP if shared else None
+    if stop_file is not None and stop_file.exists():     # the campaign stopped while this task waited for a worker
         record.update(status="interrupted", reason="stopped before it started", exit_code=None, ended=time.time(),
                       wall_s=0.0)
         return _finish(record, here, shared)
@@ -161,15 +144,12 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None) -> dic
             board.started.remote(mission.id, host)
         while True:
             try:
-                # short waits, and the board asked once a second (ray.cancel's KeyboardInterrupt comes only
-                # between Python instructions)
-                ask = time.monotonic() + 1.0
+                # short waits: the campaign's stop file is seen within 0.2 s, and ray.cancel's KeyboardInterrupt
+                # comes only between Python instructions (on a loaded machine it did not come at all)
                 while p.poll() is None:
                     time.sleep(0.2)
-                    if time.monotonic() > ask:
-                        if _told_to_stop(board):
-                            raise KeyboardInterrupt
-                        ask = time.monotonic() + 1.0
+                    if stop_file is not None and stop_file.exists():
+                        raise KeyboardInterrupt
                 code = p.returncode
                 break
             except KeyboardInterrupt:            # stop the mission as SIGTERM stops the main job
@@ -431,6 +411,7 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
             raise CampaignError(f"--cpus-per-mission {cpus_per_mission:g}: no node of the cluster has that many CPUs "
                                 f"(the largest has {biggest:g}); ask for fewer")
         runs.mkdir(parents=True, exist_ok=True)       # only now: bad input writes nothing
+        (out / STOP).unlink(missing_ok=True)          # an earlier run's stop
         token_file = out / TOKEN
         if not token_file.is_file():
             token_file.write_text(uuid.uuid4().hex)
@@ -461,9 +442,10 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
         if stop:
             prog.say(f"campaign: {signal.Signals(stop[0]).name}: cancelling {len(refs)} mission(s); the running ones "
                      "stop their graph and finish their bag")
-            board.request_stop.remote()                # the running ones see it within a second or two
+            (out / STOP).write_text(f"{signal.Signals(stop[0]).name}\n")   # the running missions see it
             for ref in refs:
-                ray.cancel(ref)                        # the waiting ones do not start
+                ray.cancel(ref)                        # the waiting ones do not start; a worker without the
+                                                       # campaign's directory gets the KeyboardInterrupt
             end = time.monotonic() + 180           # a mission stops its graph within seconds (the main job)
             while refs and time.monotonic() < end:
                 ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
@@ -477,6 +459,13 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
         if address is None:
             left = _reap(below, os.environ.pop(MARK), 60.0)
             shutil.rmtree(temp, ignore_errors=True)
+        for m in todo:                                 # a task that ended with its worker: said as interrupted
+            rec = read_record(runs / m.id)
+            if rec is not None and rec.get("status") == "running":
+                rec.update(status="interrupted", reason="its Ray worker ended before the mission did")
+                (runs / m.id / "mission.json").write_text(json.dumps(rec, indent=2))
+                records[m.id] = rec
+        (out / STOP).unlink(missing_ok=True)
     prog.show(force=True)
     if prog.tty:
         prog.stream.write("\n")
