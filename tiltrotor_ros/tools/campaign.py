@@ -55,7 +55,12 @@ def main(argv=None) -> int:
         if args.num_cpus is not None and (args.address or args.num_cpus < 1):
             raise ParameterError("--num-cpus is the size of the local Ray (at least 1); a cluster has its own"
                                  if args.address else f"--num-cpus {args.num_cpus}: give at least 1")
-        campaign = load_campaign(resolve(args.file))
+        path = resolve(args.file)
+        if not path.exists():
+            names = ", ".join(sorted(p.stem for p in (ROOT / "params" / "campaigns").glob("*.yaml")))
+            raise ParameterError(f"no such file; give a name of params/campaigns/ ({names}) or a campaign file",
+                                 file=path)
+        campaign = load_campaign(path)
     except ParameterError as exc:
         print(f"campaign: {exc}", file=sys.stderr)
         return 2
