@@ -443,9 +443,16 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
             prog.say(f"campaign: {signal.Signals(stop[0]).name}: cancelling {len(refs)} mission(s); the running ones "
                      "stop their graph and finish their bag")
             (out / STOP).write_text(f"{signal.Signals(stop[0]).name}\n")   # the running missions see it
-            for ref in refs:
-                ray.cancel(ref)                        # the waiting ones do not start; a worker without the
-                                                       # campaign's directory gets the KeyboardInterrupt
+            try:
+                begun = ray.get(board.get.remote(), timeout=10)
+            except Exception:                                  # noqa: BLE001 - then cancel every one
+                begun = {}
+            for ref, m in refs.items():
+                # the waiting ones do not start; on a cluster, a running one on a worker without the campaign's
+                # directory gets ray.cancel's KeyboardInterrupt (a local one has the stop file: a second
+                # interruption would only cut its stopping short)
+                if address is not None or m.id not in begun:
+                    ray.cancel(ref)
             end = time.monotonic() + 180           # a mission stops its graph within seconds (the main job)
             while refs and time.monotonic() < end:
                 ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
