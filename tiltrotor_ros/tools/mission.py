@@ -97,14 +97,7 @@ def main(argv=None) -> int:
     except ParameterError as exc:
         print(f"run: {exc}", file=sys.stderr)
         return 2
-    if args.host_role != "all":
-        enter_role(args.host_role, peers, args.domain)
-        code = _await_network(peers, args.peer_timeout)
-        if code is not None:
-            return code
-    if args.host_role == "nuc":
-        return _nuc_side(args, peers)
-    if args.video:
+    if args.video:                                 # checked first: bad input is said before any wait
         from tiltrotor_ros.video import VideoError, after_flight, video_options
 
         try:
@@ -112,6 +105,13 @@ def main(argv=None) -> int:
         except VideoError as exc:
             print(f"run: {exc}", file=sys.stderr)
             return 2
+    if args.host_role != "all":
+        enter_role(args.host_role, peers, args.domain)
+        code = _await_network(peers, args.peer_timeout)
+        if code is not None:
+            return code
+    if args.host_role == "nuc":
+        return _nuc_side(args, peers)
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # before the graph: nothing to stop yet
     try:
