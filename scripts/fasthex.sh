@@ -3,7 +3,7 @@
 # PNG under bags/fasthex/<subcommand>_<date-time>/ (or --out DIR):
 #   scripts/fasthex.sh singularities   rank / delta_A of F(alpha, beta), critical angles, Fig. 3 (~2 s)
 #   scripts/fasthex.sh energy          problem (19) for (0, 0) and (55, 15) deg, mesh 20 -> 40 -> 60, Fig. 6 (a)-(c)
-#   scripts/fasthex.sh sweep           alpha in (-90, 90) deg, beta = 0, 40 nodes, both cores, Fig. 6 (d)-(e);
+#   scripts/fasthex.sh sweep           alpha in (-90, 90) deg, beta = 0, 40 nodes, on Ray (both cores), Fig. 6 (d)-(e);
 #                                      rerun with the same --out to resume
 # `scripts/fasthex.sh SUBCOMMAND --help` lists the options of each.
 set -euo pipefail

@@ -362,81 +362,188 @@ def test_bad_problem_input(hexa):
 
 
 # ---------------------------------------------------------------------------------- the sweep tool
-def test_sweep_writes_one_line_per_solve_and_resumes(tmp_path, capsys):
-    """A tiny sweep (two workers), then a rerun after losing a result: only the lost point is solved."""
+def _hover_params(tmp_path):
+    """Boundary speeds at the hover speed: a smooth optimum that 12 nodes resolve in a fraction of a second."""
+    from tiltrotor_ros.studies.fasthex.model import default_params_file
+
+    params = tmp_path / "hover.yaml"
+    params.write_text(default_params_file().read_text().replace("boundary_rotor_speed: 356.047",
+                                                                "boundary_rotor_speed: 62.9401"))
+    return params
+
+
+def _records(out, stage):
     import json
 
-    from tiltrotor_ros.studies.fasthex.model import default_params_file
+    return {json.loads(f.read_text())["alpha_deg"]: json.loads(f.read_text())
+            for f in (out / "points" / stage).glob("alpha*.json")}
+
+
+def test_sweep_runs_its_chains_as_task_dependencies_and_resumes(tmp_path, capsys):
+    """A tiny sweep on a local Ray: every result a file; each task started only after the tasks it depends on
+    had ended (pass 1: the inner neighbour; polish: its own pass 1, its mirror's pass 1 and its inner neighbour's
+    polish; check: its final solve); then a rerun after losing a result solves only that alpha."""
+    import json
+
     from tiltrotor_ros.studies.fasthex import cli as tool
 
-    # boundary speeds at the hover speed (a smooth optimum that 12 nodes resolve)
-    text = default_params_file().read_text()
-    params = tmp_path / "hover.yaml"
-    params.write_text(text.replace("boundary_rotor_speed: 356.047", "boundary_rotor_speed: 62.9401"))
+    params = _hover_params(tmp_path)
     out = tmp_path / "sweep"
-    argv = ["sweep", "--out", str(out), "--params", str(params), "--alpha-min", "-1", "--alpha-max", "1", "--n", "12",
+    argv = ["sweep", "--out", str(out), "--params", str(params), "--alpha-min", "-2", "--alpha-max", "2", "--n", "12",
             "--no-critical", "--no-plot"]
     assert tool.main(argv) == 0
-    lines = [json.loads(x) for x in (out / "sweep.jsonl").read_text().splitlines()]
-    first = {r["alpha_deg"]: r for r in lines if r["pass"] == 1}
-    assert sorted(first) == [-1.0, 0.0, 1.0]
-    assert sorted(r["alpha_deg"] for r in lines if r["pass"] == 2) == sorted(first)
-    assert all(r["converged"] and r["n_collocation"] == 12 for r in lines)
-    assert {r["worker"] for r in lines} == {0, 1}
-    assert first[1.0]["start"] == "warm" and first[1.0]["warm_from_deg"] == 0.0
-    # lose alpha = 1 (and leave a cut line, as an interruption would): only alpha = 1 is solved again
-    kept = [json.dumps(r) for r in lines if r["alpha_deg"] != 1.0]
-    (out / "sweep.jsonl").write_text("\n".join(kept) + '\n{"alpha_deg": 1.0, "ene')
-    assert tool.main(argv) == 0
-    again = [json.loads(x) for x in (out / "sweep.jsonl").read_text().splitlines() if x.endswith("}")]
-    redone = [r for r in again if r["alpha_deg"] == 1.0]
-    assert len(again) == len(lines) and sorted(r["pass"] for r in redone) == [1, 2]
-    assert redone[0]["start"] == "warm" and redone[0]["energy_kJ"] == pytest.approx(first[1.0]["energy_kJ"], rel=1e-6)
-    summary = json.loads((out / "sweep.json").read_text())
-    assert summary["figures"]["n_converged"] == 3
+    first, pol = _records(out, "pass1"), _records(out, "polish")
+    assert sorted(first) == sorted(pol) == [-2.0, -1.0, 0.0, 1.0, 2.0]
+    assert all(r["converged"] and r["n_collocation"] == 12 for r in [*first.values(), *pol.values()])
+    # a worker process builds each NLP once (cold and warm start: two), not once per task
+    builds = {}
+    for r in first.values():
+        builds.setdefault(r["pid"], []).append(r["build_time_s"] > 0)
+    assert all(sum(b) <= 2 for b in builds.values()), builds
+    # the chains walk outward from 0: each alpha warm-started from its inner neighbour, after it ended
+    assert first[0.0]["start"] == first[-1.0]["start"] == "cold"
+    for a, inner in ((1.0, 0.0), (2.0, 1.0), (-2.0, -1.0)):
+        assert first[a]["start"] == "warm" and first[a]["warm_from_deg"] == inner
+        assert first[a]["t_start"] >= first[inner]["t_end"]
+    for a in first:
+        deps = [first[a], first[-a]] + ([pol[a - math.copysign(1.0, a)]] if a not in (0.0, -1.0) else [])
+        assert pol[a]["t_start"] >= max(d["t_end"] for d in deps), a
+        assert [t["from_deg"] for t in pol[a]["polish_tries"]] == ([-a] if a else []) + (
+            [a - math.copysign(1.0, a)] if a not in (0.0, -1.0) else [])
     # every optimum was flown open loop; its end error is in the summary and decides "flyable"
-    checks = [json.loads(x) for x in (out / "checks.jsonl").read_text().splitlines()]
-    assert {c["alpha_deg"] for c in checks} == {-1.0, 0.0, 1.0} and summary["figures"]["n_checked"] == 3
+    checks = _records(out, "check")
+    assert sorted(checks) == sorted(first)
+    assert all(checks[a]["energy_kJ"] == pol[a]["energy_kJ"] for a in checks)
+    summary = json.loads((out / "sweep.json").read_text())
+    assert summary["figures"]["n_converged"] == 5 and summary["figures"]["n_checked"] == 5
     errs = {p["alpha_deg"]: p["ode_end_position_error_m"] for p in summary["points"]}
     assert all(math.isfinite(e) for e in errs.values())
     assert summary["figures"]["n_flyable"] == sum(e <= tool.FLYABLE_M for e in errs.values())
     phys = {p["alpha_deg"]: p["physical_end_position_error_m"] for p in summary["points"]}
     assert summary["kinematics"] == "paper" and all(math.isfinite(e) for e in phys.values())
     assert summary["figures"]["n_flyable_physical"] == sum(e <= tool.FLYABLE_M for e in phys.values())
-    # a resume with other kinematics is refused (it would mix two models in one sweep)
+    # lose alpha = 1 (its records, and cut its polish file short as an interruption would): only alpha = 1 is
+    # solved again, warm-started from the kept alpha = 0, and its check is redone; nothing else is touched
+    kept = {f: f.stat().st_mtime_ns for f in (out / "points").rglob("alpha*.json") if "+001.0000" not in f.name}
+    (out / "points" / "pass1" / "alpha+001.0000.json").unlink()
+    (out / "points" / "check" / "alpha+001.0000.json").unlink()
+    (out / "points" / "polish" / "alpha+001.0000.json").write_text('{"alpha_deg": 1.0, "ene')
     capsys.readouterr()
+    assert tool.main(argv) == 0
+    said = capsys.readouterr().out
+    assert "to do: 1 pass1, 1 polish, 1 check" in said
+    solved = [ln.split("alpha =")[1].split("deg")[0].strip() for ln in said.splitlines() if ln.startswith("[")]
+    assert solved == ["+1.0000", "+1.0000"], said
+    again = _records(out, "pass1")[1.0]
+    assert again["start"] == "warm" and again["warm_from_deg"] == 0.0
+    assert again["energy_kJ"] == pytest.approx(first[1.0]["energy_kJ"], rel=1e-6)
+    assert {f: f.stat().st_mtime_ns for f in kept} == kept
+    assert json.loads((out / "sweep.json").read_text())["figures"]["n_checked"] == 5
+    # all done: a rerun starts no Ray and solves nothing
+    capsys.readouterr()
+    assert tool.main(argv) == 0
+    assert "to do: 0 pass1, 0 polish, 0 check" in capsys.readouterr().out
+    # a resume with other kinematics is refused (it would mix two models in one sweep)
     assert tool.main(argv + ["--kinematics", "euler"]) == 2
     assert "--kinematics paper" in capsys.readouterr().err
-    # the euler kinematics reach the workers (each record says which model it solved)
-    out_e = tmp_path / "sweep_euler"
-    assert tool.main(["sweep", "--out", str(out_e), "--params", str(params), "--alpha-min", "0", "--alpha-max", "1",
-                      "--n", "12", "--no-critical", "--no-plot", "--no-polish", "--kinematics", "euler"]) == 0
-    s_e = json.loads((out_e / "sweep.json").read_text())
+
+
+def test_a_sweep_task_reuses_the_model_and_its_built_nlps_across_copies(hexa):
+    """Ray hands every task a fresh copy of the model, and ocp caches built NLPs per model object: a worker keeps
+    one model per parameter set, so a copy finds the NLPs an earlier task built."""
+    import pickle
+
+    from tiltrotor_ros.studies.fasthex import sweep
+
+    a, b = (pickle.loads(pickle.dumps(hexa)) for _ in range(2))
+    assert a is not b and sweep._worker_model(a) is sweep._worker_model(b)
+    problem = ocp.OcpProblem.paper(hexa, 0.0, 0.0)
+    ocp.solve(sweep._worker_model(a), problem, 8)
+    assert ocp.solve(sweep._worker_model(b), problem, 8).build_time_s == 0.0
+    other = FastHex(load_params(mass=2.5))
+    assert sweep._worker_model(other) is not sweep._worker_model(a)
+
+
+def test_sweep_reads_an_older_sweeps_json_lines_once(tmp_path, capsys):
+    """An --out of the sweep before the engine (sweep.jsonl, checks.jsonl) resumes: its results are read into
+    points/ and nothing is solved again; the euler kinematics reach the tasks (each record says which model)."""
+    import json
+
+    from tiltrotor_ros.studies.fasthex import cli as tool
+
+    params = _hover_params(tmp_path)
+    out = tmp_path / "sweep_euler"
+    argv = ["sweep", "--out", str(out), "--params", str(params), "--alpha-min", "0", "--alpha-max", "1", "--n", "12",
+            "--no-critical", "--no-plot", "--no-polish", "--kinematics", "euler"]
+    assert tool.main(argv) == 0
+    s_e = json.loads((out / "sweep.json").read_text())
     assert s_e["kinematics"] == "euler" and s_e["figures"]["n_converged"] == 2
     assert all(p["kinematics"] == "euler" for p in s_e["points"])
     # under the euler kinematics the model's own ODE flight is the physical one (12 nodes miss by ~1 m here)
     for p in s_e["points"]:
         assert p["physical_end_position_error_m"] == pytest.approx(p["ode_end_position_error_m"], rel=1e-6)
     assert s_e["figures"]["n_flyable_physical"] == s_e["figures"]["n_flyable"]
+    # the same results as the older layout wrote them: one JSON line per result
+    first, checks = _records(out, "pass1"), _records(out, "check")
+    (out / "sweep.jsonl").write_text("".join(json.dumps(r) + "\n" for r in first.values()) + '{"alpha_deg": 5')
+    (out / "checks.jsonl").write_text("".join(json.dumps(r) + "\n" for r in checks.values()))
+    import shutil
+
+    shutil.rmtree(out / "points")
+    capsys.readouterr()
+    assert tool.main(argv) == 0
+    said = capsys.readouterr().out
+    assert "read 4 results of an older sweep" in said and "to do: 0 pass1, 0 polish, 0 check" in said
+    assert _records(out, "pass1") == first and _records(out, "check") == checks
+    assert (out / "sweep.jsonl.imported").is_file() and not (out / "sweep.jsonl").exists()
+    assert json.loads((out / "sweep.json").read_text())["figures"] == s_e["figures"]
 
 
-def _children(pid: int) -> list[int]:
-    """The multiprocessing workers among pid's children (not its resource tracker)."""
-    kids = [int(c) for c in open(f"/proc/{pid}/task/{pid}/children").read().split()]
-    return [k for k in kids if b"spawn_main" in open(f"/proc/{k}/cmdline", "rb").read()]
+@pytest.mark.parametrize("extra, said", [
+    (["--workers", "0"], "--workers must be at least 1"),
+    (["--workers", "2", "--address", "127.0.0.1:1"], "--workers sets the size of a local Ray"),
+    (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: nothing answers there"),
+])
+def test_sweep_engine_options_are_checked(tmp_path, capsys, extra, said):
+    """Bad engine options are refused with exit 2, naming the option (an address nothing answers at once)."""
+    from tiltrotor_ros.studies.fasthex import cli as tool
 
-
-def _alive(pid: int) -> bool:
+    argv = ["sweep", "--out", str(tmp_path / "s"), "--alpha-min", "0", "--alpha-max", "0", "--n", "8", "--no-plot"]
     try:
-        return open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"
+        rc = tool.main(argv + extra)
+    except SystemExit as e:                              # argparse's error: exit 2
+        rc = e.code
+    assert rc == 2 and said in capsys.readouterr().err
+    assert not (tmp_path / "s" / "points").exists()
+
+
+def _alive(pid: int, start: int) -> bool:
+    try:
+        fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
     except FileNotFoundError:
         return False
+    return fields[0] != "Z" and int(fields[19]) == start
+
+
+def _below(pid: int) -> set[tuple[int, int]]:
+    """(pid, start time) of every process below ``pid`` (a local Ray's processes and its workers)."""
+    from tiltrotor_ros.graph.engine import _table
+
+    table = _table()
+    out, todo = set(), [pid]
+    while todo:
+        p = todo.pop()
+        for c, (ppid, st) in table.items():
+            if ppid == p:
+                out.add((c, st))
+                todo.append(c)
+    return out
 
 
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
-def test_sweep_workers_do_not_outlive_their_parent(tmp_path, how):
-    """A sweep killed mid-solve (kill PID, or kill -9) leaves no worker solving on as an orphan (each
-    worker's chain of 60-node solves takes longer than the 8 s of this test); after SIGTERM it says how to
+def test_a_killed_sweep_leaves_no_process(tmp_path, how):
+    """A sweep stopped mid-solve (kill PID, or kill -9) leaves nothing running: no solve, no process of its local
+    Ray (after kill -9 its watchdog ends them; Ray alone leaves two of its agents); after SIGTERM it says how to
     resume."""
     import signal
     import subprocess
@@ -448,27 +555,34 @@ def test_sweep_workers_do_not_outlive_their_parent(tmp_path, how):
            "--alpha-max", "50", "--step-deg", "25", "--n", "60", "--no-critical", "--no-plot", "--no-polish",
            "--no-check"]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    procs = set()
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and len(_children(p.pid)) < 2:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:               # two solves running: two Ray workers busy
             assert p.poll() is None, p.communicate()
-            time.sleep(0.1)
-        time.sleep(4.0)                                   # the workers are building or solving now
-        workers = _children(p.pid)
-        assert len(workers) == 2 and all(_alive(w) for w in workers)
+            procs = _below(p.pid)
+            busy = [q for q, _ in procs if b"_pass1_task" in open(f"/proc/{q}/cmdline", "rb").read()]
+            if len(busy) == 2:
+                break
+            time.sleep(0.2)
+        assert len(busy) == 2, "no two solves started"
+        time.sleep(2.0)
+        procs = _below(p.pid)
         p.send_signal(getattr(signal, how))
-        _, err = p.communicate(timeout=30)
-        deadline = time.monotonic() + 4
-        while time.monotonic() < deadline and any(_alive(w) for w in workers):
-            time.sleep(0.1)
-        assert not any(_alive(w) for w in workers), f"{how}: workers still running after their parent ended"
+        _, err = p.communicate(timeout=90)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and any(_alive(*q) for q in procs):
+            time.sleep(0.2)
+        left = [open(f"/proc/{q}/cmdline", "rb").read()[:80] for q, st in procs if _alive(q, st)]
+        assert not left, f"{how}: still running after the sweep ended: {left}"
     finally:
         if p.poll() is None:
             p.kill()
-        for w in _children(p.pid) if p.poll() is None else []:
-            os.kill(w, 9)
+        for q, st in procs:
+            if _alive(q, st):
+                os.kill(q, 9)
     if how == "SIGTERM":
-        assert p.returncode == 130 and "to resume" in err
+        assert p.returncode == 130 and "to resume" in err, err
 
 
 def test_energy_command_reports_both_kinematics_side_by_side(tmp_path, capsys):

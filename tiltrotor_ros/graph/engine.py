@@ -372,6 +372,122 @@ class Progress:
         self.show(force=True)
 
 
+class Session:
+    """A Ray to run tasks on, for the length of a ``with`` block: the cluster at ``address``, or (None) a Ray of
+    this machine only that ends with the block and leaves no process behind, even when this process is killed
+    (a watchdog process, :func:`_watch`, ends what is left). SIGINT and SIGTERM do not raise meanwhile: the first
+    signal's number is in ``stop`` (the caller stops its tasks); a second one prints ``again``.
+
+    ``ray``: the module, started. ``left``: after the block, the PIDs of a local Ray still alive ``grace`` s after
+    the end (then killed)."""
+
+    def __init__(self, address=None, num_cpus=None, *, say=print, again="still stopping", grace=60.0):
+        self.address, self.num_cpus, self.say, self.again, self.grace = address, num_cpus, say, again, grace
+        self.stop: list[int] = []
+        self.left: list[int] = []
+        self.ray = None
+
+    def __enter__(self) -> "Session":
+        self.temp = Path(tempfile.mkdtemp(prefix="trray-", dir="/tmp")) if self.address is None else None
+        self._watchdog = None
+        if self.temp is not None:
+            os.environ[MARK] = uuid.uuid4().hex      # inherited by the local Ray and every process it starts
+            self._watchdog = _start_watchdog(self.temp, os.environ[MARK], self.grace)
+        try:
+            self.ray = start(self.address, self.num_cpus, self.temp)
+        except BaseException:
+            self._end_local(set())
+            raise
+        self._old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        for s in self._old:
+            signal.signal(s, self._on_signal)
+        return self
+
+    def _on_signal(self, signum, _frame):
+        if self.stop:
+            self.say(f"{signal.Signals(signum).name} again: {self.again}")
+        self.stop.append(signum)
+
+    def __exit__(self, *exc) -> bool:
+        below = _descendants() if self.temp is not None else set()
+        self.ray.shutdown()
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        self._end_local(below)
+        return False
+
+    def _end_local(self, below) -> None:
+        if self.temp is None:
+            return
+        self.left = _reap(below, os.environ.pop(MARK), self.grace)
+        shutil.rmtree(self.temp, ignore_errors=True)
+        if self._watchdog is not None:       # told that all ended well: it ends too
+            self._watchdog.stdin.close()
+            try:
+                self._watchdog.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self._watchdog.kill()
+
+
+def _start_watchdog(temp: Path, mark: str, grace: float) -> subprocess.Popen:
+    """A process of its own session that waits for this one to end (its stdin closes) and then ends what a local
+    Ray left: see :func:`_watch`."""
+    return subprocess.Popen([sys.executable, "-c", "import sys; from tiltrotor_ros.graph.engine import _watch; "
+                             "_watch(sys.argv[1], sys.argv[2], float(sys.argv[3]))", str(temp), mark, str(grace)],
+                            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, start_new_session=True,
+                            env={k: v for k, v in os.environ.items() if k != MARK})
+
+
+def _holding(temp: str) -> set[tuple[int, int]]:
+    """(pid, start time) of the processes with a file open under ``temp`` (a local Ray's processes: its agents
+    and workers overwrite their environment with their titles, but keep their logs open)."""
+    out = set()
+    for pid, (_, st) in _table().items():
+        try:
+            fds = os.listdir(f"/proc/{pid}/fd")
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                if os.readlink(f"/proc/{pid}/fd/{fd}").startswith(temp + "/"):
+                    out.add((pid, st))
+                    break
+            except OSError:
+                continue
+    return out
+
+
+def _watch(temp: str, mark: str, grace: float) -> None:
+    """The watchdog's body: block until the driver's pipe closes (it ended, well or killed); then SIGTERM the
+    local Ray's processes (found by the files they hold under ``temp``), give them and the driver's missions
+    (under ``mark``; they have had SIGTERM from their dying worker) ``grace`` s, SIGKILL the rest, remove
+    ``temp``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)       # a Ctrl-C for the driver is not for this one
+    driver = os.getppid()
+    sys.stdin.buffer.read()
+    me = {os.getpid(), driver}
+    ray_procs = {(p, t) for p, t in _holding(temp) if p not in me}
+    for pid, _ in ray_procs:
+        try:
+            os.kill(pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+    end = time.monotonic() + grace
+    while True:
+        table = _table()
+        alive = {(p, t) for p, t in ray_procs | _marked(mark) | _holding(temp)
+                 if p not in me and table.get(p, (0, None))[1] == t}
+        if not alive or time.monotonic() > end:
+            break
+        time.sleep(0.5)
+    for pid, _ in alive:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    shutil.rmtree(temp, ignore_errors=True)
+
+
 def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.0, num_cpus=None,
         retry_failed=False, root: Path | None = None) -> dict:
     """Fly ``missions`` into out/runs/ on Ray: {"records": {id: mission.json}, "flown", "skipped", "wall_s",
@@ -398,74 +514,12 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
         prog.show(force=True)
         return {"records": records, "flown": 0, "skipped": prog.skipped, "wall_s": time.monotonic() - t0,
                 "t_start_epoch": t0_epoch, "interrupted": None, "left_running": []}
-    temp = Path(tempfile.mkdtemp(prefix="trray-", dir="/tmp")) if address is None else None
-    if address is None:
-        os.environ[MARK] = uuid.uuid4().hex         # inherited by the local Ray and every mission it starts
-    ray = start(address, num_cpus, temp)
-    stop: list[int] = []
-    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    left: list[int] = []
+    session = Session(address, num_cpus, say=lambda text: prog.say(f"campaign: {text}"),
+                      again="still stopping the running missions (each finishes its bag)")
     try:
-        biggest = max(node_cpus(ray) or [0.0])
-        if biggest < cpus_per_mission:
-            raise CampaignError(f"--cpus-per-mission {cpus_per_mission:g}: no node of the cluster has that many CPUs "
-                                f"(the largest has {biggest:g}); ask for fewer")
-        runs.mkdir(parents=True, exist_ok=True)       # only now: bad input writes nothing
-        (out / STOP).unlink(missing_ok=True)          # an earlier run's stop
-        token_file = out / TOKEN
-        if not token_file.is_file():
-            token_file.write_text(uuid.uuid4().hex)
-        token = token_file.read_text().strip()
-
-        board = ray.remote(num_cpus=0)(Board).remote()
-        task = ray.remote(num_cpus=cpus_per_mission, max_retries=0)(fly_task)
-        refs = {task.remote(m.as_dict(), str(root), str(runs / m.id), token, board): m for m in todo}
-
-        def on_signal(signum, _frame):
-            if stop:
-                prog.say(f"campaign: {signal.Signals(signum).name} again: still stopping the running missions "
-                         "(each finishes its bag)")
-            stop.append(signum)
-        for s in old:
-            signal.signal(s, on_signal)
-        prog.show(force=True)
-        while refs and not stop:
-            ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
-            for ref in ready:
-                _collect(ray, ref, refs.pop(ref), records, runs, prog)
-            try:
-                where = ray.get(board.get.remote(), timeout=5)
-            except Exception:                                  # noqa: BLE001 - progress only
-                where = {}
-            prog.running = {k: v for k, v in where.items() if k not in records}
-            prog.show()
-        if stop:
-            prog.say(f"campaign: {signal.Signals(stop[0]).name}: cancelling {len(refs)} mission(s); the running ones "
-                     "stop their graph and finish their bag")
-            (out / STOP).write_text(f"{signal.Signals(stop[0]).name}\n")   # the running missions see it
-            try:
-                begun = ray.get(board.get.remote(), timeout=10)
-            except Exception:                                  # noqa: BLE001 - then cancel every one
-                begun = {}
-            for ref, m in refs.items():
-                # the waiting ones do not start; on a cluster, a running one on a worker without the campaign's
-                # directory gets ray.cancel's KeyboardInterrupt (a local one has the stop file: a second
-                # interruption would only cut its stopping short)
-                if address is not None or m.id not in begun:
-                    ray.cancel(ref)
-            end = time.monotonic() + 180           # a mission stops its graph within seconds (the main job)
-            while refs and time.monotonic() < end:
-                ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
-                for ref in ready:
-                    _collect(ray, ref, refs.pop(ref), records, runs, prog, cancelled=True)
+        with session:
+            _fly_all(session, todo, out, runs, root, cpus_per_mission, records, prog)
     finally:
-        below = _descendants() if address is None else set()
-        ray.shutdown()
-        for s, h in old.items():
-            signal.signal(s, h)
-        if address is None:
-            left = _reap(below, os.environ.pop(MARK), 60.0)
-            shutil.rmtree(temp, ignore_errors=True)
         for m in todo:                                 # a task that ended with its worker: said as interrupted
             rec = read_record(runs / m.id)
             if rec is not None and rec.get("status") == "running":
@@ -476,8 +530,60 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
     prog.show(force=True)
     if prog.tty:
         prog.stream.write("\n")
+    stop = session.stop
     return {"records": records, "flown": len(todo), "skipped": prog.skipped, "wall_s": time.monotonic() - t0,
-            "t_start_epoch": t0_epoch, "interrupted": stop[0] if stop else None, "left_running": left}
+            "t_start_epoch": t0_epoch, "interrupted": stop[0] if stop else None, "left_running": session.left}
+
+
+def _fly_all(session: Session, todo: list[Mission], out: Path, runs: Path, root: Path, cpus_per_mission: float,
+             records: dict, prog: Progress) -> None:
+    """The missions of ``todo`` as tasks of ``session``, until all are collected or a signal stops them."""
+    ray, stop, address = session.ray, session.stop, session.address
+    biggest = max(node_cpus(ray) or [0.0])
+    if biggest < cpus_per_mission:
+        raise CampaignError(f"--cpus-per-mission {cpus_per_mission:g}: no node of the cluster has that many CPUs "
+                            f"(the largest has {biggest:g}); ask for fewer")
+    runs.mkdir(parents=True, exist_ok=True)       # only now: bad input writes nothing
+    (out / STOP).unlink(missing_ok=True)          # an earlier run's stop
+    token_file = out / TOKEN
+    if not token_file.is_file():
+        token_file.write_text(uuid.uuid4().hex)
+    token = token_file.read_text().strip()
+
+    board = ray.remote(num_cpus=0)(Board).remote()
+    task = ray.remote(num_cpus=cpus_per_mission, max_retries=0)(fly_task)
+    refs = {task.remote(m.as_dict(), str(root), str(runs / m.id), token, board): m for m in todo}
+    prog.show(force=True)
+    while refs and not stop:
+        ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
+        for ref in ready:
+            _collect(ray, ref, refs.pop(ref), records, runs, prog)
+        try:
+            where = ray.get(board.get.remote(), timeout=5)
+        except Exception:                                  # noqa: BLE001 - progress only
+            where = {}
+        prog.running = {k: v for k, v in where.items() if k not in records}
+        prog.show()
+    if not stop:
+        return
+    prog.say(f"campaign: {signal.Signals(stop[0]).name}: cancelling {len(refs)} mission(s); the running ones "
+             "stop their graph and finish their bag")
+    (out / STOP).write_text(f"{signal.Signals(stop[0]).name}\n")   # the running missions see it
+    try:
+        begun = ray.get(board.get.remote(), timeout=10)
+    except Exception:                                  # noqa: BLE001 - then cancel every one
+        begun = {}
+    for ref, m in refs.items():
+        # the waiting ones do not start; on a cluster, a running one on a worker without the campaign's
+        # directory gets ray.cancel's KeyboardInterrupt (a local one has the stop file: a second
+        # interruption would only cut its stopping short)
+        if address is not None or m.id not in begun:
+            ray.cancel(ref)
+    end = time.monotonic() + 180           # a mission stops its graph within seconds (the main job)
+    while refs and time.monotonic() < end:
+        ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
+        for ref in ready:
+            _collect(ray, ref, refs.pop(ref), records, runs, prog, cancelled=True)
 
 
 def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelled=False):

@@ -10,8 +10,9 @@
 params/fasthex/fasthex.yaml), --speed-unit rad/s|rev/s (the unit convention of c_f, c_tau), --kinematics
 (paper = eq. 18 as printed, euler = ZYX angles driven by the body rates; every optimum is also flown by the
 physical quaternion rigid body). Method and measured numbers: docs/fasthex.md.
-The sweep writes one JSON line per finished solve (sweep.jsonl) and the trajectories (NPZ); run it
-again with the same --out to resume where it stopped.
+The sweep runs every solve as a task on Ray (the campaign engine; --address for a cluster), writes one
+JSON file per result (points/) and the trajectories (NPZ); run it again with the same --out to resume
+where it stopped.
 """
 
 from __future__ import annotations
@@ -96,9 +97,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     w = sub.add_parser("sweep", help="minimum energy over alpha, beta = 0; Fig. 6 (d)-(e); resumable",
                        description="Problem (19) for alpha from --alpha-min to --alpha-max in --step-deg steps (plus "
-                       "the critical angles 3.4785 and -86.5215 deg), beta = --beta-deg, on --n nodes; two worker "
-                       "processes walk outward from alpha = 0, each solve warm-started from its neighbour. One JSON "
-                       "line per finished solve in sweep.jsonl: rerun with the same --out to resume.")
+                       "the critical angles 3.4785 and -86.5215 deg), beta = --beta-deg, on --n nodes, every solve a "
+                       "task on Ray (a local Ray of --workers CPUs, or the cluster at --address): two chains walk "
+                       "outward from alpha = 0, each solve warm-started from its neighbour's optimum (a task "
+                       "dependency); the polish pass and the open-loop checks depend on their inputs likewise. One "
+                       "JSON file per result under points/: rerun with the same --out to resume.")
     common(w)
     w.add_argument("--n", type=int, default=40, help="collocation nodes per solve (default 40, as the paper)")
     w.add_argument("--step-deg", type=_finite, default=1.0, help="alpha step, deg (default 1)")
@@ -115,10 +118,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="attitude model: paper = eq. (18) as printed (default, the paper's Fig. 6 (d)), euler = ZYX "
                    "Euler angles driven by the body rates; the open-loop check flies every optimum with both the "
                    "model's kinematics and the physical (quaternion) rigid body. A resumed --out must use the same")
-    w.add_argument("--workers", type=int, default=2, choices=(1, 2), help="worker processes (default 2)")
+    w.add_argument("--workers", type=int, help="solves at once: the CPUs of the local Ray instance (default 2, this "
+                   "machine's cores); not with --address")
+    w.add_argument("--address", help="solve on the running Ray cluster at this address (host:port of its head, as "
+                   "`ray start --head` prints it) instead of a local Ray; docs/campaigns.md")
     w.add_argument("--no-check", dest="check", action="store_false",
                    help=f"skip flying every optimum open loop (DOP853; flyable = ends within {FLYABLE_M} m of the "
-                   "target; resumable in checks.jsonl)")
+                   "target; resumable from points/check/)")
     w.add_argument("--no-polish", dest="polish", action="store_false",
                    help="skip the second pass (re-solve each alpha from its mirror and inner neighbour, keep the best)")
     w.add_argument("--resume", action="store_true",
@@ -140,6 +146,12 @@ def main(argv=None) -> int:
             ap.error("--step-deg must be positive")
         if args.n < 3:
             ap.error("--n must be >= 3")
+        if args.address and args.workers is not None:
+            ap.error("--workers sets the size of a local Ray; with --address the cluster's CPUs decide: drop one")
+        if args.workers is None:
+            args.workers = 2
+        elif args.workers < 1:
+            ap.error(f"--workers must be at least 1, got {args.workers}")
     if args.cmd == "energy" and not (args.tol > 0 and args.rounds >= 0):
         ap.error("--tol must be positive and --rounds >= 0")
     if args.cmd == "singularities" and args.step_deg <= 0:

@@ -1,11 +1,25 @@
-"""The FAST-Hex alpha sweep (scripts/fasthex.sh sweep): warm-started chains of optimal-control solves on
-two worker processes, resumable from sweep.jsonl, an optional polish pass, open-loop checks and plots."""
+"""The FAST-Hex alpha sweep (scripts/fasthex.sh sweep) on the campaign engine's Ray (graph/engine.py: a Ray of this
+machine only, or the cluster at --address), every solve a task:
+
+- **pass 1**: two warm-start chains walk outward from alpha = 0 (alpha >= 0 up, alpha < 0 down), each solve
+  warm-started from the last converged optimum of its chain: a task depends on its inner neighbour's task;
+- **polish** (unless --no-polish): each alpha again from its mirror -alpha's pass-1 optimum and from its inner
+  neighbour's polished one, the lowest energy kept (the problem is not convex): a task depends on those three;
+- **check** (unless --no-check): every optimum flown open loop, depending on that alpha's final solve.
+
+Ray starts a task as soon as its inputs are there, so the stages overlap wherever the dependencies allow (on a
+cluster, many at once). Every result is a file of its own, written here as it arrives: points/<stage>/alpha<key>.json,
+and the best trajectory of each alpha trajectories/alpha<key>.npz. A rerun with the same --out resumes from them (an
+older sweep's sweep.jsonl and checks.jsonl are read into them once). Ctrl-C (or SIGTERM) cancels the solves, leaves no
+process behind and says how to resume."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+import pickle
+import socket
 import sys
 import time
 from pathlib import Path
@@ -14,83 +28,96 @@ import numpy as np
 
 from tiltrotor_ros.output import write_json
 from tiltrotor_ros.studies.fasthex import ocp
-from tiltrotor_ros.studies.fasthex.common import PAPER, clean, load_model, model_of, out_dir, plt_agg
-from tiltrotor_ros.studies.fasthex.model import FastHex
+from tiltrotor_ros.studies.fasthex.common import PAPER, clean, model_of, out_dir, plt_agg
 
 
-# ---------------------------------------------------------------------------------- sweep
+# ---------------------------------------------------------------------------------- results on disk
 def _key(alpha_deg: float) -> str:
     return f"{alpha_deg:+09.4f}"
 
 
-def _worker_model(params_file, speed_unit) -> FastHex:
-    """Start of a sweep worker process: exit with the parent (:func:`_exit_with_parent`), one BLAS
-    thread, the model."""
-    _exit_with_parent()
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    return load_model(params_file, speed_unit)
+STAGES = ("pass1", "polish", "check")
 
 
-def _exit_with_parent() -> None:
-    """In a worker: end this process when the sweep's parent is gone (killed with SIGKILL, say), instead
-    of solving on as an orphan. A daemon thread polls the parent PID every second."""
-    import threading
+class Store:
+    """A sweep's results under ``out``: one JSON file per stage and alpha (points/<stage>/alpha<key>.json, written
+    whole or not at all), the best trajectory of each alpha (trajectories/alpha<key>.npz)."""
 
-    parent = os.getppid()
+    def __init__(self, out: Path):
+        self.out = out
+        self.points = out / "points"
 
-    def watch():
-        while True:
-            time.sleep(1.0)
-            if os.getppid() != parent:
-                os._exit(3)
+    def path(self, stage: str, key: str) -> Path:
+        return self.points / stage / f"alpha{key}.json"
 
-    threading.Thread(target=watch, daemon=True).start()
+    def traj(self, key: str) -> Path:
+        return self.out / "trajectories" / f"alpha{key}.npz"
 
-
-def _sweep_worker(wid: int, chain: list, done: dict, params_file, speed_unit, n: int, beta_deg: float, out: str,
-                  cold_mesh: tuple, scheme: str, kinematics: str, queue):
-    """Walk ``chain`` (alpha in deg, ordered outward), warm-starting each solve from the last converged one."""
-    try:
-        model = _worker_model(params_file, speed_unit)
-        traj = Path(out) / "trajectories"
-        last = None
-        for a in chain:
-            k = _key(a)
-            if k in done:
-                rec = done[k]
-                f = traj / f"alpha{k}.npz"
-                if rec.get("converged") and f.is_file():
-                    last = ocp.Solution.load_npz(f)
+    def read(self, stage: str) -> dict:
+        """{key: record} of a stage (a file cut short by an interruption, or unreadable, is left out: redone)."""
+        got = {}
+        d = self.points / stage
+        for f in sorted(d.glob("alpha*.json")) if d.is_dir() else []:
+            try:
+                rec = json.loads(f.read_text())
+            except ValueError:
                 continue
-            problem = ocp.OcpProblem.paper(model, math.radians(a), math.radians(beta_deg))
-            t0 = time.perf_counter()
-            start, warm_from = "cold", None
-            if last is not None:
-                sol = _warm_solve(model, problem, n, last, scheme, kinematics)
-                start, warm_from = "warm", math.degrees(last.alpha)
-                if not sol.converged:              # try again from the paper's guess with mesh refinement
-                    retry = _cold_solve(model, problem, n, cold_mesh, scheme, kinematics)
-                    if retry.converged or not math.isfinite(sol.energy_J):
-                        sol, start, warm_from = retry, "cold_retry", None
-            else:
-                sol = _cold_solve(model, problem, n, cold_mesh, scheme, kinematics)
-            wall = time.perf_counter() - t0
-            f = traj / f"alpha{k}.npz"
-            if np.all(np.isfinite(sol.X)):
-                _save_atomic(sol, f)
-            rec = sol.summary()
-            rec.update(alpha_deg=a, start=start, warm_from_deg=warm_from, worker=wid, wall_time_s=wall, **{"pass": 1},
-                       file=str(f.relative_to(out)) if f.is_file() else None)
-            queue.put(("result", rec))
-            if sol.converged:
-                last = sol
-    except Exception as e:  # noqa: BLE001 (reported to the parent, which says so and exits non-zero)
-        import traceback
+            got[_key(rec["alpha_deg"])] = rec
+        return got
 
-        queue.put(("error", f"worker {wid}: {e!r}\n{traceback.format_exc()}"))
-    queue.put(("done", wid))
+    def write(self, stage: str, key: str, rec: dict) -> None:
+        f = self.path(stage, key)
+        f.parent.mkdir(parents=True, exist_ok=True)
+        tmp = f.with_name(f".{f.name}.tmp")
+        tmp.write_text(json.dumps(clean(rec)))
+        os.replace(tmp, f)
+
+    def save(self, key: str, sol: ocp.Solution) -> None:
+        f = self.traj(key)
+        f.parent.mkdir(parents=True, exist_ok=True)
+        tmp = f.with_name(f".{f.stem}.tmp.npz")
+        sol.save_npz(tmp)
+        os.replace(tmp, f)
+
+    def load(self, rec: dict | None) -> ocp.Solution | None:
+        """The trajectory a record names (None: none, or not readable)."""
+        if not rec or not rec.get("file") or not (self.out / rec["file"]).is_file():
+            return None
+        try:
+            return ocp.Solution.load_npz(self.out / rec["file"])
+        except (OSError, ValueError, KeyError):
+            return None
+
+    def import_jsonl(self) -> int:
+        """An older sweep's sweep.jsonl (and checks.jsonl), one JSON line per result, into points/ (once: the
+        files are then renamed *.imported). The number of records read."""
+        n = 0
+        lines = self.out / "sweep.jsonl"
+        if lines.is_file() and not self.points.is_dir():
+            for rec in _json_lines(lines):
+                self.write("polish" if rec.get("pass", 1) == 2 else "pass1", _key(rec["alpha_deg"]), rec)
+                n += 1
+            checks = self.out / "checks.jsonl"
+            if checks.is_file():
+                for rec in _json_lines(checks):
+                    self.write("check", rec["key"], rec)
+                    n += 1
+                checks.rename(checks.with_name(checks.name + ".imported"))
+            lines.rename(lines.with_name(lines.name + ".imported"))
+        return n
 
 
+def _json_lines(path: Path) -> list[dict]:
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue                                 # a line cut by an interruption: redone
+    return out
+
+
+# ---------------------------------------------------------------------------------- the tasks
 #: The sweep's "radau" scheme: refinement tolerance (the energy command's default) and IPOPT's wall-time
 #: limit per solve (a tumbling optimum can take minutes; a solve past the limit is "iteration_limit").
 SWEEP_TOL = 1e-6
@@ -116,67 +143,113 @@ def _warm_solve(model, problem, n, guess: ocp.Solution, scheme, kinematics="pape
     return ocp.solve(model, problem, n, guess, scheme=scheme, ipopt=ocp.WARM_IPOPT, kinematics=kinematics)
 
 
-def _save_atomic(sol: ocp.Solution, f: Path) -> None:
-    tmp = f.with_name(f".{f.stem}.tmp.npz")
-    sol.save_npz(tmp)
-    os.replace(tmp, f)
+_MODELS: dict[bytes, object] = {}
 
 
-def _polish_worker(wid: int, chain: list, done: dict, polished: set, params_file, speed_unit, n: int, beta_deg: float,
-                   out: str, scheme: str, kinematics: str, queue):
-    """Second pass over ``chain`` (outward): re-solve each alpha warm-started from its mirror -alpha and from
-    its (already polished) inner neighbour, and keep the lowest-energy converged solution. The problem is
-    not convex: a chain of warm starts can stay on a family of local optima that the other side left."""
+def _worker_model(model):
+    """The model a task was given, as the one object of its kind in this worker process: every task gets a fresh
+    copy from Ray, and ocp caches its built NLPs per model object (a new object would build each NLP anew)."""
+    return _MODELS.setdefault(pickle.dumps(model.p), model)
+
+
+def _result(rec: dict, solution, carry) -> dict:
+    """What a task hands on: its record, its trajectory (None: none finite), and the warm start for the next
+    alpha of its chain (the last converged optimum)."""
+    return {"record": rec, "solution": solution, "carry": carry}
+
+
+def _pass1_task(model, a: float, beta_deg: float, n: int, scheme: str, kinematics: str, prev: dict | None) -> dict:
+    """Pass 1 at alpha = ``a`` deg: warm-started from the chain's last converged optimum (``prev``, the inner
+    neighbour's result; None: the chain's first alpha), from the paper's guess if there is none or that fails."""
+    model = _worker_model(model)
+    t_start = time.time()
+    carry = prev["carry"] if prev else None
+    problem = ocp.OcpProblem.paper(model, math.radians(a), math.radians(beta_deg))
+    start, warm_from = "cold", None
+    if carry is not None:
+        sol = _warm_solve(model, problem, n, carry, scheme, kinematics)
+        start, warm_from = "warm", round(math.degrees(carry.alpha), 4)
+        if not sol.converged:              # try again from the paper's guess with mesh refinement
+            retry = _cold_solve(model, problem, n, (20,), scheme, kinematics)
+            if retry.converged or not math.isfinite(sol.energy_J):
+                sol, start, warm_from = retry, "cold_retry", None
+    else:
+        sol = _cold_solve(model, problem, n, (20,), scheme, kinematics)
+    finite = bool(np.all(np.isfinite(sol.X)))
+    rec = sol.summary()
+    rec.update(alpha_deg=a, start=start, warm_from_deg=warm_from, host=socket.gethostname(), pid=os.getpid(),
+               wall_time_s=time.time() - t_start, t_start=t_start, t_end=time.time(), **{"pass": 1},
+               file=f"trajectories/alpha{_key(a)}.npz" if finite else None)
+    return _result(rec, sol if finite else None, sol if sol.converged else carry)
+
+
+def _polish_task(model, a: float, beta_deg: float, n: int, scheme: str, kinematics: str, own: dict,
+                 mirror: dict | None, inner: dict | None) -> dict:
+    """The second pass at alpha = ``a``: re-solved warm-started from its mirror's pass-1 optimum and from its
+    inner neighbour's polished one; the lowest-energy converged solution is kept (``own``: its pass-1 result)."""
+    model = _worker_model(model)
+    t_start = time.time()
+    rec = dict(own["record"])
+    best = own["solution"] if own["solution"] is not None and own["solution"].converged else None
+    problem = ocp.OcpProblem.paper(model, math.radians(a), math.radians(beta_deg))
+    tried, improved_from = [], None
+    for src in (mirror, inner):
+        guess = src["solution"] if src else None
+        if guess is None or not guess.converged:
+            continue
+        sol = _warm_solve(model, problem, n, guess, scheme, kinematics)
+        from_deg = round(math.degrees(guess.alpha), 4)
+        tried.append(dict(from_deg=from_deg, status=sol.status, energy_kJ=sol.energy_J / 1000.0 if sol.converged
+                          else None, solve_time_s=sol.solve_time_s))
+        if sol.converged and (best is None or sol.energy_J < best.energy_J - 1e-3):
+            best, improved_from = sol, from_deg
+            rec.update(sol.summary())
+            rec.update(start="polish", warm_from_deg=from_deg)
+    keep = best if improved_from is not None else own["solution"]
+    rec.update(alpha_deg=a, host=socket.gethostname(), pid=os.getpid(), improved=improved_from is not None,
+               pass1_energy_kJ=own["record"].get("energy_kJ"), polish_tries=tried,
+               polish_time_s=time.time() - t_start, t_start=t_start, t_end=time.time(),
+               file=f"trajectories/alpha{_key(a)}.npz" if keep is not None else None, **{"pass": 2})
+    return _result(rec, keep, best)
+
+
+#: An optimum counts as flyable when its input, integrated open loop (DOP853) for the whole flight, ends
+#: within this distance of the target (about 1 % of the 11.7 m flight).
+FLYABLE_M = 0.1
+
+
+def _check_task(model, final: dict) -> dict | None:
+    """Fly an alpha's final optimum open loop: its input integrated with the model's kinematics, and flown by
+    the physical (quaternion) rigid body. None when that alpha has no converged optimum."""
+    model = _worker_model(model)
+    rec, sol = final["record"], final["solution"]
+    if sol is None or not rec.get("converged"):
+        return None
+    problem = ocp.OcpProblem.paper(model, sol.alpha, sol.beta)
+    xf = problem.xf
+    t0 = time.perf_counter()
     try:
-        model = _worker_model(params_file, speed_unit)
-        traj = Path(out) / "trajectories"
-        inner = None
-        for a in chain:
-            k = _key(a)
-            f = traj / f"alpha{k}.npz"
-            if k in polished or k not in done:
-                inner = k
-                continue
-            t0 = time.perf_counter()
-            rec = dict(done[k])
-            best = ocp.Solution.load_npz(f) if f.is_file() else None
-            if best is not None and not best.converged:
-                best = None
-            problem = ocp.OcpProblem.paper(model, math.radians(a), math.radians(beta_deg))
-            tried, improved_from = [], None
-            for src in ([_key(-a)] if _key(-a) != k else []) + ([inner] if inner else []):
-                g = traj / f"alpha{src}.npz"
-                if not g.is_file():
-                    continue
-                guess = ocp.Solution.load_npz(g)
-                if not guess.converged:
-                    continue
-                sol = _warm_solve(model, problem, n, guess, scheme, kinematics)
-                tried.append(dict(from_deg=guess_deg(src), status=sol.status,
-                                  energy_kJ=sol.energy_J / 1000.0 if sol.converged else None,
-                                  solve_time_s=sol.solve_time_s))
-                if sol.converged and (best is None or sol.energy_J < best.energy_J - 1e-3):
-                    best, improved_from = sol, guess_deg(src)
-                    _save_atomic(sol, f)
-                    rec.update(sol.summary())
-                    rec.update(start="polish", warm_from_deg=improved_from)
-            rec.update(alpha_deg=a, worker=wid, pass_=2, improved=improved_from is not None,
-                       pass1_energy_kJ=done[k].get("energy_kJ"), polish_tries=tried,
-                       polish_time_s=time.perf_counter() - t0, file=str(f.relative_to(out)) if f.is_file() else None)
-            rec["pass"] = rec.pop("pass_")
-            queue.put(("result", rec))
-            inner = k
-    except Exception as e:  # noqa: BLE001 (reported to the parent, which says so and exits non-zero)
-        import traceback
-
-        queue.put(("error", f"worker {wid}: {e!r}\n{traceback.format_exc()}"))
-    queue.put(("done", wid))
+        _, (end,) = ocp.simulate(model, sol, [sol.tf])
+        err = float(np.linalg.norm(end[[0, 2, 4]] - xf[[0, 2, 4]]))
+    except RuntimeError as e:          # the integration itself failed (blew up): not flyable
+        err = float("inf")
+        print(f"  alpha = {rec['alpha_deg']}: {e}", flush=True)
+    phys = ocp.fly_physical(model, sol, problem)
+    tf = np.linspace(sol.t0, sol.tf, 30001)
+    X, U = sol.at(tf)
+    return dict(key=_key(rec["alpha_deg"]), file=rec["file"], energy_kJ=rec["energy_kJ"], alpha_deg=rec["alpha_deg"],
+                ode_end_position_error_m=err, physical_end_position_error_m=phys["end_position_error_m"],
+                physical_end_attitude_error_deg=phys["end_attitude_error_deg"],
+                energy_eq15_fine_kJ=model.energy(tf, X[:, 12:], U) / 1000.0, check_time_s=time.perf_counter() - t0)
 
 
-def guess_deg(key: str) -> float:
-    return float(key)
+def _check_current(check: dict | None, rec: dict) -> bool:
+    """Whether a check record is of the optimum a final record names (a re-solve makes it stale)."""
+    return bool(check) and check.get("file") == rec.get("file") and check.get("energy_kJ") == rec.get("energy_kJ") \
+        and "physical_end_position_error_m" in check
 
 
+# ---------------------------------------------------------------------------------- the sweep
 def _sweep_alphas(args, model) -> list[float]:
     a = np.arange(args.alpha_min, args.alpha_max + 1e-9, args.step_deg)
     extra = [math.degrees(model.alpha_case4()), math.degrees(model.alpha_case31())] if args.critical else []
@@ -184,160 +257,90 @@ def _sweep_alphas(args, model) -> list[float]:
     return vals
 
 
-def _read_jsonl(path: Path) -> dict:
-    """The last record of every alpha in a sweep's JSON lines (a polish record supersedes its pass-1 one)."""
-    done = {}
-    if path.is_file():
-        for line in path.read_text().splitlines():
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                continue                                 # a line cut by an interruption: redone
-            done[_key(rec["alpha_deg"])] = rec
-    return done
+def _chains(alphas: list[float]) -> list[list[float]]:
+    """The warm-start chains, each walking outward from alpha = 0: alpha >= 0 upward, alpha < 0 downward."""
+    return [c for c in ([a for a in alphas if a >= 0.0], sorted([a for a in alphas if a < 0.0], reverse=True)) if c]
 
 
-def _run_phase(label: str, target, worker_args: list, jsonl: Path, done: dict, n_total: int, n_before: int,
-               out: Path) -> int:
-    """Start one process per argument tuple, append every result the workers report to ``jsonl`` (one JSON
-    line each, flushed), print progress. Returns 0, 1 on a worker error, 130 when interrupted."""
-    import multiprocessing as mp
-    import signal
+class _Plan:
+    """What is done (records read back) and what is left to do, stage by stage."""
 
-    ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
+    def __init__(self, store: Store, alphas, args):
+        self.store, self.alphas, self.args = store, alphas, args
+        self.first, self.polished, self.checks = (store.read(s) for s in STAGES)
+        self.todo = {"pass1": [a for a in alphas if _key(a) not in self.first],
+                     "polish": [a for a in alphas if _key(a) not in self.polished] if args.polish else [],
+                     "check": []}
+        if args.check:
+            for a in alphas:
+                k = _key(a)
+                final = self.final(k)
+                if final is None or (final.get("converged") and not _check_current(self.checks.get(k), final)):
+                    self.todo["check"].append(a)
 
-    def _terminated(signum, frame):     # kill PID / a CI timeout: the same clean stop as Ctrl-C
-        raise KeyboardInterrupt
+    def final(self, k: str) -> dict | None:
+        """The record that stands for alpha ``k`` (its polish record supersedes its pass-1 one; with polish asked
+        for, None until there is one)."""
+        if self.args.polish:
+            return self.polished.get(k)
+        return self.polished.get(k) or self.first.get(k)
 
-    previous = signal.signal(signal.SIGTERM, _terminated)
-    procs = [ctx.Process(target=target, args=tuple(a) + (queue,), daemon=True) for a in worker_args]
-    for p_ in procs:
-        p_.start()
-    running, n_done, errors = len(procs), 0, []
-    todo = n_total - n_before
-    if jsonl.is_file() and jsonl.stat().st_size and not jsonl.read_bytes().endswith(b"\n"):
-        with open(jsonl, "a") as fh:             # a line cut by an interruption stays alone on its line
-            fh.write("\n")
-    t_start = time.perf_counter()
-    try:
-        with open(jsonl, "a") as fh:
-            while running:
-                kind, payload = queue.get()
-                if kind == "done":
-                    running -= 1
-                elif kind == "error":
-                    errors.append(payload)
-                    print(payload, file=sys.stderr)
-                else:
-                    fh.write(json.dumps(clean(payload)) + "\n")
-                    fh.flush()
-                    old = done.get(_key(payload["alpha_deg"]), {})
-                    done[_key(payload["alpha_deg"])] = payload
-                    n_done += 1
-                    el = time.perf_counter() - t_start
-                    eta = el / n_done * (todo - n_done)
-                    e = payload["energy_kJ"]
-                    e = "None" if e is None else f"{e:.4f}"
-                    if payload.get("pass") == 2:
-                        e = (f"{old.get('energy_kJ') or float('nan'):.4f} -> {e}" if payload.get("improved")
-                             else f"{e} (kept)")
-                    print(f"[{label} {n_before + n_done:3d}/{n_total}] alpha = {payload['alpha_deg']:+9.4f} deg: "
-                          f"{payload['status']:11s} E = {e} kJ ({payload['start']}, {payload['solve_time_s']:.2f} s, "
-                          f"{payload['iterations']} it; elapsed {el:.0f} s, ~{eta:.0f} s to go)", flush=True)
-    except KeyboardInterrupt:
-        print(f"\ninterrupted: {n_done} new results are in {jsonl}; run again with --out {out} to resume",
-              file=sys.stderr)
-        for p_ in procs:
-            p_.terminate()
-        return 130
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-    for p_ in procs:
-        p_.join()
-    if errors:
-        print(f"sweep: {len(errors)} worker error(s); finished points are kept, rerun with --out {out}",
-              file=sys.stderr)
-        return 1
-    return 0
-
-
-def _read_passes(path: Path) -> tuple[dict, set]:
-    """(the pass-1 record of every alpha, the keys that have a polish record)."""
-    first, polished = {}, set()
-    if path.is_file():
-        for line in path.read_text().splitlines():
-            try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                continue
-            k = _key(rec["alpha_deg"])
-            if rec.get("pass", 1) == 2:
-                polished.add(k)
-            else:
-                first[k] = rec
-    return first, polished
+    def done(self) -> dict:
+        return {k: self.polished.get(k) or r for k, r in self.first.items()}
 
 
 def sweep(args) -> int:
     model = model_of(args)
     out = out_dir(args, "sweep")
-    (out / "trajectories").mkdir(exist_ok=True)
-    jsonl = out / "sweep.jsonl"
-    done = _read_jsonl(jsonl)
-    other = sorted({r.get("kinematics", "paper") for r in done.values()} - {args.kinematics})
+    store = Store(out)
+    imported = store.import_jsonl()
+    if imported:
+        print(f"sweep: read {imported} results of an older sweep's sweep.jsonl / checks.jsonl into {store.points}")
+    plan = _Plan(store, _sweep_alphas(args, model), args)
+    alphas = plan.alphas
+    other = sorted({r.get("kinematics", "paper") for r in plan.done().values()} - {args.kinematics})
     if other:
         print(f"fasthex sweep: {out} holds a sweep with --kinematics {other[0]}, not {args.kinematics}: resume it with "
               f"--kinematics {other[0]} or give another --out", file=sys.stderr)
         return 2
-    alphas = _sweep_alphas(args, model)
-    todo = [a for a in alphas if _key(a) not in done]
+    where = f"the Ray cluster at {args.address}" if args.address else f"a local Ray of {args.workers} CPU(s)"
     print(f"sweep: {len(alphas)} values of alpha in [{alphas[0]}, {alphas[-1]}] deg, beta = {args.beta_deg} deg, "
-          f"n = {args.n}, {args.scheme}, kinematics {args.kinematics}; {len(alphas) - len(todo)} already done in "
-          f"{out}, "
-          f"{len(todo)} to go, "
-          f"{args.workers} worker(s)")
-    # chains walking outward from alpha = 0: worker 0 takes alpha >= 0, worker 1 alpha < 0
-    pos = [a for a in alphas if a >= 0.0]
-    neg = sorted([a for a in alphas if a < 0.0], reverse=True)
-    chains = [pos, neg] if args.workers >= 2 else [pos + neg]
+          f"n = {args.n}, {args.scheme}, kinematics {args.kinematics}, in {out}; to do: "
+          + ", ".join(f"{len(plan.todo[s])} {s}" for s in STAGES) + f"; on {where}", flush=True)
     t_start = time.perf_counter()
-    common = (args.params, args.speed_unit, args.n, args.beta_deg, str(out))
-    if todo:
-        rc = _run_phase("sweep", _sweep_worker, [(i, ch, done) + common + ((20,), args.scheme, args.kinematics)
-                                                 for i, ch in enumerate(chains)], jsonl, done, len(alphas),
-                        len(alphas) - len(todo), out)
+    timing = {"pass1_s": 0.0}
+    if any(plan.todo.values()):
+        from tiltrotor_ros.graph import engine
+
+        if args.address is None:
+            for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+                os.environ[v] = "1"                  # one thread per solve: the tasks are the parallelism
+        try:
+            with engine.Session(args.address, args.workers if args.address is None else None,
+                                say=lambda text: print(f"sweep: {text}", file=sys.stderr, flush=True),
+                                again="still stopping", grace=20.0) as session:
+                rc = _solve_all(session, plan, model, args, timing, t_start)
+        except engine.CampaignError as exc:
+            print(f"fasthex sweep: {exc}", file=sys.stderr)
+            return 2
         if rc:
             return rc
-    t_pass1 = time.perf_counter() - t_start
-    if args.polish:
-        _, polished = _read_passes(jsonl)
-        left = [a for a in alphas if _key(a) not in polished]
-        if left:
-            print(f"polish: {len(left)} values of alpha re-solved from their mirror -alpha and inner neighbour")
-            rc = _run_phase("polish", _polish_worker, [(i, ch, done, polished) + common + (args.scheme, args.kinematics)
-                                                       for i, ch in enumerate(chains)], jsonl, done, len(alphas),
-                            len(alphas) - len(left), out)
-            if rc:
-                return rc
+    plan = _Plan(store, alphas, args)                 # everything, as the files now hold it
     wall = time.perf_counter() - t_start
-    first, _ = _read_passes(jsonl)
-    checks = _check_sweep(out, alphas, done, args) if args.check else {}
+    done, first = plan.done(), plan.first
+    checks = {k: c for k, c in plan.checks.items() if k in done and _check_current(c, done[k])} if args.check else {}
     rep = _sweep_summary(model, alphas, done, args, checks)
     rep["figures_pass1"] = _sweep_summary(model, alphas, first, args)["figures"]
-    rep.update(wall_time_s_this_run=wall, wall_time_s_pass1_this_run=t_pass1,
+    rep.update(wall_time_s_this_run=wall, wall_time_s_pass1_this_run=timing["pass1_s"],
                wall_time_s_pass1_solves_sum=sum(r.get("wall_time_s", 0.0) for r in first.values()),
                wall_time_s_polish_sum=sum(r.get("polish_time_s", 0.0) for r in done.values()),
-               workers=args.workers, output=str(out))
+               workers=args.workers if args.address is None else None, address=args.address, output=str(out))
     write_json(out / "sweep.json", clean(rep))
     s = rep["figures"]
     print(f"minimum {s['min_energy_kJ']:.4f} kJ at alpha = {s['min_alpha_deg']:g} deg (paper 1.6495 kJ at 0); "
           f"mean |dE| per 1 deg step {s['mean_abs_step_J_per_deg']:.1f} J (paper 70.5); E(3.4785 deg) = "
           f"{s['case4_energy_kJ']} kJ (paper 1.7191); alpha = -86.5215 deg: {s['case31_status']}"
-          f"{'' if s['case31_energy_kJ'] is None else ', %.4f kJ' % s['case31_energy_kJ']}")
+          f"{'' if s['case31_energy_kJ'] is None else ', %.4f kJ' % s['case31_energy_kJ']}; {wall:.0f} s")
     if checks:
         fl = s["flyable"]
         print(f"open-loop check: {s['n_flyable']} of {s['n_checked']} optima end within {FLYABLE_M} m of the target "
@@ -351,71 +354,127 @@ def sweep(args) -> int:
     return 0
 
 
-#: An optimum counts as flyable when its input, integrated open loop (DOP853) for the whole flight, ends
-#: within this distance of the target (about 1 % of the 11.7 m flight).
-FLYABLE_M = 0.1
+def _kept(store: Store, rec: dict, carry=None) -> dict:
+    """A result of an earlier run, as a task would have handed it on (``carry``: the warm start to pass on when
+    it has no converged optimum of its own)."""
+    sol = store.load(rec)
+    return _result(rec, sol, sol if sol is not None and sol.converged and rec.get("converged") else carry)
 
 
-def _check_one(job):
-    """Worker: integrate one sweep optimum's input with the model's kinematics and fly it with the physical
-    (quaternion) rigid body; (key, check dict)."""
-    key, file, params_file, speed_unit = job
-    model = load_model(params_file, speed_unit)
-    sol = ocp.Solution.load_npz(file)
-    problem = ocp.OcpProblem.paper(model, sol.alpha, sol.beta)
-    xf = problem.xf
-    t0 = time.perf_counter()
-    try:
-        _, (end,) = ocp.simulate(model, sol, [sol.tf])
-        err = float(np.linalg.norm(end[[0, 2, 4]] - xf[[0, 2, 4]]))
-    except RuntimeError as e:          # the integration itself failed (blew up): not flyable
-        err = float("inf")
-        print(f"  alpha = {key}: {e}", flush=True)
-    phys = ocp.fly_physical(model, sol, problem)
-    tf = np.linspace(sol.t0, sol.tf, 30001)
-    X, U = sol.at(tf)
-    return key, dict(ode_end_position_error_m=err, physical_end_position_error_m=phys["end_position_error_m"],
-                     physical_end_attitude_error_deg=phys["end_attitude_error_deg"],
-                     energy_eq15_fine_kJ=model.energy(tf, X[:, 12:], U) / 1000.0,
-                     check_time_s=time.perf_counter() - t0)
+def _solve_all(session, plan: _Plan, model, args, timing: dict, t_start: float) -> int:
+    """Submit every task that is left as one graph of dependencies, write each result as it arrives, print
+    progress. 0; 1 when a task failed (the finished results are kept); 130 when a signal stopped it."""
+    from ray.exceptions import RayError
 
+    ray, store, out = session.ray, plan.store, plan.store.out
+    opts = dict(num_cpus=1, max_retries=0)
+    if args.address is not None:
+        opts["runtime_env"] = {"env_vars": {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}}
+    p1, pol, chk = (ray.remote(**opts)(f) for f in (_pass1_task, _polish_task, _check_task))
+    m = ray.put(model)
+    common = (args.beta_deg, args.n, args.scheme, args.kinematics)
+    have: dict[tuple[str, str], object] = {}           # (stage, key) -> a result, or the ref of its task
+    refs: dict = {}                                     # ref -> (stage, key)
 
-def _check_sweep(out: Path, alphas, done, args) -> dict:
-    """Fly every converged optimum open loop (resumable: checks.jsonl, one line per optimum and file)."""
-    from multiprocessing import get_context
+    def submit(stage, k, remote, *a):
+        ref = remote.remote(m, *a)
+        have[stage, k] = ref
+        refs[ref] = (stage, k)
 
-    path = out / "checks.jsonl"
-    checks = {}
-    if path.exists():
-        for line in path.read_text().splitlines():
-            try:
-                r = json.loads(line)
-            except json.JSONDecodeError:
-                continue                 # a line cut by an interruption
-            checks[(r["key"], r["file"], r["energy_kJ"])] = r
-    jobs, have = [], {}
-    for a in alphas:
-        r = done.get(_key(a))
-        if not (r and r.get("converged") and r.get("file")):
-            continue
-        ident = (_key(a), r["file"], r["energy_kJ"])
-        if ident in checks and "physical_end_position_error_m" in checks[ident]:
-            have[_key(a)] = checks[ident]
+    for chain in _chains(plan.alphas):
+        prev = None
+        for a in chain:
+            k = _key(a)
+            if k in plan.first:                 # (not converged behind a task not done: the next starts cold)
+                have["pass1", k] = prev = _kept(store, plan.first[k], prev["carry"] if isinstance(prev, dict) else None)
+            else:
+                submit("pass1", k, p1, a, *common, prev)
+                prev = have["pass1", k]
+    if args.polish:
+        for chain in _chains(plan.alphas):
+            inner = None
+            for a in chain:
+                k = _key(a)
+                if k in plan.polished:
+                    have["polish", k] = _kept(store, plan.polished[k])
+                else:
+                    mirror = have.get(("pass1", _key(-a))) if _key(-a) != k else None
+                    submit("polish", k, pol, a, *common, have["pass1", k], mirror, inner)
+                inner = have["polish", k]
+    for a in plan.todo["check"]:
+        k = _key(a)
+        if args.polish:
+            final = have["polish", k]
+        elif k in plan.polished:                        # polished by an earlier run: that stands
+            final = _kept(store, plan.polished[k])
         else:
-            jobs.append((_key(a), str(out / r["file"]), args.params, args.speed_unit))
-    if jobs:
-        print(f"open-loop check: {len(jobs)} optima to integrate ({len(have)} already checked)", flush=True)
-        t0 = time.perf_counter()
-        with get_context("spawn").Pool(args.workers) as pool, path.open("a") as f:
-            for i, (key, c) in enumerate(pool.imap_unordered(_check_one, jobs), 1):
-                r = done[key]
-                rec = dict(key=key, file=r["file"], energy_kJ=r["energy_kJ"], alpha_deg=r["alpha_deg"], **c)
-                f.write(json.dumps(clean(rec)) + "\n")
-                f.flush()
-                have[key] = rec
-                if i % 10 == 0 or i == len(jobs):
-                    print(f"  checked {i}/{len(jobs)} ({time.perf_counter() - t0:.0f} s)", flush=True)
-    return have
+            final = have["pass1", k]
+        submit("check", k, chk, final)
+
+    n_total = {s: len(plan.alphas) for s in ("pass1", "polish")}
+    n_done = {s: len(plan.alphas) - len(plan.todo[s]) for s in ("pass1", "polish")}
+    solves_left = len(plan.todo["pass1"]) + len(plan.todo["polish"])
+    counts = {"solves": 0, "checks": 0}
+    errors: list[str] = []
+    t_run = time.perf_counter()
+
+    def collect(ref):
+        stage, k = refs.pop(ref)
+        for pre in (("pass1", k), ("polish", k)) if stage != "pass1" else ():
+            r = have.get(pre)
+            if r is not None and not isinstance(r, dict) and r in refs:    # its inputs first: files in order
+                collect(r)
+        try:
+            res = ray.get(ref)
+        except RayError as exc:
+            text = str(exc).strip()
+            errors.append(f"{stage} alpha = {k} deg: {text.splitlines()[0] if errors else text}")
+            print(f"sweep: {errors[-1]}", file=sys.stderr, flush=True)
+            return
+        if stage == "check":
+            if res is not None:
+                store.write("check", k, res)
+            counts["checks"] += 1
+            n = len(plan.todo["check"])
+            if counts["checks"] % 10 == 0 or counts["checks"] == n:
+                print(f"  checked {counts['checks']}/{n} optima open loop ({time.perf_counter() - t_run:.0f} s)",
+                      flush=True)
+            return
+        rec = res["record"]
+        if res["solution"] is not None and (stage == "pass1" or rec.get("improved")):
+            store.save(k, res["solution"])
+        store.write(stage, k, rec)
+        have[stage, k] = res
+        n_done[stage] += 1
+        counts["solves"] += 1
+        if stage == "pass1":
+            timing["pass1_s"] = time.perf_counter() - t_start
+        el = time.perf_counter() - t_run
+        eta = el / counts["solves"] * (solves_left - counts["solves"])
+        e = "None" if rec["energy_kJ"] is None else f"{rec['energy_kJ']:.4f}"
+        if stage == "polish":
+            before = rec.get("pass1_energy_kJ")
+            e = f"{before if before is not None else float('nan'):.4f} -> {e}" if rec.get("improved") else f"{e} (kept)"
+        print(f"[{stage:6s} {n_done[stage]:3d}/{n_total[stage]}] alpha = {rec['alpha_deg']:+9.4f} deg: "
+              f"{rec['status']:11s} E = {e} kJ ({rec['start']}, {rec['solve_time_s']:.2f} s, {rec['iterations']} it; "
+              f"elapsed {el:.0f} s, ~{eta:.0f} s to go)", flush=True)
+
+    while refs and not session.stop:
+        ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
+        for ref in ready:
+            if ref in refs:
+                collect(ref)
+    if session.stop:
+        for ref in list(refs):
+            ray.cancel(ref, force=True)
+        print(f"\ninterrupted ({len(refs)} task(s) not finished): the {counts['solves']} new results are in "
+              f"{store.points}; run again with --out {out} to resume", file=sys.stderr, flush=True)
+        return 130
+    if errors:
+        print(f"sweep: {len(errors)} task(s) failed; the finished results are kept, rerun with --out {out}",
+              file=sys.stderr)
+        return 1
+    return 0
 
 
 def _sweep_summary(model, alphas, done, args, checks=None) -> dict:
