@@ -204,6 +204,7 @@ def test_a_campaign_on_a_local_ray_completes_resumes_and_reports_a_failed_missio
     assert all(a["ros_domain_id"] != b["ros_domain_id"] for a, b in overlapping), recs
     assert all(isinstance(r["ros_domain_id"], int) and r["ros_domain_id"] != int(os.environ["ROS_DOMAIN_ID"])
                for r in recs)
+    assert {r["nice"] for r in recs} == {os.nice(0)}, "the missions do not run at the campaign's priority"
     assert "FAILED" in stdout and "NOT ALL COMPLETED: 3 of 4 completed, 1 failed" in stdout, stdout
     assert (out / "report.md").is_file() and (out / "rmse_by_controller.png").is_file()
     assert (out / "verdicts.png").is_file()

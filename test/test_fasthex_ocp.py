@@ -395,6 +395,8 @@ def test_sweep_runs_its_chains_as_task_dependencies_and_resumes(tmp_path, capsys
     first, pol = _records(out, "pass1"), _records(out, "polish")
     assert sorted(first) == sorted(pol) == [-2.0, -1.0, 0.0, 1.0, 2.0]
     assert all(r["converged"] and r["n_collocation"] == 12 for r in [*first.values(), *pol.values()])
+    # the solves run at this process's priority (Ray's default would be niceness 15)
+    assert {r["nice"] for r in [*first.values(), *pol.values()]} == {os.nice(0)}
     # a worker process builds each NLP once (cold and warm start: two), not once per task
     builds = {}
     for r in first.values():

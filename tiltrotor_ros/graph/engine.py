@@ -60,6 +60,9 @@ def ray_env(local: bool) -> None:
     os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
     if local:
         os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"   # every Ray process of this node on 127.0.0.1
+        # Ray starts its workers at niceness 15: the missions and solves would yield to any other work on the
+        # machine (a mission's real-time flight too) and run slower than the same job started by hand
+        os.environ.setdefault("RAY_worker_niceness", "0")
     os.environ.setdefault("RAY_DEDUP_LOGS", "0")
 
 
@@ -114,7 +117,8 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None) -> dic
     shared = token_file.is_file() and token_file.read_text().strip() == token
     here = run_dir if shared else Path(tempfile.mkdtemp(prefix="campaign-")) / mission.id
     host = socket.gethostname()
-    record = {"id": mission.id, "spec": spec, "host": host, "ros_domain_id": None, "started": time.time()}
+    record = {"id": mission.id, "spec": spec, "host": host, "ros_domain_id": None, "nice": os.nice(0),
+              "started": time.time()}
     if not (Path(root) / "scripts" / "env.sh").is_file():
         record.update(status="failed", exit_code=None, ended=time.time(),
                       reason=f"no tiltrotor_ros checkout at {root} on {host}: set it up there at the same path "

@@ -178,7 +178,7 @@ def _pass1_task(model, a: float, beta_deg: float, n: int, scheme: str, kinematic
     finite = bool(np.all(np.isfinite(sol.X)))
     rec = sol.summary()
     rec.update(alpha_deg=a, start=start, warm_from_deg=warm_from, host=socket.gethostname(), pid=os.getpid(),
-               wall_time_s=time.time() - t_start, t_start=t_start, t_end=time.time(), **{"pass": 1},
+               nice=os.nice(0), wall_time_s=time.time() - t_start, t_start=t_start, t_end=time.time(), **{"pass": 1},
                file=f"trajectories/alpha{_key(a)}.npz" if finite else None)
     return _result(rec, sol if finite else None, sol if sol.converged else carry)
 
@@ -206,8 +206,8 @@ def _polish_task(model, a: float, beta_deg: float, n: int, scheme: str, kinemati
             rec.update(sol.summary())
             rec.update(start="polish", warm_from_deg=from_deg)
     keep = best if improved_from is not None else own["solution"]
-    rec.update(alpha_deg=a, host=socket.gethostname(), pid=os.getpid(), improved=improved_from is not None,
-               pass1_energy_kJ=own["record"].get("energy_kJ"), polish_tries=tried,
+    rec.update(alpha_deg=a, host=socket.gethostname(), pid=os.getpid(), nice=os.nice(0),
+               improved=improved_from is not None, pass1_energy_kJ=own["record"].get("energy_kJ"), polish_tries=tried,
                polish_time_s=time.time() - t_start, t_start=t_start, t_end=time.time(),
                file=f"trajectories/alpha{_key(a)}.npz" if keep is not None else None, **{"pass": 2})
     return _result(rec, keep, best)
