@@ -331,3 +331,34 @@ def test_a_worker_that_does_not_see_the_campaign_directory_sends_the_run_back(tm
     s = json.loads((runs / m.id / "summary.json").read_text())
     assert s["completed"] and s["sim_time_s"] == 3.0 and has_footer(runs / m.id / "bag" / "bag.mcap")
     assert json.loads((runs / m.id / "mission.json").read_text())["status"] == "completed"
+
+
+@pytest.mark.parametrize("filters", [True, False], ids=["tarfile filters", "Python before 3.11.4"])
+def test_a_returned_run_archive_is_unpacked_only_inside_its_run_directory(tmp_path, monkeypatch, filters):
+    """engine.unpack puts a worker's run archive under runs/<id>/, with tarfile's data filter where this Python
+    has one and with its own check where it has not (Debian's 3.11.2): a member outside is refused."""
+    import io
+    import tarfile
+
+    from tiltrotor_ros.graph import engine
+
+    if not filters:
+        monkeypatch.delattr(tarfile, "data_filter", raising=False)
+
+    def archive(names):
+        buf = io.BytesIO()
+        with tarfile.open(fileobj=buf, mode="w") as tar:
+            for name in names:
+                info = tarfile.TarInfo(name)
+                info.size = len(name)
+                tar.addfile(info, io.BytesIO(name.encode()))
+        return buf.getvalue()
+
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    rec = {"id": "m1", "archive": archive(["m1/summary.json", "m1/bag/bag.mcap"])}
+    engine.unpack(rec, runs)
+    assert (runs / "m1" / "bag" / "bag.mcap").read_text() == "m1/bag/bag.mcap" and "archive" not in rec
+    with pytest.raises((engine.CampaignError, tarfile.TarError)):
+        engine.unpack({"id": "m2", "archive": archive(["m2/ok", "../outside"])}, runs)
+    assert not (tmp_path / "outside").exists()

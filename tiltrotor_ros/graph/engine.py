@@ -207,7 +207,16 @@ def unpack(record: dict, runs: Path) -> None:
     if target.exists():
         shutil.rmtree(target)
     with tarfile.open(fileobj=io.BytesIO(data), mode="r") as tar:
-        tar.extractall(runs, filter="data")
+        if hasattr(tarfile, "data_filter"):
+            tar.extractall(runs, filter="data")
+        else:                       # Python 3.11 before 3.11.4: no filters; only plain files and folders inside
+            for member in tar.getmembers():
+                parts = Path(member.name).parts
+                if member.name.startswith("/") or ".." in parts or not parts or parts[0] != record["id"] or not (
+                        member.isfile() or member.isdir()):
+                    raise CampaignError(f"the run archive of mission {record['id']} holds {member.name!r}, which "
+                                        "is not a file or folder of its run directory: not unpacked")
+            tar.extractall(runs)
 
 
 def read_record(run_dir: Path) -> dict | None:
