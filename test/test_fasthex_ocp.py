@@ -527,21 +527,6 @@ def _alive(pid: int, start: int) -> bool:
     return fields[0] != "Z" and int(fields[19]) == start
 
 
-def _below(pid: int) -> set[tuple[int, int]]:
-    """(pid, start time) of every process below ``pid`` (a local Ray's processes and its workers)."""
-    from tiltrotor_ros.graph.engine import _table
-
-    table = _table()
-    out, todo = set(), [pid]
-    while todo:
-        p = todo.pop()
-        for c, (ppid, st) in table.items():
-            if ppid == p:
-                out.add((c, st))
-                todo.append(c)
-    return out
-
-
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
 def test_a_killed_sweep_leaves_no_process(tmp_path, how):
     """A sweep stopped mid-solve (kill PID, or kill -9) leaves nothing running: no solve, no process of its local
@@ -551,6 +536,8 @@ def test_a_killed_sweep_leaves_no_process(tmp_path, how):
     import subprocess
     import sys
     import time
+
+    from tiltrotor_ros.graph.engine import _descendants as _below
 
     out = tmp_path / "sweep"
     cmd = [sys.executable, "-m", "tiltrotor_ros.studies.fasthex.cli", "sweep", "--out", str(out), "--alpha-min", "-50",

@@ -16,8 +16,8 @@
   KeyboardInterrupt): each gets SIGTERM, stops its graph in order (the bag is finished) and is marked
   interrupted; nothing is left
   running: a local run waits for every process it started (marked in their environment) to end, a mission
-  whose worker dies gets SIGTERM from the kernel too (PR_SET_PDEATHSIG). Rerunning the same
-  command resumes.
+  whose worker dies gets SIGTERM from the kernel too (PR_SET_PDEATHSIG), and after a kill -9 of the campaign a
+  watchdog (:class:`Session`) ends what its local Ray left. Rerunning the same command resumes.
 """
 
 from __future__ import annotations
@@ -316,13 +316,14 @@ def _marked(value: str) -> set[tuple[int, int]]:
     return out
 
 
-def _descendants() -> set[tuple[int, int]]:
-    """(pid, start time) of every process below this one (a local Ray, its workers, the missions, their nodes)."""
+def _descendants(root: int | None = None) -> set[tuple[int, int]]:
+    """(pid, start time) of every process below ``root`` (default this one: a local Ray, its workers, the
+    missions, their nodes)."""
     table = _table()
     children: dict[int, list[int]] = {}
     for pid, (ppid, _) in table.items():
         children.setdefault(ppid, []).append(pid)
-    out, todo = set(), [os.getpid()]
+    out, todo = set(), [os.getpid() if root is None else root]
     while todo:
         for c in children.get(todo.pop(), []):
             out.add((c, table[c][1]))

@@ -312,9 +312,10 @@ def sweep(args) -> int:
     if any(plan.todo.values()):
         from tiltrotor_ros.graph import engine
 
+        threads = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+        saved = {v: os.environ.get(v) for v in threads}
         if args.address is None:
-            for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-                os.environ[v] = "1"                  # one thread per solve: the tasks are the parallelism
+            os.environ.update({v: "1" for v in threads})   # one thread per solve: the tasks are the parallelism
         try:
             with engine.Session(args.address, args.workers if args.address is None else None,
                                 say=lambda text: print(f"sweep: {text}", file=sys.stderr, flush=True),
@@ -323,6 +324,12 @@ def sweep(args) -> int:
         except engine.CampaignError as exc:
             print(f"fasthex sweep: {exc}", file=sys.stderr)
             return 2
+        finally:                                     # the local Ray has them; this process keeps its own
+            for v, old in saved.items():
+                if old is None:
+                    os.environ.pop(v, None)
+                else:
+                    os.environ[v] = old
         if rc:
             return rc
     plan = _Plan(store, alphas, args)                 # everything, as the files now hold it
