@@ -10,7 +10,7 @@ from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.allocation import DifferentialAllocator, alpha_bias, differential_matrix, wrap_angle
 from tiltrotor_ros.core.control import LQRI, Reference, State, attitude_error, make_controller
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.errors import NonFiniteError
+from tiltrotor_ros.errors import NonFiniteError, ShapeError
 from tiltrotor_ros.sim import loop, metrics
 
 
@@ -237,6 +237,51 @@ def test_non_finite_inputs_are_refused(omav, params):
     with pytest.raises(NonFiniteError):
         ctl.update(0.0, State(np.zeros(3), np.array([np.inf, 0, 0]), np.zeros(3), np.eye(3), np.zeros(3),
                               np.zeros(3)), Reference.hold([0, 0, 1], np.eye(3)))
+
+
+_STATE_FIELDS = ("p", "v", "a", "omega", "psi")
+_REF_FIELDS = ("p", "v", "a", "j", "omega", "psi", "zeta")
+
+
+def _state(**kw):
+    base = dict(p=np.zeros(3), v=np.zeros(3), a=np.zeros(3), R=np.eye(3), omega=np.zeros(3), psi=np.zeros(3))
+    return State(**(base | kw))
+
+
+def _reference(**kw):
+    z = np.zeros(3)
+    base = dict(p=np.array([0.0, 0.0, 1.0]), v=z, a=z, j=z, R=np.eye(3), omega=z, psi=z, zeta=z)
+    return Reference(**(base | kw))
+
+
+@pytest.mark.parametrize("bad", [np.array([0.0, np.nan, 0.0]), np.array([np.inf, 0.0, 0.0]), np.zeros(4)],
+                         ids=["nan", "inf", "shape"])
+def test_every_bad_input_field_is_refused_by_name(omav, params, bad):
+    """The checks of State and Reference look at all their entries at once; each bad field is still named."""
+    ctl = LQRI.from_params(omav, params)
+    for f in _STATE_FIELDS:
+        with pytest.raises((NonFiniteError, ShapeError), match=rf"state\.{f} "):
+            ctl.update(0.0, _state(**{f: bad}), _reference())
+    for f in _REF_FIELDS:
+        with pytest.raises((NonFiniteError, ShapeError), match=rf"reference\.{f} "):
+            ctl.update(0.0, _state(), _reference(**{f: bad}))
+    if bad.shape == (3,):                      # the same non-finite value in R
+        R = np.eye(3)
+        R[1, 2] = bad[~np.isfinite(bad)][0]
+    else:
+        R = np.zeros((3, 4))
+    for s, r, name in ((_state(R=R), _reference(), "state"), (_state(), _reference(R=R), "reference")):
+        with pytest.raises(NonFiniteError, match=rf"{name}\.R "):
+            ctl.update(0.0, s, r)
+
+
+def test_inputs_whose_sum_overflows_are_still_accepted(omav, params):
+    """Finite entries whose sum overflows to inf (the one-sum check's blind spot) are looked at one by one."""
+    big = np.array([1.5e308, 1.5e308, 0.0])
+    State.check(_state(v=big, a=big))
+    Reference.check(_reference(omega=big, zeta=big))
+    # and sequences (not arrays) still go through the per-field check
+    State.check(_state(p=[0.0, 0.0, 1.0]))
 
 
 def test_unstable_weights_are_refused(omav, params):

@@ -71,6 +71,7 @@ comes to that curve and to the exact singular directions.
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,24 +94,33 @@ def differential_matrix(vehicle: Vehicle, omega, alpha) -> np.ndarray:
     """A_tilde (6 x 18) = A_rotor DeltaA(omega, alpha) (eq. 32)."""
     omega = check_vector(omega, vehicle.n_rotors, "omega")
     alpha = check_vector(alpha, vehicle.n_arms, "alpha")
-    a = alpha[vehicle.arm_rotor]
-    s, c = np.sin(a), np.cos(a)
-    A_lat, A_ver = vehicle.A_rotor[:, 0::2], vehicle.A_rotor[:, 1::2]
+    return _differential(vehicle, omega, *vehicle.rotor_trig(alpha))
+
+
+def _differential(vehicle: Vehicle, omega, s, c) -> np.ndarray:
+    """:func:`differential_matrix` from the rotors' (sin, cos) of their tilts (Vehicle.rotor_trig)."""
+    A_lat, A_ver = vehicle._A_lat, vehicle._A_ver
     d_omega = A_lat * (2 * omega * s) + A_ver * (2 * omega * c)                 # (6, 12)
     per_rotor_alpha = A_lat * (omega ** 2 * c) - A_ver * (omega ** 2 * s)       # (6, 12)
-    d_alpha = np.zeros((6, vehicle.n_arms))
-    np.add.at(d_alpha.T, vehicle.arm_rotor, per_rotor_alpha.T)
-    return np.hstack([d_omega, d_alpha])
+    # each arm's column sums its rotors' (rotor j is on arm j mod n)
+    d_alpha = per_rotor_alpha.reshape(6, vehicle.rotors_per_arm, vehicle.n_arms).sum(axis=1)
+    return np.concatenate([d_omega, d_alpha], axis=1)
 
 
 def alpha_bias(vehicle: Vehicle, force_body, angle: float) -> np.ndarray:
     """Tilt bias (rad, per arm) against rank-reduction singularities; see the module doc."""
-    f = check_vector(force_body, 3, "force_body")
-    n = np.linalg.norm(f)
+    return _bias_signs(vehicle.n_arms) * angle * _bias_scale(check_vector(force_body, 3, "force_body"))
+
+
+def _bias_signs(n: int) -> np.ndarray:
+    return np.where(np.arange(n) % 2 == 0, 1.0, -1.0)
+
+
+def _bias_scale(f) -> float:
+    """s = |2 (f_hat . z_B)^2 - 1| of the body force f (3,) (1 for a vanishing force)."""
+    n = math.sqrt(f.dot(f))
     fz = f[2] / n if n > 1e-9 else 1.0
-    scale = abs(2.0 * fz * fz - 1.0)
-    signs = np.where(np.arange(vehicle.n_arms) % 2 == 0, 1.0, -1.0)
-    return signs * angle * scale
+    return abs(2.0 * fz * fz - 1.0)
 
 
 def fault_columns(vehicle: Vehicle, rotor_ok, tilt_ok, alpha, arms):
@@ -216,6 +226,8 @@ class DifferentialAllocator:
         self.acc_max, self.tilt_rate_max = rotor_acceleration_max, tilt_rate_max
         self.efficient, self.unwinding, self.bias = efficient_configuration, unwinding, singularity_bias
         self.bias_angle = bias_angle
+        self._bias_step = _bias_signs(vehicle.n_arms) * bias_angle   # alpha_bias over its scale
+        self._decays: dict = {}                                      # (tau, dt): e^-dt/tau (_decay)
         self.k_wrench = k_wrench
         self.arrived_tol = 0.05                                     # rad
         self.omega = None
@@ -244,6 +256,7 @@ class DifferentialAllocator:
         self.detection_time = float(fault_detection_time)
         self.rotor_ok = np.ones(vehicle.n_rotors, bool)
         self.tilt_ok = np.ones(vehicle.n_arms, bool)
+        self._faulty = False           # not (rotor_ok and tilt_ok all True); only exclude() changes them
         self.rotor_excluded_since = np.full(vehicle.n_rotors, np.nan)
         self.tilt_excluded_since = np.full(vehicle.n_arms, np.nan)
         self._model = None             # (rotor speeds, tilts) the actuators should have now, from the commands
@@ -286,7 +299,7 @@ class DifferentialAllocator:
     @property
     def faulty(self) -> bool:
         """Whether any actuator is excluded from the allocation."""
-        return not (self.rotor_ok.all() and self.tilt_ok.all())
+        return self._faulty
 
     def exclude(self, rotors=(), tilts=(), t: float = float("nan")) -> None:
         """Take rotors (0-based) out of the allocation as stopped (no thrust, speed 0) and tilts as stuck at
@@ -301,6 +314,7 @@ class DifferentialAllocator:
             if self.tilt_ok[i]:
                 self.tilt_ok[i] = False
                 self.tilt_excluded_since[i] = t
+        self._faulty = not (self.rotor_ok.all() and self.tilt_ok.all())
         # the intended wrench is kept: the others make up for what the excluded actuators no longer give
         # (the k_wrench pull of step), instead of waiting for the controller to see the error
         self._fault_pinv.clear()
@@ -323,10 +337,10 @@ class DifferentialAllocator:
             return [], []
         (mw, ma), (cw, ca) = self._model, self._sent
         tau_w, tau_a = self.actuator_tau
-        kw = np.exp(-dt / tau_w) if tau_w > 0 else 0.0
+        kw = self._decay(tau_w, dt) if tau_w > 0 else 0.0
         mw = cw + (mw - cw) * kw
-        step = (ca - ma) * ((1.0 - np.exp(-dt / tau_a)) if tau_a > 0 else 1.0)
-        ma = ma + np.clip(step, -self.tilt_rate_max * dt, self.tilt_rate_max * dt)
+        step = (ca - ma) * ((1.0 - self._decay(tau_a, dt)) if tau_a > 0 else 1.0)
+        ma = ma + step.clip(-self.tilt_rate_max * dt, self.tilt_rate_max * dt)
         self._over_w = np.where(np.abs(w - mw) > self.rotor_tol, self._over_w + dt, 0.0)
         self._over_a = np.where(np.abs(a - ma) > self.tilt_tol, self._over_a + dt, 0.0)
         rotors = [int(j) for j in np.flatnonzero((self._over_w >= self.detection_time - 1e-9) & self.rotor_ok)]
@@ -364,11 +378,11 @@ class DifferentialAllocator:
         if self.faulty:
             return self._optimum_faulty(wrench, None if arms is None or arms.all() else arms)
         if arms is None or arms.all():
-            w_star, a_star = v.allocate(wrench)
+            w_star, a_star = v._allocate(wrench)
             if self.bias:
-                a_star = a_star + alpha_bias(v, wrench[:3], self.bias_angle)
-                Omega = np.linalg.lstsq(v.A_alpha(a_star), wrench, rcond=None)[0]
-                w_star = np.sqrt(np.clip(Omega, 0.0, None))
+                a_star = a_star + self._bias_step * _bias_scale(wrench[:3])        # alpha_bias
+                Omega = np.linalg.lstsq(v.A_alpha_trig(*v.rotor_trig(a_star)), wrench, rcond=None)[0]
+                w_star = np.sqrt(np.maximum(Omega, 0.0))
             return w_star, a_star
         key = tuple(bool(x) for x in arms)
         if key not in self._pinv_cache:
@@ -402,9 +416,14 @@ class DifferentialAllocator:
             # an arm in transit keeps the goal it chose on entering (on the turn nearest then), following the
             # optimum's motion from there: re-choosing the nearest turn every tick flips its direction as the
             # gap passes pi, and the arm chatters between +-tilt_rate_max
-            goal = np.where(self._transit, self._transit_goal + wrap_angle(a_full - self._transit_goal), near_full)
+            if self._transit.any():
+                goal = np.where(self._transit, self._transit_goal + wrap_angle(a_full - self._transit_goal),
+                                near_full)
+            else:
+                goal = near_full
             gap = np.abs(goal - self.alpha)
-            self._transit &= ~unwind & (gap > self.arrived_tol * 4.0)
+            if self._transit.any():
+                self._transit &= ~unwind & (gap > self.arrived_tol * 4.0)
             self._transit_goal = goal
             if not unwind.any():
                 self._start_transit(gap, wrench)
@@ -421,16 +440,23 @@ class DifferentialAllocator:
         ff = np.zeros(v.n_rotors + v.n_arms)
         if wrench_rate is not None and dt > 0.0 and self.feed_forward:
             ff = self._target_rates(wrench, wrench_rate, dt, carry, w_star, a_star, share)
-        bias_on = self.bias and bool(carry.all()) and not self.faulty
-        a_target = np.where(carry, self.alpha + wrap_angle(a_star - self.alpha), self._transit_goal)
-        a_target = np.where(unwind, wrap_angle(a_full), a_target)
-        # an arm stays in the unwinding task until it has arrived (not merely until |alpha| < pi)
-        done = unwind & (np.abs(a_target - self.alpha) < self.arrived_tol)
-        if done.any():
-            self._unwinding[done] = False
-            unwind = unwind & ~done
+        every = bool(carry.all())
+        bias_on = self.bias and every and not self.faulty
+        if every:                          # a_star is a_full: its turn-nearest angles are near_full's
+            a_target = near_full
+        else:
+            a_target = np.where(carry, self.alpha + wrap_angle(a_star - self.alpha), self._transit_goal)
+        if unwind.any():
+            a_target = np.where(unwind, wrap_angle(a_full), a_target)
+            # an arm stays in the unwinding task until it has arrived (not merely until |alpha| < pi)
+            done = unwind & (np.abs(a_target - self.alpha) < self.arrived_tol)
+            if done.any():
+                self._unwinding[done] = False
+                unwind = unwind & ~done
         unloaded = unwind | transit
-        w_star = np.clip(np.where(unloaded[v.arm_rotor], v.w_min, w_star), v.w_min, v.w_max)
+        if unloaded.any():
+            w_star = np.where(unloaded.take(v.arm_rotor), v.w_min, w_star)
+        w_star = w_star.clip(v.w_min, v.w_max)
         if not unwind.any():
             self._settled = bool(np.abs(w_star - self.omega).max() < self.settle_tol)
         self.share = share
@@ -477,11 +503,12 @@ class DifferentialAllocator:
         """How much of the load each arm carries in the optimum, as 0..1: 0 below SHARE_LO of the mean
         squared speed of the carrying arms, 1 above SHARE_LO + SHARE_SPAN (0 for the others)."""
         v = self.v
-        T = np.zeros(v.n_arms)
-        np.add.at(T, v.arm_rotor, w_star ** 2)
+        T = (w_star ** 2).reshape(v.rotors_per_arm, v.n_arms).sum(axis=0)    # rotor j is on arm j mod n
         if not arms.any():
             return T * 0.0
-        return np.where(arms, np.clip((T / max(T[arms].mean(), 1e-12) - SHARE_LO) / SHARE_SPAN, 0.0, 1.0), 0.0)
+        every = arms.all()
+        share = ((T / max(T.mean() if every else T[arms].mean(), 1e-12) - SHARE_LO) / SHARE_SPAN).clip(0.0, 1.0)
+        return share if every else np.where(arms, share, 0.0)
 
     def _target_rates(self, wrench, wrench_rate, dt, arms, w_star, a_star, share):
         """Rates at which the optimum of the carrying arms moves when the wrench changes at ``wrench_rate``
@@ -489,15 +516,14 @@ class DifferentialAllocator:
         vanishes (below 0.5 of the mean, to zero at 0.2): there its optimal tilt is ill-defined (its whole
         force projects to nothing, e.g. arms 2 and 5 at 90 deg roll) and jumps by up to pi."""
         v = self.v
-        w1, a1 = self.optimum(wrench + wrench_rate * dt, arms if not arms.all() else None)
-        ff = np.zeros(v.n_rotors + v.n_arms)
-        ff[v.n_rotors:] = np.where(arms, np.clip(wrap_angle(a1 - a_star) / dt * share, -self.tilt_rate_max,
-                                                 self.tilt_rate_max), 0.0)
+        every = arms.all()
+        w1, a1 = self.optimum(wrench + wrench_rate * dt, None if every else arms)
+        ff_a = (wrap_angle(a1 - a_star) / dt * share).clip(-self.tilt_rate_max, self.tilt_rate_max)
         # rotors: only where the optimum lies inside the speed limits at both ends (a clamped target does not move)
         inside = (np.minimum(w1, w_star) > v.w_min) & (np.maximum(w1, w_star) < v.w_max)
-        ff[:v.n_rotors] = np.where(arms[v.arm_rotor] & inside, np.clip((w1 - w_star) / dt, -self.acc_max, self.acc_max),
-                                   0.0)
-        return ff
+        ff_w = np.where(inside if every else arms.take(v.arm_rotor) & inside,
+                        ((w1 - w_star) / dt).clip(-self.acc_max, self.acc_max), 0.0)
+        return np.concatenate([ff_w, ff_a if every else np.where(arms, ff_a, 0.0)])
 
     def _unwinding_arms(self) -> np.ndarray:
         """Arms to unwind now: the first wound arm (|alpha| > pi) and the arm opposite it if wound too.
@@ -556,7 +582,7 @@ class DifferentialAllocator:
                 d_a, d_w = a_t - self.alpha, w_t - self.omega
                 u[v.n_rotors:] = np.sign(d_a) * np.minimum(self.v_alpha, np.abs(d_a) / dt)
                 u[:v.n_rotors] = np.sign(d_w) * np.minimum(self.v_omega, np.abs(d_w) / dt)
-            return u, bool(np.any(unwind)), bias_on
+            return u, bool(unwind.any()), bias_on
         transit = self.transit
         if unwind.any():
             # while a pair unwinds only it moves in the null space: the efficient-configuration targets of the
@@ -565,16 +591,27 @@ class DifferentialAllocator:
         else:
             u, arms = ff.copy(), ~transit & np.full(v.n_arms, self.efficient)
         arms = arms & self.tilt_ok
-        rotors = (arms | transit)[v.arm_rotor] & self.rotor_ok
+        rotors = (arms | transit).take(v.arm_rotor) & self.rotor_ok
         d = a_t - self.alpha
-        u[v.n_rotors:] += self._toward(np.where(arms, d, 0.0), self.v_alpha, dt)
-        # an arm in transit carries (almost) nothing: it turns at the transit rate, arm by arm
-        u[v.n_rotors:] += np.where(transit, np.sign(d) * np.minimum(self.transit_rate, np.abs(d) / dt), 0.0)
-        u[:v.n_rotors] += self._toward(np.where(rotors, w_t - self.omega, 0.0), self.v_omega, dt)
+        u[v.n_rotors:] += self._toward(d if arms.all() else np.where(arms, d, 0.0), self.v_alpha, dt)
+        if transit.any():
+            # an arm in transit carries (almost) nothing: it turns at the transit rate, arm by arm
+            u[v.n_rotors:] += np.where(transit, np.sign(d) * np.minimum(self.transit_rate, np.abs(d) / dt), 0.0)
+        d = w_t - self.omega
+        u[:v.n_rotors] += self._toward(d if rotors.all() else np.where(rotors, d, 0.0), self.v_omega, dt)
         if self.faulty:                          # an excluded actuator has no rate (nor feed-forward)
             u[:v.n_rotors] = np.where(self.rotor_ok, u[:v.n_rotors], 0.0)
             u[v.n_rotors:] = np.where(self.tilt_ok, u[v.n_rotors:], 0.0)
-        return u, bool(np.any(unwind)), bias_on
+        return u, bool(unwind.any()), bias_on
+
+    def _decay(self, tau: float, dt: float) -> float:
+        """e^(-dt / tau), kept per (tau, dt): the tick is nearly always the same."""
+        k = self._decays.get((tau, dt))
+        if k is None:
+            k = self._decays[(tau, dt)] = float(np.exp(-dt / tau))
+            if len(self._decays) > 64:          # ticks of varying length (real time): keep it small
+                self._decays.clear()
+        return k
 
     @staticmethod
     def lead_time(tau: float, dt: float) -> float:
@@ -588,9 +625,17 @@ class DifferentialAllocator:
         """The commands to send for the integrated (w_c, alpha_c) and the rates that led there: with lag
         compensation each is led by its actuator's lead time (rotor commands kept in [w_min, w_max])."""
         n, (tau_w, tau_a) = self.v.n_rotors, self.lag
-        omega = self.omega + self.lead_time(tau_w, dt) * rates[:n] if tau_w > 0.0 else self.omega
-        alpha = self.alpha + self.lead_time(tau_a, dt) * rates[n:] if tau_a > 0.0 else self.alpha
-        return np.clip(omega, self.v.w_min, self.v.w_max), alpha
+        omega = self.omega + self._lead(tau_w, dt) * rates[:n] if tau_w > 0.0 else self.omega
+        alpha = self.alpha + self._lead(tau_a, dt) * rates[n:] if tau_a > 0.0 else self.alpha
+        return omega.clip(self.v.w_min, self.v.w_max), alpha
+
+    def _lead(self, tau: float, dt: float) -> float:
+        """:meth:`lead_time`, kept per (tau, dt) like :meth:`_decay`."""
+        key = (-tau, dt)                          # apart from the decays' keys
+        k = self._decays.get(key)
+        if k is None:
+            k = self._decays[key] = float(self.lead_time(tau, dt))
+        return k
 
     def step(self, wrench_rate, dt: float) -> AllocationResult:
         """One control tick: rates for ``wrench_rate`` (6,: N/s, N m/s), saturated, integrated over dt."""
@@ -598,42 +643,54 @@ class DifferentialAllocator:
             raise RuntimeError("DifferentialAllocator.step before reset(omega, alpha)")
         wd = check_vector(wrench_rate, 6, "wrench_rate")
         v = self.v
+        force_rate = math.sqrt(wd[:3].dot(wd[:3]))
         if self.quiet_time > 0.0:
-            k = np.exp(-dt / self.quiet_time)
-            self.force_rate_filtered = k * self.force_rate_filtered + (1.0 - k) * float(np.linalg.norm(wd[:3]))
+            k = self._decay(self.quiet_time, dt)
+            self.force_rate_filtered = k * self.force_rate_filtered + (1.0 - k) * force_rate
         else:
-            self.force_rate_filtered = float(np.linalg.norm(wd[:3]))
+            self.force_rate_filtered = force_rate
         # the intended wrench integrates the requests; a finite step along the (linear) rates misses it
         # at second order, and k_wrench pulls the commanded wrench back so that the misses do not add up
-        current = v.wrench(self.omega, self.alpha)       # once per tick: also the null-space tasks' input
+        sin, cos = v.rotor_trig(self.alpha)              # the current tilts' terms, for both matrices
+        current = v.A_alpha_trig(sin, cos) @ (self.omega * self.omega)   # once per tick: also the tasks' input
         correction = self.k_wrench * (self.wrench_intended - current)
         self.wrench_intended = self.wrench_intended + wd * dt
         wd = wd + correction
-        A_t = differential_matrix(v, self.omega, self.alpha)
+        A_t = _differential(v, self.omega, sin, cos)
         u_star, unwinding, bias_on = self.preferred_rates(dt, current, wd)
         # the tilts of arms in transit are not free: they turn at their preferred rate (the primary task would
         # otherwise hold them to make the force its rotors at w_min can hardly make), the rest realises wd
-        free = np.ones(v.n_rotors + v.n_arms, bool)
-        free[v.n_rotors:] = ~self.transit & self.tilt_ok
-        free[:v.n_rotors] = self.rotor_ok
-        A_f = A_t[:, free]
-        AW = A_f * self._W_inv[free]
+        every = not self.transit.any() and not self.faulty
+        if every:
+            # column-major, like A_t[:, free] (numpy lays out such a selection so): the products below then
+            # run through the same BLAS kernels, with the same rounding, as on the general path
+            A_f = np.asfortranarray(A_t)
+            AW = A_f * self._W_inv
+        else:
+            free = np.ones(v.n_rotors + v.n_arms, bool)
+            free[v.n_rotors:] = ~self.transit & self.tilt_ok
+            free[:v.n_rotors] = self.rotor_ok
+            A_f = A_t[:, free]
+            AW = A_f * self._W_inv[free]
         M, rhs = AW @ A_f.T, wd - A_t @ u_star
         try:
             lam = np.linalg.solve(M, rhs)
         except np.linalg.LinAlgError:             # every rotor at rest: A_tilde has lost rank
             lam = np.linalg.lstsq(M, rhs, rcond=None)[0]
-        u = u_star.copy()
-        u[free] += AW.T @ lam
+        if every:
+            u = u_star + AW.T @ lam
+        else:
+            u = u_star.copy()
+            u[free] += AW.T @ lam
         # saturate the rates, then the speeds they integrate to
         n = v.n_rotors
         acc_sat = np.abs(u[:n]) > self.acc_max
         tilt_sat = np.abs(u[n:]) > self.tilt_rate_max
-        u[:n] = np.clip(u[:n], -self.acc_max, self.acc_max)
-        u[n:] = np.clip(u[n:], -self.tilt_rate_max, self.tilt_rate_max)
+        u[:n] = u[:n].clip(-self.acc_max, self.acc_max)
+        u[n:] = u[n:].clip(-self.tilt_rate_max, self.tilt_rate_max)
         omega = self.omega + u[:n] * dt
         speed_sat = ((omega <= v.w_min) | (omega >= v.w_max)) & self.rotor_ok
-        omega = np.clip(omega, v.w_min, v.w_max)
+        omega = omega.clip(v.w_min, v.w_max)
         if self.faulty:
             omega = np.where(self.rotor_ok, omega, 0.0)       # a stopped rotor stays stopped
         u[:n] = (omega - self.omega) / dt
@@ -641,11 +698,12 @@ class DifferentialAllocator:
         err = wd - A_t @ u
         cmd_omega, cmd_alpha = self.commands(u, dt)
         self._sent = (cmd_omega, cmd_alpha.copy())
+        sin, cos = v.rotor_trig(self.alpha)              # the new tilts', for the two figures
         return AllocationResult(
             omega=cmd_omega, alpha=cmd_alpha.copy(), rates=u,
             rotor_speed_saturated=speed_sat, rotor_acceleration_saturated=acc_sat, tilt_rate_saturated=tilt_sat,
             efficient_active=self.efficient and not unwinding, unwinding_active=unwinding,
-            bias_active=bias_on and self.efficient and not unwinding, force_rate_error=float(np.linalg.norm(err[:3])),
-            torque_rate_error=float(np.linalg.norm(err[3:])),
-            condition_number=v.condition_number(self.alpha),
-            force_efficiency=v.force_efficiency(self.omega, self.alpha))
+            bias_active=bias_on and self.efficient and not unwinding, force_rate_error=math.sqrt(err[:3].dot(err[:3])),
+            torque_rate_error=math.sqrt(err[3:].dot(err[3:])),
+            condition_number=v.condition_of(v.A_alpha_trig(sin, cos)),
+            force_efficiency=v.force_efficiency_trig(self.omega, sin, cos))

@@ -29,6 +29,7 @@ is not used.)
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,9 +45,27 @@ def vee(S: np.ndarray) -> np.ndarray:
     return np.array([S[2, 1], S[0, 2], S[1, 0]])
 
 
+def _valid(x, fields) -> bool:
+    """Whether ``x``'s vector fields are float (3,) arrays and its R a float (3, 3) array, all finite: one sum
+    for every entry (NaN and Inf carry through it). False sends the caller to the check that names the bad
+    field (also for a sum that merely overflows)."""
+    vals = [getattr(x, f) for f in fields]
+    for a in vals:
+        if not isinstance(a, np.ndarray) or a.shape != (3,) or a.dtype.kind != "f":
+            return False
+    R = x.R
+    if not isinstance(R, np.ndarray) or R.shape != (3, 3) or R.dtype.kind != "f":
+        return False
+    return math.isfinite(np.concatenate(vals).sum() + R.sum())
+
+
 def attitude_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
     """e_R = 1/2 (R_d^T R - R^T R_d)^vee (eq. 21), body frame."""
     return 0.5 * vee(R_d.T @ R - R.T @ R_d)
+
+
+_STATE_VECTORS = ("p", "v", "a", "omega", "psi")
+_REFERENCE_VECTORS = ("p", "v", "a", "j", "omega", "psi", "zeta")
 
 
 @dataclass(frozen=True)
@@ -62,7 +81,9 @@ class State:
     psi: np.ndarray
 
     def check(self, name="state"):
-        for f in ("p", "v", "a", "omega", "psi"):
+        if _valid(self, _STATE_VECTORS):
+            return
+        for f in _STATE_VECTORS:
             check_vector(getattr(self, f), 3, f"{name}.{f}")
         if np.shape(self.R) != (3, 3) or not np.all(np.isfinite(self.R)):
             raise NonFiniteError(f"{name}.R must be a finite 3x3 rotation matrix")
@@ -87,7 +108,9 @@ class Reference:
         return cls(np.asarray(p, float), z, z, z, np.asarray(R, float), z, z, z)
 
     def check(self, name="reference"):
-        for f in ("p", "v", "a", "j", "omega", "psi", "zeta"):
+        if _valid(self, _REFERENCE_VECTORS):
+            return
+        for f in _REFERENCE_VECTORS:
             check_vector(getattr(self, f), 3, f"{name}.{f}")
         if np.shape(self.R) != (3, 3) or not np.all(np.isfinite(self.R)):
             raise NonFiniteError(f"{name}.R must be a finite 3x3 rotation matrix")
@@ -148,8 +171,8 @@ class _Base:
         dt = 0.0 if self._t is None else max(0.0, t - self._t)
         self._t = t
         # integrate, then clamp (anti-windup: the integral state never exceeds its bound)
-        self.e_pi = np.clip(self.e_pi + e_p * dt, -self.lim_p, self.lim_p)
-        self.e_Ri = np.clip(self.e_Ri + e_R * dt, -self.lim_R, self.lim_R)
+        self.e_pi = (self.e_pi + e_p * dt).clip(-self.lim_p, self.lim_p)
+        self.e_Ri = (self.e_Ri + e_R * dt).clip(-self.lim_R, self.lim_R)
         e = np.concatenate([e_p, self.e_pi, e_v, e_a, e_R, self.e_Ri, e_w, e_psi])
         return e, dt
 

@@ -40,6 +40,7 @@ published angular velocity is the bias-corrected gyro itself (no smoothing lag).
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -60,6 +61,7 @@ def _skew(v):
 
 
 _exp, _log = so3.exp, so3.log
+_I3, _I15 = np.eye(3), np.eye(15)
 
 
 @dataclass(frozen=True)
@@ -125,6 +127,11 @@ class ErrorStateEKF:
         self.H = np.zeros((6, 15))
         self.H[0:3, 0:3] = np.eye(3)
         self.H[3:6, 6:9] = np.eye(3)
+        # the noise Jacobian of a step (_propagate) but its velocity block, which depends on the attitude
+        self._G = np.zeros((15, 12))
+        self._G[6:9, 3:6] = -np.eye(3)
+        self._G[9:12, 6:9] = np.eye(3)
+        self._G[12:15, 9:12] = np.eye(3)
         self.buffer_ns = int(buffer_time * 1e9)
         self.init_bias_std = init_bias_std
         self.initialized = False
@@ -167,23 +174,20 @@ class ErrorStateEKF:
         self.R = R1
         # error-state Jacobian of that step (right perturbations R = R_hat Exp(dtheta) at the start)
         S0, S1 = _skew(f0), _skew(E @ f1)
-        F = np.eye(15)
-        F[0:3, 3:6] = np.eye(3) * dt
+        F = _I15.copy()
+        F[0:3, 3:6] = _I3 * dt
         F[0:3, 6:9] = -R @ (S0 / 3.0 + S1 / 6.0) * dt * dt
         F[0:3, 9:12] = -(R / 3.0 + R1 / 6.0) * dt * dt
         F[3:6, 6:9] = -0.5 * R @ (S0 + S1) * dt
         F[3:6, 9:12] = -0.5 * (R + R1) * dt
-        Jr = np.eye(3) - 0.5 * _skew(w * dt)           # right Jacobian of Exp(w dt), to first order
+        Jr = _I3 - 0.5 * _skew(w * dt)                 # right Jacobian of Exp(w dt), to first order
         RfJ = R1 @ _skew(f1) @ Jr * dt                 # d a1 / d bg (a1 through R1 = R Exp((w - bg) dt))
         F[0:3, 12:15] = RfJ * dt * dt / 6.0
         F[3:6, 12:15] = 0.5 * RfJ * dt
         F[6:9, 6:9] = E.T
         F[6:9, 12:15] = -Jr * dt
-        G = np.zeros((15, 12))
+        G = self._G.copy()
         G[3:6, 0:3] = -0.5 * (R + R1)
-        G[6:9, 3:6] = -np.eye(3)
-        G[9:12, 6:9] = np.eye(3)
-        G[12:15, 9:12] = np.eye(3)
         self.P = F @ self.P @ F.T + G @ self.Qc @ G.T * dt
         self.P = 0.5 * (self.P + self.P.T)
         self.stamp_ns = cur.stamp_ns
@@ -474,7 +478,8 @@ class Estimator:
                               accel_world=ekf.R @ f + ekf.g, psi=self.sg_gyr.derivative(), P=ekf.P.copy(),
                               state=state, time_since_mocap=since * 1e-9, accel_bias=ekf.ba.copy(),
                               gyro_bias=ekf.bg.copy())
-        for x in (out.p, out.v, out.R, out.omega, out.accel_world, out.psi, out.P):
-            if not np.all(np.isfinite(x)):
-                raise FloatingPointError("estimator produced a non-finite estimate; this is a bug")
+        parts = (out.p, out.v, out.R, out.omega, out.accel_world, out.psi, out.P)
+        # one sum over every entry (NaN and Inf carry through it); a sum that overflows is looked at entry by entry
+        if not math.isfinite(sum(x.sum() for x in parts)) and not all(np.all(np.isfinite(x)) for x in parts):
+            raise FloatingPointError("estimator produced a non-finite estimate; this is a bug")
         return out

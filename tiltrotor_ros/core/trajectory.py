@@ -17,6 +17,7 @@ The attitude is at rest at every waypoint; its derivatives are continuous (zero)
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,12 +35,14 @@ __all__ = ["Trajectory", "load_trajectory", "FLIGHT_VOLUME", "library", "check_f
 FLIGHT_VOLUME = (np.array([-2.0, -2.0, 0.0]), np.array([2.0, 2.0, 3.0]))
 
 
+#: i! / (i - d)!, the factor of tau^(i - d) in the d-th derivative of tau^i (d <= i < 8), as the float quotient
+_FALLING = [[math.factorial(i) / math.factorial(i - d) if i >= d else 0.0 for i in range(8)] for d in range(8)]
+
+
 def _septic_basis(tau, d):
     """Row of d-th derivatives of [1, tau, ..., tau^7] at tau."""
-    row = np.zeros(8)
-    for i in range(d, 8):
-        row[i] = math.factorial(i) / math.factorial(i - d) * tau ** (i - d)
-    return row
+    f = _FALLING[d]
+    return np.array([0.0] * d + [f[i] * tau ** (i - d) for i in range(d, 8)])
 
 
 # coefficients of the 7th-order rest-to-rest profile s(t) = 35 t^4 - 84 t^5 + 70 t^6 - 20 t^7, t in [0, 1]
@@ -48,7 +51,7 @@ _REST_TO_REST = np.array([0, 0, 0, 0, 35.0, -84.0, 70.0, -20.0])
 
 def _rest_to_rest(tau):
     """s, s', s'', s''' of the rest-to-rest profile at normalised time tau (clipped to [0, 1])."""
-    t = np.clip(tau, 0.0, 1.0)
+    t = np.float64(min(max(tau, 0.0), 1.0))
     return [float(_septic_basis(t, d) @ _REST_TO_REST) for d in range(4)]
 
 
@@ -65,15 +68,22 @@ class Trajectory:
     def duration(self) -> float:
         return float(self.times[-1] - self.times[0])
 
+    def __post_init__(self):
+        object.__setattr__(self, "_time_list", [float(x) for x in self.times])    # for bisect, once
+
     def _segment(self, t):
-        k = int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2))
+        k = min(max(bisect.bisect_right(self._time_list, t) - 1, 0), len(self.times) - 2)
         T = self.times[k + 1] - self.times[k]
-        return k, T, float(np.clip((t - self.times[k]) / T, 0.0, 1.0))
+        return k, T, float(min(max((t - self.times[k]) / T, 0.0), 1.0))
 
     def sample(self, t: float) -> Reference:
         """The full-state reference at time t (held at the ends)."""
         k, T, tau = self._segment(t)
-        der = [np.array([_septic_basis(tau, d) @ self.coeffs[k, ax] for ax in range(3)]) / T ** d for d in range(4)]
+        c = self.coeffs[k]
+        der = []
+        for d in range(4):
+            row = _septic_basis(tau, d)
+            der.append(np.array([row @ c[0], row @ c[1], row @ c[2]]) / T ** d)
         s = _rest_to_rest(tau)
         R = self.R_wp[k] @ so3.exp(s[0] * self.phi[k])
         w_b, p_b, z_b = (s[d] * self.phi[k] / T ** d for d in (1, 2, 3))

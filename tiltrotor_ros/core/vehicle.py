@@ -38,6 +38,8 @@ import numpy as np
 
 from tiltrotor_ros.errors import NonFiniteError, ShapeError
 
+_EPS_RANK = np.finfo(float).eps      # a singular value below eps max(shape) s_max counts as zero (condition_of)
+
 __all__ = ["Vehicle", "check_vector", "cross", "rot_x", "rot_y", "rot_z", "skew"]
 
 
@@ -148,6 +150,11 @@ class Vehicle:
         A_group = self.A_rotor.reshape(6, k, n, 2).sum(axis=1) / k  # equal speeds within a group
         put("A", A_group.reshape(6, 2 * n))
         put("_A_pinv", np.linalg.pinv(self.A))
+        # the same matrices split for the per-tick formulas (contiguous: the allocator uses them every tick)
+        put("_A_lat", np.ascontiguousarray(self.A_rotor[:, 0::2]))
+        put("_A_ver", np.ascontiguousarray(self.A_rotor[:, 1::2]))
+        put("_rotor_lat", -frames[self.arm_rotor, :, 1])           # (kn, 3) thrust axis at alpha = pi/2
+        put("_rotor_up", frames[self.arm_rotor, :, 2].copy())      # (kn, 3) thrust axis at alpha = 0
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -186,10 +193,16 @@ class Vehicle:
     def thrust_axes(self, alpha) -> np.ndarray:
         """(kn, 3) unit thrust axes n_j of the rotors at tilt angles ``alpha`` (n,), rad."""
         alpha = check_vector(alpha, self.n_arms, "alpha")
-        a = alpha[self.arm_rotor]
-        lat = -self.arm_frames[self.arm_rotor, :, 1]
-        up = self.arm_frames[self.arm_rotor, :, 2]
-        return np.sin(a)[:, None] * lat + np.cos(a)[:, None] * up
+        return self._thrust_axes(*self.rotor_trig(alpha))
+
+    def rotor_trig(self, alpha):
+        """(sin, cos) of each rotor's tilt, (kn,) each, for tilts ``alpha`` (n,) already checked: the per-tick
+        callers (the allocator) compute them once and pass them to the *_trig methods."""
+        a = alpha.take(self.arm_rotor)
+        return np.sin(a), np.cos(a)
+
+    def _thrust_axes(self, s, c) -> np.ndarray:
+        return s[:, None] * self._rotor_lat + c[:, None] * self._rotor_up
 
     def _static_rotor_matrix(self) -> np.ndarray:
         k, n = self.rotors_per_arm, self.n_arms
@@ -207,9 +220,11 @@ class Vehicle:
     # ------------------------------------------------------------------ allocation
     def A_alpha(self, alpha) -> np.ndarray:
         """Instantaneous allocation matrix (6, kn) at tilt angles ``alpha`` (n,) rad: w = A_alpha @ w**2."""
-        alpha = check_vector(alpha, self.n_arms, "alpha")
-        a = alpha[self.arm_rotor]
-        return self.A_rotor[:, 0::2] * np.sin(a) + self.A_rotor[:, 1::2] * np.cos(a)
+        return self.A_alpha_trig(*self.rotor_trig(check_vector(alpha, self.n_arms, "alpha")))
+
+    def A_alpha_trig(self, s, c) -> np.ndarray:
+        """:meth:`A_alpha` from the rotors' (sin, cos) of :meth:`rotor_trig`."""
+        return self._A_lat * s + self._A_ver * c
 
     def wrench(self, omega, alpha) -> np.ndarray:
         """Body wrench [f (N); tau (N m)] about O_B of rotor speeds ``omega`` (kn,) rad/s at tilts ``alpha``."""
@@ -224,7 +239,9 @@ class Vehicle:
         Returns (omega (kn,) rad/s, alpha (n,) rad). The speeds are not clamped (the wrench is then
         reproduced exactly); compare against w_min/w_max with :meth:`within_limits`.
         """
-        w = check_vector(wrench, 6, "wrench")
+        return self._allocate(check_vector(wrench, 6, "wrench"))
+
+    def _allocate(self, w):
         u = (self._A_pinv @ w).reshape(self.n_arms, 2)
         return self._group_speeds(u), np.arctan2(u[:, 0], u[:, 1])
 
@@ -253,8 +270,12 @@ class Vehicle:
     # ------------------------------------------------------------------ metrics
     def condition_number(self, alpha) -> float:
         """kappa(A_alpha) = sigma_max / sigma_min (eq. 37); inf when A_alpha has lost rank."""
-        s = np.linalg.svd(self.A_alpha(alpha), compute_uv=False)
-        if s[-1] <= s[0] * np.finfo(float).eps * max(self.A_rotor.shape):
+        return self.condition_of(self.A_alpha(alpha))
+
+    def condition_of(self, A_alpha) -> float:
+        """:meth:`condition_number` of a matrix A_alpha already built."""
+        s = np.linalg.svd(A_alpha, compute_uv=False)
+        if s[-1] <= s[0] * _EPS_RANK * max(self.A_rotor.shape):
             return float("inf")
         return float(s[0] / s[-1])
 
@@ -264,9 +285,13 @@ class Vehicle:
         0 when no rotor thrusts. In [0, 1]; 1 means every group thrusts along the resulting force.
         """
         omega = check_vector(omega, self.n_rotors, "omega")
-        f_rotor = self.c_f * (omega * omega)[:, None] * self.thrust_axes(alpha)
-        f_group = np.zeros((self.n_arms, 3))
-        np.add.at(f_group, self.arm_rotor, f_rotor)
+        return self.force_efficiency_trig(omega, *self.rotor_trig(check_vector(alpha, self.n_arms, "alpha")))
+
+    def force_efficiency_trig(self, omega, s, c) -> float:
+        """:meth:`force_efficiency` from the rotors' (sin, cos) of :meth:`rotor_trig`."""
+        f_rotor = self.c_f * (omega * omega)[:, None] * self._thrust_axes(s, c)
+        # the sum over each group's rotors (rotor j is on arm j mod n)
+        f_group = f_rotor.reshape(self.rotors_per_arm, self.n_arms, 3).sum(axis=0)
         total = np.linalg.norm(f_group, axis=1).sum()
         if total == 0.0:
             return 0.0

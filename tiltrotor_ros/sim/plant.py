@@ -502,8 +502,8 @@ class Plant:
         thrust = self.c_f * self.rotor_speed ** 2
         self.data.ctrl[self._rotor_act] = thrust if self._thrust_factor is None else thrust * self._thrust_factor
         alpha = self.data.qpos[self._tilt_qpos]
-        self.data.ctrl[self._tilt_act] = np.clip((a_ref - alpha) * self._tilt_gain, -self.tilt_rate_max,
-                                                 self.tilt_rate_max)
+        self.data.ctrl[self._tilt_act] = ((a_ref - alpha) * self._tilt_gain).clip(-self.tilt_rate_max,
+                                                                                 self.tilt_rate_max)
 
     def _targets(self) -> tuple[np.ndarray, np.ndarray]:
         """(rotor speed commands, tilt references) for the coming physics step."""
