@@ -381,8 +381,9 @@ def _records(out, stage):
 
 def test_sweep_runs_its_chains_as_task_dependencies_and_resumes(tmp_path, capsys):
     """A tiny sweep on a local Ray: every result a file; each task started only after the tasks it depends on
-    had ended (pass 1: the inner neighbour; polish: its own pass 1, its mirror's pass 1 and its inner neighbour's
-    polish; check: its final solve); then a rerun after losing a result solves only that alpha."""
+    had ended (pass 1: the inner neighbour; polish: its own pass 1, its mirror's pass 1 (alpha >= 0) or polish
+    (alpha < 0) and its inner neighbour's polish; check: its final solve); then a rerun after losing a result solves
+    only that alpha."""
     import json
 
     from tiltrotor_ros.studies.fasthex import cli as tool
@@ -408,7 +409,8 @@ def test_sweep_runs_its_chains_as_task_dependencies_and_resumes(tmp_path, capsys
         assert first[a]["start"] == "warm" and first[a]["warm_from_deg"] == inner
         assert first[a]["t_start"] >= first[inner]["t_end"]
     for a in first:
-        deps = [first[a], first[-a]] + ([pol[a - math.copysign(1.0, a)]] if a not in (0.0, -1.0) else [])
+        mirror = pol[-a] if a < 0 else first[-a]
+        deps = [first[a], mirror] + ([pol[a - math.copysign(1.0, a)]] if a not in (0.0, -1.0) else [])
         assert pol[a]["t_start"] >= max(d["t_end"] for d in deps), a
         assert [t["from_deg"] for t in pol[a]["polish_tries"]] == ([-a] if a else []) + (
             [a - math.copysign(1.0, a)] if a not in (0.0, -1.0) else [])

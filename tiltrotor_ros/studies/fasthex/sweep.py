@@ -3,8 +3,10 @@ machine only, or the cluster at --address), every solve a task:
 
 - **pass 1**: two warm-start chains walk outward from alpha = 0 (alpha >= 0 up, alpha < 0 down), each solve
   warm-started from the last converged optimum of its chain: a task depends on its inner neighbour's task;
-- **polish** (unless --no-polish): each alpha again from its mirror -alpha's pass-1 optimum and from its inner
-  neighbour's polished one, the lowest energy kept (the problem is not convex): a task depends on those three;
+- **polish** (unless --no-polish): each alpha again from its mirror -alpha's optimum and from its inner
+  neighbour's polished one, the lowest energy kept (the problem is not convex): a task depends on those three. The
+  alpha >= 0 side takes its mirrors' pass-1 optima, the alpha < 0 side their polished ones (so the negative chain
+  follows the positive one a step behind, and each side gets the other's best without a cycle);
 - **check** (unless --no-check): every optimum flown open loop, depending on that alpha's final solve.
 
 Ray starts a task as soon as its inputs are there, so the stages overlap wherever the dependencies allow (on a
@@ -185,8 +187,9 @@ def _pass1_task(model, a: float, beta_deg: float, n: int, scheme: str, kinematic
 
 def _polish_task(model, a: float, beta_deg: float, n: int, scheme: str, kinematics: str, own: dict,
                  mirror: dict | None, inner: dict | None) -> dict:
-    """The second pass at alpha = ``a``: re-solved warm-started from its mirror's pass-1 optimum and from its
-    inner neighbour's polished one; the lowest-energy converged solution is kept (``own``: its pass-1 result)."""
+    """The second pass at alpha = ``a``: re-solved warm-started from its mirror's optimum (pass 1's, or polished for
+    alpha < 0) and from its inner neighbour's polished one; the lowest-energy converged solution is kept (``own``: its
+    pass-1 result)."""
     model = _worker_model(model)
     t_start = time.time()
     rec = dict(own["record"])
@@ -405,7 +408,9 @@ def _solve_all(session, plan: _Plan, model, args, timing: dict, t_start: float) 
                 if k in plan.polished:
                     have["polish", k] = _kept(store, plan.polished[k])
                 else:
-                    mirror = have.get(("pass1", _key(-a))) if _key(-a) != k else None
+                    # alpha < 0: the mirror's polished optimum (_chains gives the alpha >= 0 chain first)
+                    mirror = None if _key(-a) == k else (have.get(("polish", _key(-a))) if a < 0 else None) \
+                        or have.get(("pass1", _key(-a)))
                     submit("polish", k, pol, a, *common, have["pass1", k], mirror, inner)
                 inner = have["polish", k]
     for a in plan.todo["check"]:
