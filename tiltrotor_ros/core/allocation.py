@@ -375,6 +375,7 @@ class DifferentialAllocator:
         default): (w* (12,), alpha* (6,)) with alpha* in (-pi, pi]; excluded arms get alpha* = their current
         tilt and w* = 0. Over all arms the singularity bias is added (and w* re-solved at the biased tilts)."""
         v = self.v
+        wrench = np.asarray(wrench, dtype=float)
         if self.faulty:
             return self._optimum_faulty(wrench, None if arms is None or arms.all() else arms)
         if arms is None or arms.all():
