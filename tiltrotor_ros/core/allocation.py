@@ -70,6 +70,7 @@ comes to that curve and to the exact singular directions.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass
@@ -227,7 +228,6 @@ class DifferentialAllocator:
         self.efficient, self.unwinding, self.bias = efficient_configuration, unwinding, singularity_bias
         self.bias_angle = bias_angle
         self._bias_step = _bias_signs(vehicle.n_arms) * bias_angle   # alpha_bias over its scale
-        self._decays: dict = {}                                      # (tau, dt): e^-dt/tau (_decay)
         self.k_wrench = k_wrench
         self.arrived_tol = 0.05                                     # rad
         self.omega = None
@@ -337,9 +337,9 @@ class DifferentialAllocator:
             return [], []
         (mw, ma), (cw, ca) = self._model, self._sent
         tau_w, tau_a = self.actuator_tau
-        kw = self._decay(tau_w, dt) if tau_w > 0 else 0.0
+        kw = _decay(tau_w, dt) if tau_w > 0 else 0.0
         mw = cw + (mw - cw) * kw
-        step = (ca - ma) * ((1.0 - self._decay(tau_a, dt)) if tau_a > 0 else 1.0)
+        step = (ca - ma) * ((1.0 - _decay(tau_a, dt)) if tau_a > 0 else 1.0)
         ma = ma + step.clip(-self.tilt_rate_max * dt, self.tilt_rate_max * dt)
         self._over_w = np.where(np.abs(w - mw) > self.rotor_tol, self._over_w + dt, 0.0)
         self._over_a = np.where(np.abs(a - ma) > self.tilt_tol, self._over_a + dt, 0.0)
@@ -605,15 +605,6 @@ class DifferentialAllocator:
             u[v.n_rotors:] = np.where(self.tilt_ok, u[v.n_rotors:], 0.0)
         return u, bool(unwind.any()), bias_on
 
-    def _decay(self, tau: float, dt: float) -> float:
-        """e^(-dt / tau), kept per (tau, dt): the tick is nearly always the same."""
-        k = self._decays.get((tau, dt))
-        if k is None:
-            k = self._decays[(tau, dt)] = float(np.exp(-dt / tau))
-            if len(self._decays) > 64:          # ticks of varying length (real time): keep it small
-                self._decays.clear()
-        return k
-
     @staticmethod
     def lead_time(tau: float, dt: float) -> float:
         """How far ahead of the integrated command a first-order actuator (time constant tau) must be
@@ -626,17 +617,9 @@ class DifferentialAllocator:
         """The commands to send for the integrated (w_c, alpha_c) and the rates that led there: with lag
         compensation each is led by its actuator's lead time (rotor commands kept in [w_min, w_max])."""
         n, (tau_w, tau_a) = self.v.n_rotors, self.lag
-        omega = self.omega + self._lead(tau_w, dt) * rates[:n] if tau_w > 0.0 else self.omega
-        alpha = self.alpha + self._lead(tau_a, dt) * rates[n:] if tau_a > 0.0 else self.alpha
+        omega = self.omega + _lead(tau_w, dt) * rates[:n] if tau_w > 0.0 else self.omega
+        alpha = self.alpha + _lead(tau_a, dt) * rates[n:] if tau_a > 0.0 else self.alpha
         return omega.clip(self.v.w_min, self.v.w_max), alpha
-
-    def _lead(self, tau: float, dt: float) -> float:
-        """:meth:`lead_time`, kept per (tau, dt) like :meth:`_decay`."""
-        key = (-tau, dt)                          # apart from the decays' keys
-        k = self._decays.get(key)
-        if k is None:
-            k = self._decays[key] = float(self.lead_time(tau, dt))
-        return k
 
     def step(self, wrench_rate, dt: float) -> AllocationResult:
         """One control tick: rates for ``wrench_rate`` (6,: N/s, N m/s), saturated, integrated over dt."""
@@ -646,7 +629,7 @@ class DifferentialAllocator:
         v = self.v
         force_rate = math.sqrt(wd[:3].dot(wd[:3]))
         if self.quiet_time > 0.0:
-            k = self._decay(self.quiet_time, dt)
+            k = _decay(self.quiet_time, dt)
             self.force_rate_filtered = k * self.force_rate_filtered + (1.0 - k) * force_rate
         else:
             self.force_rate_filtered = force_rate
@@ -708,3 +691,16 @@ class DifferentialAllocator:
             torque_rate_error=math.sqrt(err[3:].dot(err[3:])),
             condition_number=v.condition_of(v.A_alpha_trig(sin, cos)),
             force_efficiency=v.force_efficiency_trig(self.omega, sin, cos))
+
+
+# Per-tick constants, kept per (tau, dt): the tick is nearly always the same length (a few in real time).
+@functools.lru_cache(maxsize=64)
+def _decay(tau: float, dt: float) -> float:
+    """e^(-dt / tau)."""
+    return float(np.exp(-dt / tau))
+
+
+@functools.lru_cache(maxsize=64)
+def _lead(tau: float, dt: float) -> float:
+    """DifferentialAllocator.lead_time(tau, dt)."""
+    return float(DifferentialAllocator.lead_time(tau, dt))

@@ -409,8 +409,8 @@ def _solve_all(session, plan: _Plan, model, args, timing: dict, t_start: float) 
                     have["polish", k] = _kept(store, plan.polished[k])
                 else:
                     # alpha < 0: the mirror's polished optimum (_chains gives the alpha >= 0 chain first)
-                    mirror = None if _key(-a) == k else (have.get(("polish", _key(-a))) if a < 0 else None) \
-                        or have.get(("pass1", _key(-a)))
+                    stage = "polish" if a < 0 and ("polish", _key(-a)) in have else "pass1"
+                    mirror = have.get((stage, _key(-a))) if _key(-a) != k else None
                     submit("polish", k, pol, a, *common, have["pass1", k], mirror, inner)
                 inner = have["polish", k]
     for a in plan.todo["check"]:
