@@ -19,12 +19,11 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from rclpy.node import Node
 
 from tiltrotor_msgs.msg import ActuatorCommand, ActuatorState, AllocationStatus, BodyJerk
 from tiltrotor_ros.core.allocation import DifferentialAllocator
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.nodes.base import Answer, declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import Answer, BusNode, declare_params, load_params, run_node, stamp_to_ns
 from tiltrotor_ros.nodes.handshake import ReadyGate
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 from tiltrotor_ros.nodes.convert import vec
@@ -32,9 +31,9 @@ from tiltrotor_ros.nodes.convert import vec
 NAME = "allocator"
 
 
-class AllocatorNode(Node):
-    def __init__(self, argv):
-        super().__init__(NAME)
+class AllocatorNode(BusNode):
+    def __init__(self, argv, bus=None):
+        super().__init__(NAME, bus)
         params = declare_params(self, load_params(NAME, argv), ("vehicle", "allocation", "sim", "graph"))
         self.alloc = DifferentialAllocator.from_params(Vehicle.from_params(params), params)
         self.dt_nominal = 1.0 / params["sim.control_rate"]

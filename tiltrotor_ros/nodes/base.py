@@ -7,6 +7,7 @@ import faulthandler
 import os
 import signal
 import sys
+from collections import deque
 from typing import Callable, Iterable
 
 import rclpy
@@ -106,6 +107,76 @@ class Answer:
                 pub.publish(msg)
 
 
+class LocalBus:
+    """The messages that nodes composed into one process (graph/compose.py) hand on to each other there.
+
+    On a bus topic (``topics``: published by one node of the process and consumed by another,
+    topics.local_topics) a publish goes out over DDS as always, for the recorder and every other process,
+    and is queued for the subscribers inside the process, which have no DDS subscription on it: they get the
+    very message object, without DDS taking, copying and converting it back, in the order it was published.
+    :meth:`deliver` runs the queued callbacks from the spin loop (run_nodes), after each executor callback,
+    never inside another node's callback. A publisher outside the process on a bus topic is not heard in it:
+    run such a graph with each node in its own process (--nuc-process per-node)."""
+
+    def __init__(self, topics: Iterable[str], nodes: Iterable[str] = ()):
+        self.topics = frozenset(topics)
+        self.nodes = frozenset(nodes)        # the names of the nodes in the process
+        self._subs: dict[str, list] = {t: [] for t in self.topics}
+        self._queue: deque = deque()
+        self.delivered = 0
+
+    def subscribe(self, topic: str, callback) -> None:
+        self._subs[topic].append(callback)
+
+    def post(self, topic: str, msg) -> None:
+        for callback in self._subs[topic]:
+            self._queue.append((callback, msg))
+
+    def deliver(self) -> None:
+        """Run every queued callback, in order, also those queued by the callbacks it runs."""
+        queue = self._queue
+        while queue:
+            callback, msg = queue.popleft()
+            self.delivered += 1
+            callback(msg)
+
+
+class _BusPublisher:
+    """A publisher on a bus topic: publishes over DDS and queues the message for the process's subscribers."""
+
+    def __init__(self, pub, bus: LocalBus):
+        self._pub, self._bus, self._topic = pub, bus, pub.topic_name
+
+    def publish(self, msg) -> None:
+        self._pub.publish(msg)
+        self._bus.post(self._topic, msg)
+
+    def __getattr__(self, name):
+        return getattr(self._pub, name)
+
+
+class BusNode(Node):
+    """A node that can be composed with others into one process: on the topics of its ``bus`` (LocalBus;
+    None: a process of its own) its publishers also hand their messages on inside the process and its
+    subscriptions take them from there, not from DDS."""
+
+    bus: LocalBus | None = None
+
+    def __init__(self, name: str, bus: LocalBus | None = None, **kwargs):
+        self.bus = bus
+        super().__init__(name, **kwargs)
+
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+        return _BusPublisher(pub, self.bus) if self.bus is not None and topic in self.bus.topics else pub
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+        if self.bus is not None and topic in self.bus.topics:
+            self.bus.subscribe(topic, callback)
+            return None
+        return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+
+
 def make_executor(context=None):
     """The executor of every node process: rclpy's EventsExecutor (an event queue in C++, in the pinned
     rclpy since 7.1.4). Measured here it costs about a fifth of the SingleThreadedExecutor's CPU per
@@ -121,11 +192,12 @@ def run_node(name: str, make: Callable[[list[str]], "Node"], argv=None) -> int:
     return run_nodes(name, [make], argv)
 
 
-def run_nodes(name: str, makes: list, argv=None) -> int:
+def run_nodes(name: str, makes: list, argv=None, bus: LocalBus | None = None) -> int:
     """The main() of a node process: check the environment (LOCALHOST, the run's domain), init, construct
     each node (which loads and validates its parameters), run, clean shutdown. ``make(argv)`` builds a
-    node; a single node with ``run()`` is driven by it (its return value is the exit code), else every
-    node spins in one executor (several: a composed process, graph/compose.py).
+    node (``make(argv, bus=bus)`` with a ``bus``); a single node with ``run()`` is driven by it (its
+    return value is the exit code), else every node spins in one executor (several: a composed process,
+    graph/compose.py, whose nodes hand on their bus topics inside it).
     Exit codes: 0 done or interrupted, 2 bad parameters or no ROS_DOMAIN_ID, run()'s own codes."""
     argv = list(sys.argv if argv is None else argv)
     # The hard rule: discovery stays on this machine (or, on a side of a graph that spans hosts, reaches the
@@ -155,7 +227,7 @@ def run_nodes(name: str, makes: list, argv=None) -> int:
     code = 0
     try:
         for make in makes:
-            nodes.append(make(argv))
+            nodes.append(make(argv) if bus is None else make(argv, bus=bus))
         if single:
             code = nodes[0].run()
         else:
@@ -163,8 +235,10 @@ def run_nodes(name: str, makes: list, argv=None) -> int:
             for node in nodes:
                 executor.add_node(node)
             # spin_once, not spin(): a signal is seen within the timeout
+            deliver = bus.deliver if bus is not None else (lambda: None)
             while rclpy.ok() and not stopped:
                 executor.spin_once(timeout_sec=0.1)
+                deliver()
     except ParameterError as exc:
         print(f"{name}: {exc}", file=sys.stderr, flush=True)
         code = 2

@@ -27,14 +27,13 @@ from collections import deque
 
 import numpy as np
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 
 from tiltrotor_msgs.msg import AccelerationEstimate, BodyJerk, ControllerStatus, EstimatorStatus, FullStateReference
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.control import Reference, make_controller
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import TiltrotorError
-from tiltrotor_ros.nodes.base import Answer, declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import Answer, BusNode, declare_params, load_params, run_node, stamp_to_ns
 from tiltrotor_ros.nodes.handshake import ReadyGate
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 from tiltrotor_ros.nodes.convert import reference_from, set_vec, state_from
@@ -42,9 +41,9 @@ from tiltrotor_ros.nodes.convert import reference_from, set_vec, state_from
 NAME = "controller"
 
 
-class ControllerNode(Node):
-    def __init__(self, argv):
-        super().__init__(NAME)
+class ControllerNode(BusNode):
+    def __init__(self, argv, bus=None):
+        super().__init__(NAME, bus)
         params = declare_params(self, load_params(NAME, argv), ("vehicle", "controller", "lqri", "pid", "sim", "graph"))
         self.params = params
         self.ctl = make_controller(Vehicle.from_params(params), params)

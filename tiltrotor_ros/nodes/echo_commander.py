@@ -11,21 +11,20 @@ from __future__ import annotations
 
 import sys
 
-from rclpy.node import Node
 from scipy.spatial.transform import Rotation
 
 from tiltrotor_msgs.msg import ActuatorCommand, ActuatorState
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.nodes.base import declare_params, load_params, run_node
+from tiltrotor_ros.nodes.base import BusNode, declare_params, load_params, run_node
 from tiltrotor_ros.nodes.handshake import ReadyGate
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 
 NAME = "echo_commander"
 
 
-class EchoCommander(Node):
-    def __init__(self, argv):
-        super().__init__(NAME)
+class EchoCommander(BusNode):
+    def __init__(self, argv, bus=None):
+        super().__init__(NAME, bus)
         params = declare_params(self, load_params(NAME, argv), ("vehicle", "sim", "graph"))
         R0 = Rotation.from_euler("xyz", params["sim.initial.rpy_deg"], degrees=True).as_matrix()
         self.omega, self.alpha = Vehicle.from_params(params).hover(R0)

@@ -23,13 +23,12 @@ import time
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from sensor_msgs.msg import Imu
 
 from tiltrotor_msgs.msg import AccelerationEstimate, EstimatorStatus, LockstepTick
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.estimator import Estimator, ImuMeasurement, PoseMeasurement
-from tiltrotor_ros.nodes.base import Answer, declare_params, load_params, ns_to_stamp, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import Answer, BusNode, declare_params, load_params, ns_to_stamp, run_node, stamp_to_ns
 from tiltrotor_ros.nodes.handshake import ReadyGate
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 from tiltrotor_ros.nodes.convert import rot, set_vec, vec
@@ -43,9 +42,9 @@ def _cov6(A, B, out):
     out[:] = M.ravel().tolist()
 
 
-class EstimatorNode(Node):
-    def __init__(self, argv):
-        super().__init__(NAME)
+class EstimatorNode(BusNode):
+    def __init__(self, argv, bus=None):
+        super().__init__(NAME, bus)
         params = declare_params(self, load_params(NAME, argv), ("vehicle", "estimator", "sim", "graph"))
         self.est = Estimator(params)
         self.lockstep = params["sim.lockstep"]

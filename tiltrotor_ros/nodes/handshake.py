@@ -43,7 +43,11 @@ class ReadyGate:
         if peers is None:
             peers = node.get_parameter("graph.peers").value if node.has_parameter("graph.peers") else ""
         peers = set(names(peers)) - {node.get_name()}
-        self.consumers = {TOPICS[k]: [n for n in c if n in peers] for k, c in CONSUMERS.items()}
+        # a consumer in this node's own process takes a bus topic from there, not over DDS (base.LocalBus)
+        bus = getattr(node, "bus", None)
+        inside = set() if bus is None else {(t, n) for t in bus.topics for n in bus.nodes}
+        self.consumers = {TOPICS[k]: [n for n in c if n in peers and (TOPICS[k], n) not in inside]
+                          for k, c in CONSUMERS.items()}
         self.subscriptions = list(subscriptions)
         self.ready = False
         self._pub = node.create_publisher(String, READY_TOPIC, READY_QOS) if announce else None

@@ -61,6 +61,23 @@ CONSUMERS = {
     "reference": ("controller", "viz"), "jerk_command": ("allocator",), "actuator_command": ("plant",),
 }
 
+#: Which node of the NUC side publishes which topic: in a composed process (graph/compose.py) a topic whose
+#: publisher and a consumer are both inside it is handed on in the process (nodes/base.py LocalBus).
+PRODUCERS = {
+    "odometry": "estimator", "acceleration": "estimator", "estimator_status": "estimator",
+    "reference": "trajectory", "jerk_command": "controller", "controller_status": "controller",
+    "actuator_command": "allocator", "allocation_status": "allocator",
+}
+
+
+def local_topics(nodes) -> frozenset[str]:
+    """The topic names that nodes composed into one process hand on to each other in it: published by one of
+    ``nodes`` and consumed by another."""
+    inside = set(nodes)
+    return frozenset(TOPICS[k] for k, p in PRODUCERS.items()
+                     if p in inside and any(c in inside for c in CONSUMERS.get(k, ())))
+
+
 #: Reliable, volatile, depth 100: nothing is lost between processes on one machine in lockstep.
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)

@@ -14,14 +14,13 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from tiltrotor_msgs.msg import FullStateReference
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.trajectory import check_feasible, library, load_trajectory
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.nodes.base import declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import BusNode, declare_params, load_params, run_node, stamp_to_ns
 from tiltrotor_ros.nodes.handshake import ReadyGate
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 from tiltrotor_ros.nodes.convert import set_vec
@@ -34,9 +33,9 @@ def resolve(name_or_path: str) -> Path:
     return lib[name_or_path] if name_or_path in lib else Path(name_or_path)
 
 
-class TrajectoryNode(Node):
-    def __init__(self, argv):
-        super().__init__(NAME)
+class TrajectoryNode(BusNode):
+    def __init__(self, argv, bus=None):
+        super().__init__(NAME, bus)
         params = declare_params(self, load_params(NAME, argv), ("trajectory", "vehicle", "graph"))
         self.traj = load_trajectory(resolve(params["trajectory.file"]))
         check_feasible(self.traj, Vehicle.from_params(params), params["trajectory.max_rotor_speed_fraction"])
