@@ -77,7 +77,8 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
         for t, typ in topics.items():
             node.create_subscription(typ, t, msgs[t].append, RELIABLE)
         # an IMU subscriber: the plant starts (sim.lockstep_min_subscribers) once this listener is matched
-        node.create_subscription(Imu, "/pixhawk/imu", lambda m: None, RELIABLE)
+        # (raw: its samples are not converted to Python messages only to be dropped)
+        node.create_subscription(Imu, "/pixhawk/imu", lambda m: None, RELIABLE, raw=True)
         announced: set[str] = set()
         if remote:
             node.create_subscription(String, READY_TOPIC, lambda m: announced.add(m.data), READY_QOS)

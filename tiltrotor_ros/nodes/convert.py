@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.control import Reference, State
 
 
@@ -18,10 +18,7 @@ def set_vec(v, xyz) -> None:
 
 def rot(q) -> np.ndarray:
     """R from a geometry_msgs/Quaternion; ValueError if it is not finite or has zero norm."""
-    arr = np.array([q.x, q.y, q.z, q.w], dtype=float)
-    if not np.all(np.isfinite(arr)) or np.linalg.norm(arr) < 1e-9:
-        raise ValueError("quaternion is not finite or has zero norm")
-    return Rotation.from_quat(arr).as_matrix()
+    return so3.matrix_xyzw((q.x, q.y, q.z, q.w))
 
 
 def state_from(odom, accel) -> State:

@@ -48,12 +48,12 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import Imu
 from std_msgs.msg import String
 
 from tiltrotor_msgs.msg import (AccelerationEstimate, ActuatorCommand, ActuatorState, FailsafeEvent, PlantStatus,
                                 LockstepTick, ScenarioEvent)
+from tiltrotor_ros.core import so3
 from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, ns_to_stamp, run_node, stamp_to_ns
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
 from tiltrotor_ros.nodes.topics import READY_QOS, READY_TOPIC, RELIABLE, TOPICS
@@ -175,12 +175,16 @@ class PlantNode(Node):
         ns_to_stamp(o.stamp_ns, st.header.stamp)
         st.header.frame_id = "base_link"
         st.rotor_speed, st.tilt_angle, st.tilt_rate = o.rotor_speed, o.tilt_angle, o.tilt_rate
+        # the NUC's inputs of the tick are out: its nodes work on them (another core) while this process builds
+        # and sends the evaluation topics, which no NUC node waits for (the controller on ground truth does:
+        # it waits for those too, and every node waits for all inputs of its tick, in whatever order they come)
+        self.pub_state.publish(st)
         od = Odometry()
         od.header.stamp = st.header.stamp
         od.header.frame_id, od.child_frame_id = "world", "base_link"
         _vec(o.position, od.pose.pose.position)
         _quat(o.quat_xyzw, od.pose.pose.orientation)
-        _vec(Rotation.from_quat(o.quat_xyzw).inv().apply(o.velocity), od.twist.twist.linear)
+        _vec(so3.matrix_xyzw(o.quat_xyzw).T @ o.velocity, od.twist.twist.linear)          # body frame
         _vec(o.angular_velocity, od.twist.twist.angular)
         acc = AccelerationEstimate()
         acc.header.stamp = st.header.stamp
@@ -196,7 +200,6 @@ class PlantNode(Node):
         self.pub_truth.publish(od)
         self.pub_truth_acc.publish(acc)
         self.pub_bias.publish(bias)
-        self.pub_state.publish(st)      # last: a commander answering to it has seen everything of the tick
 
     def publish_status(self) -> None:
         c = self.plant.counters

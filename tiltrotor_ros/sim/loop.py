@@ -10,9 +10,9 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import params as P
+from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.allocation import DifferentialAllocator
 from tiltrotor_ros.core.control import Reference, State, make_controller
 from tiltrotor_ros.core.estimator import Estimator, ImuMeasurement, PoseMeasurement
@@ -77,7 +77,7 @@ def _loop(plant, o, ctl, alloc, est, reference, seconds, dt, ticks, fly_on_estim
             for s in o.mocap:
                 s = mocap_hook(k, s) if mocap_hook else s
                 if s is not None:
-                    est.correct(PoseMeasurement(s.stamp_ns, s.position, Rotation.from_quat(s.quat_xyzw).as_matrix()))
+                    est.correct(PoseMeasurement(s.stamp_ns, s.position, so3.matrix_xyzw(s.quat_xyzw)))
             for s in o.imu:
                 for m in (imu_hook(s) if imu_hook else [s]):
                     est.predict(ImuMeasurement(m.stamp_ns, m.accel, m.gyro))
@@ -85,7 +85,7 @@ def _loop(plant, o, ctl, alloc, est, reference, seconds, dt, ticks, fly_on_estim
         if e is not None and fly_on_estimate:
             state = State(e.p, e.v, e.accel_world, e.R, e.omega, e.psi)
         else:
-            state = State(o.position, o.velocity, o.acceleration, Rotation.from_quat(o.quat_xyzw).as_matrix(),
+            state = State(o.position, o.velocity, o.acceleration, so3.matrix_xyzw(o.quat_xyzw),
                           o.angular_velocity, o.angular_acceleration)
         ref = reference(o.t)
         alloc.observe(o.t, o.rotor_speed, o.tilt_angle)   # actuator health from the measured actuators
@@ -114,7 +114,7 @@ def step_times(kind: str, seconds: float) -> dict:
     dt = 1.0 / params["sim.control_rate"]
     t_ctl, t_alloc = [], []
     for _ in range(int(seconds / dt)):
-        s = State(o.position, o.velocity, o.acceleration, Rotation.from_quat(o.quat_xyzw).as_matrix(),
+        s = State(o.position, o.velocity, o.acceleration, so3.matrix_xyzw(o.quat_xyzw),
                   o.angular_velocity, o.angular_acceleration)
         t0 = time.perf_counter_ns()
         cmd = ctl.update(o.t, s, ref)

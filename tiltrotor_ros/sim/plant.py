@@ -52,6 +52,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.vehicle import Vehicle, cross, cross_rows
 from tiltrotor_ros.errors import ParameterError, TiltrotorError
 from tiltrotor_ros.sim.failsafe import actuator_targets, descent_wrench
@@ -576,10 +577,7 @@ class Plant:
         d, rng = self.data, self._mocap_rng
         pos = d.qpos[self._qpos0:self._qpos0 + 3] + rng.normal(0.0, self._pos_sd, 3)
         w, x, y, z = d.qpos[self._qpos0 + 3:self._qpos0 + 7]
-        R = Rotation.from_rotvec(rng.normal(0.0, self._att_sd, 3)) * Rotation.from_quat([x, y, z, w])
-        q = R.as_quat()
-        if q[3] < 0:
-            q = -q
+        q = so3.quat_xyzw(so3.exp(rng.normal(0.0, self._att_sd, 3)) @ so3.matrix_xyzw((x, y, z, w)))   # w >= 0
         latency = self.mocap_latency_ns + (self._extra_latency_ns if self.stamp_ns < self._latency_until else 0)
         self._mocap_queue.append((self.stamp_ns + latency, MocapSample(self.stamp_ns, pos.copy(), q)))
 
