@@ -56,6 +56,7 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
 
     from tiltrotor_msgs.msg import PlantStatus
     from tiltrotor_ros.nodes.base import stamp_to_ns
+    from tiltrotor_ros.nodes.handshake import ReadyGate
     from tiltrotor_ros.nodes.topics import READY_QOS, READY_TOPIC, RELIABLE
 
     topics = {"/sim/plant_status": PlantStatus, "/sim/ground_truth": Odometry, **(topics or {})}
@@ -74,11 +75,15 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
         return stamp_to_ns(truth[-1].header.stamp) * 1e-9 if truth else 0.0
 
     with listener("run_listener") as (node, ex):
-        for t, typ in topics.items():
-            node.create_subscription(typ, t, msgs[t].append, RELIABLE)
+        subs = [node.create_subscription(typ, t, msgs[t].append, RELIABLE) for t, typ in topics.items()]
         # an IMU subscriber: the plant starts (sim.lockstep_min_subscribers) once this listener is matched
         # (raw: its samples are not converted to Python messages only to be dropped)
-        node.create_subscription(Imu, "/pixhawk/imu", lambda m: None, RELIABLE, raw=True)
+        subs.append(node.create_subscription(Imu, "/pixhawk/imu", lambda m: None, RELIABLE, raw=True))
+        # and this listener is a peer of the start-up handshake: the plant's first tick waits until every one of
+        # these subscriptions is matched by its publishers. Without it, a NUC process whose writers had not yet
+        # matched this listener when the plant started (discovery is asymmetric) lost it its first ticks'
+        # messages: summary.json then compared fewer ticks, seen here in 5 of 15 runs on a slow day
+        _ready_gate = ReadyGate(node, "", subscriptions=subs, peers="")
         announced: set[str] = set()
         if remote:
             node.create_subscription(String, READY_TOPIC, lambda m: announced.add(m.data), READY_QOS)
@@ -92,7 +97,7 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
             plant = procs.start("plant", (modules or {}).get("plant", ["tiltrotor_ros.nodes.plant"]), [
                 "--ros-args", *node_args, "-p", f"sim.duration:={duration}",
                 "-p", f"sim.lockstep_min_subscribers:={min_subscribers}",
-                "-p", "graph.await_ready:=" + ",".join([*nodes, *remote]), *plant_args])
+                "-p", "graph.await_ready:=" + ",".join([*nodes, *remote, node.get_name()]), *plant_args])
             if remote:      # (the remote nodes announce themselves only once the plant's subscriptions exist)
                 stop = _await_remote(node, ex, intr, procs, remote, announced, peer_timeout, peers, progress)
                 if stop is not None:
