@@ -45,8 +45,8 @@ class ReadyGate:
         peers = set(names(peers)) - {node.get_name()}
         # a consumer in this node's own process takes a bus topic from there, not over DDS (base.LocalBus)
         bus = getattr(node, "bus", None)
-        inside = set() if bus is None else {(t, n) for t in bus.topics for n in bus.nodes}
-        self.consumers = {TOPICS[k]: [n for n in c if n in peers and (TOPICS[k], n) not in inside]
+        inside = bus.nodes if bus is not None else frozenset()
+        self.consumers = {TOPICS[k]: [n for n in c if n in peers and not (n in inside and TOPICS[k] in bus.topics)]
                           for k, c in CONSUMERS.items()}
         self.subscriptions = list(subscriptions)
         self.ready = False
