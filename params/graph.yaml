@@ -10,5 +10,8 @@
                                        # publishes must be matched by that node's subscription.
       peers: ""                        # e.g. "plant,estimator,controller,allocator,trajectory": the
                                        # consumers among them of each topic a node publishes must have
-                                       # matched it before the node announces itself (nodes/common.py).
+                                       # matched it before the node announces itself (nodes/topics.py CONSUMERS).
+      await_topic_readers: ""          # e.g. "run_listener@/nuc/reference": that node must have matched
+                                       # this node's publisher of that topic (graph/run.py sets it for its
+                                       # listener, which needs every message of a few topics).
       await_ready: ""                  # plant only: e.g. "recorder,estimator,controller,allocator,trajectory".

@@ -322,6 +322,10 @@ SCHEMA: dict[str, Spec] = {
     "graph.peers": Spec(str, "comma-separated names of the graph's nodes: before a node announces itself ready, "
                         "those of them that consume a topic it publishes (nodes/topics.py CONSUMERS) must be "
                         "subscribed to it and matched (empty: do not wait for them)"),
+    "graph.await_topic_readers": Spec(str, "comma-separated node@/topic entries (e.g. run_listener@/nuc/reference): "
+                                      "where this node publishes that topic, that node must be subscribed to it "
+                                      "and matched by the publisher before this node announces itself ready; set "
+                                      "by the tool that starts the graph for its own listener (empty: none)"),
     "graph.await_ready": Spec(str, "plant: comma-separated node names whose /graph/ready announcement it waits for "
                               "before its first tick, so that nothing they publish or record is lost to discovery "
                               "(empty: do not wait)"),

@@ -28,6 +28,8 @@ import time
 from tiltrotor_ros.errors import ParameterError
 
 ROLES = ("all", "world", "nuc")
+#: the NUC side's listener (it counts the world's ticks): a peer of the start-up handshake across the hosts
+NUC_LISTENER = "nuc_listener"
 _HOSTNAME = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}"
                        r"[A-Za-z0-9])?)*$")
 
@@ -156,14 +158,19 @@ def serve_nuc(duration: float, common: list, nodes: dict, peers: list[str], *, p
     from rosgraph_msgs.msg import Clock
 
     from tiltrotor_ros.nodes.base import stamp_to_ns
+    from tiltrotor_ros.nodes.handshake import ReadyGate
     from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 
     procs = Processes()
     clocks: list[int] = []
     stop = None
     t0 = time.monotonic()
-    with Interruptions("run") as intr, listener("nuc_listener") as (node, ex):
-        node.create_subscription(Clock, TOPICS["clock"], lambda m: clocks.append(stamp_to_ns(m.clock)), RELIABLE)
+    with Interruptions("run") as intr, listener(NUC_LISTENER) as (node, ex):
+        sub = node.create_subscription(Clock, TOPICS["clock"], lambda m: clocks.append(stamp_to_ns(m.clock)),
+                                       RELIABLE)
+        # the world's plant starts only once this subscription matched its /clock publisher (this gate's
+        # announcement) and the publisher matched it (graph.await_topic_readers there): every tick is counted
+        _ready_gate = ReadyGate(node, "", subscriptions=[sub], peers="", topic_readers="")
         try:
             intr.armed = True
             names = [n for n in NUC_NODES if n in nodes]

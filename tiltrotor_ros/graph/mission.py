@@ -13,6 +13,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.graph.compose import NUC_NODES
+from tiltrotor_ros.graph.hosts import NUC_LISTENER
+from tiltrotor_ros.graph.run import listener_readers
 from tiltrotor_ros.output import write_json
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -21,6 +23,8 @@ ROOT = Path(__file__).resolve().parents[2]
 EXIT_LOST = 4
 #: the layouts of the NUC side offered (graph/compose.py NUC_NODES: in one process, or each in its own)
 NUC_PROCESS = ("one", "per-node")
+#: what the main job's run listener takes besides the plant's status and ground truth (graph/run.py)
+LISTENED = ("/nuc/reference", "/nuc/allocation_status", "/pixhawk/actuator_command", "/sim/failsafe", "/sim/scenario")
 
 
 def _fmt(v) -> str:
@@ -266,6 +270,8 @@ def serve_nuc_side(trajectory: str, controller="lqri", *, seed=0, realtime=False
     params, path, traj, scenario_path = prepare(trajectory, params_files, scenario)
     common, nodes = graph_args(traj, path, Path("on-the-world-host"), controller, seed, realtime, singularity,
                                unwinding, params_files, scenario_path, viz)
+    # the NUC's publishers also wait for the world host's run listener (summary.json is made from what it hears)
+    common += ["-p", "graph.await_topic_readers:=" + listener_readers(LISTENED)]
     return serve_nuc(traj.duration, common, nodes, list(peers), peer_timeout=peer_timeout,
                      compose=nuc_process == "one", progress=progress)
 
@@ -287,9 +293,10 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
                                scenario, viz)
     # how every node was started, for a replay of the NUC side with the same parameters (graph/replay.py)
     write_json(out / "run.json", {"node_args": common, "nodes": nodes, "nuc_process": nuc_process})
-    topics = {"/nuc/reference": FullStateReference, "/nuc/allocation_status": AllocationStatus,
-              "/pixhawk/actuator_command": ActuatorCommand, "/sim/failsafe": FailsafeEvent,
-              "/sim/scenario": ScenarioEvent}
+    types = {"/nuc/reference": FullStateReference, "/nuc/allocation_status": AllocationStatus,
+             "/pixhawk/actuator_command": ActuatorCommand, "/sim/failsafe": FailsafeEvent,
+             "/sim/scenario": ScenarioEvent}
+    topics = {t: types[t] for t in LISTENED}
 
     def label(msgs):
         ref = {_stamp(m): m for m in msgs["/nuc/reference"][-50:]}
@@ -313,8 +320,9 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
         msgs, wall = run_graph(traj.duration, local, node_args=common, topics=topics, progress=progress,
                                min_subscribers=3, label=label, interruptions=intr,  # estimator, recorder, us
                                compose=NUC_NODES if nuc_process == "one" and not world else (),
-                               remote=NUC_NODES if world else (), peer_timeout=hosts["peer_timeout"],
-                               peers=",".join(hosts["peers"]))
+                               remote=(*NUC_NODES, NUC_LISTENER) if world else (),
+                               remote_readers={"/clock": [NUC_LISTENER]} if world else None,
+                               peer_timeout=hosts["peer_timeout"], peers=",".join(hosts["peers"]))
     except GraphStopped as exc:
         stop, msgs, wall = exc, exc.msgs, exc.wall
     bag = bag_state(out / "bag", stop)

@@ -12,10 +12,26 @@ import time
 
 from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptions, Processes, listener
 
+#: the node name of run_graph's own listener, and the topics it always takes
+LISTENER = "run_listener"
+ALWAYS = ("/sim/plant_status", "/sim/ground_truth", "/pixhawk/imu")
+
+
+def listener_readers(topics=(), also=None) -> str:
+    """graph.await_topic_readers for the publishers of a graph whose run_graph listens to ``topics`` (names),
+    with the readers ``also`` ({topic: [node, ...]}, e.g. a listener on another host): each publisher of one
+    of these topics waits, before it announces itself ready, until that listener's subscription exists and
+    is matched by it. (A reliable, volatile writer sends nothing to a reader it has not matched yet.)
+    The format is nodes/handshake.py parse_topic_readers'."""
+    readers = {t: [LISTENER] for t in dict.fromkeys([*ALWAYS, *topics])}
+    for t, ns in (also or {}).items():
+        readers[t] = [*readers.get(t, []), *ns]
+    return ",".join(f"{n}@{t}" for t, ns in readers.items() for n in ns)
+
 
 def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topics=None, progress=True,
               min_subscribers=2, label="", stall_timeout=60.0, modules=None, cpu=None, interruptions=None,
-              compose=(), remote=(), peer_timeout=60.0, peers=""):
+              compose=(), remote=(), peer_timeout=60.0, peers="", remote_readers=None):
     """Start ``nodes`` ({name: extra ROS args}) and the plant (``duration`` s sim, lockstep) as processes,
     listen to ``topics`` ({topic: type}) until the plant ends; return (messages by topic, wall time).
     ``node_args`` go to every node. ``compose`` names nodes that run together in one process "nuc"
@@ -23,7 +39,10 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
     ``modules`` ({name: [module, leading args]}) replaces a node's
     program (default tiltrotor_ros.nodes.<name>). ``remote`` names nodes that run on another host (``peers``,
     graph/hosts.py): they are not started here, but the plant starts only once each of them has announced
-    itself (GraphStopped "peer_missing" naming them after ``peer_timeout`` s). ``cpu``, a dict, receives each
+    itself (GraphStopped "peer_missing" naming them after ``peer_timeout`` s); ``remote_readers`` ({topic:
+    [node, ...]}) are listeners there that the local publishers of those topics wait for. Every publisher of
+    a topic this function listens to waits for its listener too (:func:`listener_readers`), so no tick's
+    message is missing from what it returns. ``cpu``, a dict, receives each
     process's CPU seconds
     at the first tick ("start") and at its last sample ("end"; every 0.2 s while it runs, so a process
     that ended loses at most 0.2 s); "run_listener" is this process.
@@ -37,6 +56,7 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
     if own:
         intr.__enter__()
     try:
+        node_args = [*node_args, "-p", "graph.await_topic_readers:=" + listener_readers(topics or (), remote_readers)]
         return _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_subscribers, label,
                     stall_timeout, modules, cpu, compose, remote, peer_timeout, peers)
     finally:
@@ -74,15 +94,16 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
     def sim_t():
         return stamp_to_ns(truth[-1].header.stamp) * 1e-9 if truth else 0.0
 
-    with listener("run_listener") as (node, ex):
+    with listener(LISTENER) as (node, ex):
         subs = [node.create_subscription(typ, t, msgs[t].append, RELIABLE) for t, typ in topics.items()]
         # an IMU subscriber: the plant starts (sim.lockstep_min_subscribers) once this listener is matched
         # (raw: its samples are not converted to Python messages only to be dropped)
         subs.append(node.create_subscription(Imu, "/pixhawk/imu", lambda m: None, RELIABLE, raw=True))
-        # and this listener is a peer of the start-up handshake: the plant's first tick waits until every one of
-        # these subscriptions is matched by its publishers. Without it, a NUC process whose writers had not yet
-        # matched this listener when the plant started (discovery is asymmetric) lost it its first ticks'
-        # messages: summary.json then compared fewer ticks, seen here in 5 of 15 runs on a slow day
+        # and this listener is a peer of the start-up handshake, from both sides (discovery is asymmetric): the
+        # plant's first tick waits until every one of these subscriptions has matched its publishers (this
+        # gate), and each of those publishers waits until it has matched the subscription (node_args:
+        # graph.await_topic_readers). Without the second, a NUC process whose writers had not yet matched this
+        # listener lost it the first ticks' messages: summary.json compared 297 of 301 ticks (CI, loaded)
         _ready_gate = ReadyGate(node, "", subscriptions=subs, peers="")
         announced: set[str] = set()
         if remote:

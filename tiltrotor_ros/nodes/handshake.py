@@ -7,12 +7,27 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from tiltrotor_ros.errors import ParameterError
 from tiltrotor_ros.nodes.topics import CONSUMERS, READY_QOS, READY_TOPIC, TOPICS
 
 
 def names(csv: str) -> list[str]:
     """The items of a comma-separated parameter."""
     return [n.strip() for n in csv.split(",") if n.strip()]
+
+
+def parse_topic_readers(csv: str) -> dict[str, list[str]]:
+    """{topic: [node, ...]} of graph.await_topic_readers ("node@/topic,..."); ParameterError for an entry
+    that is not a node name, an @ and a topic of the graph."""
+    out: dict[str, list[str]] = {}
+    graph = set(TOPICS.values())
+    for entry in names(csv):
+        node, _, topic = entry.partition("@")
+        if not node or topic not in graph:
+            raise ParameterError(f"{entry!r}: each entry is node@topic with a topic of the graph (one of "
+                                 f"{', '.join(sorted(graph))})", key="graph.await_topic_readers")
+        out.setdefault(topic, []).append(node)
+    return out
 
 
 class ReadyGate:
@@ -30,10 +45,12 @@ class ReadyGate:
     ``peers`` (default: the node's parameter graph.peers) names the graph's nodes: for each topic this
     node publishes, those of them that consume it (CONSUMERS) must have a subscription on it too, matched
     by the publisher. A node can otherwise announce itself before a consumer exists, and its first message
-    is lost to the consumer that its writer has not matched yet."""
+    is lost to the consumer that its writer has not matched yet. ``topic_readers`` (default: the node's
+    parameter graph.await_topic_readers, "node@/topic,...") adds readers of single topics the same way: the
+    listener of the tool that started the graph (graph/run.py), which needs every message of a few topics."""
 
     def __init__(self, node: Node, await_readers: str, subscriptions=(), announce=True, period=0.05,
-                 warn_after=10.0, announce_period=0.5, peers=None):
+                 warn_after=10.0, announce_period=0.5, peers=None, topic_readers=None):
         self.node = node
         self._announce_period = announce_period
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -48,6 +65,11 @@ class ReadyGate:
         inside = bus.nodes if bus is not None else frozenset()
         self.consumers = {TOPICS[k]: [n for n in c if n in peers and not (n in inside and TOPICS[k] in bus.topics)]
                           for k, c in CONSUMERS.items()}
+        if topic_readers is None:
+            key = "graph.await_topic_readers"
+            topic_readers = node.get_parameter(key).value if node.has_parameter(key) else ""
+        for topic, readers in parse_topic_readers(topic_readers).items():
+            self.consumers[topic] = [*self.consumers.get(topic, []), *readers]
         self.subscriptions = list(subscriptions)
         self.ready = False
         self._pub = node.create_publisher(String, READY_TOPIC, READY_QOS) if announce else None
@@ -84,7 +106,8 @@ class ReadyGate:
         pending = self.pending()
         if pending:
             if (self._steady.now() - self._since).nanoseconds * 1e-9 > self._warn_after:
-                self.node.get_logger().warn("not ready yet (graph.await_readers, recorder.wait_for): "
+                self.node.get_logger().warn("not ready yet (graph.await_readers, graph.await_topic_readers, "
+                                            "recorder.wait_for): "
                                             + "; ".join(pending), throttle_duration_sec=self._warn_after)
             return False
         self.ready = True
