@@ -7,7 +7,8 @@ from scipy.linalg import solve_continuous_lyapunov
 from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.core.allocation import DifferentialAllocator, alpha_bias, differential_matrix, wrap_angle
+from tiltrotor_ros.core.allocation import (DifferentialAllocator, alpha_bias, differential_matrix, least_norm,
+                                          solve, wrap_angle)
 from tiltrotor_ros.core.control import LQRI, Reference, State, attitude_error, make_controller
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import NonFiniteError, ShapeError
@@ -33,6 +34,31 @@ def test_differential_matrix_is_the_jacobian_of_the_wrench(omav):
         f = lambda x: omav.wrench(x[:12], x[12:])  # noqa: E731
         J = np.array([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(18)]).T
         assert np.abs(differential_matrix(omav, w, a) - J).max() < 1e-6 * np.abs(J).max()
+
+
+def test_least_norm_is_lstsqs_answer_and_falls_back_where_the_normal_equations_fail(omav):
+    rng = np.random.default_rng(3)
+    for _ in range(50):                      # the allocator's matrices at random tilts, random wrenches
+        A, b = omav.A_alpha(rng.uniform(-7, 7, 6)), rng.normal(0, 20, 6)
+        ref = np.linalg.lstsq(A, b, rcond=None)[0]
+        assert np.abs(least_norm(A, b) - ref).max() <= 1e-9 * np.abs(ref).max()
+    # the least-norm property itself: adding any null-space vector of A only makes the solution longer
+    A, b = omav.A_alpha(rng.uniform(-3, 3, 6)), rng.normal(0, 20, 6)
+    x, N = least_norm(A, b), np.linalg.svd(A)[2][6:].T          # (12, 6) basis of A's null space
+    assert np.abs(N.T @ x).max() < 1e-9 * np.abs(x).max()
+    assert np.abs(least_norm(A, np.zeros(6))).max() == 0.0
+    # rank lost (two equal rows: A A^T singular) and nearly lost (the normal equations miss b): lstsq's answer
+    S = A.copy()
+    S[5] = S[4]
+    b = S @ rng.normal(0, 1, 12)
+    assert np.array_equal(least_norm(S, b), np.linalg.lstsq(S, b, rcond=None)[0])
+    S[5] = S[4] + 1e-9 * rng.normal(0, 1, 12)
+    assert np.abs(S @ least_norm(S, b) - b).max() <= np.abs(S @ np.linalg.lstsq(S, b, rcond=None)[0] - b).max() + 1e-12
+    # the square solve under both: numpy's answer, and None (not an exception) for a singular matrix
+    M = A @ A.T
+    assert np.abs(M @ solve(M, b) - b).max() < 1e-9 * np.abs(b).max()
+    assert np.abs(solve(M, b) - np.linalg.solve(M, b)).max() < 1e-12 * np.abs(np.linalg.solve(M, b)).max()
+    assert solve(np.zeros((6, 6)), b) is None
 
 
 def allocator(omav, params, **over):
