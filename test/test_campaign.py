@@ -136,16 +136,20 @@ def _pids_with_env(entry: str) -> list[int]:
 
 def _ray_processes() -> set:
     """(pid, start time) of every Ray process on this machine, by the names Ray gives them (its agents overwrite
-    their environment with their titles, so they cannot be told apart by it)."""
+    their environment with their titles, so they cannot be told apart by it), and the Python scripts of Ray's
+    package it runs beside them (its autoscaler monitor, log monitor and dashboard agents: a monitor left
+    behind by the head's test was seen still running 17 min later)."""
     out = set()
     for d in Path("/proc").iterdir():
         if d.name.isdigit():
             try:
-                title = (d / "cmdline").read_bytes().split(b"\0")[0].decode(errors="replace")
+                args = (d / "cmdline").read_bytes().split(b"\0")
+                title = args[0].decode(errors="replace")
                 start = (d / "stat").read_text().rsplit(")", 1)[1].split()[19]
             except (OSError, IndexError):
                 continue
-            if title.startswith("ray::") or title.endswith(("/raylet", "/gcs_server")):
+            script = any(b"/site-packages/ray/" in a and a.endswith(b".py") for a in args[1:3])
+            if title.startswith("ray::") or title.endswith(("/raylet", "/gcs_server")) or script:
                 out.add((int(d.name), start))
     return out
 
