@@ -21,8 +21,8 @@ def listener_readers(topics=(), also=None) -> str:
     """graph.await_topic_readers for the publishers of a graph whose run_graph listens to ``topics`` (names),
     with the readers ``also`` ({topic: [node, ...]}, e.g. a listener on another host): each publisher of one
     of these topics waits, before it announces itself ready, until that listener's subscription exists and
-    is matched by it. (A reliable, volatile writer sends nothing to a reader it has not matched yet.)
-    The format is nodes/handshake.py parse_topic_readers'."""
+    is matched by it. (A reliable, volatile writer sends nothing to a reader it has not matched yet.) The
+    entries are "node@/topic", as nodes/handshake.py parse_topic_readers reads them."""
     readers = {t: [LISTENER] for t in dict.fromkeys([*ALWAYS, *topics])}
     for t, ns in (also or {}).items():
         readers[t] = [*readers.get(t, []), *ns]
