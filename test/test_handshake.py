@@ -48,10 +48,7 @@ def test_a_publisher_announces_itself_only_once_the_named_listener_has_matched_i
         ex = make_executor()
         ex.add_node(ctl)
         # the controller has nothing else to wait for (no await_readers, no peers): only the named listener
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-        assert not ctl.ready_gate.ready
+        assert not _spin_until(ex, lambda: ctl.ready_gate.ready, timeout=1.0)
         assert ctl.ready_gate.pending() == [f"late_listener has no subscription on {jerk} yet"]
         late = Node("late_listener")
         late.create_subscription(BodyJerk, jerk, lambda m: None, RELIABLE)
