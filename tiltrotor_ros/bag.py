@@ -16,7 +16,6 @@ validators report as errors).
 
 from __future__ import annotations
 
-import importlib
 import os
 import re
 import struct
@@ -30,6 +29,8 @@ from mcap.opcode import Opcode
 from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
+
+from tiltrotor_ros.wire import message_class  # noqa: F401  (part of this module's interface)
 
 __all__ = ["BagWriter", "message_definition", "read_records", "scan", "Scan", "has_footer", "bag_info",
            "write_metadata_yaml", "cdr_stamp_ns", "message_class", "PRIMITIVES", "ROSBAG2_METADATA"]
@@ -48,12 +49,6 @@ def cdr_stamp_ns(data: bytes) -> int:
     order = "<" if data[1] == 1 else ">"          # CDR encapsulation header: 0x0001 little endian
     sec, nsec = struct.unpack_from(order + "iI", data, 4)
     return sec * 1_000_000_000 + nsec
-
-
-def message_class(type_name: str):
-    """The Python class of ``pkg/msg/Type`` (ImportError / AttributeError when it is not installed)."""
-    pkg, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
 def _msg_file(pkg: str, name: str) -> Path:
