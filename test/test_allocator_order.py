@@ -13,15 +13,18 @@ import numpy as np
 import rclpy
 
 from tiltrotor_msgs.msg import ActuatorState, BodyJerk
+from tiltrotor_ros import wire
 from tiltrotor_ros.nodes.allocator import AllocatorNode
 from tiltrotor_ros.nodes.base import ns_to_stamp
+
+COMMAND = wire.codec("tiltrotor_msgs/msg/ActuatorCommand")
 
 
 def _state(k, w, a):
     m = ActuatorState()
     ns_to_stamp(k * 10_000_000, m.header.stamp)
     m.rotor_speed, m.tilt_angle = [float(x) for x in w], [float(x) for x in a]
-    return m
+    return wire.view_of(m)
 
 
 def _jerk(k):
@@ -31,7 +34,7 @@ def _jerk(k):
     # a brisk sideways push and back: the commands change fast enough for the order to matter
     m.force_rate.x, m.force_rate.y = 60.0 * math.sin(4.0 * t), 25.0 * math.cos(3.0 * t)
     m.torque_rate.z = 2.0 * math.sin(5.0 * t)
-    return m
+    return wire.view_of(m)
 
 
 def test_the_order_of_a_ticks_state_and_command_does_not_change_the_allocation():
@@ -56,11 +59,11 @@ def test_the_order_of_a_ticks_state_and_command_does_not_change_the_allocation()
                     assert node.answer.stamp != k * 10_000_000          # it waits for the tick's state
                     node._on_state(state)
                 assert node.answer.stamp == k * 10_000_000, "the tick was not answered"
-                cmd = node.answer._msgs[0]
+                cmd = COMMAND.decode(node.answer._msgs[0])
                 cw, ca = np.array(cmd.rotor_speed), np.array(cmd.tilt_angle)
                 # the actuators respond to this command over the tick (first-order lags)
                 actuators[id(node)] = (cw + (ws - cw) * math.exp(-dt / tau_w), ca + (a - ca) * math.exp(-dt / tau_a))
-            a_cmd, b_cmd = first.answer._msgs[0], late.answer._msgs[0]
+            a_cmd, b_cmd = (COMMAND.decode(n.answer._msgs[0]) for n in (first, late))
             assert list(a_cmd.rotor_speed) == list(b_cmd.rotor_speed), k
             assert list(a_cmd.tilt_angle) == list(b_cmd.tilt_angle), k
             for x, y in zip(first.alloc._model, late.alloc._model):
@@ -68,7 +71,7 @@ def test_the_order_of_a_ticks_state_and_command_does_not_change_the_allocation()
         assert all(first.alloc.rotor_ok) and all(first.alloc.tilt_ok)
         assert all(late.alloc.rotor_ok) and all(late.alloc.tilt_ok)
         # the commands did move (the check above compares something)
-        speeds = np.array(first.answer._msgs[0].rotor_speed)
+        speeds = np.array(COMMAND.decode(first.answer._msgs[0]).rotor_speed)
         assert np.abs(speeds - w).max() > 5.0
         first.destroy_node()
         late.destroy_node()

@@ -1,13 +1,15 @@
 """Nodes composed into one process hand their topics on inside it (nodes/base.py LocalBus): the consumer there
-has no DDS subscription on such a topic and gets the publisher's own message object, from the spin loop and in
+has no DDS subscription on such a topic and gets the very bytes the publisher sent, from the spin loop and in
 publish order, while the message still goes out over DDS to everyone else (the recorder). The whole graph's
 recording is the same in either layout: test_determinism.py."""
 
 import time
 
+import numpy as np
 import rclpy
 
 from tiltrotor_msgs.msg import ActuatorState, BodyJerk, EstimatorStatus
+from tiltrotor_ros import wire
 from tiltrotor_ros.graph.compose import NUC_NODES
 from tiltrotor_ros.nodes.allocator import AllocatorNode
 from tiltrotor_ros.nodes.base import LocalBus, make_executor, ns_to_stamp
@@ -45,8 +47,9 @@ def test_the_bus_delivers_in_publish_order_and_never_inside_a_publish():
 
 
 def _stamped(msg, ns):
+    """The wire view of ``msg`` stamped ``ns`` (what a node's subscription callback gets)."""
     ns_to_stamp(ns, msg.header.stamp)
-    return msg
+    return wire.view_of(msg)
 
 
 def test_composed_nodes_hand_a_topic_on_inside_the_process_and_still_publish_it():
@@ -76,17 +79,17 @@ def test_composed_nodes_hand_a_topic_on_inside_the_process_and_still_publish_it(
 
         stamp = 10_000_000
         w, _ = alloc.alloc.v.hover()
-        state = _stamped(ActuatorState(), stamp)
-        state.rotor_speed, state.tilt_angle = [float(x) for x in w], [0.0] * 6
-        alloc._on_state(state)
+        alloc._on_state(_stamped(ActuatorState(rotor_speed=[float(x) for x in w]), stamp))
         # the estimator still initialises: the controller answers the tick with a zero wrench rate
         ctl._on_estimator_status(_stamped(EstimatorStatus(state=EstimatorStatus.STATE_INITIALIZING), stamp))
         assert ctl.answer.stamp == stamp
         assert alloc.answer.stamp != stamp                   # queued, not delivered inside the publish
+        sent = ctl.answer._msgs[0]
+        assert [m for _, m in bus._queue] == [sent] and bus._queue[0][1] is sent   # the very bytes it sent
         bus.deliver()
         assert alloc.answer.stamp == stamp
-        sent = ctl.answer._msgs[0]
-        assert alloc.answer._msgs[0].header is sent.header   # the very message object the controller sent
+        command = wire.codec("tiltrotor_msgs/msg/ActuatorCommand").decode(alloc.answer._msgs[0])
+        assert command.header.stamp == stamp and np.allclose(command.rotor_speed, w, atol=1.0)
 
         end = time.monotonic() + 10.0
         while not heard and time.monotonic() < end:

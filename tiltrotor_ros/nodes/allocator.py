@@ -20,13 +20,12 @@ import sys
 
 import numpy as np
 
-from tiltrotor_msgs.msg import ActuatorCommand, ActuatorState, AllocationStatus, BodyJerk
+from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus
 from tiltrotor_ros.core.allocation import DifferentialAllocator
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.nodes.base import Answer, BusNode, declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import Answer, BusNode, FramePackers, declare_params, load_params, run_node
 from tiltrotor_ros.nodes.handshake import ReadyGate
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
-from tiltrotor_ros.nodes.convert import vec
 
 NAME = "allocator"
 
@@ -40,8 +39,15 @@ class AllocatorNode(BusNode):
         self.pub_cmd = self.create_publisher(ActuatorCommand, TOPICS["actuator_command"], RELIABLE)
         self.pub_status = self.create_publisher(AllocationStatus, TOPICS["allocation_status"], RELIABLE)
         self.ready_gate = ReadyGate(self, params["graph.await_readers"])   # start-up handshake
-        self.create_subscription(ActuatorState, TOPICS["actuator_state"], self._on_state, RELIABLE)
-        self.create_subscription(BodyJerk, TOPICS["jerk_command"], self._on_jerk, RELIABLE)
+        self.take(TOPICS["actuator_state"], self._on_state, RELIABLE)
+        self.take(TOPICS["jerk_command"], self._on_jerk, RELIABLE)
+        # the outputs as CDR bytes (tiltrotor_ros/wire.py), with the header of the jerk command they answer
+        self._pack_cmd = FramePackers("tiltrotor_msgs/msg/ActuatorCommand", "header.stamp", "rotor_speed", "tilt_angle")
+        self._pack_status = FramePackers(
+            "tiltrotor_msgs/msg/AllocationStatus", "header.stamp", "condition_number", "force_efficiency",
+            "rotor_speed_saturated", "rotor_acceleration_saturated", "tilt_rate_saturated",
+            "efficient_configuration_active", "unwinding_active", "singularity_bias_active", "force_rate_error",
+            "torque_rate_error", "rotor_excluded", "tilt_excluded", "rotor_excluded_since", "tilt_excluded_since")
         self._ready = False
         self.lockstep = params["sim.lockstep"]
         self._state_stamp = -1                   # the newest actuator state's stamp, ns
@@ -50,13 +56,14 @@ class AllocatorNode(BusNode):
         self.answer = Answer(self.pub_cmd, self.pub_status)
         self.rejected = 0
 
-    def _on_state(self, msg: ActuatorState):
+    def _on_state(self, msg):
+        """A tiltrotor_msgs/ActuatorState (wire view)."""
         w, a = np.array(msg.rotor_speed), np.array(msg.tilt_angle)
-        self._state_stamp = max(self._state_stamp, stamp_to_ns(msg.header.stamp))
+        self._state_stamp = max(self._state_stamp, msg.header.stamp)
         if not (np.all(np.isfinite(w)) and np.all(np.isfinite(a))):
             self._drain()                            # its tick's command goes on without it
             return
-        t = stamp_to_ns(msg.header.stamp) * 1e-9
+        t = msg.header.stamp * 1e-9
         if self._ready:
             rotors, tilts = self.alloc.observe(t, w, a)          # actuator health (allocation.fault_*)
             for j in rotors:
@@ -72,8 +79,9 @@ class AllocatorNode(BusNode):
             self.get_logger().info(f"allocator starts from the measured actuators at t = {t:.3f} s")
         self._drain()
 
-    def _on_jerk(self, msg: BodyJerk):
-        stamp = stamp_to_ns(msg.header.stamp)
+    def _on_jerk(self, msg):
+        """A tiltrotor_msgs/BodyJerk (wire view)."""
+        stamp = msg.header.stamp
         if self.answer.repeat(stamp) or (self._last_stamp is not None and stamp < self._last_stamp):
             return                                  # a tick sent again (answered again), or an older one
         self._pending.append(msg)
@@ -83,39 +91,30 @@ class AllocatorNode(BusNode):
         """Step on the waiting commands, in order, each once its tick's actuator state has been taken (lockstep;
         in real time as soon as the allocator has started)."""
         while self._ready and self._pending and (not self.lockstep or
-                                                 stamp_to_ns(self._pending[0].header.stamp) <= self._state_stamp):
+                                                 self._pending[0].header.stamp <= self._state_stamp):
             self._step(self._pending.pop(0))
 
-    def _step(self, msg: BodyJerk):
-        stamp = stamp_to_ns(msg.header.stamp)
+    def _step(self, msg):
+        stamp = msg.header.stamp
         if self._last_stamp is not None and stamp <= self._last_stamp:
             return                                  # queued twice before its answer went out
         dt = self.dt_nominal if self._last_stamp is None else (stamp - self._last_stamp) * 1e-9
-        rate = np.concatenate([vec(msg.force_rate), vec(msg.torque_rate)])
+        rate = np.concatenate([msg.force_rate, msg.torque_rate])
         if not np.all(np.isfinite(rate)):
             self.rejected += 1
             self.get_logger().warn(f"wrench rate with NaN/Inf rejected ({self.rejected} so far); zero rate used",
                                    throttle_duration_sec=1.0)
             rate = np.zeros(6)
         res = self.alloc.step(rate, dt)
-        cmd = ActuatorCommand()
-        cmd.header = msg.header
-        cmd.rotor_speed, cmd.tilt_angle = res.omega, res.alpha
-        st = AllocationStatus()
-        st.header = msg.header
-        st.condition_number = res.condition_number
-        st.force_efficiency = res.force_efficiency
-        st.rotor_speed_saturated = [bool(x) for x in res.rotor_speed_saturated]
-        st.rotor_acceleration_saturated = [bool(x) for x in res.rotor_acceleration_saturated]
-        st.tilt_rate_saturated = [bool(x) for x in res.tilt_rate_saturated]
-        st.efficient_configuration_active = res.efficient_active
-        st.unwinding_active = res.unwinding_active
-        st.singularity_bias_active = res.bias_active
-        st.force_rate_error, st.torque_rate_error = res.force_rate_error, res.torque_rate_error
-        st.rotor_excluded = [not x for x in self.alloc.rotor_ok]
-        st.tilt_excluded = [not x for x in self.alloc.tilt_ok]
-        st.rotor_excluded_since = [float(x) if x == x else -1.0 for x in self.alloc.rotor_excluded_since]
-        st.tilt_excluded_since = [float(x) if x == x else -1.0 for x in self.alloc.tilt_excluded_since]
+        frame = msg.header.frame_id
+        cmd = self._pack_cmd[frame](stamp, res.omega, res.alpha)
+        since = lambda x: np.where(np.isnan(x), -1.0, x)  # noqa: E731   (-1: not excluded)
+        st = self._pack_status[frame](
+            stamp, res.condition_number, res.force_efficiency, res.rotor_speed_saturated,
+            res.rotor_acceleration_saturated, res.tilt_rate_saturated, res.efficient_active, res.unwinding_active,
+            res.bias_active, res.force_rate_error, res.torque_rate_error, ~np.asarray(self.alloc.rotor_ok, bool),
+            ~np.asarray(self.alloc.tilt_ok, bool), since(np.asarray(self.alloc.rotor_excluded_since, float)),
+            since(np.asarray(self.alloc.tilt_excluded_since, float)))
         self._last_stamp = stamp
         self.answer.send(stamp, cmd, st)
 

@@ -16,8 +16,10 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from tiltrotor_ros import wire
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.nodes.topics import TOPIC_TYPE
 from tiltrotor_ros.rosenv import apply_discovery
 
 
@@ -107,13 +109,36 @@ class Answer:
                 pub.publish(msg)
 
 
+def take(node: Node, topic: str, callback, qos, type_name: str | None = None):
+    """A raw subscription of ``node`` on ``topic`` (of the graph's type for it, or ``type_name``) whose
+    ``callback`` gets each message as its wire-layer view (tiltrotor_ros/wire.py); malformed bytes are dropped,
+    counted and warned about (wire.guard)."""
+    type_name = type_name or TOPIC_TYPE[topic]
+    return Node.create_subscription(node, wire.message_class(type_name), topic,
+                                    wire.guard(node, topic, type_name, callback), qos, raw=True)
+
+
+class FramePackers(dict):
+    """The wire packers (wire.Packer) of one message type and set of fields, one per header frame id: a node
+    that copies the frame of its input into its output keeps the input's frame, whatever it is."""
+
+    def __init__(self, type_name: str, *paths: str, **fixed):
+        super().__init__()
+        self._codec, self._paths, self._fixed = wire.codec(type_name), paths, fixed
+
+    def __missing__(self, frame_id: str):
+        packer = self[frame_id] = self._codec.packer(*self._paths, header__frame_id=frame_id, **self._fixed).pack
+        return packer
+
+
 class LocalBus:
     """The messages that nodes composed into one process (graph/compose.py) hand on to each other there.
 
     On a bus topic (``topics``: published by one node of the process and consumed by another,
     topics.local_topics) a publish goes out over DDS as always, for the recorder and every other process,
     and is queued for the subscribers inside the process, which have no DDS subscription on it: they get the
-    very message object, without DDS taking, copying and converting it back, in the order it was published.
+    very bytes that went out, decoded by the wire layer as a DDS subscription would (so the consumer sees the
+    same values in either layout), without DDS taking and copying them, in the order they were published.
     :meth:`deliver` runs the queued callbacks from the spin loop (run_nodes), after each executor callback,
     never inside another node's callback. A publisher outside the process on a bus topic is not heard in it:
     run such a graph with each node in its own process (--nuc-process per-node)."""
@@ -157,8 +182,8 @@ class _BusPublisher:
 
 class BusNode(Node):
     """A node that can be composed with others into one process: on the topics of its ``bus`` (LocalBus;
-    None: a process of its own) its publishers also hand their messages on inside the process and its
-    subscriptions take them from there, not from DDS."""
+    None: a process of its own) its publishers also hand their bytes on inside the process and its
+    subscriptions (:meth:`take`) take them from there, not from DDS."""
 
     bus: LocalBus | None = None
 
@@ -170,11 +195,13 @@ class BusNode(Node):
         pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
         return _BusPublisher(pub, self.bus) if self.bus is not None and topic in self.bus.topics else pub
 
-    def create_subscription(self, msg_type, topic, callback, qos_profile, **kwargs):
+    def take(self, topic: str, callback, qos, type_name: str | None = None):
+        """:func:`take`, or on a bus topic the bytes handed on inside the process, decoded the same way."""
         if self.bus is not None and topic in self.bus.topics:
-            self.bus.subscribe(topic, callback)
+            type_name = type_name or TOPIC_TYPE[topic]
+            self.bus.subscribe(topic, wire.guard(self, topic, type_name, callback))
             return None
-        return super().create_subscription(msg_type, topic, callback, qos_profile, **kwargs)
+        return take(self, topic, callback, qos, type_name)
 
 
 def make_executor(context=None):

@@ -26,17 +26,19 @@ import time
 from collections import deque
 
 import numpy as np
-from nav_msgs.msg import Odometry
 
-from tiltrotor_msgs.msg import AccelerationEstimate, BodyJerk, ControllerStatus, EstimatorStatus, FullStateReference
+from tiltrotor_msgs.msg import BodyJerk, ControllerStatus, EstimatorStatus
+from tiltrotor_ros import wire
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.control import Reference, make_controller
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import TiltrotorError
-from tiltrotor_ros.nodes.base import Answer, BusNode, declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import Answer, BusNode, FramePackers, declare_params, load_params, run_node
 from tiltrotor_ros.nodes.handshake import ReadyGate
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
-from tiltrotor_ros.nodes.convert import reference_from, set_vec, state_from
+from tiltrotor_ros.nodes.convert import reference_from, state_from
+
+_ZERO3 = np.zeros(3)
 
 NAME = "controller"
 
@@ -55,13 +57,17 @@ class ControllerNode(BusNode):
         self.pub_jerk = self.create_publisher(BodyJerk, TOPICS["jerk_command"], RELIABLE)
         self.pub_status = self.create_publisher(ControllerStatus, TOPICS["controller_status"], RELIABLE)
         self.ready_gate = ReadyGate(self, params["graph.await_readers"])   # start-up handshake
-        self.create_subscription(Odometry, odom_topic, lambda m: self._on_part(m, 0), RELIABLE)
-        self.create_subscription(AccelerationEstimate, acc_topic, lambda m: self._on_part(m, 1), RELIABLE)
-        self.create_subscription(FullStateReference, TOPICS["reference"], self._on_reference, RELIABLE)
+        self.take(odom_topic, lambda m: self._on_part(m, 0), RELIABLE)
+        self.take(acc_topic, lambda m: self._on_part(m, 1), RELIABLE)
+        self.take(TOPICS["reference"], self._on_reference, RELIABLE)
         if not truth:
             # while the estimator initialises it publishes a status but no state: answer those ticks
-            self.create_subscription(EstimatorStatus, TOPICS["estimator_status"], self._on_estimator_status,
-                                     RELIABLE)
+            self.take(TOPICS["estimator_status"], self._on_estimator_status, RELIABLE)
+        # the outputs as CDR bytes (tiltrotor_ros/wire.py); the header's frame is the state's
+        self._pack_jerk = FramePackers("tiltrotor_msgs/msg/BodyJerk", "header.stamp", "linear", "angular",
+                                       "force_rate", "torque_rate")
+        self._status = wire.codec("tiltrotor_msgs/msg/ControllerStatus")
+        self._header = wire.codec("std_msgs/msg/Header").view
         self.lockstep = params["sim.lockstep"]
         self.wait_first = params["controller.wait_for_reference"]
         self.ref_period_ns = int(round(1e9 / params["sim.reference_rate"]))
@@ -85,13 +91,14 @@ class ControllerNode(BusNode):
             self.refs_rejected += 1
             self.get_logger().warn(f"reference rejected: {exc}", throttle_duration_sec=1.0)
             return
-        stamp = stamp_to_ns(msg.header.stamp)
+        stamp = msg.header.stamp
         self._refs.append((stamp, ref))
         if self._waiting is not None and stamp >= self._waiting[0]:
             self._run_waiting()
 
     def _on_part(self, msg, i):
-        stamp = stamp_to_ns(msg.header.stamp)
+        """Half of a state (wire views): the odometry (i = 0) or the acceleration (1) of one stamp."""
+        stamp = msg.header.stamp
         slot = self._parts.setdefault(stamp, [None, None])
         slot[i] = msg
         if slot[0] is not None and slot[1] is not None:
@@ -126,14 +133,15 @@ class ControllerNode(BusNode):
     def _on_estimator_status(self, msg):
         if msg.state != EstimatorStatus.STATE_INITIALIZING:
             return
-        stamp = stamp_to_ns(msg.header.stamp)
+        stamp = msg.header.stamp
         if self.answer.repeat(stamp) or stamp < self._last_stamp:
             return                                  # the plant re-sent this tick (answered again), or older
-        out = BodyJerk(header=msg.header)          # zero wrench rate: the actuators keep their commands
-        status = ControllerStatus(header=msg.header, controller=self.kind, mode=ControllerStatus.MODE_HOLDING,
-                                  reason="estimator initialising: no state yet")
+        # zero wrench rate: the actuators keep their commands
+        out = self._pack_jerk[msg.header.frame_id](stamp, _ZERO3, _ZERO3, _ZERO3, _ZERO3)
+        status = self._status.make(header=msg.header, controller=self.kind, mode=ControllerStatus.MODE_HOLDING,
+                                   reason="estimator initialising: no state yet")
         self._last_stamp = stamp
-        self.answer.send(stamp, out, status)
+        self.answer.send(stamp, out, self._status.encode(status))
 
     def _reference_for(self, stamp):
         """(reference, reason): the newest valid reference at or before ``stamp``, else the hold pose."""
@@ -151,9 +159,8 @@ class ControllerNode(BusNode):
     def _tick(self, stamp, odom, accel):
         if self.answer.repeat(stamp):
             return                                  # the plant re-sent this tick: the same answer again
-        out = BodyJerk()
-        out.header = odom.header
-        status = ControllerStatus(header=odom.header, controller=self.kind)
+        mode, reason, pos_err, att_err, saturated = ControllerStatus.MODE_HOLDING, "", 0.0, 0.0, False
+        jerk = None
         try:
             if stamp < self._last_stamp:
                 raise ValueError(f"state stamped {stamp * 1e-9:.3f} s is older than the last one")
@@ -163,7 +170,7 @@ class ControllerNode(BusNode):
             self.states_rejected += 1
             self.get_logger().warn(f"state rejected: {exc}; answering with a zero wrench rate",
                                    throttle_duration_sec=1.0)
-            status.mode, status.reason = ControllerStatus.MODE_HOLDING, f"state rejected: {exc}"
+            reason = f"state rejected: {exc}"
         else:
             ref, reason = self._reference_for(stamp)
             if ref is None:
@@ -171,23 +178,21 @@ class ControllerNode(BusNode):
                     base = self._last_state or state
                     self._hold = Reference.hold(base.p, base.R)
                 ref = self._hold
-                status.mode, status.reason = ControllerStatus.MODE_HOLDING, reason
             else:
                 self._hold = None
-                status.mode = ControllerStatus.MODE_TRACKING
+                mode = ControllerStatus.MODE_TRACKING
             cmd = self.ctl.update(stamp * 1e-9, state, ref)
-            set_vec(cmd.jerk_body, out.linear)
-            set_vec(cmd.angular_jerk_body, out.angular)
-            set_vec(cmd.force_rate, out.force_rate)
-            set_vec(cmd.torque_rate, out.torque_rate)
-            status.position_error = float(np.linalg.norm(cmd.error[0:3]))
-            status.attitude_error = so3.angle(ref.R.T @ state.R)
-            status.integrators_saturated = bool(
+            jerk = (cmd.jerk_body, cmd.angular_jerk_body, cmd.force_rate, cmd.torque_rate)
+            pos_err = float(np.linalg.norm(cmd.error[0:3]))
+            att_err = so3.angle(ref.R.T @ state.R)
+            saturated = bool(
                 np.any(np.abs(self.ctl.e_pi) >= self.ctl.lim_p) or np.any(np.abs(self.ctl.e_Ri) >= self.ctl.lim_R))
             self._last_state = state
             self._last_stamp = stamp
-        status.states_rejected, status.references_rejected = self.states_rejected, self.refs_rejected
-        self.answer.send(stamp, out, status)
+        out = self._pack_jerk[odom.header.frame_id](stamp, *(jerk or (_ZERO3,) * 4))
+        status = self._status.view(self._header(stamp, odom.header.frame_id), pos_err, att_err, self.states_rejected,
+                                   self.refs_rejected, saturated, mode, self.kind, reason)
+        self.answer.send(stamp, out, self._status.encode(status))
 
 
 def main(argv=None) -> int:

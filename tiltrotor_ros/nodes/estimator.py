@@ -21,25 +21,24 @@ import sys
 import time
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from sensor_msgs.msg import Imu
 
-from tiltrotor_msgs.msg import AccelerationEstimate, EstimatorStatus, LockstepTick
+from tiltrotor_msgs.msg import AccelerationEstimate, EstimatorStatus
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.estimator import Estimator, ImuMeasurement, PoseMeasurement
-from tiltrotor_ros.nodes.base import Answer, BusNode, declare_params, load_params, ns_to_stamp, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import Answer, BusNode, FramePackers, declare_params, load_params, run_node
 from tiltrotor_ros.nodes.handshake import ReadyGate
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
-from tiltrotor_ros.nodes.convert import rot, set_vec, vec
 
 NAME = "estimator"
+WORLD, BODY = "world", "base_link"
 
 
-def _cov6(A, B, out):
+def _cov6(A, B) -> np.ndarray:
+    """The 6 x 6 block-diagonal covariance of A and B, row-major (the 36 numbers of a nav_msgs covariance)."""
     M = np.zeros((6, 6))
     M[0:3, 0:3], M[3:6, 3:6] = A, B
-    out[:] = M.ravel().tolist()
+    return M.ravel()
 
 
 class EstimatorNode(BusNode):
@@ -55,12 +54,22 @@ class EstimatorNode(BusNode):
         rate = params["sim.imu_rate"]
         self.gyro_var = (params["estimator.gyro_noise_density"] * np.sqrt(rate)) ** 2
         # mocap first: when both are ready the executor serves subscriptions in creation order
-        self.create_subscription(PoseStamped, TOPICS["mocap"], self._on_pose, RELIABLE)
-        self.create_subscription(Imu, TOPICS["imu"], self._on_imu, RELIABLE)
-        self.create_subscription(LockstepTick, TOPICS["lockstep"], self._on_tick, RELIABLE)
+        self.take(TOPICS["mocap"], self._on_pose, RELIABLE)
+        self.take(TOPICS["imu"], self._on_imu, RELIABLE)
+        self.take(TOPICS["lockstep"], self._on_tick, RELIABLE)
         self.pub_odom = self.create_publisher(Odometry, TOPICS["odometry"], RELIABLE)
         self.pub_acc = self.create_publisher(AccelerationEstimate, TOPICS["acceleration"], RELIABLE)
         self.pub_status = self.create_publisher(EstimatorStatus, TOPICS["estimator_status"], RELIABLE)
+        # the outputs as CDR bytes (tiltrotor_ros/wire.py): a prototype each, the tick's numbers written in
+        self._pack_odom = FramePackers("nav_msgs/msg/Odometry", "header.stamp", "pose.pose.position",
+                                       "pose.pose.orientation", "pose.covariance", "twist.twist.linear",
+                                       "twist.twist.angular", "twist.covariance", child_frame_id=BODY)[WORLD]
+        self._pack_acc = FramePackers("tiltrotor_msgs/msg/AccelerationEstimate", "header.stamp", "linear", "angular",
+                                      savgol_delay=self.est.savgol_delay)[WORLD]
+        self._pack_status = FramePackers("tiltrotor_msgs/msg/EstimatorStatus", "header.stamp", "state",
+                                         "time_since_mocap", "position_std", "attitude_std", "last_mocap_nis",
+                                         "imu_received", "mocap_received", "mocap_rejected_outliers",
+                                         "messages_dropped_invalid", "resets")[WORLD]
         self.ready_gate = ReadyGate(self, params["graph.await_readers"])   # start-up handshake
         self._pending: list = []                # IMU samples waiting for their tick's poses (lockstep)
         self._pending_since = None
@@ -76,29 +85,32 @@ class EstimatorNode(BusNode):
                                f"{params['estimator.savgol_order']}, delay {self.est.savgol_delay * 1e3:.2f} ms")
 
     # ------------------------------------------------------------------ inputs
-    def _on_pose(self, msg: PoseStamped):
-        stamp = stamp_to_ns(msg.header.stamp)
+    def _on_pose(self, msg):
+        """A geometry_msgs/PoseStamped (wire view)."""
+        stamp = msg.header.stamp
         if self.lockstep and (stamp in self._poses_seen or stamp in self._poses):
             return          # the same pose again (the plant re-sent its tick): not new data, not counted
         try:
-            R = rot(msg.pose.orientation)
+            R = so3.matrix_xyzw(msg.pose.orientation)
         except ValueError:
             R = np.full((3, 3), np.nan)
-        pose = PoseMeasurement(stamp, vec(msg.pose.position), R)
+        pose = PoseMeasurement(stamp, msg.pose.position, R)
         if not self.lockstep:
             self.est.correct(pose)
             return
         self._poses[stamp] = pose               # applied with its tick, in stamp order (_drain)
         self._drain()
 
-    def _on_tick(self, msg: LockstepTick):
+    def _on_tick(self, msg):
+        """A tiltrotor_msgs/LockstepTick (wire view)."""
         if self.lockstep:
-            self._ticks.setdefault(stamp_to_ns(msg.header.stamp), [stamp_to_ns(s) for s in msg.mocap_stamps])
+            self._ticks.setdefault(msg.header.stamp, list(msg.mocap_stamps))
             self._drain()
 
-    def _on_imu(self, msg: Imu):
-        stamp = stamp_to_ns(msg.header.stamp)
-        if any(stamp_to_ns(m.header.stamp) == stamp for m in self._pending):
+    def _on_imu(self, msg):
+        """A sensor_msgs/Imu (wire view)."""
+        stamp = msg.header.stamp
+        if any(m.header.stamp == stamp for m in self._pending):
             return                                   # a re-sent tick while its poses are still awaited
         if self.lockstep and self.answer.repeat(stamp):
             # a tick the plant sent again (its answer was late or lost): the same answer again; the filter
@@ -112,7 +124,7 @@ class EstimatorNode(BusNode):
     def _drain(self, force=False):
         while self._pending:
             msg = self._pending[0]
-            stamp = stamp_to_ns(msg.header.stamp)
+            stamp = msg.header.stamp
             tick = -(-stamp // self.tick_ns) * self.tick_ns          # the tick the sample was published in
             if self.lockstep and tick not in self._applied:
                 listed = self._ticks.get(tick)
@@ -142,48 +154,31 @@ class EstimatorNode(BusNode):
                                    f"without it ({self.missed_poses} poses missed so far)", throttle_duration_sec=1.0)
 
     # ------------------------------------------------------------------ output
-    def _process(self, msg: Imu):
-        stamp = stamp_to_ns(msg.header.stamp)
-        self.est.predict(ImuMeasurement(stamp, vec(msg.linear_acceleration), vec(msg.angular_velocity)))
+    def _process(self, msg):
+        stamp = msg.header.stamp
+        self.est.predict(ImuMeasurement(stamp, msg.linear_acceleration, msg.angular_velocity))
         out = self.est.output()
         c = self.est.counters
         if c.messages_dropped_invalid != self._dropped_logged:
             self._dropped_logged = c.messages_dropped_invalid
             self.get_logger().warn(f"inputs dropped so far: {c.drop_reasons}", throttle_duration_sec=1.0)
-        st = EstimatorStatus()
-        ns_to_stamp(stamp, st.header.stamp)
-        st.header.frame_id = "world"
-        st.imu_received, st.mocap_received = c.imu_received, c.mocap_received
-        st.mocap_rejected_outliers, st.messages_dropped_invalid, st.resets = \
-            c.mocap_rejected_outliers, c.messages_dropped_invalid, c.resets
-        st.last_mocap_nis = c.last_nis
+        counts = (c.last_nis, c.imu_received, c.mocap_received, c.mocap_rejected_outliers, c.messages_dropped_invalid,
+                  c.resets)
         if out is None:
-            st.state = EstimatorStatus.STATE_INITIALIZING
+            st = self._pack_status(stamp, EstimatorStatus.STATE_INITIALIZING, 0.0, 0.0, 0.0, *counts)
             self.answer.send(stamp, None, None, st)
             return
-        st.state = out.state
-        st.time_since_mocap = out.time_since_mocap
-        st.position_std = float(np.sqrt(np.linalg.eigvalsh(out.P[0:3, 0:3]).max()))
-        st.attitude_std = float(np.sqrt(np.linalg.eigvalsh(out.P[6:9, 6:9]).max()))
-        od = Odometry()
+        st = self._pack_status(stamp, out.state, out.time_since_mocap,
+                               float(np.sqrt(np.linalg.eigvalsh(out.P[0:3, 0:3]).max())),
+                               float(np.sqrt(np.linalg.eigvalsh(out.P[6:9, 6:9]).max())), *counts)
         # stamped with the sample, also when the sample itself was dropped (then this is the estimate at the
         # previous sample): every tick gets an answer, so a lockstep graph never waits on a bad sample
-        ns_to_stamp(stamp, od.header.stamp)
-        od.header.frame_id, od.child_frame_id = "world", "base_link"
-        set_vec(out.p, od.pose.pose.position)
-        q = so3.quat_xyzw(out.R)
-        od.pose.pose.orientation.x, od.pose.pose.orientation.y, od.pose.pose.orientation.z, \
-            od.pose.pose.orientation.w = (float(x) for x in q)
-        set_vec(out.R.T @ out.v, od.twist.twist.linear)
-        set_vec(out.omega, od.twist.twist.angular)
         R = out.R
-        _cov6(out.P[0:3, 0:3], R @ out.P[6:9, 6:9] @ R.T, od.pose.covariance)        # attitude in world axes
-        _cov6(R.T @ out.P[3:6, 3:6] @ R, out.P[12:15, 12:15] + np.eye(3) * self.gyro_var, od.twist.covariance)
-        acc = AccelerationEstimate()
-        acc.header = od.header
-        set_vec(out.accel_world, acc.linear)
-        set_vec(out.psi, acc.angular)
-        acc.savgol_delay = self.est.savgol_delay
+        od = self._pack_odom(stamp, out.p, so3.quat_xyzw(R),
+                             _cov6(out.P[0:3, 0:3], R @ out.P[6:9, 6:9] @ R.T),          # attitude in world axes
+                             R.T @ out.v, out.omega,
+                             _cov6(R.T @ out.P[3:6, 3:6] @ R, out.P[12:15, 12:15] + np.eye(3) * self.gyro_var))
+        acc = self._pack_acc(stamp, out.accel_world, out.psi)
         self.answer.send(stamp, od, acc, st)
 
 

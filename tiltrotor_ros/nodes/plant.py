@@ -41,7 +41,6 @@ import time
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
@@ -51,23 +50,17 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 from std_msgs.msg import String
 
-from tiltrotor_msgs.msg import (AccelerationEstimate, ActuatorCommand, ActuatorState, FailsafeEvent, PlantStatus,
-                                LockstepTick, ScenarioEvent)
+from tiltrotor_msgs.msg import (AccelerationEstimate, ActuatorState, FailsafeEvent, PlantStatus, LockstepTick,
+                                ScenarioEvent)
+from tiltrotor_ros import wire
 from tiltrotor_ros.core import so3
-from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, ns_to_stamp, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import FramePackers, declare_params, load_params, make_executor, run_node, take
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
 from tiltrotor_ros.nodes.topics import READY_QOS, READY_TOPIC, RELIABLE, TOPICS
 from tiltrotor_ros.sim.plant import Plant, PlantFault
 
 NAME = "plant"
-
-
-def _vec(v, xyz):
-    xyz.x, xyz.y, xyz.z = float(v[0]), float(v[1]), float(v[2])
-
-
-def _quat(q_xyzw, q):
-    q.x, q.y, q.z, q.w = (float(c) for c in q_xyzw)
+WORLD, BODY = "world", "base_link"
 
 
 class PlantNode(Node):
@@ -102,7 +95,8 @@ class PlantNode(Node):
         self.pub_scenario = pub(ScenarioEvent, "scenario")
         self.pub_lockstep = pub(LockstepTick, "lockstep")
         self._events_sent = self._scenario_sent = 0
-        self.create_subscription(ActuatorCommand, TOPICS["actuator_command"], self._on_command, RELIABLE)
+        take(self, TOPICS["actuator_command"], self._on_command, RELIABLE)
+        self._set_up_packers()
         # start-up handshake: this node's publishers matched by graph.await_readers, and the announcements
         # of graph.await_ready heard (ReadyGate)
         self.gate = ReadyGate(self, params["graph.await_readers"], announce=False)
@@ -122,9 +116,38 @@ class PlantNode(Node):
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, self._on_signal)
 
+    def _set_up_packers(self) -> None:
+        """Every per-tick message as a prototype's CDR bytes with the tick's numbers written in (wire.Packer)."""
+        var = np.zeros(9)
+        imu_cov = dict(orientation_covariance=np.array([-1.0, *[0.0] * 8]))     # no orientation estimate
+        self._pack_clock = wire.codec("rosgraph_msgs/msg/Clock").packer("clock").pack
+        self._pack_mocap = FramePackers("geometry_msgs/msg/PoseStamped", "header.stamp", "pose.position",
+                                        "pose.orientation")[WORLD]
+        var[0::4] = self._gyr_var
+        gyr = var.copy()
+        var[0::4] = self._acc_var
+        self._pack_imu = FramePackers("sensor_msgs/msg/Imu", "header.stamp", "angular_velocity", "linear_acceleration",
+                                      angular_velocity_covariance=gyr, linear_acceleration_covariance=var,
+                                      **imu_cov)[BODY]
+        self._pack_state = FramePackers("tiltrotor_msgs/msg/ActuatorState", "header.stamp", "rotor_speed",
+                                        "tilt_angle", "tilt_rate")[BODY]
+        self._pack_truth = FramePackers("nav_msgs/msg/Odometry", "header.stamp", "pose.pose.position",
+                                        "pose.pose.orientation", "twist.twist.linear", "twist.twist.angular",
+                                        child_frame_id=BODY)[WORLD]
+        self._pack_truth_acc = FramePackers("tiltrotor_msgs/msg/AccelerationEstimate", "header.stamp", "linear",
+                                            "angular")[WORLD]
+        self._pack_bias = FramePackers("sensor_msgs/msg/Imu", "header.stamp", "linear_acceleration",
+                                       "angular_velocity", **imu_cov)[BODY]
+        self._tick_codec = wire.codec("tiltrotor_msgs/msg/LockstepTick")
+        self._header = wire.codec("std_msgs/msg/Header").view
+        self._status = wire.codec("tiltrotor_msgs/msg/PlantStatus")
+        self._failsafe_event = wire.codec("tiltrotor_msgs/msg/FailsafeEvent")
+        self._scenario_event = wire.codec("tiltrotor_msgs/msg/ScenarioEvent")
+
     # ------------------------------------------------------------------ input
-    def _on_command(self, msg: ActuatorCommand):
-        stamp = stamp_to_ns(msg.header.stamp)
+    def _on_command(self, msg):
+        """A tiltrotor_msgs/ActuatorCommand (wire view)."""
+        stamp = msg.header.stamp
         now = self.plant.stamp_ns
         if self.lockstep:
             if stamp == now:
@@ -144,85 +167,43 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------ output
     def _publish(self, o) -> None:
-        clock = Clock()
-        ns_to_stamp(o.stamp_ns, clock.clock)
-        self.pub_clock.publish(clock)
+        stamp = o.stamp_ns
+        self.pub_clock.publish(self._pack_clock(stamp))
         if self.lockstep:                   # the tick's manifest: which poses to wait for (LockstepTick.msg)
-            tick = LockstepTick()
-            tick.header.stamp = clock.clock
-            tick.header.frame_id = "world"
-            for s in o.mocap:
-                tick.mocap_stamps.append(Time(sec=s.stamp_ns // 1_000_000_000, nanosec=s.stamp_ns % 1_000_000_000))
-            self.pub_lockstep.publish(tick)
+            self.pub_lockstep.publish(self._tick_codec.encode(
+                (self._header(stamp, WORLD), [s.stamp_ns for s in o.mocap])))
         for s in o.mocap:
-            m = PoseStamped()
-            ns_to_stamp(s.stamp_ns, m.header.stamp)
-            m.header.frame_id = "world"
-            _vec(s.position, m.pose.position)
-            _quat(s.quat_xyzw, m.pose.orientation)
-            self.pub_mocap.publish(m)
+            self.pub_mocap.publish(self._pack_mocap(s.stamp_ns, s.position, s.quat_xyzw))
         for s in o.imu:
-            m = Imu()
-            ns_to_stamp(s.stamp_ns, m.header.stamp)
-            m.header.frame_id = "base_link"
-            m.orientation_covariance[0] = -1.0                      # no orientation estimate
-            _vec(s.gyro, m.angular_velocity)
-            _vec(s.accel, m.linear_acceleration)
-            m.angular_velocity_covariance[0::4] = [self._gyr_var] * 3
-            m.linear_acceleration_covariance[0::4] = [self._acc_var] * 3
-            self.pub_imu.publish(m)
-        st = ActuatorState()
-        ns_to_stamp(o.stamp_ns, st.header.stamp)
-        st.header.frame_id = "base_link"
-        st.rotor_speed, st.tilt_angle, st.tilt_rate = o.rotor_speed, o.tilt_angle, o.tilt_rate
+            self.pub_imu.publish(self._pack_imu(s.stamp_ns, s.gyro, s.accel))
         # the NUC's inputs of the tick are out: its nodes work on them (another core) while this process builds
         # and sends the evaluation topics, which no NUC node waits for (the controller on ground truth does:
         # it waits for those too, and every node waits for all inputs of its tick, in whatever order they come)
-        self.pub_state.publish(st)
-        od = Odometry()
-        od.header.stamp = st.header.stamp
-        od.header.frame_id, od.child_frame_id = "world", "base_link"
-        _vec(o.position, od.pose.pose.position)
-        _quat(o.quat_xyzw, od.pose.pose.orientation)
-        _vec(so3.matrix_xyzw(o.quat_xyzw).T @ o.velocity, od.twist.twist.linear)          # body frame
-        _vec(o.angular_velocity, od.twist.twist.angular)
-        acc = AccelerationEstimate()
-        acc.header.stamp = st.header.stamp
-        acc.header.frame_id = "world"
-        _vec(o.acceleration, acc.linear)
-        _vec(o.angular_acceleration, acc.angular)
-        bias = Imu()
-        bias.header.stamp = st.header.stamp
-        bias.header.frame_id = "base_link"
-        bias.orientation_covariance[0] = -1.0
-        _vec(o.accel_bias, bias.linear_acceleration)
-        _vec(o.gyro_bias, bias.angular_velocity)
-        self.pub_truth.publish(od)
-        self.pub_truth_acc.publish(acc)
-        self.pub_bias.publish(bias)
+        self.pub_state.publish(self._pack_state(stamp, o.rotor_speed, o.tilt_angle, o.tilt_rate))
+        self.pub_truth.publish(self._pack_truth(stamp, o.position, o.quat_xyzw,
+                                                so3.matrix_xyzw(o.quat_xyzw).T @ o.velocity,      # body frame
+                                                o.angular_velocity))
+        self.pub_truth_acc.publish(self._pack_truth_acc(stamp, o.acceleration, o.angular_acceleration))
+        self.pub_bias.publish(self._pack_bias(stamp, o.accel_bias, o.gyro_bias))
 
     def publish_status(self) -> None:
         c = self.plant.counters
-        s = PlantStatus()
-        ns_to_stamp(self.plant.stamp_ns, s.header.stamp)
-        s.header.frame_id = "world"
-        s.mode = PlantStatus.MODE_LOCKSTEP if self.lockstep else PlantStatus.MODE_REALTIME
-        s.failsafe = self.plant.failsafe
-        s.commands_accepted, s.commands_rejected = c.commands_accepted, c.commands_rejected
-        s.commands_overridden = c.commands_overridden
-        s.commands_late, s.commands_missing, s.ticks_resent = self.late, self.missing, self.resent
-        s.last_reject_reason = c.last_reject_reason
         wall = time.monotonic() - self._wall0 if self._wall0 else 0.0
-        s.real_time_factor = self.plant.t / wall if wall > 0 else 0.0
+        p50 = p99 = lag_max = 0.0
         if self._lags:
-            s.tick_lag_p50, s.tick_lag_p99 = (float(x) for x in np.percentile(self._lags, [50, 99]))
-            s.tick_lag_max = max(self._lags)
-        self.pub_status.publish(s)
+            p50, p99 = (float(x) for x in np.percentile(self._lags, [50, 99]))
+            lag_max = max(self._lags)
+        s = self._status.view(
+            self._header(self.plant.stamp_ns, WORLD), self.plant.t / wall if wall > 0 else 0.0, p50, p99, lag_max,
+            c.commands_accepted, c.commands_rejected, c.commands_overridden, self.late, self.missing, self.resent,
+            PlantStatus.MODE_LOCKSTEP if self.lockstep else PlantStatus.MODE_REALTIME, self.plant.failsafe,
+            c.last_reject_reason)
+        self.pub_status.publish(self._status.encode(s))
         if (self.late, self.missing) != self._logged and not self.lockstep:
             # said while it happens (at most once a second), not only at the end
             self.get_logger().warn(f"real time: {self.late} command(s) late and {self.missing} tick(s) without a new "
                                    f"command so far, at t = {self.plant.t:.2f} s (ticks up to "
-                                   f"{s.tick_lag_max * 1e3:.1f} ms behind the wall clock)", throttle_duration_sec=1.0)
+                                   f"{lag_max * 1e3:.1f} ms behind the wall clock)", throttle_duration_sec=1.0)
             self._logged = (self.late, self.missing)
 
     # ------------------------------------------------------------------ loop
@@ -307,13 +288,9 @@ class PlantNode(Node):
     def _publish_failsafe_events(self) -> None:
         """Publish and log the failsafe changes since the last call (sim/plant.py FailsafeEvent)."""
         for e in self.plant.failsafe_events[self._events_sent:]:
-            m = FailsafeEvent()
-            ns_to_stamp(e.stamp_ns, m.header.stamp)
-            m.header.frame_id = "world"
-            m.state, m.cause, m.mechanical_energy = e.state, e.cause, float(e.mechanical_energy)
-            _vec(e.position, m.position)
-            _vec(e.velocity, m.velocity)
-            self.pub_failsafe.publish(m)
+            self.pub_failsafe.publish(self._failsafe_event.encode(self._failsafe_event.view(
+                self._header(e.stamp_ns, WORLD), e.position, e.velocity, float(e.mechanical_energy), e.state,
+                e.cause)))
             where = ", ".join(f"{x:.2f}" for x in e.position)
             if e.state == "descend":
                 self.get_logger().error(
@@ -329,16 +306,14 @@ class PlantNode(Node):
         sc = self.plant.scenario
         if sc is None:
             return
+        event = self._scenario_event
         if loaded:
-            m = ScenarioEvent(index=-1, phase="loaded", kind="scenario", detail=json.dumps(sc.describe()))
-            m.header.frame_id = "world"
-            self.pub_scenario.publish(m)
+            self.pub_scenario.publish(event.encode(event.view(self._header(0, WORLD), -1, "loaded", "scenario",
+                                                              json.dumps(sc.describe()))))
             self.get_logger().info(f"scenario {sc.name} ({sc.source}): {len(sc.events)} event(s)")
         for r in self.plant.scenario_log[self._scenario_sent:]:
-            m = ScenarioEvent(index=r.index, phase=r.phase, kind=r.kind, detail=json.dumps(r.detail))
-            ns_to_stamp(r.stamp_ns, m.header.stamp)
-            m.header.frame_id = "world"
-            self.pub_scenario.publish(m)
+            self.pub_scenario.publish(event.encode(event.view(self._header(r.stamp_ns, WORLD), r.index, r.phase,
+                                                              r.kind, json.dumps(r.detail))))
             self.get_logger().warn(f"scenario: t = {r.t:.3f} s: {r.kind} {r.phase} (event {r.index}: {r.detail})")
         self._scenario_sent = len(self.plant.scenario_log)
 

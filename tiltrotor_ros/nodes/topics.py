@@ -52,6 +52,9 @@ TOPIC_TYPES = {
     "viz_vehicle": "visualization_msgs/msg/MarkerArray", "viz_path": "visualization_msgs/msg/MarkerArray",
 }
 
+#: Message type of each topic name of the graph
+TOPIC_TYPE = {TOPICS[k]: t for k, t in TOPIC_TYPES.items()}
+
 #: Which nodes of the graph subscribe to which topic (besides a recorder, which takes every topic). A node's
 #: start-up handshake waits for those of them that are among its graph.peers (ReadyGate).
 CONSUMERS = {

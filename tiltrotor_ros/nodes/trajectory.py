@@ -14,16 +14,13 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rosgraph_msgs.msg import Clock
-
 from tiltrotor_msgs.msg import FullStateReference
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.trajectory import check_feasible, library, load_trajectory
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.nodes.base import BusNode, declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_ros.nodes.base import BusNode, FramePackers, declare_params, load_params, run_node
 from tiltrotor_ros.nodes.handshake import ReadyGate
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
-from tiltrotor_ros.nodes.convert import set_vec
 
 NAME = "trajectory"
 
@@ -41,21 +38,16 @@ class TrajectoryNode(BusNode):
         check_feasible(self.traj, Vehicle.from_params(params), params["trajectory.max_rotor_speed_fraction"])
         self.pub = self.create_publisher(FullStateReference, TOPICS["reference"], RELIABLE)
         self.ready_gate = ReadyGate(self, params["graph.await_readers"])   # start-up handshake
-        self.create_subscription(Clock, TOPICS["clock"], self._on_clock, RELIABLE)
+        self.take(TOPICS["clock"], self._on_clock, RELIABLE)
+        self._pack = FramePackers("tiltrotor_msgs/msg/FullStateReference", "header.stamp", "position", "orientation",
+                                  "velocity", "acceleration", "jerk", "angular_velocity", "angular_acceleration",
+                                  "angular_jerk")["world"]
         self.get_logger().info(f"trajectory {self.traj.name} ({self.traj.source}), {self.traj.duration:g} s")
 
-    def _on_clock(self, msg: Clock):
-        r = self.traj.sample(stamp_to_ns(msg.clock) * 1e-9)
-        out = FullStateReference()
-        out.header.stamp = msg.clock
-        out.header.frame_id = "world"
-        out.position.x, out.position.y, out.position.z = (float(x) for x in r.p)
-        q = so3.quat_xyzw(r.R)
-        out.orientation.x, out.orientation.y, out.orientation.z, out.orientation.w = (float(x) for x in q)
-        for field, v in (("velocity", r.v), ("acceleration", r.a), ("jerk", r.j), ("angular_velocity", r.omega),
-                         ("angular_acceleration", r.psi), ("angular_jerk", r.zeta)):
-            set_vec(v, getattr(out, field))
-        self.pub.publish(out)
+    def _on_clock(self, msg):
+        """A rosgraph_msgs/Clock (wire view)."""
+        r = self.traj.sample(msg.clock * 1e-9)
+        self.pub.publish(self._pack(msg.clock, r.p, so3.quat_xyzw(r.R), r.v, r.a, r.j, r.omega, r.psi, r.zeta))
 
 
 def main(argv=None) -> int:

@@ -1,7 +1,7 @@
 """Trivial nodes: the graph's topology, message types and rates without physics or math (the messaging
-floor of scripts/bench.sh graph).
+floors of scripts/bench.sh graph).
 
-    python -m tiltrotor_ros.nodes.trivial plant|estimator|controller|allocator|trajectory [--ros-args ...]
+    python -m tiltrotor_ros.nodes.trivial plant|estimator|controller|allocator|trajectory [--objects] [--ros-args ...]
 
 Each takes the name, topics, QoS and start-up handshake of the real node and answers the same events
 with default messages stamped like the real ones: the plant is the real plant node (lockstep, resend,
@@ -9,6 +9,10 @@ status) around a plant without physics; the estimator answers each IMU sample wi
 acceleration and status; the controller each tick's odometry + acceleration + reference with a jerk
 command and status; the allocator each jerk command with an actuator command and status; the
 trajectory publisher each /clock with a reference.
+
+By default they move messages as the real nodes do, over the wire layer (tiltrotor_ros/wire.py: raw
+subscriptions decoded to views, bytes published from packers): the messaging floor. With ``--objects`` they
+build, publish and take rclpy message objects instead (the floor of rclpy's object API, kept as a reference).
 """
 
 from __future__ import annotations
@@ -16,19 +20,23 @@ from __future__ import annotations
 import sys
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu
 
-from tiltrotor_msgs.msg import (AccelerationEstimate, ActuatorCommand, ActuatorState, AllocationStatus, BodyJerk,
-                                ControllerStatus, EstimatorStatus, FullStateReference, LockstepTick)
-from tiltrotor_ros.nodes.base import declare_params, load_params, run_node, stamp_to_ns
+from tiltrotor_msgs.msg import (AccelerationEstimate, ActuatorCommand, ActuatorState, LockstepTick)
+from tiltrotor_ros.nodes.base import declare_params, load_params, ns_to_stamp, run_node, stamp_to_ns, take
 from tiltrotor_ros.nodes.handshake import ReadyGate
-from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
+from tiltrotor_ros.nodes.topics import RELIABLE, TOPIC_TYPES, TOPICS
 from tiltrotor_ros.nodes.plant import PlantNode
 from tiltrotor_ros.sim.plant import Counters, ImuSample, MocapSample, Observation
+from tiltrotor_ros import wire
+
+#: set by main(): rclpy message objects (True) or the wire layer
+OBJECTS = False
 
 
 class NullPlant:
@@ -72,6 +80,80 @@ class NullPlant:
 class TrivialPlant(PlantNode):
     plant_class = NullPlant
 
+    def __init__(self, argv):
+        super().__init__(argv)
+        if OBJECTS:                           # the command as an rclpy message object
+            for sub in list(self.subscriptions):
+                if sub.topic_name == TOPICS["actuator_command"]:
+                    self.destroy_subscription(sub)
+            self.create_subscription(ActuatorCommand, TOPICS["actuator_command"], self._on_command_object, RELIABLE)
+
+    def _on_command_object(self, msg):
+        self._on_command(_Stamped(stamp_to_ns(msg.header.stamp), msg))
+
+    def _publish(self, o) -> None:
+        if not OBJECTS:
+            return super()._publish(o)
+        # what the plant node published per tick with rclpy message objects
+        clock = Clock()
+        ns_to_stamp(o.stamp_ns, clock.clock)
+        self.pub_clock.publish(clock)
+        tick = LockstepTick()
+        tick.header.stamp, tick.header.frame_id = clock.clock, "world"
+        tick.mocap_stamps = [Time(sec=s.stamp_ns // 1_000_000_000, nanosec=s.stamp_ns % 1_000_000_000) for s in o.mocap]
+        self.pub_lockstep.publish(tick)
+        for s in o.mocap:
+            m = PoseStamped()
+            ns_to_stamp(s.stamp_ns, m.header.stamp)
+            m.header.frame_id = "world"
+            _fill(m.pose.position, s.position)
+            _fill(m.pose.orientation, s.quat_xyzw)
+            self.pub_mocap.publish(m)
+        for s in o.imu:
+            m = Imu()
+            ns_to_stamp(s.stamp_ns, m.header.stamp)
+            m.header.frame_id = "base_link"
+            m.orientation_covariance[0] = -1.0
+            _fill(m.angular_velocity, s.gyro)
+            _fill(m.linear_acceleration, s.accel)
+            m.angular_velocity_covariance[0::4] = [self._gyr_var] * 3
+            m.linear_acceleration_covariance[0::4] = [self._acc_var] * 3
+            self.pub_imu.publish(m)
+        st = ActuatorState()
+        st.header.stamp, st.header.frame_id = clock.clock, "base_link"
+        st.rotor_speed, st.tilt_angle, st.tilt_rate = o.rotor_speed, o.tilt_angle, o.tilt_rate
+        self.pub_state.publish(st)
+        od = Odometry()
+        od.header.stamp, od.header.frame_id, od.child_frame_id = clock.clock, "world", "base_link"
+        _fill(od.pose.pose.position, o.position)
+        _fill(od.pose.pose.orientation, o.quat_xyzw)
+        _fill(od.twist.twist.linear, o.velocity)
+        _fill(od.twist.twist.angular, o.angular_velocity)
+        acc = AccelerationEstimate()
+        acc.header.stamp, acc.header.frame_id = clock.clock, "world"
+        _fill(acc.linear, o.acceleration)
+        _fill(acc.angular, o.angular_acceleration)
+        bias = Imu()
+        bias.header.stamp, bias.header.frame_id = clock.clock, "base_link"
+        bias.orientation_covariance[0] = -1.0
+        _fill(bias.linear_acceleration, o.accel_bias)
+        _fill(bias.angular_velocity, o.gyro_bias)
+        for pub, m in ((self.pub_truth, od), (self.pub_truth_acc, acc), (self.pub_bias, bias)):
+            pub.publish(m)
+
+
+class _Stamped:
+    """An ActuatorCommand object with the stamp of a wire view (what PlantNode._on_command reads)."""
+
+    def __init__(self, stamp_ns, msg):
+        self.header = wire.codec("std_msgs/msg/Header").view(stamp_ns, msg.header.frame_id)
+        self.rotor_speed, self.tilt_angle = msg.rotor_speed, msg.tilt_angle
+
+
+def _fill(xyz, values) -> None:
+    for name, v in zip(("x", "y", "z", "w"), values):
+        setattr(xyz, name, float(v))
+
 
 class _Trivial(Node):
     def __init__(self, name, argv):
@@ -81,76 +163,84 @@ class _Trivial(Node):
     def _gate(self):
         self.ready_gate = ReadyGate(self, self.params["graph.await_readers"])
 
+    def _listen(self, key: str, callback) -> None:
+        """Take topic ``key``: objects, or bytes decoded by the wire layer; ``callback(stamp_ns)``."""
+        if OBJECTS:
+            cls = wire.message_class(TOPIC_TYPES[key])
+            self.create_subscription(cls, TOPICS[key], lambda m: callback(stamp_to_ns(
+                m.clock if key == "clock" else m.header.stamp)), RELIABLE)
+        else:
+            take(self, TOPICS[key], lambda v: callback(v.clock if key == "clock" else v.header.stamp), RELIABLE)
+
+    def _outputs(self, *keys):
+        """Publishers of ``keys`` and a function that publishes a default message stamped ``ns`` on each."""
+        pubs = [self.create_publisher(wire.message_class(TOPIC_TYPES[k]), TOPICS[k], RELIABLE) for k in keys]
+        packers = [wire.codec(TOPIC_TYPES[k]).packer("header.stamp").pack for k in keys]
+
+        def send(ns: int) -> None:
+            for pub, pack in zip(pubs, packers):
+                if OBJECTS:
+                    out = pub.msg_type()
+                    ns_to_stamp(ns, out.header.stamp)
+                    pub.publish(out)
+                else:
+                    pub.publish(pack(ns))
+        return pubs, send
+
 
 class TrivialEstimator(_Trivial):
     def __init__(self, argv):
         super().__init__("estimator", argv)
-        self.create_subscription(PoseStamped, TOPICS["mocap"], lambda m: None, RELIABLE)
-        self.create_subscription(LockstepTick, TOPICS["lockstep"], lambda m: None, RELIABLE)
-        self.create_subscription(Imu, TOPICS["imu"], self._on_imu, RELIABLE)
-        self.pubs = [self.create_publisher(t, TOPICS[k], RELIABLE) for t, k in
-                     ((Odometry, "odometry"), (AccelerationEstimate, "acceleration"),
-                      (EstimatorStatus, "estimator_status"))]
+        self._listen("mocap", lambda s: None)
+        self._listen("lockstep", lambda s: None)
+        self._listen("imu", self._on_imu)
+        self.pubs, self._send = self._outputs("odometry", "acceleration", "estimator_status")
         self._gate()
 
-    def _on_imu(self, msg):
-        for pub in self.pubs:
-            out = pub.msg_type()
-            out.header.stamp = msg.header.stamp
-            pub.publish(out)
+    def _on_imu(self, stamp):
+        self._send(stamp)
 
 
 class TrivialController(_Trivial):
     def __init__(self, argv):
         super().__init__("controller", argv)
         self._parts: dict[int, set] = {}
-        for t, k in ((Odometry, "odometry"), (AccelerationEstimate, "acceleration"), (FullStateReference, "reference")):
-            self.create_subscription(t, TOPICS[k], lambda m, k=k: self._on_part(m, k), RELIABLE)
-        self.create_subscription(EstimatorStatus, TOPICS["estimator_status"], lambda m: None, RELIABLE)
-        self.pub_jerk = self.create_publisher(BodyJerk, TOPICS["jerk_command"], RELIABLE)
-        self.pub_status = self.create_publisher(ControllerStatus, TOPICS["controller_status"], RELIABLE)
+        for k in ("odometry", "acceleration", "reference"):
+            self._listen(k, lambda s, k=k: self._on_part(s, k))
+        self._listen("estimator_status", lambda s: None)
+        (self.pub_jerk, self.pub_status), self._send = self._outputs("jerk_command", "controller_status")
         self._gate()
 
-    def _on_part(self, msg, kind):
-        s = stamp_to_ns(msg.header.stamp)
+    def _on_part(self, s, kind):
         parts = self._parts.setdefault(s, set())
         parts.add(kind)
         if len(parts) == 3:                         # the tick's state and reference: answer once
             del self._parts[s]
             self._parts = {k: v for k, v in self._parts.items() if k > s}
-            for pub in (self.pub_jerk, self.pub_status):
-                out = pub.msg_type()
-                out.header.stamp = msg.header.stamp
-                pub.publish(out)
+            self._send(s)
 
 
 class TrivialAllocator(_Trivial):
     def __init__(self, argv):
         super().__init__("allocator", argv)
-        self.create_subscription(ActuatorState, TOPICS["actuator_state"], lambda m: None, RELIABLE)
-        self.create_subscription(BodyJerk, TOPICS["jerk_command"], self._on_jerk, RELIABLE)
-        self.pub_cmd = self.create_publisher(ActuatorCommand, TOPICS["actuator_command"], RELIABLE)
-        self.pub_status = self.create_publisher(AllocationStatus, TOPICS["allocation_status"], RELIABLE)
+        self._listen("actuator_state", lambda s: None)
+        self._listen("jerk_command", self._on_jerk)
+        (self.pub_cmd, self.pub_status), self._send = self._outputs("actuator_command", "allocation_status")
         self._gate()
 
-    def _on_jerk(self, msg):
-        for pub in (self.pub_cmd, self.pub_status):      # the order of the real allocator
-            out = pub.msg_type()
-            out.header.stamp = msg.header.stamp
-            pub.publish(out)
+    def _on_jerk(self, stamp):
+        self._send(stamp)                              # the order of the real allocator
 
 
 class TrivialTrajectory(_Trivial):
     def __init__(self, argv):
         super().__init__("trajectory", argv)
-        self.pub = self.create_publisher(FullStateReference, TOPICS["reference"], RELIABLE)
-        self.create_subscription(Clock, TOPICS["clock"], self._on_clock, RELIABLE)
+        (self.pub,), self._send = self._outputs("reference")
+        self._listen("clock", self._on_clock)
         self._gate()
 
-    def _on_clock(self, msg):
-        out = FullStateReference()
-        out.header.stamp = msg.clock
-        self.pub.publish(out)
+    def _on_clock(self, stamp):
+        self._send(stamp)
 
 
 ROLES = {"plant": TrivialPlant, "estimator": TrivialEstimator, "controller": TrivialController,
@@ -158,12 +248,16 @@ ROLES = {"plant": TrivialPlant, "estimator": TrivialEstimator, "controller": Tri
 
 
 def main(argv=None) -> int:
+    global OBJECTS
     argv = list(sys.argv if argv is None else argv)
     role = argv[1] if len(argv) > 1 else ""
     if role not in ROLES:
         print(f"trivial: give a role first: {' | '.join(ROLES)}", file=sys.stderr)
         return 2
-    return run_node(role, ROLES[role], [argv[0], *argv[2:]])
+    rest = argv[2:]
+    if rest[:1] == ["--objects"]:
+        OBJECTS, rest = True, rest[1:]
+    return run_node(role, ROLES[role], [argv[0], *rest])
 
 
 if __name__ == "__main__":

@@ -28,20 +28,17 @@ import sys
 import time
 from collections import deque
 
+import numpy as np
 import rclpy
-from geometry_msgs.msg import TransformStamped
-from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
-from tiltrotor_msgs.msg import ActuatorState, EstimatorStatus, FullStateReference
-from tiltrotor_ros.bag import cdr_stamp_ns
-from tiltrotor_ros.cdr import serialize
-from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, ns_to_stamp, run_node
+from tiltrotor_msgs.msg import EstimatorStatus
+from tiltrotor_ros import wire
+from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, run_node, take
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
 from tiltrotor_ros.nodes.topics import RELIABLE, STATIC_QOS, TOPICS
 from tiltrotor_ros.scene import BASE, ESTIMATE, WORLD, Scene, Transform
@@ -55,39 +52,32 @@ INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=
 MAX_PENDING = 250
 
 
-def _transform_msg(tf: Transform, stamp_ns: int) -> TransformStamped:
-    m = TransformStamped()
-    ns_to_stamp(stamp_ns, m.header.stamp)
-    m.header.frame_id, m.child_frame_id = tf.parent, tf.child
-    m.transform.translation.x, m.transform.translation.y, m.transform.translation.z = tf.t
-    r = m.transform.rotation
-    r.x, r.y, r.z, r.w = tf.q
-    return m
+# the outputs as wire-layer views, encoded to CDR bytes (tiltrotor_ros/wire.py)
+_TF = wire.codec("tf2_msgs/msg/TFMessage")
+_STAMPED = wire.codec("geometry_msgs/msg/TransformStamped").view
+_TRANSFORM = wire.codec("geometry_msgs/msg/Transform").view
+_MARKERS = wire.codec("visualization_msgs/msg/MarkerArray")
+_MARKER = wire.codec("visualization_msgs/msg/Marker")
+_HEADER = wire.codec("std_msgs/msg/Header").view
+_POSE = wire.codec("geometry_msgs/msg/Pose").view
 
 
-def _pose_transform(odom: Odometry, child: str) -> Transform:
-    p, q = odom.pose.pose.position, odom.pose.pose.orientation
-    return Transform(WORLD, child, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+def _tf_bytes(tfs, stamp_ns: int) -> bytes:
+    """The CDR bytes of a tf2_msgs/TFMessage of ``tfs`` (scene Transforms) stamped ``stamp_ns``."""
+    return _TF.encode(([_STAMPED(_HEADER(stamp_ns, tf.parent), tf.child, _TRANSFORM(tf.t, tf.q)) for tf in tfs],))
 
 
-def _marker(shape, stamp_ns: int, m: Marker | None = None) -> Marker:
-    """The Marker of ``shape`` at ``stamp_ns``: a new one, or ``m`` (the same shape's of an earlier frame) set to
-    it in place, which costs a fifth of a new one."""
-    if m is None:
-        m = Marker()
-        m.header.frame_id = shape.frame
-        m.ns, m.id, m.type, m.action = shape.ns, shape.id, getattr(Marker, shape.kind), Marker.ADD
-        m.frame_locked = True
-        m.points = [type(m.pose.position)() for _ in shape.points]
-    ns_to_stamp(stamp_ns, m.header.stamp)
-    (t, q) = shape.pose
-    m.pose.position.x, m.pose.position.y, m.pose.position.z = t
-    m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = q
-    m.scale.x, m.scale.y, m.scale.z = shape.scale
-    m.color.r, m.color.g, m.color.b, m.color.a = shape.rgba
-    for pt, p in zip(m.points, shape.points):
-        pt.x, pt.y, pt.z = p
-    return m
+def _pose_transform(odom, child: str) -> Transform:
+    """The transform world -> ``child`` of a nav_msgs/Odometry view."""
+    return Transform(WORLD, child, tuple(odom.pose.pose.position), tuple(odom.pose.pose.orientation))
+
+
+def _marker(shape, stamp_ns: int):
+    """The Marker (wire view) of ``shape`` at ``stamp_ns``, locked to its frame."""
+    t, q = shape.pose
+    return _MARKER.make(header=_HEADER(stamp_ns, shape.frame), ns=shape.ns, id=shape.id,
+                        type=getattr(Marker, shape.kind), action=Marker.ADD, pose=_POSE(t, q), scale=shape.scale,
+                        color=shape.rgba, frame_locked=True, points=shape.points)
 
 
 class VizNode(Node):
@@ -106,24 +96,21 @@ class VizNode(Node):
         self.flown: deque = deque(maxlen=self.path_len)
         self.planned: deque = deque(maxlen=self.path_len)
         self.frames_sent = self.frames_incomplete = 0
-        self._vehicle: MarkerArray | None = None     # the markers, set to each frame in place
         self.pending: dict[int, dict] = {}       # tick stamp -> {input: message}
         self.sent_up_to = -1                     # newest stamp published (frames go out in stamp order)
         self._heard = 0                          # inputs taken so far (the drain at the end watches it)
-        subs = [self._listen(Odometry, "ground_truth", "truth"), self._listen(ActuatorState, "actuator_state", "act")]
+        subs = [self._listen("ground_truth", "truth"), self._listen("actuator_state", "act")]
         if self.want_estimate:
-            subs += [self._listen(EstimatorStatus, "estimator_status", "status"),
-                     self._listen(Odometry, "odometry", "estimate")]
+            subs += [self._listen("estimator_status", "status"), self._listen("odometry", "estimate")]
         if self.want_reference:
-            subs.append(self._listen(FullStateReference, "reference", "ref"))
+            subs.append(self._listen("reference", "ref"))
         self.pub_tf = self.create_publisher(TFMessage, TOPICS["tf"], RELIABLE)
         self.pub_static = self.create_publisher(TFMessage, TOPICS["tf_static"], STATIC_QOS)
         self.pub_vehicle = self.create_publisher(MarkerArray, TOPICS["viz_vehicle"], RELIABLE)
         self.pub_path = self.create_publisher(MarkerArray, TOPICS["viz_path"], RELIABLE)
-        # every message goes out as CDR bytes with zeroed padding (tiltrotor_ros/cdr.py): the standard
+        # every message goes out as CDR bytes with zeroed padding (tiltrotor_ros/wire.py): the standard
         # TransformStamped and Marker have aligned fields after strings, whose padding rclpy leaves as it finds it
-        self.pub_static.publish(serialize(TFMessage(transforms=[_transform_msg(t, 0)
-                                                                for t in self.scene.static_transforms()])))
+        self.pub_static.publish(_tf_bytes(self.scene.static_transforms(), 0))
         self.ready_gate = ReadyGate(self, params["graph.await_readers"], subs)     # start-up handshake
         self.executor_ = make_executor(self.context)
         self.executor_.add_node(self)
@@ -134,18 +121,16 @@ class VizNode(Node):
                                f"{params['viz.path_rate']:g} Hz over {params['viz.path_window']:g} s")
 
     # ------------------------------------------------------------------ inputs
-    def _listen(self, cls, topic_key: str, slot: str):
-        # raw: the stamp is read from the CDR bytes, and only a frame's tick (one in viz.rate / control rate) is
-        # deserialised
-        return self.create_subscription(cls, TOPICS[topic_key], lambda d, s=slot, c=cls: self._on_input(s, c, d),
-                                        INPUT_QOS, raw=True)
+    def _listen(self, topic_key: str, slot: str):
+        return take(self, TOPICS[topic_key], lambda v, s=slot: self._on_input(s, v), INPUT_QOS)
 
-    def _on_input(self, slot: str, cls, data: bytes) -> None:
+    def _on_input(self, slot: str, msg) -> None:
+        """A message (wire view) for input ``slot`` of the frame of its stamp."""
         self._heard += 1
-        stamp = cdr_stamp_ns(data)
+        stamp = msg.header.stamp
         if stamp % self.every_ns or stamp <= self.sent_up_to:
             return                               # not a frame's tick, or one already out (a re-sent tick)
-        self.pending.setdefault(stamp, {})[slot] = deserialize_message(data, cls)
+        self.pending.setdefault(stamp, {})[slot] = msg
         self._send_complete()
 
     def _complete(self, frame: dict) -> bool:
@@ -188,37 +173,21 @@ class VizNode(Node):
         if "estimate" in frame:
             tfs.append(_pose_transform(frame["estimate"], ESTIMATE))
         tfs += self.scene.arm_transforms(act.tilt_angle)
-        self.pub_tf.publish(serialize(TFMessage(transforms=[_transform_msg(t, stamp) for t in tfs])))
-        shapes = self.scene.shapes(act.rotor_speed)
-        if self._vehicle is None:
-            self._vehicle = MarkerArray(markers=[_marker(x, stamp) for x in shapes])
-        else:
-            for x, m in zip(shapes, self._vehicle.markers):
-                _marker(x, stamp, m)
-        self.pub_vehicle.publish(serialize(self._vehicle))
-        p = truth.pose.pose.position
-        self.flown.append((p.x, p.y, p.z))
+        self.pub_tf.publish(_tf_bytes(tfs, stamp))
+        self.pub_vehicle.publish(_MARKERS.encode(([_marker(x, stamp) for x in self.scene.shapes(act.rotor_speed)],)))
+        self.flown.append(tuple(truth.pose.pose.position))
         if "ref" in frame:
-            r = frame["ref"].position
-            self.planned.append((r.x, r.y, r.z))
+            self.planned.append(tuple(frame["ref"].position))
         self.frames_sent += 1
         if (self.frames_sent - 1) % self.path_every == 0:
-            self.pub_path.publish(serialize(MarkerArray(markers=[
+            self.pub_path.publish(_MARKERS.encode(([
                 self._strip("reference", self.planned, (0.1, 0.6, 1.0, 0.9), stamp),
-                self._strip("flown", self.flown, (1.0, 0.45, 0.0, 0.9), stamp)])))
+                self._strip("flown", self.flown, (1.0, 0.45, 0.0, 0.9), stamp)],)))
 
-    def _strip(self, ns: str, points, rgba, stamp: int) -> Marker:
-        m = Marker()
-        ns_to_stamp(stamp, m.header.stamp)
-        m.header.frame_id, m.ns, m.id, m.type, m.action = WORLD, ns, 0, Marker.LINE_STRIP, Marker.ADD
-        m.pose.orientation.w = 1.0
-        m.scale.x = 0.01
-        m.color.r, m.color.g, m.color.b, m.color.a = rgba
-        for x, y, z in points:
-            pt = type(m.pose.position)()
-            pt.x, pt.y, pt.z = x, y, z
-            m.points.append(pt)
-        return m
+    def _strip(self, ns: str, points, rgba, stamp: int):
+        """A LINE_STRIP Marker (wire view) through ``points`` in world."""
+        return _MARKER.make(header=_HEADER(stamp, WORLD), ns=ns, id=0, type=Marker.LINE_STRIP, action=Marker.ADD,
+                            scale=np.array([0.01, 0.0, 0.0]), color=rgba, points=list(points))
 
     # ------------------------------------------------------------------ life
     def _on_signal(self, signum, frame):

@@ -3,19 +3,22 @@
     python -m tiltrotor_ros.tools.bench_graph [--trajectory a_figure_eight] [--seconds 20]
         [--nuc-process one|per-node] [--out FILE.json]
 
-1. The main job's graph (plant, the NUC nodes in one process or each in its own, recorder; lockstep,
-   LQRI) flies the trajectory: its real-time factor (sim time / wall time from the first tick, the
-   plant's own figure) and every process's share of the CPU time used in the flight.
+1. The main job's graph (plant, the NUC nodes in one process or each in its own, recorder, visualisation;
+   lockstep, LQRI) flies the trajectory: its real-time factor (sim time / wall time from the first tick,
+   the plant's own figure) and every process's share of the CPU time used in the flight.
 2. The messaging floor: the same nodes, topics, message types, rates, QoS, handshake and recorder with
-   trivial nodes (nodes/trivial.py: no physics, no math; each its own process), same duration: its RTF
-   and CPU shares. The ratio floor / graph says how much of the graph's time is physics and math.
-3. The same mission without ROS: plant core, estimator, controller and allocator in one loop
+   trivial nodes (nodes/trivial.py: no physics, no math; each its own process; no visualisation), same
+   duration, moving their messages over the wire layer as the real nodes do: its RTF and CPU shares.
+   The ratio floor / graph says how much of the graph's time is physics and math.
+3. The same floor with rclpy message objects (trivial nodes --objects), the object API's floor; floor /
+   floor_objects says what the wire layer saves.
+4. The same mission without ROS: plant core, estimator, controller and allocator in one loop
    (sim/loop.py), its RTF; graph / no-ROS says what the messaging costs.
-4. Controller and allocator step times without ROS (tools/bench_control.py, --seconds of flight each),
+5. Controller and allocator step times without ROS (tools/bench_control.py, --seconds of flight each),
    against the paper's 3 ms per control iteration.
 Prints a table; writes JSON with every figure. Keys kept stable for scripts: graph.real_time_factor,
-floor.real_time_factor, no_ros.real_time_factor, step_times.<lqri|pid>.controller_median_us and
-.allocator_median_us.
+floor.real_time_factor, floor_objects.real_time_factor, no_ros.real_time_factor,
+step_times.<lqri|pid>.controller_median_us and .allocator_median_us.
 """
 
 from __future__ import annotations
@@ -32,7 +35,9 @@ from tiltrotor_ros.output import write_json
 TRIVIAL = ("plant", "estimator", "controller", "allocator", "trajectory")
 
 
-def fly_graph(trajectory: str, trivial: bool, tmp: Path, nuc_process="one") -> dict:
+def fly_graph(trajectory: str, trivial: bool, tmp: Path, nuc_process="one", objects=False) -> dict:
+    """One flight of ``trajectory``: the real graph with its visualisation, or (``trivial``) the trivial nodes
+    over the wire layer or (``objects``) with rclpy message objects, without visualisation."""
     from tiltrotor_ros.core import params as P
     from tiltrotor_ros.core.trajectory import load_trajectory
     from tiltrotor_ros.nodes.trajectory import resolve
@@ -43,9 +48,10 @@ def fly_graph(trajectory: str, trivial: bool, tmp: Path, nuc_process="one") -> d
     P.load()
     path = resolve(trajectory)
     traj = load_trajectory(path)
-    out = tmp / ("trivial" if trivial else "graph")
-    common, nodes = graph_args(traj, path, out, viz=False)   # the control graph: the floor has no visualisation
-    modules = {n: ["tiltrotor_ros.nodes.trivial", n] for n in TRIVIAL} if trivial else None
+    out = tmp / (("trivial_objects" if objects else "trivial") if trivial else "graph")
+    common, nodes = graph_args(traj, path, out, viz=not trivial)    # the floors: the control graph only
+    modules = {n: ["tiltrotor_ros.nodes.trivial", n, *(["--objects"] if objects else [])]
+               for n in TRIVIAL} if trivial else None
     cpu: dict = {}
     compose = NUC_NODES if nuc_process == "one" and not trivial else ()
     msgs, wall = run_graph(traj.duration, nodes, node_args=common, progress=True, min_subscribers=3,
@@ -55,6 +61,7 @@ def fly_graph(trajectory: str, trivial: bool, tmp: Path, nuc_process="one") -> d
     total = sum(used.values())
     flight_wall = figs["sim_time_s"] / figs["real_time_factor"] if figs["real_time_factor"] > 0 else float("nan")
     return {"trivial_nodes": trivial, "nuc_process": "per-node" if trivial else nuc_process,
+            "messages": "objects" if objects else "wire", "viz": not trivial,
             "completed": figs["completed"], "sim_time_s": figs["sim_time_s"],
             "real_time_factor": figs["real_time_factor"], "flight_wall_s": flight_wall,
             "cpu_s": used, "cpu_share": {n: v / total for n, v in used.items()},
@@ -99,35 +106,44 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="bench_graph_"))
     try:
-        print(f"1/4 the graph on {args.trajectory} (lockstep, LQRI, NUC nodes: {args.nuc_process}, "
-              f"{os.cpu_count()} cores)", flush=True)
+        print(f"1/5 the graph on {args.trajectory} (lockstep, LQRI, NUC nodes: {args.nuc_process}, visualisation "
+              f"on, {os.cpu_count()} cores)", flush=True)
         graph = fly_graph(args.trajectory, False, tmp, args.nuc_process)
-        print("2/4 the messaging floor: the same topology with trivial nodes", flush=True)
+        print("2/5 the messaging floor: the control graph's topology with trivial nodes, over the wire layer",
+              flush=True)
         floor = fly_graph(args.trajectory, True, tmp)
+        print("3/5 the object API's floor: the same trivial nodes with rclpy message objects", flush=True)
+        floor_objects = fly_graph(args.trajectory, True, tmp, objects=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)           # the bags of a benchmark are not kept
-    print("3/4 the same mission without ROS (one loop)", flush=True)
+    print("4/5 the same mission without ROS (one loop)", flush=True)
     no_ros = fly_no_ros(args.trajectory)
-    print("4/4 controller and allocator step times (no ROS)", flush=True)
+    print("5/5 controller and allocator step times (no ROS)", flush=True)
     steps = {kind: step_times(kind, args.seconds) for kind in ("lqri", "pid")}
     for s in steps.values():
         s["controller_median_us"] = s["controller_median_s"] * 1e6
         s["allocator_median_us"] = s["allocator_median_s"] * 1e6
     ratio = floor["real_time_factor"] / graph["real_time_factor"]
-    res = {"trajectory": args.trajectory, "cores": os.cpu_count(), "graph": graph, "floor": floor, "no_ros": no_ros,
-           "floor_over_graph_rtf": ratio,
+    res = {"trajectory": args.trajectory, "cores": os.cpu_count(), "graph": graph, "floor": floor,
+           "floor_objects": floor_objects, "no_ros": no_ros, "floor_over_graph_rtf": ratio,
+           "floor_over_floor_objects_rtf": floor["real_time_factor"] / floor_objects["real_time_factor"],
            "graph_over_no_ros_rtf": graph["real_time_factor"] / no_ros["real_time_factor"],
            "step_times": steps}
     print()
-    print(f"{'':22s} {'graph':>10s} {'floor':>10s} {'no ROS':>10s}")
+    fo = floor_objects
+    print(f"{'':22s} {'graph':>10s} {'floor':>10s} {'objects':>10s} {'no ROS':>10s}")
     print(f"{'real-time factor':22s} {graph['real_time_factor']:10.2f} {floor['real_time_factor']:10.2f} "
-          f"{no_ros['real_time_factor']:10.2f}   floor / graph = {ratio:.2f}, graph / no ROS = "
-          f"{res['graph_over_no_ros_rtf']:.2f}")
-    print(f"{'flight wall time [s]':22s} {graph['flight_wall_s']:10.1f} {floor['flight_wall_s']:10.1f}")
-    print(f"{'CPU cores busy':22s} {graph['cpu_cores_used']:10.2f} {floor['cpu_cores_used']:10.2f}")
-    for n in sorted(graph["cpu_share"], key=lambda n: -graph["cpu_share"][n]):
-        print(f"  CPU share {n:12s} {graph['cpu_share'][n] * 100:9.1f}% {floor['cpu_share'].get(n, 0) * 100:9.1f}%"
-              f"   ({graph['cpu_s'][n]:.1f} s vs {floor['cpu_s'].get(n, 0):.1f} s)")
+          f"{fo['real_time_factor']:10.2f} {no_ros['real_time_factor']:10.2f}")
+    print(f"{'':22s} floor / graph = {ratio:.2f}, graph / no ROS = {res['graph_over_no_ros_rtf']:.2f}, "
+          f"floor / floor_objects = {res['floor_over_floor_objects_rtf']:.2f}")
+    print(f"{'flight wall time [s]':22s} {graph['flight_wall_s']:10.1f} {floor['flight_wall_s']:10.1f} "
+          f"{fo['flight_wall_s']:10.1f}")
+    print(f"{'CPU cores busy':22s} {graph['cpu_cores_used']:10.2f} {floor['cpu_cores_used']:10.2f} "
+          f"{fo['cpu_cores_used']:10.2f}")
+    for n in sorted(set(graph["cpu_share"]) | set(floor["cpu_share"]), key=lambda n: -graph["cpu_share"].get(n, 0)):
+        print(f"  CPU share {n:12s} {graph['cpu_share'].get(n, 0) * 100:9.1f}% "
+              f"{floor['cpu_share'].get(n, 0) * 100:9.1f}% {fo['cpu_share'].get(n, 0) * 100:9.1f}%   "
+              f"({graph['cpu_s'].get(n, 0):.1f} s, {floor['cpu_s'].get(n, 0):.1f} s, {fo['cpu_s'].get(n, 0):.1f} s)")
     for s in steps.values():
         print(f"step times {s['controller']:5s}: controller median {s['controller_median_s'] * 1e6:.0f} us "
               f"(p99 {s['controller_p99_s'] * 1e6:.0f}), allocator median {s['allocator_median_s'] * 1e6:.0f} us "
@@ -135,7 +151,7 @@ def main(argv=None) -> int:
               f"{s['ratio_paper_over_median']:.1f}x")
     if args.out:
         write_json(args.out, res)
-    return 0 if graph["completed"] and floor["completed"] else 1
+    return 0 if graph["completed"] and floor["completed"] and fo["completed"] else 1
 
 
 if __name__ == "__main__":
