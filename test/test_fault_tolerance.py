@@ -144,6 +144,40 @@ def test_health_detection_finds_a_stopped_rotor_and_a_stuck_servo_and_nothing_el
     assert al.rotor_excluded_since[2] == pytest.approx(seen[("rotor", 2)] - dt)
 
 
+
+def _fly_late(params, applied_of):
+    """A brisk sideways manoeuvre from hover in which the plant flies late commands, as in real time: for the
+    first 0.1 s it holds the very first command (the later ones late), then each tick the command sent three
+    ticks before. The actuators (closed-form lags) follow the command flown; the allocator is told
+    ``applied_of(flown command, ...)``. Returns the actuators it excluded."""
+    v, al = hovering(params)
+    dt = 0.01
+    tau_w, tau_a = params["vehicle.rotor_time_constant"], params["vehicle.tilt_time_constant"]
+    w, a = al.omega.copy(), al.alpha.copy()
+    sent, flown = [], None
+    for k in range(150):
+        t = k * dt
+        al.observe(t, w, a, **applied_of(flown))
+        rate = np.array([150.0 * np.cos(6.0 * t), 120.0 * np.sin(5.0 * t), 0.0, 0.0, 0.0, 3.0 * np.sin(7.0 * t)])
+        res = al.step(rate, dt)
+        sent.append((res.omega, res.alpha))
+        flown = sent[0] if k < 10 else sent[k - 3]
+        w = _lagged(w, flown[0], tau_w, dt)
+        a = a + np.clip((flown[1] - a) * (1 - np.exp(-dt / tau_a)), -al.tilt_rate_max * dt, al.tilt_rate_max * dt)
+    return [("rotor", int(j)) for j in np.flatnonzero(~al.rotor_ok)] + \
+        [("tilt", int(i)) for i in np.flatnonzero(~al.tilt_ok)]
+
+
+def test_late_commands_are_not_taken_for_faults(params):
+    """Judged against the command the plant says it flew, healthy actuators that fly late commands are never
+    excluded; judged against the last command sent (which the plant had not flown) the same flight loses
+    healthy actuators, which is what the plant's report is for. With no command known (the failsafe flies its
+    own), nothing is judged."""
+    assert _fly_late(params, lambda flown: {"applied": flown}) == []
+    assert _fly_late(params, lambda flown: {}) != []                  # the last one sent: false faults
+    assert _fly_late(params, lambda flown: {"applied": None}) == []
+
+
 def test_hover_through_a_rotor_failure_and_trajectory_a_through_a_stuck_servo(params):
     """The loop without ROS, estimator in it: a stopped rotor in hover and a stuck servo on trajectory (a)
     are excluded and survived within the targets (peak < 10 cm, back within 2 cm in < 3 s)."""

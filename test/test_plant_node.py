@@ -72,6 +72,9 @@ def test_lockstep_run_rates_and_determinism(procs):
     assert sorted(mocap) == [k * 50_000_000 for k in range(40)]
     states = sorted(by_stamp(a["/pixhawk/actuator_state"], lambda m: 0))
     assert states == all_ticks
+    # each says which command was flown over the tick that led to it: the previous tick's (none before the first)
+    flown = by_stamp(a["/pixhawk/actuator_state"], lambda m: (m.command_flown, stamp_to_ns(m.command_stamp)))
+    assert flown[0] == (False, 0) and all(flown[s] == (True, s - 10_000_000) for s in all_ticks[1:])
     # stamped at measurement: the pose matches the ground truth of its stamp within the noise
     truth = by_stamp(a["/sim/ground_truth"], lambda m: (m.pose.pose.position.x, m.pose.pose.position.y,
                                                         m.pose.pose.position.z))
@@ -191,6 +194,46 @@ def test_realtime_without_commands_goes_to_failsafe(procs):
     assert stamp_to_ns(event.header.stamp) == pytest.approx(0.101e9, abs=1.1e6)
     z = [m.pose.pose.position.z for m in listener.msgs["/sim/ground_truth"]]
     assert max(z) <= z[0] + 1e-3 and z[-1] < z[0] - 0.3
+
+
+def test_realtime_starts_once_the_first_tick_is_answered(procs):
+    """With a commander there, real time waits for the first tick's command before its clock starts: the command
+    of t = 0 is flown over the first tick. Each actuator state names a command of an earlier tick. A commander
+    that never answers is waited for sim.lockstep_wall_timeout, named, and real time starts without it (its
+    failsafe flies)."""
+    listener = Listener(TOPICS, name="rt_listener")
+    try:
+        listener.announce_when_matched()
+        procs.start("echo_rt", ECHO)
+        plant = procs.start("plant", PLANT, "-p", "sim.lockstep:=false", "-p", "sim.duration:=1.0",
+                            "-p", "graph.await_ready:=rt_listener,echo_commander",
+                            "-p", "graph.await_readers:=rt_listener")
+        listener.follow(plant, 60.0, "plant to end")
+    finally:
+        listener.close()
+    assert plant.returncode == 0, procs.log("plant")
+    assert "no answer to the first tick" not in procs.log("plant")
+    flown = by_stamp(listener.msgs["/pixhawk/actuator_state"],
+                     lambda m: (m.command_flown, stamp_to_ns(m.command_stamp)))
+    assert flown[0] == (False, 0) and flown[10_000_000] == (True, 0)
+    assert all(f and c < s for s, (f, c) in flown.items() if s > 0)
+    status = listener.msgs["/sim/plant_status"][-1]
+    assert status.mode == PlantStatus.MODE_REALTIME and status.commands_accepted >= 1
+    assert procs.stop("echo_rt") == 0                    # (it would answer the next plant)
+
+    silent = Listener(TOPICS, name="rt_silent")
+    try:
+        ScriptedCommander(silent, lambda stamp: None)
+        silent.announce_when_matched()
+        plant = procs.start("plant_silent", PLANT, "-p", "sim.lockstep:=false", "-p", "sim.duration:=0.5",
+                            "-p", "sim.lockstep_wall_timeout:=1.0", "-p", "graph.await_ready:=rt_silent",
+                            "-p", "graph.await_readers:=rt_silent")
+        silent.follow(plant, 60.0, "plant to end")
+    finally:
+        silent.close()
+    log = procs.log("plant_silent")
+    assert plant.returncode == 0 and "no answer to the first tick within 1 s" in log, log
+    assert silent.msgs["/sim/plant_status"][-1].failsafe == "descend"
 
 
 def test_bad_parameter_file_stops_the_node_with_the_reason(procs, tmp_path):

@@ -12,3 +12,10 @@ float64[6] tilt_angle
 
 # Measured tilt rates d(alpha_i)/dt, rad/s.
 float64[6] tilt_rate
+
+# The actuator command flown over the tick that ended at this measurement: its stamp (the header stamp of the
+# ActuatorCommand; in real time the newest that had arrived, held while later ones are late or missing), and
+# whether a command of the NUC was flown at all (false before the first one and while the plant's failsafe
+# flies its own commands). The allocator judges the actuators' health against this command.
+builtin_interfaces/Time command_stamp
+bool command_flown

@@ -232,6 +232,10 @@ class AllocationResult:
     force_efficiency: float         # eta_f at the new command
 
 
+#: DifferentialAllocator.observe's default: the actuators were driven with the command sent last
+LAST = object()
+
+
 class DifferentialAllocator:
     """Integrates actuator rates from wrench-rate commands; holds the commanded (w_c, alpha_c)."""
 
@@ -342,23 +346,34 @@ class DifferentialAllocator:
         # (the k_wrench pull of step), instead of waiting for the controller to see the error
         self._fault_pinv.clear()
 
-    def observe(self, t: float, rotor_speed, tilt_angle) -> tuple[list, list]:
+    def observe(self, t: float, rotor_speed, tilt_angle, applied=LAST) -> tuple[list, list]:
         """Health from what the Pixhawk side reports (ESC speeds and servo angles, measured at ``t`` s;
         called once per tick, before the tick's step): each actuator is compared with a model of it driven
-        by the commands sent (first-order lags vehicle.*_time_constant, the servo's rate limit). A rotor whose
+        by the commands flown (first-order lags vehicle.*_time_constant, the servo's rate limit). A rotor whose
         speed, or a servo whose angle, stays beyond its tolerance of the model for
         allocation.fault_detection_time is excluded (:meth:`exclude`): a rotor as stopped, a servo as stuck
         at the measured angle. Returns the (rotors, tilts) excluded now. Off unless fault_detection.
+
+        ``applied`` is the command (rotor speeds (12,), tilts (6,)) the actuators were driven with since the
+        last observation: by default (LAST) the one this allocator sent last (lockstep, where every command is
+        flown in its tick); the plant says which it flew (ActuatorState.command_stamp) when that can differ (real
+        time: a late command is not flown in its tick). None: no command of this allocator was flown (the
+        failsafe flew its own, or the command is unknown): nothing is judged, the model restarts from the
+        measurement, so a late or missing command is never taken for a fault.
 
         A rotor that loses thrust but keeps turning (a damaged propeller) is not seen: its speed is right."""
         w = check_vector(rotor_speed, self.v.n_rotors, "rotor_speed")
         a = check_vector(tilt_angle, self.v.n_arms, "tilt_angle")
         dt = t - self._observed_t if self._observed_t is not None else 0.0
         self._observed_t = t
-        if not self.fault_detection or self._sent is None or self._model is None or dt <= 0.0:
+        if applied is LAST:
+            applied = self._sent
+        if not self.fault_detection or applied is None or self._model is None or dt <= 0.0:
             self._model = (w.copy(), a.copy())
+            if applied is None:
+                self._over_w, self._over_a = np.zeros_like(self._over_w), np.zeros_like(self._over_a)
             return [], []
-        (mw, ma), (cw, ca) = self._model, self._sent
+        (mw, ma), (cw, ca) = self._model, applied
         tau_w, tau_a = self.actuator_tau
         kw = _decay(tau_w, dt) if tau_w > 0 else 0.0
         mw = cw + (mw - cw) * kw

@@ -7,8 +7,10 @@ Starts from the first /pixhawk/actuator_state (the measured rotor speeds and til
 integrates them over the tick and publishes /pixhawk/actuator_command and /nuc/allocation_status with
 the command's stamp. A command seen again (same stamp) is answered with the same actuator command;
 a non-finite wrench rate is rejected (zero rate, counted in the log). Every /pixhawk/actuator_state after
-the first is checked against the commands sent (allocation.fault_*): a rotor that stopped or a servo that
-stuck is taken out of the allocation, said in the log and in the status (rotor_excluded, tilt_excluded).
+the first is checked against the command the plant says it flew over the tick (ActuatorState.command_stamp;
+in real time an earlier one than the last sent when that was late; none while the failsafe flies, and then
+nothing is judged) (allocation.fault_*): a rotor that stopped or a servo that stuck is taken out of the
+allocation, said in the log and in the status (rotor_excluded, tilt_excluded).
 In lockstep a tick's command waits for that tick's actuator state, so the health check always sees the
 measurement before the step that follows it, whichever of the two messages comes first (the plant's and
 the controller's are different writers; under load the controller's can arrive first).
@@ -53,6 +55,7 @@ class AllocatorNode(BusNode):
         self._state_stamp = -1                   # the newest actuator state's stamp, ns
         self._pending: list = []                 # jerk commands waiting for their tick's actuator state
         self._last_stamp = None
+        self._sent: dict[int, tuple] = {}        # the commands sent, by stamp (the plant says which it flew)
         self.answer = Answer(self.pub_cmd, self.pub_status)
         self.rejected = 0
 
@@ -65,7 +68,10 @@ class AllocatorNode(BusNode):
             return
         t = msg.header.stamp * 1e-9
         if self._ready:
-            rotors, tilts = self.alloc.observe(t, w, a)          # actuator health (allocation.fault_*)
+            # actuator health (allocation.fault_*), against the command the plant says it flew over the tick (in
+            # real time an earlier one than the last sent when that was late); none known: nothing is judged
+            flown = self._sent.get(msg.command_stamp) if msg.command_flown else None
+            rotors, tilts = self.alloc.observe(t, w, a, applied=flown)
             for j in rotors:
                 self.get_logger().error(f"rotor {j + 1} excluded at t = {t:.3f} s: measured {w[j]:.0f} rad/s is off "
                                         "its commanded response; allocating without it")
@@ -116,6 +122,9 @@ class AllocatorNode(BusNode):
             ~np.asarray(self.alloc.tilt_ok, bool), since(np.asarray(self.alloc.rotor_excluded_since, float)),
             since(np.asarray(self.alloc.tilt_excluded_since, float)))
         self._last_stamp = stamp
+        self._sent[stamp] = (res.omega, res.alpha)
+        if len(self._sent) > 200:                # a plant flies a command within a few ticks of its stamp
+            del self._sent[min(self._sent)]
         self.answer.send(stamp, cmd, st)
 
 

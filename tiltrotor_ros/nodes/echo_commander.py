@@ -13,9 +13,9 @@ import sys
 
 from scipy.spatial.transform import Rotation
 
-from tiltrotor_msgs.msg import ActuatorCommand, ActuatorState
+from tiltrotor_msgs.msg import ActuatorCommand
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.nodes.base import BusNode, declare_params, load_params, run_node
+from tiltrotor_ros.nodes.base import BusNode, FramePackers, declare_params, load_params, run_node
 from tiltrotor_ros.nodes.handshake import ReadyGate
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 
@@ -30,14 +30,12 @@ class EchoCommander(BusNode):
         self.omega, self.alpha = Vehicle.from_params(params).hover(R0)
         self.pub = self.create_publisher(ActuatorCommand, TOPICS["actuator_command"], RELIABLE)
         self.ready_gate = ReadyGate(self, params["graph.await_readers"])   # start-up handshake
-        self.create_subscription(ActuatorState, TOPICS["actuator_state"], self._echo, RELIABLE)
+        self._pack = FramePackers("tiltrotor_msgs/msg/ActuatorCommand", "header.stamp", "rotor_speed", "tilt_angle")
+        self.take(TOPICS["actuator_state"], self._echo, RELIABLE)
 
-    def _echo(self, state: ActuatorState):
-        cmd = ActuatorCommand()
-        cmd.header = state.header
-        cmd.rotor_speed = self.omega
-        cmd.tilt_angle = self.alpha
-        self.pub.publish(cmd)
+    def _echo(self, state):
+        """An ActuatorState (wire view): the fixed command with its header."""
+        self.pub.publish(self._pack[state.header.frame_id](state.header.stamp, self.omega, self.alpha))
 
 
 def main(argv=None) -> int:

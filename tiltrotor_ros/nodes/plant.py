@@ -18,9 +18,12 @@ and no bag sees a sample twice, whatever the load. Without it (nodes started by 
 lost while the nodes still discover each other, so a tick without an answer after
 sim.lockstep_resend_after is published again (the nodes answer a tick seen again with their first
 answer). After each sim.lockstep_wall_timeout without the command the plant logs which topic it is
-waiting for (and keeps waiting; the supervisor ends a stalled graph). Real time: each tick is paced to the
-wall clock; the newest command is used, commands for earlier ticks count as late, ticks without a new
-command as missing, and the plant's failsafe takes over after sim.command_timeout.
+waiting for (and keeps waiting; the supervisor ends a stalled graph). Real time: when a commander is there,
+the first tick is published and its command awaited (at most sim.lockstep_wall_timeout) before the wall
+clock starts; from then each tick is paced to the wall clock; the newest command is used, commands for
+earlier ticks count as late, ticks without a new command as missing, and the plant's failsafe takes over
+after sim.command_timeout. Each /pixhawk/actuator_state says which command was flown over the tick that led
+to it (command_stamp, command_flown), so that the allocator judges the actuators against that one.
 In both modes the first tick also waits for the start-up handshake (nodes/handshake.py ReadyGate): the
 /graph/ready announcements of graph.await_ready, and the plant's own publishers matched by the nodes of
 graph.await_readers.
@@ -106,6 +109,7 @@ class PlantNode(Node):
         self.executor_ = make_executor(self.context)
         self.executor_.add_node(self)
         self._latest = None          # newest command message (real time) or the one for this tick
+        self._flown: int | None = None  # stamp of the command flown since the last tick (ActuatorState)
         self._answered = False
         self.late = self.missing = self.resent = 0
         self._lags: list[float] = []          # real time: wall seconds each tick was published after its slot
@@ -130,7 +134,7 @@ class PlantNode(Node):
                                       angular_velocity_covariance=gyr, linear_acceleration_covariance=var,
                                       **imu_cov)[BODY]
         self._pack_state = FramePackers("tiltrotor_msgs/msg/ActuatorState", "header.stamp", "rotor_speed",
-                                        "tilt_angle", "tilt_rate")[BODY]
+                                        "tilt_angle", "tilt_rate", "command_stamp", "command_flown")[BODY]
         self._pack_truth = FramePackers("nav_msgs/msg/Odometry", "header.stamp", "pose.pose.position",
                                         "pose.pose.orientation", "twist.twist.linear", "twist.twist.angular",
                                         child_frame_id=BODY)[WORLD]
@@ -160,7 +164,9 @@ class PlantNode(Node):
         self._latest = msg
 
     def _apply(self, msg) -> None:
-        if not self.plant.set_command(msg.rotor_speed, msg.tilt_angle):
+        if self.plant.set_command(msg.rotor_speed, msg.tilt_angle):
+            self._flown = msg.header.stamp        # (a rejected command leaves the last valid one flying)
+        else:
             self.get_logger().warn(f"actuator command rejected ({self.plant.counters.commands_rejected} so far): "
                                    f"{self.plant.counters.last_reject_reason}; holding the last valid command",
                                    throttle_duration_sec=1.0)
@@ -179,7 +185,10 @@ class PlantNode(Node):
         # the NUC's inputs of the tick are out: its nodes work on them (another core) while this process builds
         # and sends the evaluation topics, which no NUC node waits for (the controller on ground truth does:
         # it waits for those too, and every node waits for all inputs of its tick, in whatever order they come)
-        self.pub_state.publish(self._pack_state(stamp, o.rotor_speed, o.tilt_angle, o.tilt_rate))
+        # and which command was flown over the tick that led here (none: the failsafe's own, or none yet)
+        flown = self._flown is not None and self.plant.failsafe not in ("descend", "landed")
+        self.pub_state.publish(self._pack_state(stamp, o.rotor_speed, o.tilt_angle, o.tilt_rate,
+                                                self._flown if flown else 0, flown))
         self.pub_truth.publish(self._pack_truth(stamp, o.position, o.quat_xyzw,
                                                 so3.matrix_xyzw(o.quat_xyzw).T @ o.velocity,      # body frame
                                                 o.angular_velocity))
@@ -245,6 +254,20 @@ class PlantNode(Node):
             if not self._running():
                 return
             self.get_logger().warn("waiting to start: " + "; ".join(self._waiting_for()))
+
+    def _first_tick_answered(self, o) -> bool:
+        """Real time, before the wall clock starts: publish the first tick and wait (at most
+        sim.lockstep_wall_timeout) for its command, when a commander is there to answer it; whether it came."""
+        if self.count_publishers(TOPICS["actuator_command"]) < 1:
+            return False                    # nothing commands this plant: real time at once (its failsafe flies)
+        self._publish(o)
+        if self._spin_until(lambda: self._latest is not None and self._latest.header.stamp == o.stamp_ns,
+                            time.monotonic() + self.wall_timeout):
+            return True
+        if self._running():
+            self.get_logger().warn(f"real time: no answer to the first tick within {self.wall_timeout:g} s "
+                                   "(sim.lockstep_wall_timeout); starting without it")
+        return False
 
     def _lockstep_tick(self, o) -> bool:
         """Publish tick o, wait for its command (without the handshake: publish it again after
@@ -329,10 +352,17 @@ class PlantNode(Node):
         tick = self.plant.tick_ns * 1e-9
         k = 0
         try:
+            # real time starts once the first tick was answered (a NUC still warming up would otherwise miss the
+            # first ticks' deadlines): its command is flown, and the wall clock counts from here, tick 1 due now
+            answered = not self.lockstep and self._first_tick_answered(o)
+            if answered:
+                self._wall0 = time.monotonic() - tick
             while self._running():
                 if self.lockstep:
                     if not self._lockstep_tick(o):
                         break
+                elif answered and k == 0:
+                    self._apply(self._latest)
                 else:
                     self._lags.append(max(0.0, time.monotonic() - (self._wall0 + k * tick)))
                     self._publish(o)
