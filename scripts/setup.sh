@@ -155,6 +155,21 @@ if ! out=$(check_imports 2>&1); then
   exit 1
 fi
 
+# --- kernels: the compiled per-tick kernels (tiltrotor_ros/core/kernels.py) into numba's cache, so that no flight
+# compiles them. About 30 s after kernels.py changed (numba keys its cache on the file), under a second otherwise:
+# always runs, says something only when it compiled
+warm_kernels() {
+  # shellcheck disable=SC1091
+  ( source "$root/scripts/env.sh" && python -m tiltrotor_ros.core.kernels )
+}
+t_kernels=$SECONDS
+if ! out=$(warm_kernels 2>&1); then
+  echo "$out" >&2
+  log "step 'kernels' FAILED: the compiled kernels do not build (output above); numba and llvmlite come from scripts/requirements.txt: SETUP_FORCE=1 scripts/setup.sh reinstalls them." >&2
+  exit 1
+fi
+if [ $((SECONDS - t_kernels)) -ge 3 ]; then log "$out"; else quiet_log "$out"; fi
+
 # --- video (--video only): headless OpenGL for MuJoCo's offscreen renderer (MUJOCO_GL=egl); system packages,
 # so no fingerprint: what dpkg says is installed is the state
 if [ -n "$video" ]; then

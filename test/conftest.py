@@ -1,5 +1,5 @@
-"""Test-suite set-up: the ROS 2 environment of the hard rule, before anything imports rclpy; the short mission
-that several test modules read (flown once per session)."""
+"""Test-suite set-up: the ROS 2 environment of the hard rule, before anything imports rclpy; the default
+parameters and vehicle; the short mission that several test modules read (flown once per session)."""
 
 import os
 import subprocess
@@ -14,6 +14,20 @@ ensure_local_ros_env()
 # rosidl's Python field checks (types, fixed array lengths) are off by default since Jazzy; the tests
 # run with them on, in this process and in every node process a test starts.
 os.environ.setdefault("ROS_PYTHON_CHECK_FIELDS", "1")
+
+@pytest.fixture(scope="module")
+def params():
+    """The default parameters (params/*.yaml)."""
+    from tiltrotor_ros.core import params as P
+    return P.load()
+
+
+@pytest.fixture(scope="module")
+def omav(params):
+    """The OMAV of the default parameters."""
+    from tiltrotor_ros.core.vehicle import Vehicle
+    return Vehicle.from_params(params)
+
 
 SHORT = {"name": "short", "description": "test: a 0.4 m hop with a 30 deg yaw",
          "waypoints": [{"t": 0.0, "position": [0.0, 0.0, 1.0], "rpy_deg": [0, 0, 0]},

@@ -6,23 +6,12 @@ import pytest
 from scipy.linalg import solve_continuous_lyapunov
 from scipy.spatial.transform import Rotation
 
-from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.allocation import (DifferentialAllocator, alpha_bias, differential_matrix, least_norm,
                                           solve, wrap_angle)
 from tiltrotor_ros.core.control import LQRI, Reference, State, attitude_error, make_controller
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import NonFiniteError, ShapeError
 from tiltrotor_ros.sim import loop, metrics
-
-
-@pytest.fixture(scope="module")
-def params():
-    return P.load()
-
-
-@pytest.fixture(scope="module")
-def omav(params):
-    return Vehicle.from_params(params)
 
 
 # ---------------------------------------------------------------- differential allocation

@@ -11,21 +11,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.allocation import DifferentialAllocator, differential_matrix
-from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.sim.plant import Plant
 from tiltrotor_ros.tools import fidelity
-
-
-@pytest.fixture(scope="module")
-def params():
-    return P.load()
-
-
-@pytest.fixture(scope="module")
-def omav(params):
-    return Vehicle.from_params(params)
 
 
 # ---------------------------------------------------------------- lag compensation

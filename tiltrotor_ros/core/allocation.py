@@ -232,6 +232,12 @@ class AllocationResult:
     force_efficiency: float         # eta_f at the new command
 
 
+def _kernels():
+    """core/kernels.py, imported on first use (numba, and the kernels' compilation or cache load)."""
+    from tiltrotor_ros.core import kernels
+    return kernels
+
+
 #: DifferentialAllocator.observe's default: the actuators were driven with the command sent last
 LAST = object()
 
@@ -245,7 +251,7 @@ class DifferentialAllocator:
                  lag_compensation=(0.0, 0.0), unwinding_max_force_rate=float("inf"), unwinding_quiet_time=0.2,
                  feed_forward=True, transit_angle=1.0, transit_rate=5.0, null_space="project",
                  fault_detection=False, actuator_time_constants=(0.0, 0.0), rotor_fault_tolerance=50.0,
-                 tilt_fault_tolerance=0.05, fault_detection_time=0.03):
+                 tilt_fault_tolerance=0.05, fault_detection_time=0.03, compiled=True):
         self.v = vehicle
         # cost weights of eq. (34); the solution uses their inverse (see the module doc)
         self.W = np.concatenate([np.ones(vehicle.n_rotors), np.full(vehicle.n_arms, k_alpha)])
@@ -292,6 +298,33 @@ class DifferentialAllocator:
         self._over_w = np.zeros(vehicle.n_rotors)      # s each residual has been above its tolerance
         self._over_a = np.zeros(vehicle.n_arms)
         self._fault_pinv: dict = {}
+        # the compiled tick (kernels.allocator_tick) serves healthy flight with the projected null space; these
+        # methods remain the reference it is tested against, and serve the rest
+        self.compiled = bool(compiled)
+        self._pinvs = None
+        if self.compiled:
+            _kernels()                       # compiled (or loaded) now, not in the first tick
+
+    def _kernel_constants(self):
+        """The pseudo-inverses of the group matrix over every subset of the arms, by bit mask (zero rows for the
+        arms left out), for kernels.allocator_tick: 2^n of them, once."""
+        v, n = self.v, self.v.n_arms
+        pinvs = np.zeros((2 ** n, 2 * n, 6))
+        for m in range(1, 2 ** n):
+            cols = np.repeat([(m >> i) & 1 == 1 for i in range(n)], 2)
+            pinvs[m][cols] = v._A_pinv if cols.all() else np.linalg.pinv(v.A[:, cols])
+        return pinvs
+
+    def _kernel_config(self, dt: float) -> np.ndarray:
+        """kernels.allocator_tick's configuration vector (in the order of its C_* indices), from the attributes as
+        they are now, for a tick of dt."""
+        v, (tau_w, tau_a) = self.v, self.lag
+        return np.array((
+            v.c_f, v.w_min, v.w_max, self.v_alpha, self.v_omega, self.acc_max, self.tilt_rate_max, self.k_wrench,
+            self.unwind_rate_max, self.transit_angle, self.transit_rate, self.arrived_tol, self.settle_tol,
+            self.bias, self.efficient, self.unwinding, self.feed_forward,
+            _lead(tau_w, dt) if tau_w > 0.0 else 0.0, _lead(tau_a, dt) if tau_a > 0.0 else 0.0,
+            _decay(self.quiet_time, dt) if self.quiet_time > 0.0 else -1.0, SHARE_LO, SHARE_SPAN), float)
 
     @classmethod
     def from_params(cls, vehicle, params):
@@ -664,6 +697,8 @@ class DifferentialAllocator:
         if self.omega is None:
             raise RuntimeError("DifferentialAllocator.step before reset(omega, alpha)")
         wd = check_vector(wrench_rate, 6, "wrench_rate")
+        if self.compiled and not self.faulty and not self.eq36:
+            return self._step_compiled(wd, dt)
         v = self.v
         force_rate = math.sqrt(wd[:3].dot(wd[:3]))
         if self.quiet_time > 0.0:
@@ -728,6 +763,25 @@ class DifferentialAllocator:
             torque_rate_error=math.sqrt(err[3:].dot(err[3:])),
             condition_number=v.condition_of(v.A_alpha_trig(sin, cos)),
             force_efficiency=v.force_efficiency_trig(self.omega, sin, cos))
+
+    def _step_compiled(self, wd, dt: float) -> AllocationResult:
+        """:meth:`step` by kernels.allocator_tick (healthy actuators, the projected null space)."""
+        v, K = self.v, _kernels()
+        if self._pinvs is None:
+            self._pinvs = self._kernel_constants()
+        (self.omega, self.alpha, u, cmd_omega, cmd_alpha, speed_sat, acc_sat, tilt_sat, unwinding, bias_on,
+         force_err, torque_err, condition, efficiency, self.force_rate_filtered, self.wrench_intended, self._settled,
+         self.share, self.transit) = K.allocator_tick(
+            self._kernel_config(dt), self._pinvs, v._A_lat, v._A_ver, v.arm_rotor, v._rotor_lat, v._rotor_up,
+            self._W_inv, self._bias_step, self.omega, self.alpha, self.wrench_intended, self._unwinding, self._transit,
+            self._transit_goal, float(self.force_rate_filtered), bool(self._settled), wd, float(dt))
+        self._sent = (cmd_omega, cmd_alpha.copy())
+        return AllocationResult(
+            omega=cmd_omega, alpha=cmd_alpha, rates=u, rotor_speed_saturated=speed_sat,
+            rotor_acceleration_saturated=acc_sat, tilt_rate_saturated=tilt_sat,
+            efficient_active=self.efficient and not unwinding, unwinding_active=unwinding,
+            bias_active=bias_on and self.efficient and not unwinding, force_rate_error=force_err,
+            torque_rate_error=torque_err, condition_number=condition, force_efficiency=efficiency)
 
 
 # Per-tick constants, kept per (tau, dt): the tick is nearly always the same length (a few in real time).

@@ -59,6 +59,21 @@ def _valid(x, fields) -> bool:
     return math.isfinite(np.concatenate(vals).sum() + R.sum())
 
 
+def _shaped(x, fields) -> bool:
+    """Whether ``x``'s vector fields are arrays of shape (3,) and its R one of (3, 3): what the compiled kernels
+    take, given float64 (they refuse other types with a TypeError; the numpy methods convert or name them)."""
+    for f in fields:
+        if getattr(getattr(x, f), "shape", None) != (3,):
+            return False
+    return getattr(x.R, "shape", None) == (3, 3)
+
+
+def _kernels():
+    """core/kernels.py, imported on first use (numba, and the kernels' compilation or cache load)."""
+    from tiltrotor_ros.core import kernels
+    return kernels
+
+
 def attitude_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
     """e_R = 1/2 (R_d^T R - R^T R_d)^vee (eq. 21), body frame."""
     return 0.5 * vee(R_d.T @ R - R.T @ R_d)
@@ -144,15 +159,37 @@ def lqri_model():
 
 
 class _Base:
-    """Error bookkeeping, integrators with anti-windup, and the rigid-body jerk -> wrench-rate map."""
+    """Error bookkeeping, integrators with anti-windup, and the rigid-body jerk -> wrench-rate map.
+
+    ``update`` runs compiled (core/kernels.py) when its inputs are float64 arrays of the right shapes and
+    ``compiled`` is set; the numpy methods (``_update_numpy``, ``errors``, ``wrench_rate``) are the reference
+    the kernels are tested against, and take every other input."""
+
+    compiled = True
 
     def __init__(self, vehicle, integrator_limit_position: float, integrator_limit_attitude: float):
-        self.m = vehicle.mass
+        self.m = float(vehicle.mass)
         self.J = np.diag(vehicle.inertia)
-        self.r_com = vehicle.com_offset
+        self._J_diag = np.ascontiguousarray(vehicle.inertia, dtype=float)
+        self.r_com = np.ascontiguousarray(vehicle.com_offset, dtype=float)
         self.g_W = np.array([0.0, 0.0, -vehicle.gravity])
-        self.lim_p, self.lim_R = integrator_limit_position, integrator_limit_attitude
+        self.lim_p, self.lim_R = float(integrator_limit_position), float(integrator_limit_attitude)
         self.reset()
+        if self.compiled:
+            _kernels()                       # compiled (or loaded) now, not in the first tick
+
+    def update(self, t: float, s: State, r: Reference) -> JerkCommand:
+        if self.compiled and _shaped(s, _STATE_VECTORS) and _shaped(r, _REFERENCE_VECTORS):
+            dt = 0.0 if self._t is None else max(0.0, float(t - self._t))
+            try:
+                out = self._update_compiled(dt, s, r)
+            except TypeError:                # not float64 arrays: the numpy path converts or names them
+                out = None
+            if out is not None:
+                e = out.error
+                self._t, self.e_pi, self.e_Ri = t, e[3:6].copy(), e[15:18].copy()
+                return out
+        return self._update_numpy(t, s, r)       # also names a non-finite input
 
     def reset(self):
         self.e_pi = np.zeros(3)
@@ -213,6 +250,7 @@ class LQRI(_Base):
             raise ValueError(f"LQRI: the closed loop A - B K is not stable (max real part {eig.real.max():.3g}); "
                              "check the weights")
         self.closed_loop_eigenvalues = eig
+        self._K = np.ascontiguousarray(self.K)
 
     @classmethod
     def from_params(cls, vehicle, params):
@@ -222,7 +260,13 @@ class LQRI(_Base):
         return cls(vehicle, q, r, integrator_limit_position=params["controller.integrator_limit_position"],
                    integrator_limit_attitude=params["controller.integrator_limit_attitude"])
 
-    def update(self, t: float, s: State, r: Reference) -> JerkCommand:
+    def _update_compiled(self, dt, s, r):
+        ok, jb, zb, fr, tr, e = _kernels().lqri_tick(
+            self._K, self.m, self._J_diag, self.r_com, self.g_W, s.p, s.v, s.a, s.R, s.omega, s.psi, r.p, r.v, r.a,
+            r.j, r.R, r.omega, r.psi, r.zeta, self.e_pi, self.e_Ri, dt, self.lim_p, self.lim_R)
+        return JerkCommand(jb, zb, fr, tr, e) if ok else None
+
+    def _update_numpy(self, t: float, s: State, r: Reference) -> JerkCommand:
         self._check(s, r)
         e, _ = self.errors(t, s, r)
         u = -self.K @ e
@@ -249,6 +293,8 @@ class PID(_Base):
         self.k_track = float(k_track)
         self.gains = {k: np.asarray(v, float) for k, v in dict(k_p=k_p, k_p_i=k_p_i, k_v=k_v, k_R=k_R,
                                                                 k_R_i=k_R_i, k_omega=k_omega).items()}
+        self._gain_rows = np.ascontiguousarray(
+            [np.broadcast_to(self.gains[k], 3) for k in ("k_p", "k_p_i", "k_v", "k_R", "k_R_i", "k_omega")])
 
     @classmethod
     def from_params(cls, vehicle, params):
@@ -260,7 +306,18 @@ class PID(_Base):
         super().reset()
         self._prev = None
 
-    def update(self, t: float, s: State, r: Reference) -> JerkCommand:
+    def _update_compiled(self, dt, s, r):
+        prev_a, prev_psi = (s.a, s.psi) if self._prev is None else self._prev
+        ok, jb, zb, fr, tr, e, a_cmd, psi_cmd = _kernels().pid_tick(
+            self._gain_rows, prev_a, prev_psi, self.k_track, self.m, self._J_diag, self.r_com, self.g_W, s.p, s.v,
+            s.a, s.R, s.omega, s.psi, r.p, r.v, r.a, r.R, r.omega, r.psi, self.e_pi, self.e_Ri, dt,
+            dt if dt > 0.0 else float(self.dt_nominal), self.lim_p, self.lim_R)
+        if not ok:
+            return None
+        self._prev = (a_cmd, psi_cmd)
+        return JerkCommand(jb, zb, fr, tr, e)
+
+    def _update_numpy(self, t: float, s: State, r: Reference) -> JerkCommand:
         self._check(s, r)
         e, dt = self.errors(t, s, r)
         g = self.gains
