@@ -123,3 +123,37 @@ def test_a_composed_node_is_still_a_node_of_the_graph():
             n.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_a_composed_process_sends_its_answer_first_and_the_rest_after_the_chain():
+    """In a composed process the urgent topic (the plant's answer) is published at once, inside the callback
+    that makes it; every other DDS publish, on a bus topic or not, waits for the end of the bus's delivery and
+    is then made in publish order."""
+    from std_msgs.msg import String
+
+    from tiltrotor_ros.nodes.base import BusNode
+
+    rclpy.init(args=["bus_outbox"])
+    try:
+        bus = LocalBus(["/a"], ["n"], urgent=["/cmd"])
+        node = BusNode("n", bus)
+        pubs = {t: node.create_publisher(String, t, RELIABLE) for t in ("/a", "/s", "/cmd")}
+        sent = []
+        for t, p in pubs.items():
+            getattr(p, "_pub", p).publish = lambda m, t=t: sent.append((t, m))   # the DDS publish itself
+
+        def on_a(msg):
+            pubs["/s"].publish("status")
+            pubs["/cmd"].publish("answer")
+            assert sent == [("/cmd", "answer")]          # out at once, before what was published earlier
+
+        bus.subscribe("/a", on_a)
+        pubs["/a"].publish("tick")
+        assert sent == []
+        bus.deliver()
+        assert sent == [("/cmd", "answer"), ("/a", "tick"), ("/s", "status")]
+        bus.deliver()
+        assert len(sent) == 3                             # each publish made once
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -5,7 +5,8 @@
 Each node is the same class as in its own process (nodes/<name>.py), with the same name, parameters and
 topics: they share the process and its executor (nodes/base.py make_executor), and a topic that one of them
 publishes and another consumes (nodes/topics.py local_topics) is handed on inside the process as well as
-published over DDS, for the recorder and the other processes (nodes/base.py LocalBus). The ROS
+published over DDS, for the recorder and the other processes (nodes/base.py LocalBus); the process's DDS
+publishes but the actuator command's are made after the chain has run (the plant waits for that one). The ROS
 arguments apply to every node in the process; each node declares only the parameter sections it uses,
 so per-node arguments (controller.type, trajectory.file, ...) can be given together.
 
@@ -44,7 +45,7 @@ def node_classes(names: list[str]) -> list:
 def main(argv=None) -> int:
     from tiltrotor_ros.nodes.base import LocalBus, run_nodes
     from tiltrotor_ros.nodes.handshake import names as split_names
-    from tiltrotor_ros.nodes.topics import local_topics
+    from tiltrotor_ros.nodes.topics import TOPICS, local_topics
 
     argv = list(sys.argv if argv is None else argv)
     ros = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
@@ -58,7 +59,9 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"compose: {exc}", file=sys.stderr)
         return 2
-    return run_nodes("+".join(names), classes, argv, bus=LocalBus(local_topics(names), names))
+    # the plant's lockstep tick waits for the actuator command: it goes out at once, every other publish after it
+    bus = LocalBus(local_topics(names), names, urgent=(TOPICS["actuator_command"],))
+    return run_nodes("+".join(names), classes, argv, bus=bus)
 
 
 if __name__ == "__main__":

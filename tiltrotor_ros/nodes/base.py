@@ -141,13 +141,21 @@ class LocalBus:
     same values in either layout), without DDS taking and copying them, in the order they were published.
     :meth:`deliver` runs the queued callbacks from the spin loop (run_nodes), after each executor callback,
     never inside another node's callback. A publisher outside the process on a bus topic is not heard in it:
-    run such a graph with each node in its own process (--nuc-process per-node)."""
+    run such a graph with each node in its own process (--nuc-process per-node).
 
-    def __init__(self, topics: Iterable[str], nodes: Iterable[str] = ()):
+    Publishing over DDS waits too: every publish of the process, except on the ``urgent`` topics (the answer
+    another process waits for: the actuator command the plant's lockstep tick waits for), is kept in an outbox
+    and made once the in-process chain has run, at the end of :meth:`deliver`, in publish order. The answer
+    then goes out as soon as it exists, and the rest (odometry, statuses, the reference, ...: a DDS publish
+    costs tens of microseconds each) is published while the plant steps, instead of before the answer."""
+
+    def __init__(self, topics: Iterable[str], nodes: Iterable[str] = (), urgent: Iterable[str] = ()):
         self.topics = frozenset(topics)
         self.nodes = frozenset(nodes)        # the names of the nodes in the process
+        self.urgent = frozenset(urgent)
         self._subs: dict[str, list] = {t: [] for t in self.topics}
         self._queue: deque = deque()
+        self._outbox: list = []
         self.delivered = 0
 
     def subscribe(self, topic: str, callback) -> None:
@@ -157,33 +165,50 @@ class LocalBus:
         for callback in self._subs[topic]:
             self._queue.append((callback, msg))
 
+    def defer(self, pub, msg) -> None:
+        """Publish ``msg`` on ``pub`` (over DDS) at the end of the next :meth:`deliver`."""
+        self._outbox.append((pub, msg))
+
     def deliver(self) -> None:
-        """Run every queued callback, in order, also those queued by the callbacks it runs."""
+        """Run every queued callback, in order, also those queued by the callbacks it runs; then make the
+        publishes they (and the executor's callback before) deferred, in order."""
         queue = self._queue
         while queue:
             callback, msg = queue.popleft()
             self.delivered += 1
             callback(msg)
+        if self._outbox:
+            outbox, self._outbox = self._outbox, []
+            for pub, msg in outbox:
+                pub.publish(msg)
 
 
-class _BusPublisher:
-    """A publisher on a bus topic: publishes over DDS and queues the message for the process's subscribers."""
+class _DeferredPublisher:
+    """A publisher of a composed process (LocalBus): its DDS publishes wait for the end of the bus's delivery."""
 
     def __init__(self, pub, bus: LocalBus):
         self._pub, self._bus, self._topic = pub, bus, pub.topic_name
 
     def publish(self, msg) -> None:
-        self._pub.publish(msg)
-        self._bus.post(self._topic, msg)
+        self._bus.defer(self._pub, msg)
 
     def __getattr__(self, name):
         return getattr(self._pub, name)
 
 
+class _BusPublisher(_DeferredPublisher):
+    """A publisher on a bus topic: queues the message for the process's subscribers, and its DDS publish."""
+
+    def publish(self, msg) -> None:
+        self._bus.post(self._topic, msg)
+        self._bus.defer(self._pub, msg)
+
+
 class BusNode(Node):
     """A node that can be composed with others into one process: on the topics of its ``bus`` (LocalBus;
     None: a process of its own) its publishers also hand their bytes on inside the process and its
-    subscriptions (:meth:`take`) take them from there, not from DDS."""
+    subscriptions (:meth:`take`) take them from there, not from DDS; its DDS publishes, but for the bus's
+    urgent topics, wait for the end of the bus's delivery."""
 
     bus: LocalBus | None = None
 
@@ -193,7 +218,10 @@ class BusNode(Node):
 
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
         pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
-        return _BusPublisher(pub, self.bus) if self.bus is not None and topic in self.bus.topics else pub
+        bus = self.bus
+        if bus is None or (topic in bus.urgent and topic not in bus.topics):
+            return pub
+        return (_BusPublisher if topic in bus.topics else _DeferredPublisher)(pub, bus)
 
     def take(self, topic: str, callback, qos, type_name: str | None = None):
         """:func:`take`, or on a bus topic the bytes handed on inside the process, decoded the same way."""
