@@ -157,3 +157,30 @@ def test_solve_and_least_norm():
     M = rng.normal(size=(6, 6))
     M[3] = 0.0
     assert not kernels.solve(M, np.ones(6))[1]
+
+
+def test_compiled_ekf_is_the_numpy_one_over_a_flight(params):
+    """Two estimators take the same IMU samples and poses of a flown figure-eight (corrections with rewinds and
+    replays included): the compiled propagation and correction give the numpy ones' estimate and covariance
+    at every sample, to 1e-9."""
+    from tiltrotor_ros.core.estimator import Estimator, ImuMeasurement, PoseMeasurement
+    from tiltrotor_ros.sim.loop import simulate
+
+    ticks, _ = simulate(params, 3.0, lambda t: figure_eight(t, period=6.0))
+    ref, fast = Estimator(params), Estimator(params)
+    ref.ekf.compiled = False
+    compared = 0
+    for tick in ticks:
+        o = tick.obs
+        for est in (ref, fast):
+            for s in o.mocap:
+                est.correct(PoseMeasurement(s.stamp_ns, s.position, so3.matrix_xyzw(s.quat_xyzw)))
+            for s in o.imu:
+                est.predict(ImuMeasurement(s.stamp_ns, s.accel, s.gyro))
+        a, b = ref.output(), fast.output()
+        assert (a is None) == (b is None)
+        if a is not None:
+            for f in ("p", "v", "R", "omega", "accel_world", "P", "accel_bias", "gyro_bias"):
+                assert _close(getattr(a, f), getattr(b, f), 1e-9), (f, getattr(a, f), getattr(b, f))
+            compared += 1
+    assert compared > 250 and ref.counters.mocap_received > 50 and ref.counters.mocap_rejected_outliers == 0

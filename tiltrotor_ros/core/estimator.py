@@ -117,7 +117,23 @@ class _Snapshot:
     imu: ImuMeasurement
 
 
+def _kernels():
+    """core/kernels.py, imported on first use (numba, and the kernels' compilation or cache load)."""
+    from tiltrotor_ros.core import kernels
+    return kernels
+
+
+def _vec3(*xs) -> bool:
+    return all(getattr(x, "shape", None) == (3,) for x in xs)
+
+
 class ErrorStateEKF:
+    """The error-state EKF. Its propagation and correction run compiled (core/kernels.py ekf_propagate,
+    ekf_update) while ``compiled`` is set; the numpy methods (``_propagate_numpy``, ``_update_numpy``) are the
+    reference the kernels are tested against, and take inputs that are not float64 vectors."""
+
+    compiled = True
+
     def __init__(self, *, accel_noise, gyro_noise, accel_bias_rw, gyro_bias_rw, pos_std, att_std,
                  gravity=9.81, buffer_time=0.5, init_bias_std=(0.1, 0.01)):
         self.g = np.array([0.0, 0.0, -gravity])
@@ -136,6 +152,8 @@ class ErrorStateEKF:
         self.init_bias_std = init_bias_std
         self.initialized = False
         self.hist: deque[_Snapshot] = deque()
+        if self.compiled:
+            _kernels()                       # compiled (or loaded) now, not in the first tick
 
     # ------------------------------------------------------------------ state
     def initialize(self, pose: PoseMeasurement, imu: ImuMeasurement | None):
@@ -151,6 +169,20 @@ class ErrorStateEKF:
         self.initialized = True
 
     def _propagate(self, prev: ImuMeasurement, cur: ImuMeasurement):
+        """:meth:`_propagate_numpy`, compiled where it can be."""
+        if self.compiled and _vec3(prev.accel, prev.gyro, cur.accel, cur.gyro):
+            try:
+                self.p, self.v, self.R, self.P = _kernels().ekf_propagate(
+                    self.p, self.v, self.R, self.ba, self.bg, self.P, self.Qc, self._G, self.g, prev.accel,
+                    prev.gyro, cur.accel, cur.gyro, (cur.stamp_ns - prev.stamp_ns) * 1e-9)
+            except TypeError:                # not float64 arrays: the numpy path converts them
+                pass
+            else:
+                self.stamp_ns = cur.stamp_ns
+                return
+        self._propagate_numpy(prev, cur)
+
+    def _propagate_numpy(self, prev: ImuMeasurement, cur: ImuMeasurement):
         """Propagate the nominal state and the error covariance from sample ``prev`` to ``cur``.
 
         The attitude turns by the mean bias-corrected rate; each sample's specific force is rotated into
@@ -212,6 +244,18 @@ class ErrorStateEKF:
         return r, S, float(r @ np.linalg.solve(S, r))
 
     def _update(self, r, S):
+        """:meth:`_update_numpy`, compiled where it can be."""
+        if self.compiled:
+            try:
+                self.p, self.v, self.R, self.ba, self.bg, self.P = _kernels().ekf_update(
+                    self.p, self.v, self.R, self.ba, self.bg, self.P, self.H, self.Rm, r, S)
+                return
+            except TypeError:
+                pass
+        self._update_numpy(r, S)
+
+    def _update_numpy(self, r, S):
+        """The Kalman correction by the innovation r (6,) of covariance S (Joseph form)."""
         K = self.P @ self.H.T @ np.linalg.inv(S)
         dx = K @ r
         self.p = self.p + dx[0:3]

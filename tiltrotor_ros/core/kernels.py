@@ -528,6 +528,99 @@ def pid_tick(gains, prev_a, prev_psi, k_track, m, J, r_com, g_W, p, v, a, R, ome
     return True, jb, zb, fr, tr, e, a_cmd, psi_cmd
 
 
+
+# ---------------------------------------------------------------- the estimator's EKF (core/estimator.py)
+@_jit
+def _mm(A, B):
+    """A @ B by loops (small matrices of any layout, read-only ones too)."""
+    n, k, m = A.shape[0], A.shape[1], B.shape[1]
+    C = np.zeros((n, m))
+    for i in range(n):
+        for j in range(k):
+            a = A[i, j]
+            if a != 0.0:
+                for c in range(m):
+                    C[i, c] += a * B[j, c]
+    return C
+
+
+@_jit
+def _mv(A, x):
+    y = np.zeros(A.shape[0])
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            y[i] += A[i, j] * x[j]
+    return y
+
+
+@_jit
+def _skew(x, y, z):
+    return np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0)))
+
+
+@_jit
+def so3_exp(phi):
+    """so3.exp: Rodrigues' formula, with its series below 1e-6 rad."""
+    x, y, z = phi[0], phi[1], phi[2]
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-12:
+        a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
+    else:
+        t = math.sqrt(t2)
+        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    K = _skew(x, y, z)
+    return np.eye(3) + a * K + b * _mm(K, K)
+
+
+@numba.njit((_V, _V, _M, _V, _V, _M, _M, _M, _V, _V, _V, _V, _V, _F), cache=True, nogil=True)
+def ekf_propagate(p, v, R, ba, bg, P, Qc, G0, g, accel0, gyro0, accel1, gyro1, dt):
+    """ErrorStateEKF._propagate's step of the nominal state and covariance from one IMU sample to the next:
+    (p, v, R, P)."""
+    f0, f1 = accel0 - ba, accel1 - ba
+    w = 0.5 * (gyro0 + gyro1) - bg
+    E = so3_exp(w * dt)
+    R1 = _mm(R, E)
+    a0, a1 = _mv(R, f0) + g, _mv(R1, f1) + g
+    p1 = p + v * dt + (a0 / 3.0 + a1 / 6.0) * dt * dt
+    v1 = v + 0.5 * (a0 + a1) * dt
+    Ef1 = _mv(E, f1)
+    S0, S1 = _skew(f0[0], f0[1], f0[2]), _skew(Ef1[0], Ef1[1], Ef1[2])
+    F = np.eye(15)
+    RS = _mm(R, S0 / 3.0 + S1 / 6.0)
+    RS2 = _mm(R, S0 + S1)
+    Jr = np.eye(3) - 0.5 * _skew(w[0] * dt, w[1] * dt, w[2] * dt)
+    RfJ = _mm(_mm(R1, _skew(f1[0], f1[1], f1[2])), Jr) * dt
+    for i in range(3):
+        F[i, 3 + i] = dt
+        for j in range(3):
+            F[i, 6 + j] = -RS[i, j] * dt * dt
+            F[i, 9 + j] = -(R[i, j] / 3.0 + R1[i, j] / 6.0) * dt * dt
+            F[3 + i, 6 + j] = -0.5 * RS2[i, j] * dt
+            F[3 + i, 9 + j] = -0.5 * (R[i, j] + R1[i, j]) * dt
+            F[i, 12 + j] = RfJ[i, j] * dt * dt / 6.0
+            F[3 + i, 12 + j] = 0.5 * RfJ[i, j] * dt
+            F[6 + i, 6 + j] = E[j, i]
+            F[6 + i, 12 + j] = -Jr[i, j] * dt
+    G = np.empty(G0.shape)
+    G[:, :] = G0
+    for i in range(3):
+        for j in range(3):
+            G[3 + i, j] = -0.5 * (R[i, j] + R1[i, j])
+    Pn = F @ np.ascontiguousarray(P) @ F.T + (G @ np.ascontiguousarray(Qc) @ G.T) * dt
+    return p1, v1, R1, 0.5 * (Pn + Pn.T)
+
+
+@numba.njit((_V, _V, _M, _V, _V, _M, _M, _M, _V, _M), cache=True, nogil=True)
+def ekf_update(p, v, R, ba, bg, P, H, Rm, r, S):
+    """ErrorStateEKF._update: the Kalman correction by the innovation r (6,) of covariance S, Joseph form:
+    (p, v, R, ba, bg, P)."""
+    Pc, Hc = np.ascontiguousarray(P), np.ascontiguousarray(H)
+    K = Pc @ Hc.T @ np.linalg.inv(np.ascontiguousarray(S))
+    dx = K @ np.ascontiguousarray(r)
+    IKH = np.eye(15) - K @ Hc
+    Pn = IKH @ Pc @ IKH.T + K @ np.ascontiguousarray(Rm) @ K.T
+    return p + dx[0:3], v + dx[3:6], _mm(R, so3_exp(dx[6:9])), ba + dx[9:12], bg + dx[12:15], Pn
+
 def warm_up() -> None:
     """Compile (or load from the cache) the helpers as tests and tools call them directly, with writable
     C-contiguous arrays (the three kernels are compiled on import): scripts/setup.sh runs this."""

@@ -45,6 +45,15 @@ def _septic_basis(tau, d):
     return np.array([0.0] * d + [f[i] * tau ** (i - d) for i in range(d, 8)])
 
 
+_FALLING4 = np.array(_FALLING[:4])                                     # (4, 8)
+_POWER4 = np.maximum(np.arange(8)[None, :] - np.arange(4)[:, None], 0)  # i - d where the factor is non-zero
+
+
+def _septic_rows(tau):
+    """The rows of :func:`_septic_basis` for d = 0..3 at once, (4, 8)."""
+    return _FALLING4 * (float(tau) ** np.arange(8.0))[_POWER4]
+
+
 # coefficients of the 7th-order rest-to-rest profile s(t) = 35 t^4 - 84 t^5 + 70 t^6 - 20 t^7, t in [0, 1]
 _REST_TO_REST = np.array([0, 0, 0, 0, 35.0, -84.0, 70.0, -20.0])
 
@@ -79,18 +88,18 @@ class Trajectory:
     def sample(self, t: float) -> Reference:
         """The full-state reference at time t (held at the ends)."""
         k, T, tau = self._segment(t)
-        c = self.coeffs[k]
-        der = []
-        for d in range(4):
-            row = _septic_basis(tau, d)
-            der.append(np.array([row @ c[0], row @ c[1], row @ c[2]]) / T ** d)
-        s = _rest_to_rest(tau)
-        R = self.R_wp[k] @ so3.exp(s[0] * self.phi[k])
-        w_b, p_b, z_b = (s[d] * self.phi[k] / T ** d for d in (1, 2, 3))
+        B = _septic_rows(tau)                          # tau is in [0, 1]: also the rest-to-rest profile's
+        scale = 1.0 / T ** np.arange(4.0)[:, None]
+        der = (B @ self.coeffs[k].T) * scale           # (4, 3): p, v, a, j
+        s = B @ _REST_TO_REST
+        phi = self.phi[k]
+        R = self.R_wp[k] @ so3.exp(s[0] * phi)
         if t <= self.times[0] or t >= self.times[-1]:
-            der[1:] = [np.zeros(3)] * 3
-            w_b = p_b = z_b = np.zeros(3)
-        return Reference(p=der[0], v=der[1], a=der[2], j=der[3], R=R, omega=R @ w_b, psi=R @ p_b, zeta=R @ z_b)
+            z = np.zeros(3)
+            return Reference(p=der[0], v=z, a=z, j=z, R=R, omega=z, psi=z, zeta=z)
+        body = R @ (np.outer(s[1:], phi) * scale[1:]).T           # R (w_b, p_b, z_b) as columns
+        return Reference(p=der[0], v=der[1], a=der[2], j=der[3], R=R, omega=body[:, 0], psi=body[:, 1],
+                         zeta=body[:, 2])
 
 
 def _snap_hessian(T):
