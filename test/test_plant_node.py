@@ -219,6 +219,9 @@ def test_realtime_starts_once_the_first_tick_is_answered(procs):
     assert all(f and c < s for s, (f, c) in flown.items() if s > 0)
     status = listener.msgs["/sim/plant_status"][-1]
     assert status.mode == PlantStatus.MODE_REALTIME and status.commands_accepted >= 1
+    # the physics of a tick is stepped as soon as its command came, ahead of its slot, but the tick still goes out
+    # in its slot: the plant never runs ahead of the wall clock
+    assert status.real_time_factor <= 1.05
     assert procs.stop("echo_rt") == 0                    # (it would answer the next plant)
 
     silent = Listener(TOPICS, name="rt_silent")

@@ -20,9 +20,11 @@ sim.lockstep_resend_after is published again (the nodes answer a tick seen again
 answer). After each sim.lockstep_wall_timeout without the command the plant logs which topic it is
 waiting for (and keeps waiting; the supervisor ends a stalled graph). Real time: when a commander is there,
 the first tick is published and its command awaited (at most sim.lockstep_wall_timeout) before the wall
-clock starts; from then each tick is paced to the wall clock; the newest command is used, commands for
-earlier ticks count as late, ticks without a new command as missing, and the plant's failsafe takes over
-after sim.command_timeout. Each /pixhawk/actuator_state says which command was flown over the tick that led
+clock starts; from then each tick is paced to the wall clock: it goes out in its slot, and as soon as its
+command has come the physics is stepped to the next tick, which then waits for its own slot (so the slot is
+not spent on the physics); a tick without a command by the next slot is stepped with the newest command there
+is. Commands for earlier ticks count as late, ticks without a new command as missing, and the plant's failsafe
+takes over after sim.command_timeout. Each /pixhawk/actuator_state says which command was flown over the tick that led
 to it (command_stamp, command_flown), so that the allocator judges the actuators against that one.
 In both modes the first tick also waits for the start-up handshake (nodes/handshake.py ReadyGate): the
 /graph/ready announcements of graph.await_ready, and the plant's own publishers matched by the nodes of
@@ -41,6 +43,7 @@ import json
 import signal
 import sys
 import time
+from functools import partial
 
 import numpy as np
 import rclpy
@@ -162,6 +165,12 @@ class PlantNode(Node):
         if stamp < now - self.plant.tick_ns:
             self.late += 1
         self._latest = msg
+
+    def _answered_now(self, prev) -> bool:
+        """Real time: whether the command of the current tick came (a new one, not a late one of an earlier
+        tick: that does not end the tick's wait)."""
+        m = self._latest
+        return m is not prev and m.header.stamp >= self.plant.stamp_ns
 
     def _apply(self, msg) -> None:
         if self.plant.set_command(msg.rotor_speed, msg.tilt_angle):
@@ -364,10 +373,14 @@ class PlantNode(Node):
                 elif answered and k == 0:
                     self._apply(self._latest)
                 else:
-                    self._lags.append(max(0.0, time.monotonic() - (self._wall0 + k * tick)))
+                    # the tick goes out in its slot; its physics was stepped before it (below), as soon as the
+                    # command came, so the slot is not spent on it
+                    slot = self._wall0 + k * tick
+                    self._spin_until(lambda: False, slot)
+                    self._lags.append(max(0.0, time.monotonic() - slot))
                     self._publish(o)
                     prev = self._latest
-                    self._spin_until(lambda: False, self._wall0 + (k + 1) * tick)
+                    self._spin_until(partial(self._answered_now, prev), slot + tick)
                     self.executor_.spin_once(timeout_sec=0)   # even when behind schedule, read what came
                     if self._latest is not None and self._latest is not prev:
                         self._apply(self._latest)
