@@ -160,7 +160,8 @@ fi
 # always runs, says something only when it compiled
 warm_kernels() {
   # shellcheck disable=SC1091
-  ( source "$root/scripts/env.sh" && python -m tiltrotor_ros.core.kernels )
+  ( source "$root/scripts/env.sh" && python -c "import time; t = time.perf_counter()
+from tiltrotor_ros.core import kernels; kernels.warm_up(); print(f'kernels: ready in {time.perf_counter() - t:.1f} s')" )
 }
 t_kernels=$SECONDS
 if ! out=$(warm_kernels 2>&1); then
