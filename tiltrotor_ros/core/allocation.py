@@ -698,7 +698,10 @@ class DifferentialAllocator:
             raise RuntimeError("DifferentialAllocator.step before reset(omega, alpha)")
         wd = check_vector(wrench_rate, 6, "wrench_rate")
         if self.compiled and not self.faulty and not self.eq36:
-            return self._step_compiled(wd, dt)
+            try:
+                return self._step_compiled(wd, dt)
+            except TypeError:                    # a state array of another type (the kernel ran nothing)
+                pass
         v = self.v
         force_rate = math.sqrt(wd[:3].dot(wd[:3]))
         if self.quiet_time > 0.0:
