@@ -1,17 +1,17 @@
-"""Compiled per-tick kernels (numba, nopython): the allocator's tick in healthy flight and the controllers'
-error and wrench-rate maps. Each is the same mathematics as the numpy methods it stands in for
-(core/allocation.py, core/control.py; those import this module when the first allocator or controller is made,
-so that importing them does not import numba), written as loops over the 6 x 18 problem: numpy spends a microsecond or
-more on each of the ~150 small array operations of a tick, which was most of the tick (measured in
-docs/benchmarks.md). The numpy methods stay the reference: tests fly both and compare them tick by tick.
+"""Compiled per-tick kernels (numba, nopython): the allocator's tick in healthy flight, the controllers' update
+and the EKF's propagation and correction. Each is the same mathematics as the numpy methods it stands in for
+(core/allocation.py, core/control.py, core/estimator.py; those import this module when their first object is
+made, so that importing them does not import numba), written as loops over small matrices: numpy spends a
+microsecond or more on each of the ~150 small array operations of an allocator tick, which was most of the tick
+(docs/benchmarks.md). The numpy methods stay the reference: tests fly both and compare them tick by tick.
 
-The three kernels the classes call have explicit signatures: they are compiled (or loaded from numba's cache, next
-to this file) when this module is imported, which the allocator and the controllers do when they are made, before a
-node's start-up handshake; scripts/setup.sh fills the cache (``python -m tiltrotor_ros.core.kernels``), so no flight
-pays for a compilation. Their array arguments are typed read-only and of any layout: the wire layer's read-only views
-and strided arrays pass without a copy and without a new compilation, and anything else (float32, a wrong rank) is
-refused with a TypeError, on which the callers take the numpy path. ``NUMBA_DISABLE_JIT=1`` runs them as plain
-Python (slow; for debugging).
+The five kernels the classes call (allocator_tick, lqri_tick, pid_tick, ekf_propagate, ekf_update) have explicit
+signatures: they are compiled, or loaded from numba's cache next to this file, when this module is imported, which
+happens before a node's start-up handshake; scripts/setup.sh fills the cache (:func:`warm_up` also compiles the
+helpers as tests call them), so no flight pays for a compilation. Their array arguments are typed read-only and of
+any layout: the wire layer's read-only views and strided arrays pass without a copy and without a new compilation,
+and anything else (float32, a wrong rank) is refused with a TypeError, on which the callers take the numpy path.
+``NUMBA_DISABLE_JIT=1`` runs them as plain Python (slow; for debugging).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ _V, _M, _M3 = (T.Array(T.float64, d, "A", readonly=True) for d in (1, 2, 3))   #
 _I = T.Array(T.int64, 1, "A", readonly=True)
 _BW, _VW = T.Array(T.boolean, 1, "C"), T.Array(T.float64, 1, "C")              # state updated in place
 
-# the allocator's configuration vector (DifferentialAllocator._cfg), by index
+# the allocator's configuration vector (DifferentialAllocator._kernel_config), by index
 (C_CF, C_WMIN, C_WMAX, C_VA, C_VW, C_ACC, C_TILT, C_KW, C_UNW_RATE, C_TR_ANGLE, C_TR_RATE, C_ARRIVED, C_SETTLE,
  C_BIAS, C_EFFICIENT, C_UNWINDING, C_FF, C_LEAD_W, C_LEAD_A, C_DECAY, C_SHARE_LO, C_SHARE_SPAN, C_SIZE) = range(23)
 _EPS = np.finfo(np.float64).eps
