@@ -78,6 +78,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg.lapack import dgesv as _dgesv
 
+from tiltrotor_ros.core import compiled_kernels
 from tiltrotor_ros.core.vehicle import Vehicle, check_vector
 
 #: an arm's share of the load (its squared speed over the carrying arms' mean) below which its tilt
@@ -232,12 +233,6 @@ class AllocationResult:
     force_efficiency: float         # eta_f at the new command
 
 
-def _kernels():
-    """core/kernels.py, imported on first use (numba, and the kernels' compilation or cache load)."""
-    from tiltrotor_ros.core import kernels
-    return kernels
-
-
 #: DifferentialAllocator.observe's default: the actuators were driven with the command sent last
 LAST = object()
 
@@ -303,9 +298,9 @@ class DifferentialAllocator:
         self.compiled = bool(compiled)
         self._pinvs = None
         if self.compiled:
-            _kernels()                       # compiled (or loaded) now, not in the first tick
+            compiled_kernels()               # compiled (or loaded) now, not in the first tick
 
-    def _kernel_constants(self):
+    def _subset_pinvs(self):
         """The pseudo-inverses of the group matrix over every subset of the arms, by bit mask (zero rows for the
         arms left out), for kernels.allocator_tick: 2^n of them, once."""
         v, n = self.v, self.v.n_arms
@@ -769,9 +764,9 @@ class DifferentialAllocator:
 
     def _step_compiled(self, wd, dt: float) -> AllocationResult:
         """:meth:`step` by kernels.allocator_tick (healthy actuators, the projected null space)."""
-        v, K = self.v, _kernels()
+        v, K = self.v, compiled_kernels()
         if self._pinvs is None:
-            self._pinvs = self._kernel_constants()
+            self._pinvs = self._subset_pinvs()
         (self.omega, self.alpha, u, cmd_omega, cmd_alpha, speed_sat, acc_sat, tilt_sat, unwinding, bias_on,
          force_err, torque_err, condition, efficiency, self.force_rate_filtered, self.wrench_intended, self._settled,
          self.share, self.transit) = K.allocator_tick(

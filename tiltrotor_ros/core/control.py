@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
+from tiltrotor_ros.core import compiled_kernels, shaped
 from tiltrotor_ros.core.vehicle import check_vector, cross
 from tiltrotor_ros.errors import NonFiniteError
 
@@ -62,16 +63,7 @@ def _valid(x, fields) -> bool:
 def _shaped(x, fields) -> bool:
     """Whether ``x``'s vector fields are arrays of shape (3,) and its R one of (3, 3): what the compiled kernels
     take, given float64 (they refuse other types with a TypeError; the numpy methods convert or name them)."""
-    for f in fields:
-        if getattr(getattr(x, f), "shape", None) != (3,):
-            return False
-    return getattr(x.R, "shape", None) == (3, 3)
-
-
-def _kernels():
-    """core/kernels.py, imported on first use (numba, and the kernels' compilation or cache load)."""
-    from tiltrotor_ros.core import kernels
-    return kernels
+    return shaped((3,), *(getattr(x, f) for f in fields)) and shaped((3, 3), x.R)
 
 
 def attitude_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
@@ -176,7 +168,7 @@ class _Base:
         self.lim_p, self.lim_R = float(integrator_limit_position), float(integrator_limit_attitude)
         self.reset()
         if self.compiled:
-            _kernels()                       # compiled (or loaded) now, not in the first tick
+            compiled_kernels()               # compiled (or loaded) now, not in the first tick
 
     def update(self, t: float, s: State, r: Reference) -> JerkCommand:
         if self.compiled and _shaped(s, _STATE_VECTORS) and _shaped(r, _REFERENCE_VECTORS):
@@ -261,7 +253,7 @@ class LQRI(_Base):
                    integrator_limit_attitude=params["controller.integrator_limit_attitude"])
 
     def _update_compiled(self, dt, s, r):
-        ok, jb, zb, fr, tr, e = _kernels().lqri_tick(
+        ok, jb, zb, fr, tr, e = compiled_kernels().lqri_tick(
             self._K, self.m, self._J_diag, self.r_com, self.g_W, s.p, s.v, s.a, s.R, s.omega, s.psi, r.p, r.v, r.a,
             r.j, r.R, r.omega, r.psi, r.zeta, self.e_pi, self.e_Ri, dt, self.lim_p, self.lim_R)
         return JerkCommand(jb, zb, fr, tr, e) if ok else None
@@ -308,7 +300,7 @@ class PID(_Base):
 
     def _update_compiled(self, dt, s, r):
         prev_a, prev_psi = (s.a, s.psi) if self._prev is None else self._prev
-        ok, jb, zb, fr, tr, e, a_cmd, psi_cmd = _kernels().pid_tick(
+        ok, jb, zb, fr, tr, e, a_cmd, psi_cmd = compiled_kernels().pid_tick(
             self._gain_rows, prev_a, prev_psi, self.k_track, self.m, self._J_diag, self.r_com, self.g_W, s.p, s.v,
             s.a, s.R, s.omega, s.psi, r.p, r.v, r.a, r.R, r.omega, r.psi, self.e_pi, self.e_Ri, dt,
             dt if dt > 0.0 else float(self.dt_nominal), self.lim_p, self.lim_R)

@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import savgol_coeffs
 
-from tiltrotor_ros.core import so3
+from tiltrotor_ros.core import compiled_kernels, shaped, so3
 
 __all__ = ["ErrorStateEKF", "ImuMeasurement", "PoseMeasurement", "SavitzkyGolay", "EstimatorOutput",
            "Estimator", "STATE_INITIALIZING", "STATE_VALID", "STATE_COASTING", "STATE_INVALID"]
@@ -117,16 +117,6 @@ class _Snapshot:
     imu: ImuMeasurement
 
 
-def _kernels():
-    """core/kernels.py, imported on first use (numba, and the kernels' compilation or cache load)."""
-    from tiltrotor_ros.core import kernels
-    return kernels
-
-
-def _vec3(*xs) -> bool:
-    return all(getattr(x, "shape", None) == (3,) for x in xs)
-
-
 class ErrorStateEKF:
     """The error-state EKF. Its propagation and correction run compiled (core/kernels.py ekf_propagate,
     ekf_update) while ``compiled`` is set; the numpy methods (``_propagate_numpy``, ``_update_numpy``) are the
@@ -153,7 +143,7 @@ class ErrorStateEKF:
         self.initialized = False
         self.hist: deque[_Snapshot] = deque()
         if self.compiled:
-            _kernels()                       # compiled (or loaded) now, not in the first tick
+            compiled_kernels()               # compiled (or loaded) now, not in the first tick
 
     # ------------------------------------------------------------------ state
     def initialize(self, pose: PoseMeasurement, imu: ImuMeasurement | None):
@@ -170,9 +160,9 @@ class ErrorStateEKF:
 
     def _propagate(self, prev: ImuMeasurement, cur: ImuMeasurement):
         """:meth:`_propagate_numpy`, compiled where it can be."""
-        if self.compiled and _vec3(prev.accel, prev.gyro, cur.accel, cur.gyro):
+        if self.compiled and shaped((3,), prev.accel, prev.gyro, cur.accel, cur.gyro):
             try:
-                self.p, self.v, self.R, self.P = _kernels().ekf_propagate(
+                self.p, self.v, self.R, self.P = compiled_kernels().ekf_propagate(
                     self.p, self.v, self.R, self.ba, self.bg, self.P, self.Qc, self._G, self.g, prev.accel,
                     prev.gyro, cur.accel, cur.gyro, (cur.stamp_ns - prev.stamp_ns) * 1e-9)
             except TypeError:                # not float64 arrays: the numpy path converts them
@@ -247,7 +237,7 @@ class ErrorStateEKF:
         """:meth:`_update_numpy`, compiled where it can be."""
         if self.compiled:
             try:
-                self.p, self.v, self.R, self.ba, self.bg, self.P = _kernels().ekf_update(
+                self.p, self.v, self.R, self.ba, self.bg, self.P = compiled_kernels().ekf_update(
                     self.p, self.v, self.R, self.ba, self.bg, self.P, self.H, self.Rm, r, S)
                 return
             except TypeError:

@@ -1,9 +1,10 @@
 """Compiled per-tick kernels (numba, nopython): the allocator's tick in healthy flight, the controllers' update
 and the EKF's propagation and correction. Each is the same mathematics as the numpy methods it stands in for
-(core/allocation.py, core/control.py, core/estimator.py; those import this module when their first object is
-made, so that importing them does not import numba), written as loops over small matrices: numpy spends a
-microsecond or more on each of the ~150 small array operations of an allocator tick, which was most of the tick
-(docs/benchmarks.md). The numpy methods stay the reference: tests fly both and compare them tick by tick.
+(core/allocation.py, core/control.py, core/estimator.py; those import this module through core.compiled_kernels
+when their first object is made, so that importing them does not import numba), written as loops over small
+matrices: numpy spends a microsecond or more on each of the many small array operations of an allocator tick,
+which was most of the tick (docs/benchmarks.md). The numpy methods stay the reference: tests fly both and compare
+them tick by tick.
 
 The five kernels the classes call (allocator_tick, lqri_tick, pid_tick, ekf_propagate, ekf_update) have explicit
 signatures: they are compiled, or loaded from numba's cache next to this file, when this module is imported, which

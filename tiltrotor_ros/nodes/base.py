@@ -144,7 +144,8 @@ class LocalBus:
     run such a graph with each node in its own process (--nuc-process per-node).
 
     Publishing over DDS waits too: every publish of the process, except on the ``urgent`` topics (the answer
-    another process waits for: the actuator command the plant's lockstep tick waits for), is kept in an outbox
+    another process waits for: the actuator command the plant's lockstep tick waits for; a bus topic is never
+    urgent, its consumer is inside), is kept in an outbox
     and made once the in-process chain has run, at the end of :meth:`deliver`, in publish order. The answer
     then goes out as soon as it exists, and the rest (odometry, statuses, the reference, ...: a DDS publish
     costs tens of microseconds each) is published while the plant steps, instead of before the answer."""
@@ -219,9 +220,11 @@ class BusNode(Node):
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
         pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
         bus = self.bus
-        if bus is None or (topic in bus.urgent and topic not in bus.topics):
+        if bus is None:
             return pub
-        return (_BusPublisher if topic in bus.topics else _DeferredPublisher)(pub, bus)
+        if topic in bus.topics:
+            return _BusPublisher(pub, bus)
+        return pub if topic in bus.urgent else _DeferredPublisher(pub, bus)
 
     def take(self, topic: str, callback, qos, type_name: str | None = None):
         """:func:`take`, or on a bus topic the bytes handed on inside the process, decoded the same way."""
