@@ -19,7 +19,7 @@ def test_trivial_graph_answers_every_tick_and_records_every_topic(tmp_path):
     traj = load_trajectory(wp)
     common, nodes = graph_args(traj, wp, tmp_path / "run", viz=False)      # as scripts/bench.sh graph flies it
     cpu = {}
-    msgs, _ = run_graph(traj.duration, nodes, node_args=common, progress=False, min_subscribers=3,
+    msgs, _ = run_graph(traj.duration, nodes, node_args=common, progress=False, min_subscribers=2,
                         modules={n: ["tiltrotor_ros.nodes.trivial", n] for n in TRIVIAL}, cpu=cpu)
     status = msgs["/sim/plant_status"][-1]
     assert msgs["plant_exit_code"] == 0 and status.header.stamp.sec == 2

@@ -26,10 +26,10 @@ def test_topic_readers_are_parsed_and_a_bad_entry_names_the_parameter():
         with pytest.raises(ParameterError, match="graph.await_topic_readers"):
             parse_topic_readers(bad)
     # what run_graph hands every node: its listener on each topic it takes, and the readers on the other host
-    got = parse_topic_readers(listener_readers(["/nuc/reference", "/sim/ground_truth"], {"/clock": ["far"]}))
+    got = parse_topic_readers(listener_readers(["/nuc/reference", "/sim/plant_status"], {"/clock": ["far"]}))
     assert got["/nuc/reference"] == [LISTENER] and got["/clock"] == ["far"]
-    assert got["/sim/ground_truth"] == [LISTENER]                  # taken always, and named once
-    assert set(got) == {"/sim/plant_status", "/sim/ground_truth", "/pixhawk/imu", "/nuc/reference", "/clock"}
+    assert got["/sim/plant_status"] == [LISTENER]                  # taken always, and named once
+    assert set(got) == {"/sim/plant_status", "/nuc/reference", "/clock"}
 
 
 def _spin_until(ex, cond, timeout=15.0):

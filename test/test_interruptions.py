@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 HOP = {"name": "hop", "description": "test: a 0.4 m hop with a 30 deg yaw",
        "waypoints": [{"t": 0.0, "position": [0.0, 0.0, 1.0], "rpy_deg": [0, 0, 0]},
                      {"t": 3.0, "position": [0.4, 0.0, 1.2], "rpy_deg": [0, 0, 30]},
-                     {"t": 6.0, "position": [0.4, 0.0, 1.2]}]}
+                     {"t": 15.0, "position": [0.4, 0.0, 1.2]}]}     # long enough to be in flight 2.5 s after
 RNG = random.Random(int(os.environ.get("TILTROTOR_TEST_SEED", "0")))
 
 

@@ -62,9 +62,8 @@ def test_short_mission_end_to_end(short_run):
     for topic, n in expected.items():
         assert counts[topic] == n, (topic, counts[topic], n)
         assert len(decoded[topic]) == counts[topic]
-    # and the summary was judged on every tick too: the run's listener is a peer of the handshake, so it
-    # has the NUC's first messages (it once missed up to 25 ticks of them when the NUC started first)
-    assert s["ticks_compared"] == ticks
+    # and the summary was judged on every tick too: it is judged from the bag (graph/judge.py)
+    assert s["ticks_compared"] == s["ticks_flown"] == ticks and s["bag_read_complete"] and not s["judged_note"]
     refs = decoded["/nuc/reference"]
     assert refs[-1].position.x == pytest.approx(0.4)
     with open(out / s["bag"], "rb") as f:

@@ -494,6 +494,68 @@ def codec(type_name: str) -> Codec:
     return c
 
 
+#: .msg primitive type -> rosidl basic type (the names the installed definitions use)
+_MSG_BASIC = {"bool": "boolean", "byte": "octet", "char": "char", "float32": "float", "float64": "double",
+              **{t: t for t in ("int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64")}}
+
+
+class Schema:
+    """Codecs built from a ``ros2msg`` schema text, as an MCAP bag stores it with each channel: the type's
+    .msg text, then every type it uses after a line of '=' and ``MSG: pkg/msg/Type`` (or ``pkg/Type``). A
+    bag recorded before a message changed decodes with the definition it was recorded with, not the
+    installed one. ``constants[type]`` maps each constant of a type to its value."""
+
+    def __init__(self, type_name: str, text: str):
+        from rosidl_adapter.parser import InvalidSpecification, parse_message_string
+
+        parts = text.split("\n" + "=" * 80 + "\n")
+        sections = [(type_name, parts[0])]
+        for part in parts[1:]:
+            head, _, body = part.partition("\n")
+            if not head.startswith("MSG: "):
+                raise WireError(f"schema of {type_name}: a section starts with {head[:60]!r}, not 'MSG: pkg/Type'")
+            names = head[5:].strip().split("/")
+            sections.append((f"{names[0]}/msg/{names[-1]}", body))
+        self.defs: dict[str, list] = {}
+        self.constants: dict[str, dict] = {}
+        for name, body in sections:
+            pkg, _, short = name.split("/")
+            try:
+                spec = parse_message_string(pkg, short, body)
+            except (InvalidSpecification, ValueError) as exc:
+                raise WireError(f"schema of {type_name}: {name} does not parse ({exc})") from None
+            self.defs[name] = [(f.name, _spec_kind(f.type, name)) for f in spec.fields]
+            self.constants[name] = {c.name: c.value for c in spec.constants}
+        self.type_name = type_name
+        self._gen = _Gen(self._definition)
+        self.codec = Codec(type_name, self._gen)
+
+    def _definition(self, name: str) -> list:
+        if name not in self.defs:
+            if name in TIME_TYPES:          # rosbag2 leaves the builtin types out of some schemas
+                return definition(name)
+            raise WireError(f"schema of {self.type_name}: it uses {name} but does not define it")
+        return self.defs[name]
+
+
+def _spec_kind(t, where: str) -> tuple:
+    """A rosidl_adapter field type as this module describes it (see _describe)."""
+    if t.is_primitive_type():
+        if t.type == "string":
+            element = ("string", t.string_upper_bound)
+        elif t.type in _MSG_BASIC:
+            element = ("basic", _MSG_BASIC[t.type])
+        else:
+            raise WireError(f"{where}: a {t.type} field is not on the wire layer")
+    else:
+        element = ("msg", f"{t.pkg_name}/msg/{t.type}")
+    if not t.is_array:
+        return element
+    if t.array_size is not None and not t.is_upper_bound:
+        return ("array", element, t.array_size)
+    return ("seq", element, t.array_size if t.is_upper_bound else None)
+
+
 def view_of(msg):
     """The view of an rclpy message object (what :meth:`Codec.decode` of its bytes gives)."""
     t = type(msg)

@@ -14,7 +14,6 @@ from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.graph.compose import NUC_NODES
 from tiltrotor_ros.graph.hosts import NUC_LISTENER
-from tiltrotor_ros.graph.run import listener_readers
 from tiltrotor_ros.output import write_json
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -23,157 +22,34 @@ ROOT = Path(__file__).resolve().parents[2]
 EXIT_LOST = 4
 #: the layouts of the NUC side offered (graph/compose.py NUC_NODES: in one process, or each in its own)
 NUC_PROCESS = ("one", "per-node")
-#: what the main job's run listener takes besides the plant's status and ground truth (graph/run.py)
-LISTENED = ("/nuc/reference", "/nuc/allocation_status", "/pixhawk/actuator_command", "/sim/failsafe", "/sim/scenario")
 
 
 def _fmt(v) -> str:
     return "[" + ",".join(f"{float(x):.6f}" for x in v) + "]"
 
 
-def _stamp(m):
-    return m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-
-
-def _xyz(v):
-    return [v.x, v.y, v.z]
-
-
-def _xyzw(q):
-    return [q.x, q.y, q.z, q.w]
-
-
-def summarise(msgs, wall, duration, meta, criteria=None):
-    from tiltrotor_ros.core.trajectory import FLIGHT_VOLUME
-    from tiltrotor_ros.core.verdict import Criteria, failsafe_episodes, judge, outside_volume
-    from tiltrotor_ros.graph.run import plant_figures
-    from tiltrotor_ros.sim.metrics import attitude_errors, rmse, tracking_figures
-
-    import warnings
-
-    warnings.filterwarnings("ignore", message="Gimbal lock detected")   # roll-pitch-yaw for the plot only
-    ref = {_stamp(m): m for m in msgs["/nuc/reference"]}
-    pairs = [(m, ref[_stamp(m)]) for m in msgs["/sim/ground_truth"] if _stamp(m) in ref]
-    t = np.array([_stamp(m) * 1e-9 for m, _ in pairs])
-    pos = np.array([_xyz(m.pose.pose.position) for m, _ in pairs])
-    pref = np.array([_xyz(r.position) for _, r in pairs])
-    R = Rotation.from_quat([_xyzw(m.pose.pose.orientation) for m, _ in pairs])
-    Rr = Rotation.from_quat([_xyzw(r.orientation) for _, r in pairs])
-    e_p, e_R = pos - pref, attitude_errors(Rr, R)
-    alloc = msgs["/nuc/allocation_status"]
-    sat = [any(a.rotor_speed_saturated) or any(a.rotor_acceleration_saturated) or any(a.tilt_rate_saturated)
-           for a in alloc]
-    summary = {**meta, **plant_figures(msgs, wall, duration), **tracking_figures(e_p, e_R),
-               "eta_f_mean": float(np.mean([a.force_efficiency for a in alloc])) if alloc else float("nan"),
-               "saturation_fraction": float(np.mean(sat)) if sat else float("nan"),
-               "ticks_compared": len(pairs)}
-    truth = msgs["/sim/ground_truth"]
-    left = outside_volume([_stamp(m) * 1e-9 for m in truth],
-                          [[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for m in truth],
-                          FLIGHT_VOLUME)
-    episodes = failsafe_episodes([(_stamp(m) * 1e-9, m.state, m.cause) for m in msgs["/sim/failsafe"]])
-    verdict, reasons = judge(criteria or Criteria(), position_rmse_axis=np.sqrt((e_p ** 2).mean(0)),
-                             position_max_error=summary["position_max_error_m"],
-                             attitude_rmse_deg=float(np.rad2deg(rmse(e_R))),
-                             left_volume=left, failsafe_episodes=episodes, diverged=summary["plant_exit_code"] == 3,
-                             completed=summary["completed"])
-    summary |= {"verdict": verdict, "verdict_reasons": reasons, "flight_volume_exit": left,
-                "failsafe_episodes": episodes,
-                **scenario_summary(msgs.get("/sim/scenario", []), t, e_p, e_R, episodes, summary["sim_time_s"],
-                                   criteria or Criteria())}
-    series = {"t": t, "pos": pos, "pref": pref, "e_p": e_p, "e_R": e_R, "rpy": R.as_euler("xyz"),
-              "rpy_ref": Rr.as_euler("xyz")}
-    return summary, series
-
-
-#: the topics summarise reads
+#: the topics read_flight decodes besides its ``extra``
 SUMMARY_TOPICS = ("/sim/ground_truth", "/nuc/reference", "/nuc/allocation_status", "/sim/plant_status",
                   "/sim/failsafe", "/sim/scenario")
 
 
 def read_flight(d, extra=(), warn_as="experiments"):
-    """(messages by topic, summarise's time series) of the bag of a run directory ``d``: the topics summarise
-    reads and ``extra``, one message per stamp (Recording.decoded). None if the bag cannot be read or holds
-    no flight (no ground truth, reference or plant status)."""
+    """(messages by topic, the judge's time series) of the bag of a run directory ``d``: the topics
+    SUMMARY_TOPICS and ``extra`` as rclpy messages, one per stamp (Recording.decoded), and the series the
+    plots draw (graph/judge.py summarise). None if the bag cannot be read or holds no flight."""
+    from tiltrotor_ros.graph.judge import JudgeError, read, summarise
     from tiltrotor_ros.recording import RecordingError, load
 
     try:
         rec = load(d, warn_as=warn_as)
-    except RecordingError:
+        flight = read(d)
+    except (RecordingError, JudgeError):
         return None
     msgs = rec.decoded(SUMMARY_TOPICS + tuple(t for t in extra if t not in SUMMARY_TOPICS))
-    if not msgs["/sim/ground_truth"] or not msgs["/nuc/reference"] or not msgs["/sim/plant_status"]:
+    series = summarise(flight, {}, 0.0)[1]
+    if series is None or not msgs["/sim/plant_status"]:
         return None
-    return msgs, summarise(msgs, 0.0, 0.0, {})[1]
-
-
-def scenario_summary(messages, t, e_p, e_R, episodes, t_end, criteria) -> dict:
-    """"scenario" (as loaded, or None) and "scenario_events": per event onset its figures over its window
-    (to the next onset or the end: sim/metrics.py event_figures) and its verdict (core/verdict.py judge_event)."""
-    import json
-
-    from tiltrotor_ros.core.verdict import judge_event
-    from tiltrotor_ros.sim.metrics import event_figures
-
-    loaded = next((json.loads(m.detail) for m in messages if m.phase == "loaded"), None)
-    onsets = [m for m in messages if m.phase == "onset"]
-    ends = {m.index: _stamp(m) * 1e-9 for m in messages if m.phase == "end"}
-    rows = []
-    for i, m in enumerate(onsets):
-        t0 = _stamp(m) * 1e-9
-        until = _stamp(onsets[i + 1]) * 1e-9 if i + 1 < len(onsets) else t_end + 1e-9
-        fig = event_figures(t, e_p, e_R, t0, until, criteria.event_recovery_band)
-        failsafe = any(t0 <= ep["start_s"] < until for ep in episodes)
-        verdict, reasons = judge_event(criteria, fig, failsafe)
-        rows.append({"index": m.index, "kind": m.kind, "onset_s": t0, "end_s": ends.get(m.index),
-                     "window_end_s": min(until, t_end), "event": json.loads(m.detail), **fig,
-                     "verdict": verdict, "verdict_reasons": reasons})
-    return {"scenario": loaded, "scenario_events": rows}
-
-
-def plot(out: Path, series, msgs, title):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t = series["t"]
-    fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
-    for i, c in enumerate("xyz"):
-        ax[0].plot(t, series["pos"][:, i], label=c)
-        ax[0].plot(t, series["pref"][:, i], "k--", lw=0.8)
-        ax[1].plot(t, np.rad2deg(np.unwrap(series["rpy"][:, i])), label="rpy"[i])
-        ax[1].plot(t, np.rad2deg(np.unwrap(series["rpy_ref"][:, i])), "k--", lw=0.8)
-    ax[0].set_ylabel("position [m]")
-    ax[1].set_ylabel("attitude (roll, pitch, yaw) [deg]")
-    ax[1].set_xlabel("t [s]")
-    ax[0].legend(loc="upper right")
-    ax[1].legend(loc="upper right")
-    ax[0].set_title(f"{title}: ground truth (solid) and reference (dashed)")
-    fig.tight_layout()
-    fig.savefig(out / "tracking.png", dpi=100)
-    plt.close(fig)
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
-    ax[0].boxplot([series["e_p"][:, i] * 1e2 for i in range(3)], tick_labels=["x", "y", "z"])
-    ax[0].set_ylabel("position error [cm]")
-    ax[1].boxplot([np.rad2deg(series["e_R"][:, i]) for i in range(3)], tick_labels=["x", "y", "z"])
-    ax[1].set_ylabel("attitude error [deg]")
-    fig.suptitle(f"{title}: tracking errors per axis")
-    fig.tight_layout()
-    fig.savefig(out / "errors.png", dpi=100)
-    plt.close(fig)
-    cmd = msgs["/pixhawk/actuator_command"]
-    tc = np.array([_stamp(m) * 1e-9 for m in cmd])
-    fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
-    ax[0].plot(tc, np.array([m.rotor_speed for m in cmd]), lw=0.8)
-    ax[0].set_ylabel("rotor speed commands [rad/s]")
-    ax[1].plot(tc, np.rad2deg(np.array([m.tilt_angle for m in cmd])), lw=0.8)
-    ax[1].set_ylabel("tilt angle commands [deg]")
-    ax[1].set_xlabel("t [s]")
-    ax[0].set_title(f"{title}: actuator commands (rotors 1-12, arms 1-6)")
-    fig.tight_layout()
-    fig.savefig(out / "actuators.png", dpi=100)
-    plt.close(fig)
+    return msgs, series
 
 
 def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False, singularity=True, unwinding=True,
@@ -270,17 +146,15 @@ def serve_nuc_side(trajectory: str, controller="lqri", *, seed=0, realtime=False
     params, path, traj, scenario_path = prepare(trajectory, params_files, scenario)
     common, nodes = graph_args(traj, path, Path("on-the-world-host"), controller, seed, realtime, singularity,
                                unwinding, params_files, scenario_path, viz)
-    # the NUC's publishers also wait for the world host's run listener (summary.json is made from what it hears)
-    common += ["-p", "graph.await_topic_readers:=" + listener_readers(LISTENED)]
     return serve_nuc(traj.duration, common, nodes, list(peers), peer_timeout=peer_timeout,
                      compose=nuc_process == "one", progress=progress)
 
 
 def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
          nuc_process, progress, scenario, viz, hosts) -> dict:
-    from tiltrotor_msgs.msg import ActuatorCommand, AllocationStatus, FailsafeEvent, FullStateReference, ScenarioEvent
     from tiltrotor_ros.core.verdict import Criteria
     from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.graph.judge import JudgeError, judge_run
     from tiltrotor_ros.graph.processes import GraphStopped
     from tiltrotor_ros.graph.run import run_graph
 
@@ -291,34 +165,27 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
                              "directory") from None
     common, nodes = graph_args(traj, path, out, controller, seed, realtime, singularity, unwinding, params_files,
                                scenario, viz)
-    # how every node was started, for a replay of the NUC side with the same parameters (graph/replay.py)
-    write_json(out / "run.json", {"node_args": common, "nodes": nodes, "nuc_process": nuc_process})
-    types = {"/nuc/reference": FullStateReference, "/nuc/allocation_status": AllocationStatus,
-             "/pixhawk/actuator_command": ActuatorCommand, "/sim/failsafe": FailsafeEvent,
-             "/sim/scenario": ScenarioEvent}
-    topics = {t: types[t] for t in LISTENED}
-
-    def label(msgs):
-        ref = {_stamp(m): m for m in msgs["/nuc/reference"][-50:]}
-        for m in reversed(msgs["/sim/ground_truth"][-50:]):
-            r = ref.get(_stamp(m))
-            if r is not None:
-                p = m.pose.pose.position
-                e = np.linalg.norm([p.x - r.position.x, p.y - r.position.y, p.z - r.position.z])
-                return f", tracking error {e * 1e3:.1f} mm"
-        return ""
-
     meta = {"trajectory": path.stem, "trajectory_file": str(path), "controller": controller, "seed": seed,
             "realtime": realtime, "singularity_handling": singularity, "unwinding": unwinding,
             "nuc_process": nuc_process, "scenario_file": str(scenario) if scenario else None, "viz": viz,
             "host_role": hosts["role"], "peers": hosts["peers"], "link": hosts["link"],
             "bag": str(Path("bag") / "bag.mcap")}
+    # how every node was started, for a replay of the NUC side with the same parameters (graph/replay.py), and
+    # what the judge of its bag needs to know of the run (graph/judge.py; also when judged later)
+    write_json(out / "run.json", {"node_args": common, "nodes": nodes, "nuc_process": nuc_process,
+                                  "duration_s": traj.duration, "meta": meta})
+
+    def label(msgs):
+        status = msgs["/sim/plant_status"][-1]
+        extra = f", RTF {status.real_time_factor:.2f}" if status.real_time_factor > 0 else ""
+        return extra + (f", failsafe {status.failsafe}" if status.failsafe != "off" else "")
+
     stop = None
     try:
         world = hosts["role"] == "world"        # the NUC nodes run on the other host (graph/hosts.py)
         local = {n: a for n, a in nodes.items() if not (world and n in NUC_NODES)}
-        msgs, wall = run_graph(traj.duration, local, node_args=common, topics=topics, progress=progress,
-                               min_subscribers=3, label=label, interruptions=intr,  # estimator, recorder, us
+        msgs, wall = run_graph(traj.duration, local, node_args=common, progress=progress,
+                               min_subscribers=2, label=label, interruptions=intr,  # the estimator, the recorder
                                compose=NUC_NODES if nuc_process == "one" and not world else (),
                                remote=(*NUC_NODES, NUC_LISTENER) if world else (),
                                remote_readers={"/clock": [NUC_LISTENER]} if world else None,
@@ -326,24 +193,21 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
     except GraphStopped as exc:
         stop, msgs, wall = exc, exc.msgs, exc.wall
     bag = bag_state(out / "bag", stop)
-    refs = {_stamp(m) for m in msgs.get("/nuc/reference", [])}
-    compared = sum(_stamp(m) in refs for m in msgs.get("/sim/ground_truth", []))
-    if msgs.get("/sim/plant_status") and compared > 1:
-        summary, series = summarise(msgs, wall, traj.duration, meta, Criteria.from_params(params))
-    else:
-        truth = msgs.get("/sim/ground_truth", [])
-        summary, series = {**meta, "completed": False, "ticks_compared": compared,
-                           "sim_time_s": _stamp(truth[-1]) * 1e-9 if truth else 0.0, "wall_time_s": wall,
-                           "verdict": None, "verdict_reasons": ["nothing was flown to judge"],
-                           "failsafe_episodes": []}, None
-    summary["stopped"] = None if stop is None else {
-        "kind": stop.kind, "reason": str(stop), "node": stop.node, "exit_code": stop.exit_code,
-        "signal": signal.Signals(stop.signum).name if stop.signum else None,
-        "node_exit_codes": stop.exit_codes, "nodes_killed": stop.killed}
-    summary["bag_complete"] = bag["complete"]
-    write_json(out / "summary.json", summary)
-    if series is not None and len(series["t"]) > 1:
-        plot(out, series, msgs, f"{path.stem} ({controller})")
+    facts = {"wall_time_s": wall, "plant_exit_code": msgs.get("plant_exit_code"),
+             "stopped": None if stop is None else {
+                 "kind": stop.kind, "reason": str(stop), "node": stop.node, "exit_code": stop.exit_code,
+                 "signal": signal.Signals(stop.signum).name if stop.signum else None,
+                 "node_exit_codes": stop.exit_codes, "nodes_killed": stop.killed},
+             "bag_complete": bag["complete"]}
+    # the verdict is the bag's: judged once the recorder has closed it (graph/judge.py)
+    try:
+        summary = judge_run(out, meta=meta, duration=traj.duration, criteria=Criteria.from_params(params),
+                            facts=facts)
+    except JudgeError as exc:
+        summary = {**meta, "completed": False, "ticks_compared": 0, "ticks_flown": 0, "sim_time_s": 0.0,
+                   "verdict": None, "verdict_reasons": [f"nothing was flown to judge ({exc})"],
+                   "failsafe_episodes": [], **facts}
+        write_json(out / "summary.json", summary)
     summary["out"] = str(out)
     summary["bag_note"] = bag["note"]
     summary["exit_code"] = _exit_code(summary, stop)

@@ -1,6 +1,7 @@
 """Run a lockstep or real-time graph to its end: start the nodes and the plant as processes (graph/processes.py),
-listen to the topics a tool asks for, show progress, and stop everything in order, also when interrupted,
-when a node dies or when the graph stalls. The main job (graph/mission.py), the hover check (tools/hover.py)
+show progress from the plant's status, listen to the topics a tool asks for, and stop everything in order, also
+when interrupted, when a node dies or when the graph stalls. What a run's verdict says comes from its bag
+(graph/judge.py), not from this listener. The main job (graph/mission.py), the hover check (tools/hover.py)
 and the benchmarks (tools/bench_graph.py) all run their graphs through :func:`run_graph`.
 """
 
@@ -12,9 +13,10 @@ import time
 
 from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptions, Processes, listener
 
-#: the node name of run_graph's own listener, and the topics it always takes
+#: the node name of run_graph's own listener, and the topics it always takes (the plant's status: every 10
+#: ticks, and at the end of a run)
 LISTENER = "run_listener"
-ALWAYS = ("/sim/plant_status", "/sim/ground_truth", "/pixhawk/imu")
+ALWAYS = ("/sim/plant_status",)
 
 
 def listener_readers(topics=(), also=None) -> str:
@@ -69,9 +71,6 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
     from tiltrotor_ros.rosenv import ensure_local_ros_env
 
     ensure_local_ros_env()                  # before rclpy is imported; the node processes inherit it
-    from nav_msgs.msg import Odometry
-    from sensor_msgs.msg import Imu
-
     from std_msgs.msg import String
 
     from tiltrotor_msgs.msg import PlantStatus
@@ -79,26 +78,23 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
     from tiltrotor_ros.nodes.handshake import ReadyGate
     from tiltrotor_ros.nodes.topics import READY_QOS, READY_TOPIC, RELIABLE
 
-    topics = {"/sim/plant_status": PlantStatus, "/sim/ground_truth": Odometry, **(topics or {})}
+    topics = {"/sim/plant_status": PlantStatus, **(topics or {})}
     together = [n for n in nodes if n in compose]
     programs = {n: (a, (modules or {}).get(n, [f"tiltrotor_ros.nodes.{n}"])) for n, a in nodes.items()
                 if n not in compose}
     if together:
         programs["nuc"] = ([x for n in together for x in nodes[n]], ["tiltrotor_ros.graph.compose", ",".join(together)])
     msgs = {t: [] for t in topics}
-    truth = msgs["/sim/ground_truth"]
+    status = msgs["/sim/plant_status"]
     procs = Processes()
     stop: GraphStopped | None = None
     wall0 = time.monotonic()
 
     def sim_t():
-        return stamp_to_ns(truth[-1].header.stamp) * 1e-9 if truth else 0.0
+        return stamp_to_ns(status[-1].header.stamp) * 1e-9 if status else 0.0
 
     with listener(LISTENER) as (node, ex):
         subs = [node.create_subscription(typ, t, msgs[t].append, RELIABLE) for t, typ in topics.items()]
-        # an IMU subscriber: the plant starts (sim.lockstep_min_subscribers) once this listener is matched
-        # (raw: its samples are not converted to Python messages only to be dropped)
-        subs.append(node.create_subscription(Imu, "/pixhawk/imu", lambda m: None, RELIABLE, raw=True))
         # and this listener is a peer of the start-up handshake, from both sides (discovery is asymmetric): the
         # plant's first tick waits until every one of these subscriptions has matched its publishers (this
         # gate), and each of those publishers waits until it has matched the subscription (node_args:
@@ -133,14 +129,14 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
 
             while plant.poll() is None:
                 intr.check()
-                if cpu is not None and truth and "start" not in cpu:
+                if cpu is not None and status and "start" not in cpu:
                     cpu["start"] = {}
                     sample_cpu(cpu["start"])                   # the first tick: start-up is behind every node
                 if cpu is not None and time.monotonic() > next_cpu:
                     sample_cpu(cpu.setdefault("end", {}))
                     next_cpu = time.monotonic() + 0.2
-                if len(truth) != last_count:
-                    last_count, last_progress = len(truth), time.monotonic()
+                if len(status) != last_count:
+                    last_count, last_progress = len(status), time.monotonic()
                 elif time.monotonic() - last_progress > stall_timeout:
                     stop = GraphStopped(f"the graph stalled at t = {sim_t():.2f} s: no tick for {stall_timeout:g} s "
                                         "of wall time (the plant's log above says which topic it waits for)",
@@ -155,7 +151,7 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
                                         "above", "node_died", node=name, exit_code=code)
                     break
                 ex.spin_once(timeout_sec=0.05)
-                if progress and time.monotonic() > next_report and truth:
+                if progress and time.monotonic() > next_report and status:
                     extra = label(msgs) if callable(label) else ""
                     print(f"  sim {sim_t():6.2f} / {duration:g} s{extra}", flush=True)
                     next_report += 2.0
@@ -170,7 +166,7 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
         except _Stop:
             pass                                               # ``stop`` says why
         except Interrupted as exc:
-            where = f"at t = {sim_t():.2f} s of the run" if truth else "before the first tick"
+            where = f"at t = {sim_t():.2f} s of the run" if status else "before the first tick"
             stop = GraphStopped(f"interrupted by {signal.Signals(exc.signum).name} {where}", "interrupted",
                                 signum=exc.signum)
         finally:
@@ -187,7 +183,7 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
     intr.stage = "after"
     wall = time.monotonic() - wall0
     msgs["plant_exit_code"] = procs.procs["plant"].returncode if "plant" in procs.procs else None
-    if stop is None and (not msgs["/sim/plant_status"] or not truth):
+    if stop is None and not status:
         stop = GraphStopped(f"the plant run failed (exit {msgs['plant_exit_code']}) before it published anything",
                             "node_died", node="plant", exit_code=msgs["plant_exit_code"])
     if stop is not None:
@@ -230,14 +226,11 @@ def _await_remote(node, ex, intr, procs, remote, announced, timeout, peers, prog
 
 def plant_figures(msgs, wall, duration) -> dict:
     """The run's figures from the plant's last /sim/plant_status (``msgs`` of :func:`run_graph`)."""
+    from tiltrotor_ros.graph.judge import status_figures
+    from tiltrotor_ros.wire import view_of
+
     s = msgs["/sim/plant_status"][-1]
-    t_end = s.header.stamp.sec + s.header.stamp.nanosec * 1e-9
-    return {"completed": t_end >= duration - 1e-9 and msgs.get("plant_exit_code", 0) == 0,
-            "plant_exit_code": msgs.get("plant_exit_code", 0), "sim_time_s": t_end, "wall_time_s": wall,
-            "real_time_factor": s.real_time_factor, "commands_accepted": s.commands_accepted,
-            "commands_rejected": s.commands_rejected, "commands_late": s.commands_late,
-            "commands_missing": s.commands_missing,
-            "ticks_resent": s.ticks_resent, "failsafe": s.failsafe,
-            # real time only (wall-clock figures): how late the ticks went out against their schedule
-            "tick_lag_s": None if s.mode == s.MODE_LOCKSTEP else {
-                "p50": s.tick_lag_p50, "p99": s.tick_lag_p99, "max": s.tick_lag_max}}
+    v = view_of(s)
+    status = {k: getattr(v, k) for k in v._fields if k != "header"}
+    status |= {"stamp": v.header.stamp, "lockstep": s.mode == s.MODE_LOCKSTEP}
+    return status_figures(status, wall, duration, msgs.get("plant_exit_code", 0))

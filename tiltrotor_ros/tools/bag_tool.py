@@ -2,6 +2,15 @@
 
     scripts/bag.sh repair BAG [--dry-run]
     scripts/bag.sh snapshot BAG [--t SECONDS] [--out PNG]
+    scripts/bag.sh judge RUN [--no-plots]
+
+judge: the run's summary.json (figures, verdict, scenario events) and its plots made anew from its bag
+(graph/judge.py), as the main job makes them when a run ends; also for runs recorded by earlier versions (the
+bag's own message definitions decode it). RUN is a run directory of scripts/run.sh (or its bag/ or .mcap);
+what the bag does not hold (how the run was started, its wall time, how it stopped) is kept from its run.json
+and the summary.json it replaces. A bag cut short is judged on its complete chunks, and the summary says so
+("bag_read_complete": false, "judged_note"). Exit 0 judged, 2 bad input (not a run directory, not a bag, a
+bag without ground truth, reference or plant status, a directory that cannot be written; nothing written).
 
 snapshot: the vehicle at one instant drawn from the bag's /tf, /tf_static and markers (tiltrotor_ros/snapshot.py),
 at the visualisation frame nearest --t (default: mid-run), into --out (default: snapshot_<t>.png in the run
@@ -254,6 +263,29 @@ def snapshot(bag, t, out) -> int:
     return 0
 
 
+def judge(path, plots=True) -> int:
+    from tiltrotor_ros.graph.judge import JudgeError, judge_run
+
+    mcap, run_dir = recording.locate(path)
+    if run_dir is None:
+        raise BagToolError(f"{path}: not in a run directory of scripts/run.sh (no run.json beside its bag/); "
+                           "judge gives a run directory, whose summary.json it rewrites")
+    if not os.access(run_dir, os.W_OK):
+        raise BagToolError(f"{run_dir}: not writable; judge a copy of the run directory (cp -r) in a writable place")
+    try:
+        s = judge_run(run_dir, bag=mcap, plots=plots)
+    except JudgeError as exc:
+        raise BagToolError(str(exc)) from None
+    if s.get("judged_note"):
+        print(f"bag: {s['judged_note']}", file=sys.stderr)
+    rmse = s.get("position_rmse_m")
+    print(f"bag: judged {run_dir}: {s['ticks_compared']} of {s['ticks_flown']} ticks compared"
+          + (f", position RMSE {np.linalg.norm(list(rmse.values())) * 1e3:.1f} mm" if rmse else "")
+          + f"; {(s['verdict'] or 'not judged').upper()}"
+          + (f": {'; '.join(s['verdict_reasons'])}" if s["verdict_reasons"] else ""))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="scripts/bag.sh", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -265,8 +297,13 @@ def main(argv=None) -> int:
     sp.add_argument("bag", help="run directory, bag directory or .mcap file")
     sp.add_argument("--t", type=float, help="sim time, s (default: the middle of the run)")
     sp.add_argument("--out", type=Path, help="PNG file (default: snapshot_<t>.png in the run directory)")
+    jp = sub.add_parser("judge", help="rewrite a run's summary.json and plots from its bag")
+    jp.add_argument("bag", metavar="run", help="run directory (or its bag/ directory or .mcap file)")
+    jp.add_argument("--no-plots", action="store_true", help="write summary.json only")
     args = ap.parse_args(argv)
     try:
+        if args.command == "judge":
+            return judge(args.bag, not args.no_plots)
         if args.command == "snapshot":
             return snapshot(args.bag, args.t, args.out)
         repair(args.bag, args.dry_run)

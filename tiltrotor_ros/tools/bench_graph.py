@@ -54,7 +54,7 @@ def fly_graph(trajectory: str, trivial: bool, tmp: Path, nuc_process="one", obje
                for n in TRIVIAL} if trivial else None
     cpu: dict = {}
     compose = NUC_NODES if nuc_process == "one" and not trivial else ()
-    msgs, wall = run_graph(traj.duration, nodes, node_args=common, progress=True, min_subscribers=3,
+    msgs, wall = run_graph(traj.duration, nodes, node_args=common, progress=True, min_subscribers=2,
                            modules=modules, cpu=cpu, compose=compose)
     figs = plant_figures(msgs, wall, traj.duration)
     used = {n: cpu["end"][n] - cpu["start"].get(n, 0.0) for n in cpu.get("end", {})}

@@ -37,7 +37,7 @@ def bench_core(params, ticks: int) -> float:
 
 
 def bench_node(params, sim_seconds: float) -> tuple[float, float]:
-    msgs, wall = run_graph(sim_seconds, {"echo_commander": []}, progress=False, min_subscribers=1)
+    msgs, wall = run_graph(sim_seconds, {"echo_commander": []}, progress=False, min_subscribers=0)
     rtf = plant_figures(msgs, wall, sim_seconds)["real_time_factor"]
     return rtf * params["sim.physics_rate"], rtf
 
