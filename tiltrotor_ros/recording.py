@@ -1,6 +1,11 @@
 """A recorded run as the tools read it: the bag of a run directory (scripts/run.sh: bag/, run.json), a bag
 directory or an .mcap file, with every message's serialized bytes in log-time order. Used by the replay,
-the bag tool and the experiments."""
+the bag tool and the experiments.
+
+A bag recorded before one of its message types changed is read with the definitions it stores: each such
+message is decoded with the bag's definition and re-encoded in the installed one, field by field by name
+(wire.Migration; a field added since gets its default), so the replay, the snapshot and every reader of the
+installed classes take it as a bag of today."""
 
 from __future__ import annotations
 
@@ -89,8 +94,17 @@ def load(path, warn_as="recording") -> Recording:
         raise RecordingError(f"{mcap}: the bag holds no channel (a recorder stopped before the first message?)")
     types = {c.topic: schemas[c.schema_id].name for c in channels.values() if c.schema_id in schemas}
     topic_of = {cid: c.topic for cid, c in channels.items()}
-    msgs = sorted(((m.log_time, topic_of[m.channel_id], bytes(m.data)) for m in messages
-                   if m.channel_id in topic_of), key=lambda r: r[0])
+    migrate = _migrations(mcap, schemas, channels, warn_as)
+    msgs = []
+    for m in messages:
+        if m.channel_id in topic_of:
+            data = bytes(m.data)
+            if m.channel_id in migrate:
+                data = migrate[m.channel_id](data)
+                if data is None:
+                    continue
+            msgs.append((m.log_time, topic_of[m.channel_id], data))
+    msgs.sort(key=lambda r: r[0])
     if not complete:
         end = msgs[-1][0] * 1e-9 if msgs else 0.0
         print(f"{warn_as}: warning: {mcap} is incomplete (its recorder was killed?): using the {len(msgs)} "
@@ -99,3 +113,36 @@ def load(path, warn_as="recording") -> Recording:
     if run_dir is not None and (run_dir / "run.json").is_file():
         run = json.loads((run_dir / "run.json").read_text())
     return Recording(mcap, run_dir, types, msgs, complete, run)
+
+
+def _migrations(mcap, schemas, channels, warn_as) -> dict:
+    """{channel id: bytes -> installed bytes or None} for the channels whose schema differs from the installed
+    definition of their type (wire.Migration), said once per type; a type that is not installed is left as
+    recorded."""
+    from tiltrotor_ros.wire import Migration, Schema, WireError
+
+    out, said = {}, set()
+    for cid, c in channels.items():
+        sc = schemas.get(c.schema_id)
+        if sc is None or sc.encoding != "ros2msg":
+            continue
+        try:
+            m = Migration(Schema(sc.name, sc.data.decode()))
+        except (ImportError, AttributeError, WireError, NotImplementedError, UnicodeDecodeError, ValueError):
+            continue
+        if m.identical:
+            continue
+        if sc.name not in said:
+            said.add(sc.name)
+            print(f"{warn_as}: {mcap.name} was recorded with an older definition of {sc.name}: read field by field"
+                  + (f"; {', '.join(m.added)} added since (defaults)" if m.added else "")
+                  + (f"; {', '.join(m.dropped)} dropped since" if m.dropped else ""), file=sys.stderr, flush=True)
+
+        def convert(data, m=m):
+            try:
+                return m(data)
+            except (WireError, ValueError):
+                return None
+
+        out[cid] = convert
+    return out

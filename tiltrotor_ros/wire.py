@@ -538,6 +538,80 @@ class Schema:
         return self.defs[name]
 
 
+class Migration:
+    """Messages recorded with ``schema`` (an older definition of a type) re-encoded in the installed definition
+    of that type: each field by its name, converted where its type changed between numeric kinds; a field the
+    installed definition added gets its default, one it dropped is left out (``added`` and ``dropped`` list
+    them, as dotted paths). ``identical``: the two definitions are the same (the bytes pass unchanged)."""
+
+    def __init__(self, schema: Schema):
+        self.schema, self.type_name = schema, schema.type_name
+        self.added: list[str] = []
+        self.dropped: list[str] = []
+        self.identical = self._same(self.type_name, set())
+        if not self.identical:
+            self.codec = codec(self.type_name)
+            self._diff(("msg", self.type_name), ("msg", self.type_name), "")
+
+    def _same(self, name: str, seen: set) -> bool:
+        if name in seen or name in TIME_TYPES:
+            return True
+        seen.add(name)
+        src = self.schema.defs.get(name)
+        if src != _definitions(name):
+            return False
+        return all(self._same(k[1], seen) for k in _kinds(src) if k[0] == "msg")
+
+    def _diff(self, src, dst, path: str) -> None:
+        if src[0] == "msg" and dst[0] == "msg" and src[1] not in TIME_TYPES:
+            a = dict(self.schema._definition(src[1]))
+            b = dict(_definitions(dst[1]))
+            self.added += [f"{path}{f}" for f in b if f not in a]
+            self.dropped += [f"{path}{f}" for f in a if f not in b]
+            for f in a.keys() & b.keys():
+                self._diff(a[f], b[f], f"{path}{f}.")
+
+    def __call__(self, data: bytes) -> bytes:
+        """The installed type's bytes of ``data`` (recorded with the schema); WireError if they do not decode."""
+        if self.identical:
+            return data
+        value = self.schema.codec.decode(data)
+        return self.codec.encode(self._convert(value, ("msg", self.type_name), ("msg", self.type_name),
+                                               self.codec.make()))
+
+    def _convert(self, v, src, dst, default):
+        if src == dst and all(k[0] != "msg" or self._same(k[1], set()) for k in _kinds([("", src)])):
+            return v
+        if src[0] == dst[0] == "string":
+            return v
+        if src[0] == "msg" and dst[0] == "msg":
+            if dst[1] in TIME_TYPES or _vector_type(_definitions(dst[1])) is not None:
+                return v if src[0] == dst[0] and src[1] == dst[1] else default
+            a = dict(self.schema._definition(src[1]))
+            b = _definitions(dst[1])
+            return type(default)(*(self._convert(getattr(v, f), a[f], k, getattr(default, f)) if f in a
+                                   else getattr(default, f) for f, k in b))
+        if src[0] == dst[0] == "basic":
+            return type(default)(v) if not isinstance(default, np.generic) else v
+        if src[0] in ("array", "seq") and dst[0] in ("array", "seq") and src[1][0] == dst[1][0] == "basic":
+            out = np.asarray(v, DTYPES[dst[1][1]])
+            if dst[0] == "array" and out.size != dst[2]:
+                return default
+            return out
+        if src[0] == "seq" and dst[0] == "seq" and src[1][0] == dst[1][0] == "msg":
+            element = codec(dst[1][1]).make() if dst[1][1] not in TIME_TYPES else 0
+            return [self._convert(x, src[1], dst[1], element) for x in v]
+        return default                                 # a type that changed beyond a conversion: its default
+
+
+def _kinds(fields):
+    """The field kinds of a definition, with the elements of its arrays and sequences."""
+    for _, k in fields:
+        while k[0] in ("array", "seq"):
+            k = k[1]
+        yield k
+
+
 def _spec_kind(t, where: str) -> tuple:
     """A rosidl_adapter field type as this module describes it (see _describe)."""
     if t.is_primitive_type():

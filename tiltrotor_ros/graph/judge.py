@@ -331,10 +331,18 @@ def _duration(d: Path, run: dict, meta: dict) -> float:
     file = meta.get("trajectory_file") or next(
         (a.split(":=", 1)[1] for a in run.get("nodes", {}).get("trajectory", []) if a.startswith("trajectory.file:=")),
         None)
-    if not file or not Path(file).is_file():
+    # where it was flown, else a copy beside the run directory's run.json, else the library's of its name
+    candidates = [Path(file), d / Path(file).name] if file else []
+    if meta.get("trajectory"):
+        from tiltrotor_ros.core.params import params_dir
+
+        candidates.append(params_dir() / "trajectories" / f"{meta['trajectory']}.yaml")
+    found = next((c for c in candidates if c.is_file()), None)
+    if found is None:
         raise JudgeError(f"{d}: how long its mission was is unknown (run.json has no duration_s and the trajectory "
-                         f"file {file or '(none named)'} is not there); judge it where it was flown")
-    return load_trajectory(Path(file)).duration
+                         f"file {file or '(none named)'} is not there, nor beside run.json); copy the waypoint file "
+                         "into the run directory")
+    return load_trajectory(found).duration
 
 
 def _criteria(run: dict):
