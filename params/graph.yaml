@@ -14,4 +14,6 @@
       await_topic_readers: ""          # e.g. "run_listener@/nuc/reference": that node must have matched
                                        # this node's publisher of that topic (graph/run.py sets it for its
                                        # listener, which needs every message of a few topics).
+      recorder_feeds: ""               # e.g. "viz" (graph/run.py sets it when the visualisation runs in the
+                                       # recorder's process): those consumers take what the recorder takes.
       await_ready: ""                  # plant only: e.g. "recorder,estimator,controller,allocator,trajectory".

@@ -181,6 +181,23 @@ def test_scene_against_the_vehicle_model_without_ros():
         compose(tfs, "rotor_13")
 
 
+def test_the_vehicle_markers_packed_are_the_markers_encoded_whole():
+    """nodes/viz.py VehicleMarkers writes the stamps, colours and thrust lengths into one prototype's bytes: the
+    same bytes as the frame's markers built and encoded whole, for random speeds, stopped and NaN rotors."""
+    from tiltrotor_ros.nodes import viz as V
+    from tiltrotor_ros.scene import Scene
+
+    scene = Scene(P.load())
+    packed = V.VehicleMarkers(scene)
+    rng = np.random.default_rng(7)
+    for k in range(100):
+        w = rng.uniform(0.0, 1.2 * scene.vehicle.w_max, 12)
+        w[rng.integers(12)] = (0.0, np.nan, 0.4 * scene.vehicle.w_min, np.inf)[k % 4]
+        stamp = int(rng.integers(0, 10 ** 12))
+        whole = V._MARKERS.encode(([V._marker(x, stamp) for x in scene.shapes(w)],))
+        assert packed.pack(stamp, w) == whole, (k, w)
+
+
 def _leaves(node):
     return [node] if isinstance(node, str) else _leaves(node["first"]) + _leaves(node["second"])
 

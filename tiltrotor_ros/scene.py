@@ -119,15 +119,23 @@ class Scene:
         for i in range(veh.n_arms):
             out.append(Shape("arms", i, "CYLINDER", arm_frame(i), ((CORE_RADIUS + length / 2, 0.0, 0.0), _Z_TO_X),
                              (ARM_DIAMETER, ARM_DIAMETER, length), (0.2, 0.2, 0.2, 1.0)))
-        span = veh.w_max - veh.w_min
-        for j, w in enumerate(np.asarray(rotor_speed, dtype=float)):
-            frac = (w - veh.w_min) / span if w > 0.5 * veh.w_min else -1.0
+        for j, (colour, length) in enumerate(self.rotor_looks(rotor_speed)):
             out.append(Shape("rotors", j, "CYLINDER", rotor_frame(j), ((0.0, 0.0, 0.0), _IDENTITY_Q),
-                             (2 * PROP_RADIUS, 2 * PROP_RADIUS, 0.004), speed_colour(frac)))
-            thrust = veh.c_f * w * w if np.isfinite(w) else 0.0
+                             (2 * PROP_RADIUS, 2 * PROP_RADIUS, 0.004), colour))
             out.append(Shape("thrust", j, "ARROW", rotor_frame(j), ((0.0, 0.0, 0.0), _IDENTITY_Q),
-                             (0.01, 0.02, 0.03), (0.9, 0.6, 0.1, 0.9),
-                             ((0.0, 0.0, 0.0), (0.0, 0.0, float(self.thrust_scale * thrust)))))
+                             (0.01, 0.02, 0.03), (0.9, 0.6, 0.1, 0.9), ((0.0, 0.0, 0.0), (0.0, 0.0, length))))
+        return out
+
+    def rotor_looks(self, rotor_speed) -> list[tuple[tuple, float]]:
+        """What the measured rotor speeds ``rotor_speed`` (12,), rad/s, change in the markers: per rotor its
+        disc's colour (speed_colour) and its thrust arrow's length (m)."""
+        veh = self.vehicle
+        span = veh.w_max - veh.w_min
+        out = []
+        for w in np.asarray(rotor_speed, dtype=float):
+            frac = (w - veh.w_min) / span if w > 0.5 * veh.w_min else -1.0
+            thrust = veh.c_f * w * w if np.isfinite(w) else 0.0
+            out.append((speed_colour(frac), float(self.thrust_scale * thrust)))
         return out
 
 

@@ -326,6 +326,9 @@ SCHEMA: dict[str, Spec] = {
                                       "where this node publishes that topic, that node must be subscribed to it "
                                       "and matched by the publisher before this node announces itself ready; set "
                                       "by the tool that starts the graph for its own listener (empty: none)"),
+    "graph.recorder_feeds": Spec(str, "comma-separated names of nodes that run in the recorder's process and take "
+                                 "their inputs from its subscriptions (nodes/recorder.py --viz: viz): their "
+                                 "consumption is the recorder's, which graph.await_readers awaits (empty: none)"),
     "graph.await_ready": Spec(str, "plant: comma-separated node names whose /graph/ready announcement it waits for "
                               "before its first tick, so that nothing they publish or record is lost to discovery "
                               "(empty: do not wait)"),

@@ -14,6 +14,7 @@ from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.graph.compose import NUC_NODES
 from tiltrotor_ros.graph.hosts import NUC_LISTENER
+from tiltrotor_ros.graph.run import RECORDER_FEEDS_VIZ
 from tiltrotor_ros.output import write_json
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -65,6 +66,8 @@ def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False,
     # every publisher (the plant's too) waits until the recorder's subscription is matched: nothing is lost
     peers = ["plant", *NUC_NODES, *(["viz"] if viz else [])]
     common += ["-p", "graph.await_readers:=recorder", "-p", "graph.peers:=" + ",".join(peers)]
+    if viz:         # the visualisation runs in the recorder's process, fed by its takes (graph/run.py)
+        common += ["-p", RECORDER_FEEDS_VIZ]
     common += ["-p", f"sim.seed:={seed}", "-p", f"sim.initial.position:={_fmt(r0.p)}",
                "-p", f"sim.initial.rpy_deg:={_fmt(rpy0)}", "-p", f"sim.lockstep:={'false' if realtime else 'true'}"]
     if scenario is not None:

@@ -17,6 +17,8 @@ from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptio
 #: ticks, and at the end of a run)
 LISTENER = "run_listener"
 ALWAYS = ("/sim/plant_status",)
+#: the parameter that runs the visualisation in the recorder's process: its consumption is the recorder's
+RECORDER_FEEDS_VIZ = "graph.recorder_feeds:=viz"
 
 
 def listener_readers(topics=(), also=None) -> str:
@@ -37,7 +39,9 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
     """Start ``nodes`` ({name: extra ROS args}) and the plant (``duration`` s sim, lockstep) as processes,
     listen to ``topics`` ({topic: type}) until the plant ends; return (messages by topic, wall time).
     ``node_args`` go to every node. ``compose`` names nodes that run together in one process "nuc"
-    (graph/compose.py; each gets the arguments of all of them), the others each in a process of its own.
+    (graph/compose.py; each gets the arguments of all of them), the others each in a process of its own, but
+    for the visualisation, which runs in the recorder's (nodes/recorder.py ``--viz``) when ``node_args`` say
+    so (RECORDER_FEEDS_VIZ, as graph/mission.py graph_args sets it on both hosts of a graph).
     ``modules`` ({name: [module, leading args]}) replaces a node's
     program (default tiltrotor_ros.nodes.<name>). ``remote`` names nodes that run on another host (``peers``,
     graph/hosts.py): they are not started here, but the plant starts only once each of them has announced
@@ -84,6 +88,10 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
                 if n not in compose}
     if together:
         programs["nuc"] = ([x for n in together for x in nodes[n]], ["tiltrotor_ros.graph.compose", ",".join(together)])
+    if "viz" in programs and "recorder" in programs and RECORDER_FEEDS_VIZ in node_args:
+        # the visualisation runs in the recorder's process, fed by its takes (nodes/recorder.py RecorderWithViz)
+        programs["recorder"] = ([*nodes["recorder"], *nodes["viz"]], ["tiltrotor_ros.nodes.recorder", "--viz"])
+        del programs["viz"]
     msgs = {t: [] for t in topics}
     status = msgs["/sim/plant_status"]
     procs = Processes()

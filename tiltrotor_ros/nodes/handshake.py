@@ -60,6 +60,9 @@ class ReadyGate:
         if peers is None:
             peers = node.get_parameter("graph.peers").value if node.has_parameter("graph.peers") else ""
         peers = set(names(peers)) - {node.get_name()}
+        # a consumer fed by the recorder's subscriptions (nodes/recorder.py --viz) is awaited as the recorder
+        key = "graph.recorder_feeds"
+        peers -= set(names(node.get_parameter(key).value if node.has_parameter(key) else ""))
         # a consumer in this node's own process takes a bus topic from there, not over DDS (base.LocalBus)
         bus = getattr(node, "bus", None)
         inside = bus.nodes if bus is not None else frozenset()

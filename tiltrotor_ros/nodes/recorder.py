@@ -17,19 +17,27 @@ metadata carries the publishers' offered QoS profiles. SIGINT/SIGTERM finish the
 ``rosbag2`` metadata record and a summary that MCAP validators accept, tiltrotor_ros/bag.py) and write
 metadata.yaml; a recorder that is killed leaves the chunks written so far readable, and
 ``scripts/bag.sh repair BAG`` rewrites them into a complete bag (docs/bags.md).
+
+    python -m tiltrotor_ros.nodes.recorder --viz --ros-args ...
+
+runs the visualisation node (nodes/viz.py) in the same process and executor, fed with the bytes this node
+takes (RecorderWithViz): the main job's layout. On SIGINT/SIGTERM the visualisation publishes its last frames
+first, and the bag is finished once the recorder has them.
 """
 
 from __future__ import annotations
 
 import signal
 import sys
+import time
 
+import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from tiltrotor_ros.bag import BagWriter, cdr_stamp_ns, message_class
 from tiltrotor_ros.errors import ParameterError
-from tiltrotor_ros.nodes.base import declare_params, load_params, run_node
+from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, run_node
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
 from tiltrotor_ros.nodes.topics import READY_TOPIC, TOPIC_TYPES, TOPICS
 
@@ -82,6 +90,7 @@ class RecorderNode(Node):
         self.now_ns = 0
         self._subs = {}
         self._types = {}
+        self._taps: dict[str, list] = {}             # topic -> callbacks of other nodes of this process
         for key, topic in TOPICS.items():          # the graph's own topics: subscribed before they exist
             self._subscribe(topic, TOPIC_TYPES[key])
         self.create_timer(params["recorder.discovery_period"], self._discover)
@@ -120,6 +129,14 @@ class RecorderNode(Node):
                 qos = []
             self.bag.add_topic(topic, self._types[topic], qos)
         self.bag.write(topic, data, self.now_ns)
+        for tap in self._taps.get(topic, ()):
+            tap(data)
+
+    def tap(self, topic: str, callback):
+        """Hand every message taken on ``topic`` (a graph topic) to ``callback(bytes)`` too, after it is
+        written; the subscription that takes them (for a start-up handshake's gate)."""
+        self._taps.setdefault(topic, []).append(callback)
+        return self._subs[topic]
 
     def _finish_bag(self):
         # no signal may cut the file short now (a second Ctrl-C, a supervisor's SIGTERM): they wait until the
@@ -135,7 +152,52 @@ class RecorderNode(Node):
         return super().destroy_node()
 
 
+class RecorderWithViz:
+    """The recorder and the visualisation node (nodes/viz.py) in one process and executor; the visualisation's
+    inputs are the recorder's takes (RecorderNode.tap). A signal stops the visualisation first (its last
+    frames), then the recorder takes what is still coming (quiet for 0.2 s) and finishes the bag."""
+    handles_signals = True
+
+    def __init__(self, argv):
+        from tiltrotor_ros.nodes.viz import VizNode
+
+        self.recorder = RecorderNode(argv)
+        try:
+            self.viz = VizNode(argv, recorder=self.recorder)
+        except BaseException:
+            self.recorder.destroy_node()
+            raise
+        self.executor_ = make_executor()
+        for node in (self.recorder, self.viz):
+            self.executor_.add_node(node)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum, frame):
+        self.viz.stop_signal = signum
+
+    def run(self) -> int:
+        while self.viz.stop_signal is None and rclpy.ok():
+            self.executor_.spin_once(timeout_sec=0.1)
+        if rclpy.ok():
+            self.viz.finish(self.executor_)
+            count, quiet_since = self.recorder.bag.message_count, time.monotonic()
+            while time.monotonic() - quiet_since < 0.2:
+                self.executor_.spin_once(timeout_sec=0.05)
+                if self.recorder.bag.message_count != count:
+                    count, quiet_since = self.recorder.bag.message_count, time.monotonic()
+        return 0
+
+    def destroy_node(self):
+        self.viz.destroy_node()
+        return self.recorder.destroy_node()
+
+
 def main(argv=None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    if "--viz" in argv[1:argv.index("--ros-args") if "--ros-args" in argv else len(argv)]:
+        argv.remove("--viz")
+        return run_node(NAME, RecorderWithViz, argv)
     return run_node(NAME, RecorderNode, argv)
 
 

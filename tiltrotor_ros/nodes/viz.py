@@ -16,9 +16,13 @@ It publishes one frame every 1 / viz.rate s of sim time, stamped with that tick,
 tick has come: the ground truth and actuator state, and, where graph.peers has them, the estimator's status
 (and its odometry unless it is still initialising) and the reference. So its messages depend only on the
 run, not on how fast it or the machine is: two runs of a seed record the same /tf and markers. Nothing waits
-for it: the plant's lockstep does not count it, so visualisation costs the control loop no tick (its process
-takes some CPU: ``scripts/run.sh --viz off`` leaves it out). On SIGINT/SIGTERM it takes what has come, publishes
-the frames it completes, and waits until the recorder acknowledged them.
+for it: the plant's lockstep does not count it, so visualisation costs the control loop no tick (it takes some
+CPU: ``scripts/run.sh --viz off`` leaves it out). On SIGINT/SIGTERM it takes what has come, publishes the
+frames it completes, and waits until the recorder acknowledged them.
+
+In the main job it runs in the recorder's process (nodes/recorder.py ``--viz``): it then takes its inputs from
+the bytes the recorder takes anyway, decoding only those of a frame's tick, instead of subscribing to them a
+second time (every delivery of a tick's messages costs both its publisher and its reader).
 """
 
 from __future__ import annotations
@@ -38,9 +42,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from tiltrotor_msgs.msg import EstimatorStatus
 from tiltrotor_ros import wire
+from tiltrotor_ros.bag import cdr_stamp_ns
 from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, run_node, take
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
-from tiltrotor_ros.nodes.topics import RELIABLE, STATIC_QOS, TOPICS
+from tiltrotor_ros.nodes.topics import RELIABLE, STATIC_QOS, TOPIC_TYPE, TOPICS
 from tiltrotor_ros.scene import BASE, ESTIMATE, WORLD, Scene, Transform
 
 NAME = "viz"
@@ -80,13 +85,37 @@ def _marker(shape, stamp_ns: int):
                         color=shape.rgba, frame_locked=True, points=shape.points)
 
 
+class VehicleMarkers:
+    """The /viz/vehicle bytes of a frame from a packer (wire.Packer): the markers' layout is the same in every
+    frame, only their stamps, the rotor discs' colours and the thrust arrows' lengths change (Scene.rotor_looks).
+    The same bytes as encoding the frame's markers whole (test_viz checks it)."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        shapes = scene.shapes(np.zeros(scene.vehicle.n_rotors))
+        rotors = [i for i, x in enumerate(shapes) if x.ns == "rotors"]
+        arrows = [i for i, x in enumerate(shapes) if x.ns == "thrust"]
+        self.n = len(shapes)
+        paths = [f"markers.{i}.header.stamp" for i in range(self.n)]
+        paths += [f"markers.{i}.color" for i in rotors] + [f"markers.{i}.points.1.z" for i in arrows]
+        self._pack = wire.Packer(_MARKERS, ([_marker(x, 0) for x in shapes],), paths).pack
+
+    def pack(self, stamp_ns: int, rotor_speed) -> bytes:
+        looks = self.scene.rotor_looks(rotor_speed)
+        return self._pack(*([stamp_ns] * self.n), *(c for c, _ in looks), *(length for _, length in looks))
+
+
 class VizNode(Node):
     handles_signals = True
 
-    def __init__(self, argv):
+    def __init__(self, argv, recorder=None):
+        """``recorder``: the recorder node of this process (nodes/recorder.py RecorderWithViz), whose takes feed
+        this node's inputs; None: its own subscriptions and executor."""
         super().__init__(NAME)
+        self.recorder = recorder
         params = declare_params(self, load_params(NAME, argv), ("viz", "vehicle", "sim", "graph"))
         self.scene = Scene(params)
+        self.vehicle_markers = VehicleMarkers(self.scene)
         peers = set(names(params["graph.peers"]))
         self.want_estimate = "estimator" in peers
         self.want_reference = "trajectory" in peers
@@ -112,8 +141,9 @@ class VizNode(Node):
         # TransformStamped and Marker have aligned fields after strings, whose padding rclpy leaves as it finds it
         self.pub_static.publish(_tf_bytes(self.scene.static_transforms(), 0))
         self.ready_gate = ReadyGate(self, params["graph.await_readers"], subs)     # start-up handshake
-        self.executor_ = make_executor(self.context)
-        self.executor_.add_node(self)
+        if recorder is None:
+            self.executor_ = make_executor(self.context)
+            self.executor_.add_node(self)
         self.stop_signal: int | None = None
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, self._on_signal)
@@ -122,7 +152,19 @@ class VizNode(Node):
 
     # ------------------------------------------------------------------ inputs
     def _listen(self, topic_key: str, slot: str):
-        return take(self, TOPICS[topic_key], lambda v, s=slot: self._on_input(s, v), INPUT_QOS)
+        topic = TOPICS[topic_key]
+        on_view = lambda v, s=slot: self._on_input(s, v)  # noqa: E731
+        if self.recorder is None:
+            return take(self, topic, on_view, INPUT_QOS)
+        decode, every = wire.guard(self, topic, TOPIC_TYPE[topic], on_view), self.every_ns
+
+        def on_bytes(data: bytes) -> None:
+            if len(data) >= 12 and cdr_stamp_ns(data) % every:
+                self._heard += 1                 # not a frame's tick: not decoded
+                return
+            decode(data)
+
+        return self.recorder.tap(topic, on_bytes)
 
     def _on_input(self, slot: str, msg) -> None:
         """A message (wire view) for input ``slot`` of the frame of its stamp."""
@@ -174,7 +216,7 @@ class VizNode(Node):
             tfs.append(_pose_transform(frame["estimate"], ESTIMATE))
         tfs += self.scene.arm_transforms(act.tilt_angle)
         self.pub_tf.publish(_tf_bytes(tfs, stamp))
-        self.pub_vehicle.publish(_MARKERS.encode(([_marker(x, stamp) for x in self.scene.shapes(act.rotor_speed)],)))
+        self.pub_vehicle.publish(self.vehicle_markers.pack(stamp, act.rotor_speed))
         self.flown.append(tuple(truth.pose.pose.position))
         if "ref" in frame:
             self.planned.append(tuple(frame["ref"].position))
@@ -196,13 +238,16 @@ class VizNode(Node):
     def run(self) -> int:
         while self.stop_signal is None and rclpy.ok(context=self.context):
             self.executor_.spin_once(timeout_sec=0.1)
-        if not rclpy.ok(context=self.context):
-            return 0
-        # stopped (the run has ended): take what has come (quiet for 0.2 s), publish what it completes, and wait
-        # until the recorder has it
+        if rclpy.ok(context=self.context):
+            self.finish(self.executor_)
+        return 0
+
+    def finish(self, executor) -> None:
+        """Stopped (the run has ended): take what has come (quiet for 0.2 s, spinning ``executor``), publish what
+        it completes, and wait until the recorder has it."""
         quiet_since, heard = time.monotonic(), self._heard
         while time.monotonic() - quiet_since < 0.2:
-            self.executor_.spin_once(timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
             if self._heard != heard:
                 quiet_since, heard = time.monotonic(), self._heard
         self._send_complete(final=True)
@@ -215,7 +260,6 @@ class VizNode(Node):
         print(f"[viz] {signal.Signals(self.stop_signal).name}: {self.frames_sent} frames published "
               f"({self.frames_incomplete} left out at the end: an input of theirs never came)", file=sys.stderr,
               flush=True)
-        return 0
 
 
 def main(argv=None) -> int:
