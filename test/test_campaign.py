@@ -233,8 +233,9 @@ def test_ctrl_c_stops_a_campaign_finishes_its_bags_and_leaves_nothing_running(tm
     (tmp_path / "long_hover.yaml").write_text(yaml.safe_dump({
         "name": "long_hover", "description": "test: hover for a minute",
         "waypoints": [{"t": 0.0, "position": [0.0, 0.0, 1.3]}, {"t": 60.0, "position": [0.0, 0.0, 1.3]}]}))
+    # four missions on two CPUs: two fly, two wait for a CPU and never start
     f = _campaign(tmp_path, {"name": "stop", "matrix": {"trajectories": ["long_hover.yaml"],
-                                                        "controllers": ["lqri", "pid"]}})
+                                                        "controllers": ["lqri", "pid"], "seeds": [0, 1]}})
     out = tmp_path / "out"
     mark = f"TILTROTOR_TEST_MARK={os.urandom(8).hex()}"
     rays = _ray_processes()
@@ -257,6 +258,10 @@ def test_ctrl_c_stops_a_campaign_finishes_its_bags_and_leaves_nothing_running(tm
     rows = _rows(out)
     flying = [i for i, r in rows.items() if (out / "runs" / i / "bag").exists()]
     assert len(flying) >= 2 and all(rows[i]["status"] == "interrupted" for i in flying), rows
+    waiting = [i for i in rows if i not in flying]
+    assert len(waiting) == 4 - len(flying) and all(rows[i]["status"] == "not_flown" for i in waiting), rows
+    counts = json.loads((out / "campaign.json").read_text())
+    assert counts["interrupted"] == len(flying) and counts["not_flown"] == len(waiting), counts
     for i in flying:
         assert has_footer(out / "runs" / i / "bag" / "bag.mcap"), i
         assert json.loads((out / "runs" / i / "summary.json").read_text())["stopped"]["kind"] == "interrupted"

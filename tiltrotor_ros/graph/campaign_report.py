@@ -139,7 +139,7 @@ def report(campaign: Campaign, out: Path, result: dict) -> dict:
     summary = {"campaign": campaign.name, "file": str(campaign.file), "missions": len(campaign.missions),
                "completed": counts.get("completed", 0), "failed": counts.get("failed", 0),
                "interrupted": counts.get("interrupted", 0),
-               "not_flown": len(campaign.missions) - len(table), "flown_now": len(now),
+               "not_flown": len(campaign.missions) - len(table) + counts.get("not_flown", 0), "flown_now": len(now),
                "from_before": result["skipped"], "wall_time_s": wall_now,
                "missions_per_hour": len(now) / wall_now * 3600.0 if now and wall_now > 0 else None,
                "hosts": sorted({r.get("host") for r in flown if r.get("host")}),

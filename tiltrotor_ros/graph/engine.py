@@ -8,13 +8,14 @@
   runs ``scripts/env.sh`` and the main job (tools/mission.py) of the checkout at the same path on the worker's
   host, in a session of its own, into runs/<id>/ (mission.log: its output). env.sh reserves a ROS domain on that
   host (its flock pool), so concurrent missions on a host never share one. The task writes runs/<id>/mission.json
-  (status completed | failed | interrupted, the reason, the exit code, host, domain, start and end) and returns it
+  (status completed | failed | interrupted | not_flown, the reason, the exit code, host, domain, start and end)
+  and returns it
   with the summary. A worker that does not see the campaign's directory (no shared file system) flies into a
   directory of its own and returns the run directory as an archive, unpacked here.
 - **Stopping.** The first Ctrl-C (or SIGTERM) cancels the missions not started and interrupts the running ones
   (they watch for the campaign's stop file; a worker without the campaign's directory gets ray.cancel's
   KeyboardInterrupt): each gets SIGTERM, stops its graph in order (the bag is finished) and is marked
-  interrupted; nothing is left
+  interrupted; a mission that never started is marked not_flown; nothing is left
   running: a local run waits for every process it started (marked in their environment) to end, a mission
   whose worker dies gets SIGTERM from the kernel too (PR_SET_PDEATHSIG), and after a kill -9 of the campaign a
   watchdog (:class:`Session`) ends what its local Ray left. Rerunning the same command resumes.
@@ -127,7 +128,7 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None) -> dic
         return _finish(record, here, shared)
     stop_file = run_dir.parent.parent / STOP if shared else None
     if stop_file is not None and stop_file.exists():     # the campaign stopped while this task waited for a worker
-        record.update(status="interrupted", reason="stopped before it started", exit_code=None, ended=time.time(),
+        record.update(status="not_flown", reason="stopped before it started", exit_code=None, ended=time.time(),
                       wall_s=0.0)
         return _finish(record, here, shared)
     if here.exists():
@@ -608,7 +609,7 @@ def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelle
         rec = ray.get(ref)
         unpack(rec, runs)
     except TaskCancelledError:
-        rec = read_record(runs / m.id) or {"id": m.id, "spec": m.as_dict(), "status": "interrupted",
+        rec = read_record(runs / m.id) or {"id": m.id, "spec": m.as_dict(), "status": "not_flown",
                                            "reason": "cancelled before it started", "exit_code": None}
     except RayError as exc:                                      # the worker died, the node went away
         rec = {"id": m.id, "spec": m.as_dict(), "status": "failed", "exit_code": None,
@@ -616,7 +617,7 @@ def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelle
         (runs / m.id).mkdir(parents=True, exist_ok=True)
         (runs / m.id / "mission.json").write_text(json.dumps(rec, indent=2))
     rec.pop("summary", None)
-    if cancelled and rec.get("status") not in ("completed",):
+    if cancelled and rec.get("status") not in ("completed", "not_flown"):
         rec["status"] = "interrupted"
     records[m.id] = rec
     prog.running.pop(m.id, None)
@@ -630,4 +631,4 @@ def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelle
         prog.walls.append(rec.get("wall_s") or 0.0)
         prog.say(f"  {m.id}: FAILED: {rec.get('reason')}")
     else:
-        prog.say(f"  {m.id}: interrupted")
+        prog.say(f"  {m.id}: {rec['status'].replace('_', ' ')}")

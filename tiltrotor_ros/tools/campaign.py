@@ -11,8 +11,8 @@ it, a running Ray cluster (each node set up with the project at the same path). 
 is each mission's CPU request: a 2-core host flies one at a time.
 
 Rerunning with the same --out resumes: finished missions (completed, or failed: --retry-failed flies those again)
-are kept, interrupted ones are flown again. The first Ctrl-C stops the running missions (each finishes its bag)
-and says how to resume.
+are kept, interrupted and not flown ones are flown again. The first Ctrl-C stops the running missions (each
+finishes its bag), marks those not started not_flown, and says how to resume.
 
 Exit codes: 0 every mission completed (whatever its verdict); 1 some failed or were not flown; 130 / 143
 interrupted; 2 bad input (nothing flown).
