@@ -18,8 +18,8 @@
       failsafe_descent_speed: 0.5      # m/s.
       failsafe_velocity_gain: 2.0      # 1/s.
       failsafe_rate_damping: 5.0       # 1/s: body rates decay with this rate.
-      geofence_min: [-2.0, -2.0, 0.0]  # m, world ENU: the lab's flight volume (core/trajectory.py
-      geofence_max: [2.0, 2.0, 3.0]    # FLIGHT_VOLUME, section 5.2: ~4 x 4 m, 3 m high).
+      geofence_min: [-2.0, -2.0, 0.0]  # m, world ENU: the lab's flight volume (section 5.2: ~4 x 4 m, 3 m
+      geofence_max: [2.0, 2.0, 3.0]    # high), its one definition: waypoints, the failsafe and the verdict.
       tilt_command_limit: 25.132741228718345  # rad (4 turns): a tilt reference beyond is rejected.
       duration: 0.0                    # s sim time; 0 runs until stopped (scripts set it per mission).
       lockstep_min_subscribers: 1      # lockstep starts once /pixhawk/imu has this many subscribers.

@@ -84,6 +84,24 @@ def test_bad_waypoint_file_stops_before_anything_flies(tmp_path, problem, fragme
     assert not (tmp_path / "run").exists()
 
 
+def test_the_flight_volume_is_the_geofence_of_the_parameters(tmp_path):
+    """One definition of the flight volume (sim.geofence_min/max): a parameter file that lowers its ceiling
+    refuses a waypoint file whose hop goes above it, before anything starts; the default volume takes it."""
+    from tiltrotor_ros.core import params as P
+    from tiltrotor_ros.core.trajectory import flight_volume, load_trajectory
+
+    wp = tmp_path / "short.yaml"
+    wp.write_text(yaml.safe_dump(SHORT))
+    low = tmp_path / "low.yaml"
+    low.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"sim": {"geofence_max": [2.0, 2.0, 1.1]}}}}))
+    r = mission("--trajectory", str(wp), "--params-file", str(low), "--out", str(tmp_path / "run"), timeout=60)
+    assert r.returncode == 2 and "waypoint 1" in r.stderr and "outside the flight volume" in r.stderr, r.stderr
+    assert "[2.0, 2.0, 1.1]" in r.stderr and not (tmp_path / "run").exists()
+    lo, hi = flight_volume(P.load(extra_files=[low]))
+    assert hi.tolist() == [2.0, 2.0, 1.1] and lo.tolist() == list(P.load()["sim.geofence_min"])
+    assert load_trajectory(wp).duration == 5.0                     # the default volume holds it
+
+
 def test_bad_arguments_stop_before_anything_starts(tmp_path):
     """--seed out of range, a binary waypoint file, an --out that cannot be created: one line naming the
     argument and what is allowed, exit 2, no traceback, nothing written."""

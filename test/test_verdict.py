@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.core.trajectory import FLIGHT_VOLUME
+from tiltrotor_ros.core.trajectory import flight_volume
 from tiltrotor_ros.core.verdict import DEGRADED, LOST, TRACKED, Criteria, judge, outside_volume
 from tiltrotor_ros.errors import ParameterError
 
@@ -47,8 +47,8 @@ def test_a_lost_run_also_lists_what_degraded_it_and_an_unfinished_run_says_so():
 def test_outside_volume_finds_the_first_exit():
     t = np.arange(5) * 0.1
     p = np.array([[0, 0, 1], [1.9, 0, 1], [2.1, 0, 1], [0, 0, 1], [0, 0, -0.1]], float)
-    assert outside_volume(t, p, FLIGHT_VOLUME) == (0.2, [2.1, 0.0, 1.0])
-    assert outside_volume(t[:2], p[:2], FLIGHT_VOLUME) is None
+    assert outside_volume(t, p, flight_volume()) == (0.2, [2.1, 0.0, 1.0])
+    assert outside_volume(t[:2], p[:2], flight_volume()) is None
 
 
 def test_criteria_come_from_the_parameter_files_and_are_checked(tmp_path):

@@ -29,10 +29,19 @@ from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.control import Reference
 from tiltrotor_ros.errors import ParameterError
 
-__all__ = ["Trajectory", "load_trajectory", "FLIGHT_VOLUME", "library", "check_feasible"]
+__all__ = ["Trajectory", "load_trajectory", "flight_volume", "library", "check_feasible"]
 
-#: The lab's flight volume (section 5.2: ~4 x 4 m, 3 m high), world ENU, m.
-FLIGHT_VOLUME = (np.array([-2.0, -2.0, 0.0]), np.array([2.0, 2.0, 3.0]))
+
+def flight_volume(params=None) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper corner), world ENU, m, of the flight volume: ``params``' sim.geofence_min/max, the one
+    definition of it (the lab's, section 5.2: ~4 x 4 m, 3 m high, in params/sim.yaml). Waypoint files are
+    checked against it, the plant's failsafe guards it, the verdict counts leaving it. None: the default
+    parameters'."""
+    if params is None:
+        from tiltrotor_ros.core import params as P
+
+        params = P.load()
+    return np.array(params["sim.geofence_min"], float), np.array(params["sim.geofence_max"], float)
 
 
 #: i! / (i - d)!, the factor of tau^(i - d) in the d-th derivative of tau^i (d <= i < 8), as the float quotient
@@ -166,8 +175,9 @@ def _fail(path, msg, i=None):
     raise ParameterError(f"{where}{msg}", file=path)
 
 
-def load_trajectory(path) -> Trajectory:
-    """Read and validate a waypoint YAML file (errors name the file, the waypoint and the problem)."""
+def load_trajectory(path, volume=None) -> Trajectory:
+    """Read and validate a waypoint YAML file (errors name the file, the waypoint and the problem): every
+    waypoint and the path between them inside ``volume`` (lower, upper corner; default: flight_volume())."""
     from tiltrotor_ros.core.params import read_yaml
 
     path = Path(path)
@@ -179,7 +189,7 @@ def load_trajectory(path) -> Trajectory:
         _fail(path, f"unknown key(s) {sorted(unknown)}; allowed: name, description, waypoints")
     times, points, R_wp, phis, stops = [], [], [], [], []
     R = np.eye(3)
-    lo, hi = FLIGHT_VOLUME
+    lo, hi = flight_volume() if volume is None else (np.asarray(v, float) for v in volume)
     for i, wp in enumerate(doc["waypoints"]):
         if not isinstance(wp, dict):
             _fail(path, "must be a mapping with t, position and optionally rpy_deg or rotate_deg", i)

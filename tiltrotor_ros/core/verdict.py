@@ -1,7 +1,7 @@
 """The verdict of a flight: tracked, degraded or lost, with the reasons (pure Python; params/verdict.yaml).
 
 - lost: the largest position error above verdict.lost_position_error, or (if enabled) the vehicle left the
-  flight volume (core/trajectory.FLIGHT_VOLUME), or a failsafe episode, or the plant diverged;
+  flight volume (core/trajectory.flight_volume: sim.geofence_min/max), or a failsafe episode, or the plant diverged;
 - degraded: not lost, but a per-axis position RMSE, the largest position error or the attitude RMSE beyond
   the verdict.degraded_* bounds;
 - tracked: otherwise.

@@ -192,13 +192,14 @@ def status_figures(status: dict, wall, duration, plant_exit_code) -> dict:
                 "p50": status["tick_lag_p50"], "p99": status["tick_lag_p99"], "max": status["tick_lag_max"]}}
 
 
-def summarise(flight: Flight, meta: dict, duration: float, criteria=None, wall=0.0, plant_exit_code=0):
+def summarise(flight: Flight, meta: dict, duration: float, criteria=None, wall=0.0, plant_exit_code=0,
+              volume=None):
     """(summary, time series for the plots) of a flight; None for the series when no two ticks were compared.
     ``meta`` goes first into the summary; ``wall`` and ``plant_exit_code`` are facts of the run the bag does
-    not hold."""
+    not hold; ``volume`` the flight volume (default: core/trajectory.flight_volume())."""
     from scipy.spatial.transform import Rotation
 
-    from tiltrotor_ros.core.trajectory import FLIGHT_VOLUME
+    from tiltrotor_ros.core.trajectory import flight_volume
     from tiltrotor_ros.core.verdict import Criteria, failsafe_episodes, judge, outside_volume
     from tiltrotor_ros.sim.metrics import attitude_errors, rmse, tracking_figures
 
@@ -222,7 +223,8 @@ def summarise(flight: Flight, meta: dict, duration: float, criteria=None, wall=0
                "eta_f_mean": float(np.mean(eff)) if eff.size else float("nan"),
                "saturation_fraction": float(np.mean(sat > 0)) if sat.size else float("nan"), **judged}
     tt = np.frombuffer(flight.truth_t, np.int64) * 1e-9
-    left = outside_volume(tt.tolist(), np.frombuffer(flight.truth_p, float).reshape(-1, 3), FLIGHT_VOLUME)
+    left = outside_volume(tt.tolist(), np.frombuffer(flight.truth_p, float).reshape(-1, 3),
+                          flight_volume() if volume is None else volume)
     changes = sorted(flight.failsafe, key=lambda e: e[0])
     episodes = failsafe_episodes([(s * 1e-9, state, cause) for s, state, cause in changes])
     verdict, reasons = judge(criteria, position_rmse_axis=np.sqrt((e_p ** 2).mean(0)),
@@ -268,12 +270,14 @@ META = ("trajectory", "trajectory_file", "controller", "seed", "realtime", "sing
 FACTS = ("wall_time_s", "plant_exit_code", "stopped")
 
 
-def judge_run(run_dir, *, bag=None, meta=None, duration=None, criteria=None, facts=None, plots=True) -> dict:
+def judge_run(run_dir, *, bag=None, meta=None, duration=None, params=None, facts=None, plots=True) -> dict:
     """Judge the bag of the run directory ``run_dir`` (scripts/run.sh's: bag/, run.json) and write its
     summary.json and plots; the summary. The main job gives ``meta``, ``duration`` (s of the mission),
-    ``criteria`` and ``facts`` (FACTS and "bag_complete"); judged later, they come from the directory's run.json and the
-    summary.json it replaces. ``bag``: the file to judge (default: the directory's bag/). JudgeError for a
-    directory that holds no run, or cannot be written."""
+    ``params`` (the verdict's criteria and the flight volume) and ``facts`` (FACTS and "bag_complete"); judged
+    later, they come from the directory's run.json (its parameter files) and the summary.json it replaces.
+    ``bag``: the file to judge (default: the directory's bag/). JudgeError for a directory that holds no run,
+    or cannot be written.
+    """
     from tiltrotor_ros.output import write_json
 
     d = Path(run_dir)
@@ -290,10 +294,14 @@ def judge_run(run_dir, *, bag=None, meta=None, duration=None, criteria=None, fac
         facts = {k: before.get(k) for k in FACTS}
     if duration is None:
         duration = _duration(d, run, meta)
-    if criteria is None:
-        criteria = _criteria(run)
-    summary, series = summarise(flight, meta, duration, criteria, wall=facts.get("wall_time_s") or 0.0,
-                                plant_exit_code=facts.get("plant_exit_code"))
+    if params is None:
+        params = _params(run)
+    from tiltrotor_ros.core.trajectory import flight_volume
+    from tiltrotor_ros.core.verdict import Criteria
+
+    summary, series = summarise(flight, meta, duration, Criteria.from_params(params),
+                                wall=facts.get("wall_time_s") or 0.0, plant_exit_code=facts.get("plant_exit_code"),
+                                volume=flight_volume(params))
     summary["wall_time_s"] = facts.get("wall_time_s")
     summary["stopped"] = facts.get("stopped")
     if "bag_complete" in facts:
@@ -345,14 +353,13 @@ def _duration(d: Path, run: dict, meta: dict) -> float:
     return load_trajectory(found).duration
 
 
-def _criteria(run: dict):
-    """The verdict's criteria of the run's parameters (its --params-file arguments, as run.json keeps them)."""
+def _params(run: dict):
+    """The run's parameters: the defaults and its --params-file arguments, as run.json keeps them."""
     from tiltrotor_ros.core import params as P
-    from tiltrotor_ros.core.verdict import Criteria
 
     args = run.get("node_args", [])
     files = [args[i + 1] for i, a in enumerate(args[:-1]) if a == "--params-file"]
-    return Criteria.from_params(P.load(extra_files=[f for f in files if Path(f).is_file()]))
+    return P.load(extra_files=[f for f in files if Path(f).is_file()])
 
 
 def aligned_quaternions(q_ref, q):

@@ -89,13 +89,13 @@ def prepare(trajectory: str, params_files, scenario):
     """(params, trajectory path, trajectory, scenario path or None), each validated before anything starts
     (ParameterError naming the file, the waypoint or event and the problem)."""
     from tiltrotor_ros.core import params as P
-    from tiltrotor_ros.core.trajectory import check_feasible, load_trajectory
+    from tiltrotor_ros.core.trajectory import check_feasible, flight_volume, load_trajectory
     from tiltrotor_ros.core.vehicle import Vehicle
     from tiltrotor_ros.nodes.trajectory import resolve
 
     params = P.load(extra_files=params_files)
     path = resolve(trajectory)
-    traj = load_trajectory(path)
+    traj = load_trajectory(path, flight_volume(params))
     check_feasible(traj, Vehicle.from_params(params), params["trajectory.max_rotor_speed_fraction"])
     scenario_path = None
     if scenario:
@@ -155,7 +155,6 @@ def serve_nuc_side(trajectory: str, controller="lqri", *, seed=0, realtime=False
 
 def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
          nuc_process, progress, scenario, viz, hosts) -> dict:
-    from tiltrotor_ros.core.verdict import Criteria
     from tiltrotor_ros.errors import ParameterError
     from tiltrotor_ros.graph.judge import JudgeError, judge_run
     from tiltrotor_ros.graph.processes import GraphStopped
@@ -204,8 +203,7 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
              "bag_complete": bag["complete"]}
     # the verdict is the bag's: judged once the recorder has closed it (graph/judge.py)
     try:
-        summary = judge_run(out, meta=meta, duration=traj.duration, criteria=Criteria.from_params(params),
-                            facts=facts)
+        summary = judge_run(out, meta=meta, duration=traj.duration, params=params, facts=facts)
     except JudgeError as exc:
         summary = {**meta, "completed": False, "ticks_compared": 0, "ticks_flown": 0, "sim_time_s": 0.0,
                    "verdict": None, "verdict_reasons": [f"nothing was flown to judge ({exc})"],

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from tiltrotor_msgs.msg import FullStateReference
 from tiltrotor_ros.core import so3
-from tiltrotor_ros.core.trajectory import check_feasible, library, load_trajectory
+from tiltrotor_ros.core.trajectory import check_feasible, flight_volume, library, load_trajectory
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.nodes.base import BusNode, FramePackers, declare_params, load_params, run_node
 from tiltrotor_ros.nodes.handshake import ReadyGate
@@ -34,7 +34,7 @@ class TrajectoryNode(BusNode):
     def __init__(self, argv, bus=None):
         super().__init__(NAME, bus)
         params = declare_params(self, load_params(NAME, argv), ("trajectory", "vehicle", "graph"))
-        self.traj = load_trajectory(resolve(params["trajectory.file"]))
+        self.traj = load_trajectory(resolve(params["trajectory.file"]), flight_volume(params))
         check_feasible(self.traj, Vehicle.from_params(params), params["trajectory.max_rotor_speed_fraction"])
         self.pub = self.create_publisher(FullStateReference, TOPICS["reference"], RELIABLE)
         self.ready_gate = ReadyGate(self, params["graph.await_readers"])   # start-up handshake

@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.core.trajectory import FLIGHT_VOLUME, library, load_trajectory
+from tiltrotor_ros.core.trajectory import flight_volume, library, load_trajectory
 from tiltrotor_ros.core.verdict import TRACKED, Criteria, failsafe_episodes, judge, outside_volume
 from tiltrotor_ros.errors import TiltrotorError
 from tiltrotor_ros.sim.loop import simulate
@@ -52,7 +52,7 @@ def fly_one(params, name: str, controller: str) -> dict:
             "attitude_max_deg": float(np.rad2deg(np.linalg.norm(att, axis=1).max())),
             "estimator_resets": est.counters.resets, "mocap_rejected": est.counters.mocap_rejected_outliers,
             "wall_s": time.monotonic() - t0}
-    left = outside_volume([t.obs.t for t in ticks], [t.obs.position for t in ticks], FLIGHT_VOLUME)
+    left = outside_volume([t.obs.t for t in ticks], [t.obs.position for t in ticks], flight_volume(params))
     row["verdict"], row["verdict_reasons"] = judge(
         Criteria.from_params(params), position_rmse_axis=axis, position_max_error=row["position_max_m"],
         attitude_rmse_deg=row["attitude_rmse_deg"], left_volume=left, failsafe_episodes=failsafe_episodes(events))
