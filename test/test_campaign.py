@@ -371,3 +371,19 @@ def test_a_returned_run_archive_is_unpacked_only_inside_its_run_directory(tmp_pa
     with pytest.raises((engine.CampaignError, tarfile.TarError)):
         engine.unpack({"id": "m2", "archive": archive(["m2/ok", "../outside"])}, runs)
     assert not (tmp_path / "outside").exists()
+
+
+def test_a_local_ray_writes_no_token_into_the_home(tmp_path):
+    """Ray's local instance has token authentication on and writes a new token into ~/.ray/auth_token when it
+    finds none (readable by the other local users there); the campaign's gives it one in its environment."""
+    home = tmp_path / "home"
+    home.mkdir()
+    code = ("import pathlib, sys\nfrom tiltrotor_ros.graph import engine\n"
+            "ray = engine.start(None, 1, pathlib.Path(sys.argv[1]))\n"
+            "f = ray.remote(lambda: 42)\nprint('task', ray.get(f.remote()))\nray.shutdown()\n")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_AUTH")}
+    r = subprocess.run([sys.executable, "-c", code, f"/tmp/trtok-{os.getpid()}"], capture_output=True, text=True,
+                       timeout=180, env=dict(env, HOME=str(home)))
+    shutil.rmtree(f"/tmp/trtok-{os.getpid()}", ignore_errors=True)
+    assert r.returncode == 0 and "task 42" in r.stdout, r.stdout[-2000:] + r.stderr[-3000:]
+    assert not (home / ".ray").exists(), sorted(str(p) for p in home.rglob("*"))

@@ -27,6 +27,7 @@ import io
 import ipaddress
 import json
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -251,6 +252,13 @@ def start(address: str | None, num_cpus: int | None, temp_dir: Path | None):
     network address)."""
     hostport = _split(address) if address else None
     ray_env(local=address is None or (hostport is not None and _loopback(hostport[0])))
+    if address is None and not any(os.environ.get(k) for k in ("RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH")) \
+            and os.environ.get("RAY_AUTH_MODE", "token") == "token":
+        # a local Ray has token authentication on by default and, without a token, writes a new one into
+        # ~/.ray/auth_token (readable by other local users there): the campaign's own instance gets a token of its
+        # own in the environment instead (its workers inherit it), and nothing is written into the home
+        os.environ["RAY_AUTH_MODE"] = "token"
+        os.environ["RAY_AUTH_TOKEN"] = secrets.token_hex(32)
     if address and "RAY_AUTH_MODE" not in os.environ and (
             os.environ.get("RAY_AUTH_TOKEN") or os.environ.get("RAY_AUTH_TOKEN_PATH")
             or (Path.home() / ".ray" / "auth_token").is_file()):
