@@ -111,7 +111,8 @@ def test_a_cut_bag_is_judged_on_its_complete_chunks_and_says_so(run_copy):
     assert r.returncode == 0, r.stderr
     s = json.loads((copy / "summary.json").read_text())
     assert not s["bag_read_complete"] and not s["bag_complete"] and "incomplete" in s["judged_note"]
-    assert 0 < s["ticks_compared"] == s["ticks_flown"] < 501 and not s["completed"]
+    # the cut can fall between a tick's ground truth and its reference, which the NUC publishes after it
+    assert 0 < s["ticks_compared"] <= s["ticks_flown"] <= s["ticks_compared"] + 3 < 501 and not s["completed"]
     assert "did not reach its end" in s["verdict_reasons"][-1] and "incomplete" in r.stderr
 
 

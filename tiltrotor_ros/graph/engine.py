@@ -246,19 +246,24 @@ def _loopback(host: str) -> bool:
         return False
 
 
+#: the token of the local Ray instances this process starts (see start)
+_OWN_TOKEN = [secrets.token_hex(32)]
+
+
 def start(address: str | None, num_cpus: int | None, temp_dir: Path | None):
     """Start a local Ray (or join the cluster at ``address``): the ray module. A head on a loopback address is a
     Ray of this machine only: joined with the loopback switch too (else Ray would look for it at the machine's
     network address)."""
     hostport = _split(address) if address else None
     ray_env(local=address is None or (hostport is not None and _loopback(hostport[0])))
-    if address is None and not any(os.environ.get(k) for k in ("RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH")) \
-            and os.environ.get("RAY_AUTH_MODE", "token") == "token":
+    given = os.environ.get("RAY_AUTH_TOKEN")
+    if address is None and not os.environ.get("RAY_AUTH_TOKEN_PATH") and given in (None, "", _OWN_TOKEN[0]):
         # a local Ray has token authentication on by default and, without a token, writes a new one into
         # ~/.ray/auth_token (readable by other local users there): the campaign's own instance gets a token of its
-        # own in the environment instead (its workers inherit it), and nothing is written into the home
-        os.environ["RAY_AUTH_MODE"] = "token"
-        os.environ["RAY_AUTH_TOKEN"] = secrets.token_hex(32)
+        # own in the environment instead (its workers inherit it), one per process (Ray's loader keeps the first
+        # it read), and nothing is written into the home. (RAY_AUTH_MODE is left to Ray, which refreshes its
+        # configuration when it turns token authentication on itself.)
+        os.environ["RAY_AUTH_TOKEN"] = _OWN_TOKEN[0]
     if address and "RAY_AUTH_MODE" not in os.environ and (
             os.environ.get("RAY_AUTH_TOKEN") or os.environ.get("RAY_AUTH_TOKEN_PATH")
             or (Path.home() / ".ray" / "auth_token").is_file()):
