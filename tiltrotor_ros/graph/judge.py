@@ -100,16 +100,15 @@ def read(path) -> Flight:
         topic = channel.topic
         if topic not in seen:
             return
-        c = codecs.get(channel.id)
-        if c is None:
+        schema_ = codecs.get(channel.id)
+        if schema_ is None:
             if schema is None or channel.message_encoding != "cdr" or schema.encoding != "ros2msg":
                 raise JudgeError(f"{mcap}: channel {topic} is not ROS 2 CDR with a ros2msg schema; only the bags "
                                  "scripts/run.sh writes (MCAP profile ros2) are judged")
             try:
-                c = codecs[channel.id] = (Schema(schema.name, schema.data.decode()), topic)
+                schema_ = codecs[channel.id] = Schema(schema.name, schema.data.decode())
             except (WireError, UnicodeDecodeError) as exc:
                 raise JudgeError(f"{mcap}: the schema of {topic} ({schema.name}) does not parse: {exc}") from None
-        schema_, _ = c
         try:
             v = schema_.codec.decode(m.data)
         except WireError as exc:
@@ -203,18 +202,14 @@ def summarise(flight: Flight, meta: dict, duration: float, criteria=None, wall=0
     from tiltrotor_ros.core.verdict import Criteria, failsafe_episodes, judge, outside_volume
     from tiltrotor_ros.sim.metrics import attitude_errors, rmse, tracking_figures
 
-    import warnings
-
     criteria = criteria or Criteria()
     t, pos, pref, q, qref = flight.pairs()
     judged = {"ticks_compared": len(t), "ticks_flown": flight.ticks, "bag_read_complete": flight.complete,
               "judged_note": flight.note}
     if flight.status is None or len(t) < 2:
         truth_end = flight.truth_t[-1] * 1e-9 if len(flight.truth_t) else 0.0
-        why = ("the bag has no " + ", ".join(flight.missing)) if flight.missing else "nothing was flown to judge"
         return {**meta, "completed": False, **judged, "sim_time_s": truth_end, "wall_time_s": wall,
-                "verdict": None, "verdict_reasons": [why], "failsafe_episodes": []}, None
-    warnings.filterwarnings("ignore", message="Gimbal lock detected")   # roll-pitch-yaw for the plot only
+                "verdict": None, "verdict_reasons": ["nothing was flown to judge"], "failsafe_episodes": []}, None
     R, Rr = Rotation.from_quat(q), Rotation.from_quat(qref)
     e_p, e_R = pos - pref, attitude_errors(Rr, R)
     eff, sat = np.frombuffer(flight.efficiency, float), np.frombuffer(flight.saturated, np.int8)

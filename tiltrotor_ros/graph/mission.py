@@ -156,7 +156,7 @@ def serve_nuc_side(trajectory: str, controller="lqri", *, seed=0, realtime=False
 def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
          nuc_process, progress, scenario, viz, hosts) -> dict:
     from tiltrotor_ros.errors import ParameterError
-    from tiltrotor_ros.graph.judge import JudgeError, judge_run
+    from tiltrotor_ros.graph.judge import Flight, JudgeError, judge_run, summarise
     from tiltrotor_ros.graph.processes import GraphStopped
     from tiltrotor_ros.graph.run import run_graph
 
@@ -204,10 +204,9 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
     # the verdict is the bag's: judged once the recorder has closed it (graph/judge.py)
     try:
         summary = judge_run(out, meta=meta, duration=traj.duration, params=params, facts=facts)
-    except JudgeError as exc:
-        summary = {**meta, "completed": False, "ticks_compared": 0, "ticks_flown": 0, "sim_time_s": 0.0,
-                   "verdict": None, "verdict_reasons": [f"nothing was flown to judge ({exc})"],
-                   "failsafe_episodes": [], **facts}
+    except JudgeError as exc:              # no bag, or one without a flight in it: the judge's empty summary
+        summary = {**summarise(Flight(out / "bag"), meta, traj.duration, wall=wall)[0], **facts,
+                   "judged_note": str(exc)}
         write_json(out / "summary.json", summary)
     summary["out"] = str(out)
     summary["bag_note"] = bag["note"]
