@@ -7,6 +7,7 @@ import faulthandler
 import os
 import signal
 import sys
+import time
 from collections import deque
 from typing import Callable, Iterable
 
@@ -245,6 +246,19 @@ def make_executor(context=None):
     return EventsExecutor(context=context if context is not None else rclpy.get_default_context())
 
 
+def spin_until_quiet(executor, heard: Callable[[], int], quiet=0.2, at_most=2.0) -> None:
+    """Spin ``executor`` until ``heard()`` (a count of what came in) has not changed for ``quiet`` s, or for
+    ``at_most`` s in all: what a stopped node still takes in. A stream that does not end (a publisher outside
+    the graph, or one not stopped before this node) must not keep it from stopping."""
+    now = time.monotonic()
+    end, quiet_since, count = now + at_most, now, heard()
+    while now - quiet_since < quiet and now < end:
+        executor.spin_once(timeout_sec=0.05)
+        now = time.monotonic()
+        if heard() != count:
+            count, quiet_since = heard(), now
+
+
 def run_node(name: str, make: Callable[[list[str]], "Node"], argv=None) -> int:
     """The main() of every node: :func:`run_nodes` with one node."""
     return run_nodes(name, [make], argv)
@@ -272,12 +286,12 @@ def run_nodes(name: str, makes: list, argv=None, bus: LocalBus | None = None) ->
     # running (a timer's publish then failed with "publisher's context is invalid", logged FATAL with a
     # traceback); a signal ends the spin loop below, between callbacks. A node with its own run() that handles
     # SIGINT / SIGTERM itself (the plant, viz: they end their loop and deliver their last messages) installs
-    # its own handlers; one that does not keeps rclpy's.
+    # its own handlers when it is built; one that does not gets rclpy's. A signal before either (while the
+    # node loads its parameters) is noted here: the node is built, not run, and the process exits 0.
     single = len(makes) == 1 and hasattr(makes[0], "run")
     stopped: list[int] = []
-    if not single:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda signum, _frame: stopped.append(signum))
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, _frame: stopped.append(signum))
     own = not single or getattr(makes[0], "handles_signals", False)
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO if own else SignalHandlerOptions.ALL)
     nodes = []
@@ -286,7 +300,9 @@ def run_nodes(name: str, makes: list, argv=None, bus: LocalBus | None = None) ->
     try:
         for make in makes:
             nodes.append(make(argv) if bus is None else make(argv, bus=bus))
-        if single:
+        if stopped:
+            code = 0
+        elif single:
             code = nodes[0].run()
         else:
             executor = make_executor()

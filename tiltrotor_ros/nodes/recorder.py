@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import signal
 import sys
-import time
 
 import rclpy
 from rclpy.node import Node
@@ -37,7 +36,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from tiltrotor_ros.bag import BagWriter, cdr_stamp_ns, message_class
 from tiltrotor_ros.errors import ParameterError
-from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, run_node
+from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, run_node, spin_until_quiet
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
 from tiltrotor_ros.nodes.topics import READY_TOPIC, TOPIC_TYPES, TOPICS
 
@@ -155,7 +154,7 @@ class RecorderNode(Node):
 class RecorderWithViz:
     """The recorder and the visualisation node (nodes/viz.py) in one process and executor; the visualisation's
     inputs are the recorder's takes (RecorderNode.tap). A signal stops the visualisation first (its last
-    frames), then the recorder takes what is still coming (quiet for 0.2 s) and finishes the bag."""
+    frames), then the recorder takes what is still coming (until quiet for 0.2 s, 2 s at most) and finishes the bag."""
     handles_signals = True
 
     def __init__(self, argv):
@@ -181,11 +180,7 @@ class RecorderWithViz:
             self.executor_.spin_once(timeout_sec=0.1)
         if rclpy.ok():
             self.viz.finish(self.executor_)
-            count, quiet_since = self.recorder.bag.message_count, time.monotonic()
-            while time.monotonic() - quiet_since < 0.2:
-                self.executor_.spin_once(timeout_sec=0.05)
-                if self.recorder.bag.message_count != count:
-                    count, quiet_since = self.recorder.bag.message_count, time.monotonic()
+            spin_until_quiet(self.executor_, lambda: self.recorder.bag.message_count)
         return 0
 
     def destroy_node(self):

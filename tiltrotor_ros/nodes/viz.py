@@ -43,7 +43,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from tiltrotor_msgs.msg import EstimatorStatus
 from tiltrotor_ros import wire
 from tiltrotor_ros.bag import cdr_stamp_ns
-from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, run_node, take
+from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, run_node, spin_until_quiet, take
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
 from tiltrotor_ros.nodes.topics import RELIABLE, STATIC_QOS, TOPIC_TYPE, TOPICS
 from tiltrotor_ros.scene import BASE, ESTIMATE, WORLD, Scene, Transform
@@ -243,13 +243,10 @@ class VizNode(Node):
         return 0
 
     def finish(self, executor) -> None:
-        """Stopped (the run has ended): take what has come (quiet for 0.2 s, spinning ``executor``), publish what
-        it completes, and wait until the recorder has it."""
-        quiet_since, heard = time.monotonic(), self._heard
-        while time.monotonic() - quiet_since < 0.2:
-            executor.spin_once(timeout_sec=0.05)
-            if self._heard != heard:
-                quiet_since, heard = time.monotonic(), self._heard
+        """Stopped (the run has ended): take what has come (until quiet for 0.2 s, 2 s at most:
+        base.spin_until_quiet, spinning ``executor``), publish what it completes, and wait until the recorder has
+        it."""
+        spin_until_quiet(executor, lambda: self._heard)
         self._send_complete(final=True)
         end = time.monotonic() + 2.0
         for pub in (self.pub_tf, self.pub_vehicle, self.pub_path, self.pub_static):
