@@ -16,4 +16,7 @@
                                        # listener, which needs every message of a few topics).
       recorder_feeds: ""               # e.g. "viz" (graph/run.py sets it when the visualisation runs in the
                                        # recorder's process): those consumers take what the recorder takes.
+      recorder_mates: ""               # e.g. "estimator,controller,allocator,trajectory" (graph/run.py sets
+                                       # it when the recorder runs in the NUC process): it records what they
+                                       # take, so a subscription of theirs on a topic counts as its own.
       await_ready: ""                  # plant only: e.g. "recorder,estimator,controller,allocator,trajectory".

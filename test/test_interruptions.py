@@ -149,22 +149,26 @@ def test_sigterm_to_the_job_as_timeout_sends_it(tmp_path):
     assert s["stopped"]["signal"] == "SIGTERM"
 
 
-@pytest.mark.parametrize("layout, victim", [("per-node", "controller"), ("one", "nuc")])
-def test_a_node_that_dies_is_named_and_the_rest_is_kept(tmp_path, layout, victim):
-    """A node process killed: in the per-node layout the controller; in the default one the NUC process."""
+def test_a_node_that_dies_is_named_and_the_rest_is_kept(tmp_path):
+    """A node process killed (the controller, in the per-node layout): it is named, the others stop cleanly,
+    the bag is finished."""
+    job = Job(tmp_path, "--nuc-process", "per-node")
+    delay = job.in_flight()
+    os.kill(job.node_pid("controller"), signal.SIGKILL)
+    s = _check(job, 1, f"controller SIGKILLed {delay:.2f} s into the flight", node="controller")
+    assert s["stopped"]["kind"] == "node_died" and "node controller was killed by SIGKILL" in s["stopped"]["reason"]
+
+
+@pytest.mark.parametrize("layout, victim", [("per-node", "recorder"), ("one", "nuc")])
+def test_a_killed_recorder_is_reported_with_the_repair(tmp_path, layout, victim):
+    """The recorder's process killed: the recorder alone (per-node layout), or the NUC process it runs in (the
+    default layout); the bag is repaired up to the recorder's last flush."""
     job = Job(tmp_path, "--nuc-process", layout)
     delay = job.in_flight()
     os.kill(job.node_pid(victim), signal.SIGKILL)
-    s = _check(job, 1, f"{victim} SIGKILLed {delay:.2f} s into the flight", node=victim)
-    who = "nuc (estimator, controller, allocator, trajectory)" if victim == "nuc" else victim
+    s = _check(job, 1, f"{victim} SIGKILLed {delay:.2f} s into the flight", node=victim, bag_finished=False)
+    who = "nuc (estimator, controller, allocator, trajectory, recorder, viz)" if victim == "nuc" else victim
     assert s["stopped"]["kind"] == "node_died" and f"node {who} was killed by SIGKILL" in s["stopped"]["reason"]
-
-
-def test_a_killed_recorder_is_reported_with_the_repair(tmp_path):
-    job = Job(tmp_path)
-    delay = job.in_flight()
-    os.kill(job.node_pid("recorder"), signal.SIGKILL)
-    s = _check(job, 1, f"recorder SIGKILLed {delay:.2f} s into the flight", node="recorder", bag_finished=False)
     bag = job.out / "bag"
     assert not s["bag_complete"] and f"scripts/bag.sh repair {bag}" in job.stdout
     r = subprocess.run(["bash", str(ROOT / "scripts" / "bag.sh"), "repair", str(bag)], capture_output=True,

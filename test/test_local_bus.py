@@ -157,3 +157,43 @@ def test_a_composed_process_sends_its_answer_first_and_the_rest_after_the_chain(
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+def test_a_recorder_in_the_process_records_what_its_nodes_publish_and_take_once_each():
+    """With a recorder among the process's nodes (the default layout) every graph topic its nodes publish is
+    recorded when it goes out over DDS (the answer at once, the rest after the chain), every graph topic they
+    take over DDS when it is taken, once even if two nodes take it; other topics are not; and the recorder
+    learns which topics not to subscribe to itself."""
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+
+    from tiltrotor_ros.nodes.base import BusNode
+
+    rclpy.init(args=["bus_recorder"])
+    try:
+        odom, cmd, status = TOPICS["odometry"], TOPICS["actuator_command"], TOPICS["estimator_status"]
+        bus = LocalBus([odom], ["a", "b", "recorder"], urgent=[cmd])
+        recorded = []
+        bus.record = lambda topic, data: recorded.append((topic, data))
+        a, b = BusNode("a", bus), BusNode("b", bus)
+        pubs = {t: a.create_publisher(String, t, RELIABLE) for t in (odom, cmd, status, "/not_of_the_graph")}
+        for p in pubs.values():
+            getattr(p, "_pub", p).publish = lambda m: None                        # no DDS here
+        clock = [n.take(TOPICS["clock"], lambda v: None, RELIABLE) for n in (a, b)]
+        assert bus.published == {odom, cmd, status} and bus.taken == {TOPICS["clock"]}
+        pubs[odom].publish(b"odometry")
+        pubs[status].publish(b"status")
+        pubs[cmd].publish(b"command")
+        pubs["/not_of_the_graph"].publish(b"x")
+        # (padded with zeros to a multiple of 4 bytes, as a DDS reader gets a payload)
+        assert recorded == [(cmd, b"command\0")]                               # the answer at once
+        bus.deliver()
+        assert recorded == [(cmd, b"command\0"), (odom, b"odometry"), (status, b"status\0\0")]
+        tick = wire.codec("rosgraph_msgs/msg/Clock").encode(wire.view_of(Clock()))
+        for sub in clock:
+            sub.callback(tick)                                                   # what the executor calls
+        assert recorded[3:] == [(TOPICS["clock"], tick)]
+        for n in (a, b):
+            n.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -26,6 +26,7 @@ from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 LOOP = Path(__file__).resolve().parent / "stop_loop.py"
 STARTS = int(os.environ.get("TILTROTOR_TEST_STOPS", "8"))
 SEED = int(os.environ.get("TILTROTOR_TEST_SEED", "0"))
+PRELOAD = ",".join(m for m, _ in COMPOSABLE.values())       # what a composed process imports when it starts
 # the plant waits for more subscribers than ever come: it stays in its start-up wait (its stop in flight ends
 # every flown test); the others get the graph's parameters as a run gives them
 PROGRAMS = {
@@ -37,8 +38,11 @@ PROGRAMS = {
     "recorder": ["tiltrotor_ros.nodes.recorder", "--ros-args", "-p", "recorder.output:={dir}"],
     "viz": ["tiltrotor_ros.nodes.viz", "--ros-args"],
     "recorder --viz": ["tiltrotor_ros.nodes.recorder", "--viz", "--ros-args", "-p", "recorder.output:={dir}"],
-    "nuc": ["tiltrotor_ros.graph.compose", "--preload", ",".join(m for m, _ in COMPOSABLE.values()),
-            "estimator,controller,allocator,trajectory", "--ros-args"],
+    "nuc": ["tiltrotor_ros.graph.compose", "--preload", PRELOAD, "estimator,controller,allocator,trajectory",
+            "--ros-args"],
+    "nuc with recorder and viz": ["tiltrotor_ros.graph.compose", "--preload", PRELOAD,
+                                  "estimator,controller,allocator,trajectory,recorder,viz", "--ros-args",
+                                  "-p", "recorder.output:={dir}", "-p", "graph.recorder_feeds:=viz"],
 }
 
 

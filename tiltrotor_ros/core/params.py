@@ -329,6 +329,10 @@ SCHEMA: dict[str, Spec] = {
     "graph.recorder_feeds": Spec(str, "comma-separated names of nodes that run in the recorder's process and take "
                                  "their inputs from its subscriptions (nodes/recorder.py --viz: viz): their "
                                  "consumption is the recorder's, which graph.await_readers awaits (empty: none)"),
+    "graph.recorder_mates": Spec(str, "comma-separated names of the nodes in the recorder's process (graph/compose.py "
+                                 "with the recorder): it records what they take, so where graph.await_readers "
+                                 "awaits the recorder on a topic, a subscription of one of them counts as its own "
+                                 "(empty: the recorder has a process of its own)"),
     "graph.await_ready": Spec(str, "plant: comma-separated node names whose /graph/ready announcement it waits for "
                               "before its first tick, so that nothing they publish or record is lost to discovery "
                               "(empty: do not wait)"),

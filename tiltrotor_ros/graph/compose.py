@@ -30,7 +30,13 @@ COMPOSABLE = {
     "allocator": ("tiltrotor_ros.nodes.allocator", "AllocatorNode"),
     "trajectory": ("tiltrotor_ros.nodes.trajectory", "TrajectoryNode"),
     "echo_commander": ("tiltrotor_ros.nodes.echo_commander", "EchoCommander"),
+    # the recorder records what the others publish and take, from the process (nodes/base.py LocalBus.record);
+    # the visualisation takes its inputs from the recorder (nodes/viz.py); both are built after the others
+    "recorder": ("tiltrotor_ros.nodes.recorder", "RecorderNode"),
+    "viz": ("tiltrotor_ros.nodes.viz", "VizNode"),
 }
+#: built last, in this order: the recorder needs every other node's topics, the visualisation the recorder
+LAST = ("recorder", "viz")
 
 
 def node_classes(names: list[str]) -> list:
@@ -54,14 +60,26 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     names = split_names(argv[1])
+    if "viz" in names and "recorder" not in names:
+        print("compose: viz runs in a process only with the recorder (it takes its inputs from it)", file=sys.stderr)
+        return 2
+    names = [n for n in names if n not in LAST] + [n for n in LAST if n in names]
     try:
         classes = node_classes(names)
     except ValueError as exc:
         print(f"compose: {exc}", file=sys.stderr)
         return 2
+    built: dict = {}
+
+    def maker(name, cls):
+        def make(argv, bus):
+            built[name] = cls(argv, recorder=built["recorder"]) if name == "viz" else cls(argv, bus=bus)
+            return built[name]
+        return make
+
     # the plant's lockstep tick waits for the actuator command: it goes out at once, every other publish after it
     bus = LocalBus(local_topics(names), names, urgent=(TOPICS["actuator_command"],))
-    return run_nodes("+".join(names), classes, argv, bus=bus)
+    return run_nodes("+".join(names), [maker(n, c) for n, c in zip(names, classes)], argv, bus=bus)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,21 @@ EXIT_LOST = 4
 NUC_PROCESS = ("one", "per-node")
 
 
+def composed(nuc_process: str, viz: bool) -> tuple[str, ...]:
+    """The nodes that run in the NUC process in layout ``nuc_process`` (graph/run.py run_graph ``compose``):
+    "one", the NUC nodes with the recorder (which records what they publish and take from the process, as a
+    bag is recorded on the vehicle's computer) and the visualisation (fed by the recorder); "per-node", none."""
+    if nuc_process != "one":
+        return ()
+    return (*NUC_NODES, "recorder", *(("viz",) if viz else ()))
+
+
+def min_subscribers(compose) -> int:
+    """The plant's sim.lockstep_min_subscribers: /pixhawk/imu's subscribers, the estimator and the recorder
+    (none of its own with the recorder in the NUC process, whose estimator's takes it records)."""
+    return 1 if "recorder" in compose else 2
+
+
 def _fmt(v) -> str:
     return "[" + ",".join(f"{float(x):.6f}" for x in v) + "]"
 
@@ -112,9 +127,10 @@ def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None 
                 link: dict | None = None) -> dict:
     """Fly one mission with the whole graph; the summary (also written to out/summary.json).
     ``scenario``: a name of params/scenarios/ or a scenario file (sim/scenario.py), validated first.
-    ``nuc_process``: "one" runs the NUC nodes (estimator, controller, allocator, trajectory publisher) in
-    one process (graph/compose.py), "per-node" each in its own; the plant and the recorder always have
-    their own. ``viz``: with the visualisation node (/tf, /tf_static, /viz/vehicle, /viz/path).
+    ``nuc_process``: "one" runs the NUC nodes (estimator, controller, allocator, trajectory publisher), the
+    recorder and the visualisation in one process (:func:`composed`, graph/compose.py), "per-node" each in
+    its own (the visualisation in the recorder's); the plant always has its own. ``viz``: with the
+    visualisation node (/tf, /tf_static, /viz/vehicle, /viz/path).
     ``host_role`` "world": only the world side runs here, the NUC nodes on the host of ``peers``
     (graph/hosts.py: the environment must be set by hosts.enter_role first); ``link``, the link profile
     between the two (graph/link.py), goes into the summary."""
@@ -186,9 +202,10 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
     try:
         world = hosts["role"] == "world"        # the NUC nodes run on the other host (graph/hosts.py)
         local = {n: a for n, a in nodes.items() if not (world and n in NUC_NODES)}
+        compose = () if world else composed(nuc_process, viz)
         msgs, wall = run_graph(traj.duration, local, node_args=common, progress=progress,
-                               min_subscribers=2, label=label, interruptions=intr,  # the estimator, the recorder
-                               compose=NUC_NODES if nuc_process == "one" and not world else (),
+                               min_subscribers=min_subscribers(compose), label=label, interruptions=intr,
+                               compose=compose,
                                remote=(*NUC_NODES, NUC_LISTENER) if world else (),
                                remote_readers={"/clock": [NUC_LISTENER]} if world else None,
                                peer_timeout=hosts["peer_timeout"], peers=",".join(hosts["peers"]))

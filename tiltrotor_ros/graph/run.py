@@ -83,11 +83,16 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
     from tiltrotor_ros.nodes.topics import READY_QOS, READY_TOPIC, RELIABLE
 
     topics = {"/sim/plant_status": PlantStatus, **(topics or {})}
-    together = [n for n in nodes if n in compose]
+    together = [n for n in compose if n in nodes]           # in the order the composed process builds them
     programs = {n: (a, (modules or {}).get(n, [f"tiltrotor_ros.nodes.{n}"])) for n, a in nodes.items()
                 if n not in compose}
+    recorder = "nuc" if "recorder" in together else "recorder"       # the process stopped last
     if together:
         programs["nuc"] = ([x for n in together for x in nodes[n]], ["tiltrotor_ros.graph.compose", ",".join(together)])
+    if recorder == "nuc":
+        # the recorder records what its process mates take: their subscriptions stand for its own in the handshake
+        mates = [n for n in together if n not in ("recorder", "viz")]
+        node_args = [*node_args, "-p", "graph.recorder_mates:=" + ",".join(mates)]
     if "viz" in programs and "recorder" in programs and RECORDER_FEEDS_VIZ in node_args:
         # the visualisation runs in the recorder's process, fed by its takes (nodes/recorder.py RecorderWithViz)
         programs["recorder"] = ([*nodes["recorder"], *nodes["viz"]], ["tiltrotor_ros.nodes.recorder", "--viz"])
@@ -183,7 +188,7 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
             if stop is not None and progress:
                 print("  stopping every node (the recorder last: its bag is finished) ...", file=sys.stderr,
                       flush=True)
-            killed = procs.stop()
+            killed = procs.stop(recorder=recorder)
             # what the nodes said while stopping
             end = time.monotonic() + 0.2
             while time.monotonic() < end:

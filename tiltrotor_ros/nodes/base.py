@@ -15,6 +15,7 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from tiltrotor_ros import wire
@@ -110,13 +111,18 @@ class Answer:
                 pub.publish(msg)
 
 
-def take(node: Node, topic: str, callback, qos, type_name: str | None = None):
+def take(node: Node, topic: str, callback, qos, type_name: str | None = None, record=None):
     """A raw subscription of ``node`` on ``topic`` (of the graph's type for it, or ``type_name``) whose
     ``callback`` gets each message as its wire-layer view (tiltrotor_ros/wire.py); malformed bytes are dropped,
-    counted and warned about (wire.guard)."""
+    counted and warned about (wire.guard). ``record(topic, bytes)`` gets every message first."""
     type_name = type_name or TOPIC_TYPE[topic]
+    decode = wire.guard(node, topic, type_name, callback)
+    if record is not None:
+        def on_bytes(data):
+            record(topic, data)
+            decode(data)
     return Node.create_subscription(node, wire.message_class(type_name), topic,
-                                    wire.guard(node, topic, type_name, callback), qos, raw=True)
+                                    decode if record is None else on_bytes, qos, raw=True)
 
 
 class FramePackers(dict):
@@ -159,6 +165,23 @@ class LocalBus:
         self._queue: deque = deque()
         self._outbox: list = []
         self.delivered = 0
+        # A recorder in the process (nodes/recorder.py RecorderNode with a bus) records what the process's nodes
+        # publish and take from here: ``record(topic, bytes)``, set by the recorder; ``published`` and
+        # ``taken`` are the graph topics they publish and take over DDS, which it then does not subscribe to.
+        self.records = "recorder" in self.nodes
+        self.record: Callable[[str, bytes], None] | None = None
+        self.published: set[str] = set()
+        self.taken: set[str] = set()
+
+    def record_taken(self, topic: str, data: bytes) -> None:
+        if self.record is not None:
+            self.record(topic, data)
+
+    def _record(self, pub, msg) -> None:
+        if self.record is not None and pub.topic_name in self.published:      # graph topics only
+            data = msg if isinstance(msg, bytes) else serialize_message(msg)
+            # as a DDS reader gets it: the serialized payload padded with zeros to a multiple of 4 bytes
+            self.record(pub.topic_name, data + bytes(-len(data) % 4))
 
     def subscribe(self, topic: str, callback) -> None:
         self._subs[topic].append(callback)
@@ -183,6 +206,8 @@ class LocalBus:
             outbox, self._outbox = self._outbox, []
             for pub, msg in outbox:
                 pub.publish(msg)
+                if self.records:
+                    self._record(pub, msg)
 
 
 class _DeferredPublisher:
@@ -196,6 +221,14 @@ class _DeferredPublisher:
 
     def __getattr__(self, name):
         return getattr(self._pub, name)
+
+
+class _RecordedPublisher(_DeferredPublisher):
+    """An urgent publisher of a composed process with a recorder: publishes at once, then has it recorded."""
+
+    def publish(self, msg) -> None:
+        self._pub.publish(msg)
+        self._bus._record(self._pub, msg)
 
 
 class _BusPublisher(_DeferredPublisher):
@@ -223,17 +256,27 @@ class BusNode(Node):
         bus = self.bus
         if bus is None:
             return pub
+        if topic in TOPIC_TYPE:
+            bus.published.add(topic)
         if topic in bus.topics:
             return _BusPublisher(pub, bus)
-        return pub if topic in bus.urgent else _DeferredPublisher(pub, bus)
+        if topic in bus.urgent:
+            return _RecordedPublisher(pub, bus) if bus.records else pub
+        return _DeferredPublisher(pub, bus)
 
     def take(self, topic: str, callback, qos, type_name: str | None = None):
         """:func:`take`, or on a bus topic the bytes handed on inside the process, decoded the same way."""
-        if self.bus is not None and topic in self.bus.topics:
+        bus = self.bus
+        if bus is not None and topic in bus.topics:
             type_name = type_name or TOPIC_TYPE[topic]
-            self.bus.subscribe(topic, wire.guard(self, topic, type_name, callback))
+            bus.subscribe(topic, wire.guard(self, topic, type_name, callback))
             return None
-        return take(self, topic, callback, qos, type_name)
+        if bus is None or not bus.records or topic not in TOPIC_TYPE:
+            return take(self, topic, callback, qos, type_name)
+        # a recorder in the process records what this subscription takes, first (it has none of its own on it)
+        record = None if topic in bus.taken else bus.record_taken         # once, if two nodes take it
+        bus.taken.add(topic)
+        return take(self, topic, callback, qos, type_name, record=record)
 
 
 def make_executor(context=None):
@@ -246,14 +289,17 @@ def make_executor(context=None):
     return EventsExecutor(context=context if context is not None else rclpy.get_default_context())
 
 
-def spin_until_quiet(executor, heard: Callable[[], int], quiet=0.2, at_most=2.0) -> None:
+def spin_until_quiet(executor, heard: Callable[[], int], quiet=0.2, at_most=2.0, after=None) -> None:
     """Spin ``executor`` until ``heard()`` (a count of what came in) has not changed for ``quiet`` s, or for
     ``at_most`` s in all: what a stopped node still takes in. A stream that does not end (a publisher outside
-    the graph, or one not stopped before this node) must not keep it from stopping."""
+    the graph, or one not stopped before this node) must not keep it from stopping. ``after()`` runs after
+    each spin (a composed process's LocalBus.deliver)."""
     now = time.monotonic()
     end, quiet_since, count = now + at_most, now, heard()
     while now - quiet_since < quiet and now < end:
         executor.spin_once(timeout_sec=0.05)
+        if after is not None:
+            after()
         now = time.monotonic()
         if heard() != count:
             count, quiet_since = heard(), now
@@ -313,6 +359,12 @@ def run_nodes(name: str, makes: list, argv=None, bus: LocalBus | None = None) ->
             while rclpy.ok() and not stopped:
                 executor.spin_once(timeout_sec=0.1)
                 deliver()
+            # stopped: the nodes that finish their output do, in order (a composed visualisation, then recorder)
+            for node in nodes:
+                if hasattr(node, "finish") and rclpy.ok():
+                    if getattr(node, "stop_signal", 0) is None:       # (the signal it would have had alone)
+                        node.stop_signal = stopped[0] if stopped else signal.SIGTERM
+                    node.finish(executor, after=deliver)
     except ParameterError as exc:
         print(f"{name}: {exc}", file=sys.stderr, flush=True)
         code = 2

@@ -57,6 +57,8 @@ class ReadyGate:
         self._since = self._steady.now()
         self._warn_after = warn_after
         self.readers = names(await_readers)
+        key = "graph.recorder_mates"
+        self.recorder_mates = set(names(node.get_parameter(key).value if node.has_parameter(key) else ""))
         if peers is None:
             peers = node.get_parameter("graph.peers").value if node.has_parameter("graph.peers") else ""
         peers = set(names(peers)) - {node.get_name()}
@@ -66,6 +68,8 @@ class ReadyGate:
         # a consumer in this node's own process takes a bus topic from there, not over DDS (base.LocalBus)
         bus = getattr(node, "bus", None)
         inside = bus.nodes if bus is not None else frozenset()
+        if bus is not None and bus.records:     # and a recorder in it records what this node publishes there
+            self.readers = [n for n in self.readers if n != "recorder"]
         self.consumers = {TOPICS[k]: [n for n in c if n in peers and not (n in inside and TOPICS[k] in bus.topics)]
                           for k, c in CONSUMERS.items()}
         if topic_readers is None:
@@ -89,7 +93,7 @@ class ReadyGate:
             infos = self.node.get_subscriptions_info_by_topic(topic)
             listed = {i.node_name for i in infos}
             out += [f"{n} has no subscription on {topic} yet" for n in self.readers + self.consumers.get(topic, [])
-                    if n not in listed]
+                    if n not in listed and not (n == "recorder" and listed & self.recorder_mates)]
             matched = pub.get_subscription_count()
             if matched < len(infos):
                 out.append(f"{topic}: {matched} of {len(infos)} subscription(s) matched by this publisher")

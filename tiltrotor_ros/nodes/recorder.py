@@ -65,8 +65,12 @@ def _qos_dict(q) -> dict:
 
 
 class RecorderNode(Node):
-    def __init__(self, argv):
+    def __init__(self, argv, bus=None):
+        """``bus``: the LocalBus of a composed process (graph/compose.py, built after the other nodes): what its
+        nodes publish and take over DDS is recorded from there (LocalBus.record), without a subscription of
+        the recorder's own on those topics."""
         super().__init__(NAME)
+        self._inside = frozenset(bus.published | bus.taken) if bus is not None else frozenset()
         params = declare_params(self, load_params(NAME, argv), ("recorder", "graph"))
         out = params["recorder.output"]
         if not out:
@@ -79,6 +83,8 @@ class RecorderNode(Node):
         self.bag = BagWriter(out)
         try:
             self._set_up(params, wait_for)
+            if bus is not None:
+                bus.record = self._on_inside
         except BaseException:
             # stopped (or failed) while being set up: the bag is finished all the same, empty but valid
             self._finish_bag()
@@ -91,12 +97,15 @@ class RecorderNode(Node):
         self._types = {}
         self._taps: dict[str, list] = {}             # topic -> callbacks of other nodes of this process
         for key, topic in TOPICS.items():          # the graph's own topics: subscribed before they exist
-            self._subscribe(topic, TOPIC_TYPES[key])
+            if topic in self._inside:
+                self._types[topic] = TOPIC_TYPES[key]
+            else:
+                self._subscribe(topic, TOPIC_TYPES[key])
         self.create_timer(params["recorder.discovery_period"], self._discover)
         self.create_timer(params["recorder.flush_period"], self.bag.flush)   # what a SIGKILL can lose
         self._discover()
         self.ready_gate = ReadyGate(self, params["graph.await_readers"],
-                                    [self._subs[t] for t in wait_for if self._subs[t]])
+                                    [self._subs[t] for t in wait_for if self._subs.get(t)])
 
     def _subscribe(self, topic, type_name):
         try:
@@ -113,8 +122,12 @@ class RecorderNode(Node):
 
     def _discover(self):
         for topic, types in self.get_topic_names_and_types():
-            if topic not in self._subs and topic not in _SKIP and len(types) == 1:
+            if topic not in self._subs and topic not in _SKIP and topic not in self._inside and len(types) == 1:
                 self._subscribe(topic, types[0])
+
+    def _on_inside(self, topic: str, data: bytes):
+        """A message that a node of this process published or took (LocalBus.record)."""
+        self._on_message(topic, data, topic == TOPICS["clock"])
 
     def _on_message(self, topic, data: bytes, is_clock: bool):
         if is_clock:
@@ -133,9 +146,14 @@ class RecorderNode(Node):
 
     def tap(self, topic: str, callback):
         """Hand every message taken on ``topic`` (a graph topic) to ``callback(bytes)`` too, after it is
-        written; the subscription that takes them (for a start-up handshake's gate)."""
+        written; the subscription that takes them (for a start-up handshake's gate; None if the message comes
+        from a node of this process)."""
         self._taps.setdefault(topic, []).append(callback)
-        return self._subs[topic]
+        return self._subs.get(topic)
+
+    def finish(self, executor, after=None) -> None:
+        """Stopped: take what is still coming (base.spin_until_quiet), before the bag is finished."""
+        spin_until_quiet(executor, lambda: self.bag.message_count, after=after)
 
     def _finish_bag(self):
         # no signal may cut the file short now (a second Ctrl-C, a supervisor's SIGTERM): they wait until the
@@ -180,7 +198,7 @@ class RecorderWithViz:
             self.executor_.spin_once(timeout_sec=0.1)
         if rclpy.ok():
             self.viz.finish(self.executor_)
-            spin_until_quiet(self.executor_, lambda: self.recorder.bag.message_count)
+            self.recorder.finish(self.executor_)
         return 0
 
     def destroy_node(self):

@@ -140,13 +140,14 @@ class VizNode(Node):
         # every message goes out as CDR bytes with zeroed padding (tiltrotor_ros/wire.py): the standard
         # TransformStamped and Marker have aligned fields after strings, whose padding rclpy leaves as it finds it
         self.pub_static.publish(_tf_bytes(self.scene.static_transforms(), 0))
-        self.ready_gate = ReadyGate(self, params["graph.await_readers"], subs)     # start-up handshake
-        if recorder is None:
+        self.ready_gate = ReadyGate(self, params["graph.await_readers"],    # start-up handshake
+                                    [sub for sub in subs if sub is not None])
+        self.stop_signal: int | None = None
+        if recorder is None:        # a process of its own (else the recorder's process spins and stops it)
             self.executor_ = make_executor(self.context)
             self.executor_.add_node(self)
-        self.stop_signal: int | None = None
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._on_signal)
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, self._on_signal)
         self.get_logger().info(f"visualisation at {params['viz.rate']:g} Hz (sim time); paths at "
                                f"{params['viz.path_rate']:g} Hz over {params['viz.path_window']:g} s")
 
@@ -242,11 +243,11 @@ class VizNode(Node):
             self.finish(self.executor_)
         return 0
 
-    def finish(self, executor) -> None:
+    def finish(self, executor, after=None) -> None:
         """Stopped (the run has ended): take what has come (until quiet for 0.2 s, 2 s at most:
         base.spin_until_quiet, spinning ``executor``), publish what it completes, and wait until the recorder has
         it."""
-        spin_until_quiet(executor, lambda: self._heard)
+        spin_until_quiet(executor, lambda: self._heard, after=after)
         self._send_complete(final=True)
         end = time.monotonic() + 2.0
         for pub in (self.pub_tf, self.pub_vehicle, self.pub_path, self.pub_static):

@@ -42,8 +42,7 @@ def fly_graph(trajectory: str, trivial: bool, tmp: Path, nuc_process="one", obje
     from tiltrotor_ros.core.trajectory import load_trajectory
     from tiltrotor_ros.nodes.trajectory import resolve
     from tiltrotor_ros.graph.run import plant_figures, run_graph
-    from tiltrotor_ros.graph.compose import NUC_NODES
-    from tiltrotor_ros.graph.mission import graph_args
+    from tiltrotor_ros.graph.mission import composed, graph_args, min_subscribers
 
     P.load()
     path = resolve(trajectory)
@@ -53,8 +52,9 @@ def fly_graph(trajectory: str, trivial: bool, tmp: Path, nuc_process="one", obje
     modules = {n: ["tiltrotor_ros.nodes.trivial", n, *(["--objects"] if objects else [])]
                for n in TRIVIAL} if trivial else None
     cpu: dict = {}
-    compose = NUC_NODES if nuc_process == "one" and not trivial else ()
-    msgs, wall = run_graph(traj.duration, nodes, node_args=common, progress=True, min_subscribers=2,
+    compose = () if trivial else composed(nuc_process, viz=True)
+    msgs, wall = run_graph(traj.duration, nodes, node_args=common, progress=True,
+                           min_subscribers=min_subscribers(compose),
                            modules=modules, cpu=cpu, compose=compose)
     figs = plant_figures(msgs, wall, traj.duration)
     used = {n: cpu["end"][n] - cpu["start"].get(n, 0.0) for n in cpu.get("end", {})}
