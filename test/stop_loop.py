@@ -6,8 +6,8 @@
 The program (and the modules it imports when it starts, ``--preload``: a composed process's nodes) is imported
 once; each start is a fork of this process that runs its main(ARG ...) and leaves through the interpreter's
 normal exit (SystemExit at the top of the child), so a start costs the node's construction and stop, not
-Python's imports. The moment is drawn uniformly from the start's first second, from 10 ms (the fork has
-reached the node's main()): while the node loads and validates its parameters, while it waits in the
+Python's imports. The moment is drawn uniformly from 10 ms to 1 s after the child called the node's main():
+while the node loads and validates its parameters, while it waits in the
 start-up handshake, or while it runs. A start that has not ended STOP_BOUND s after its SIGTERM is asked for
 its Python stacks (SIGUSR1, nodes/base.py) and killed; its line then has "stop_s": null. A "{dir}" in an
 argument becomes a fresh directory of this start (a recorder's bag)."""
@@ -27,15 +27,24 @@ STOP_BOUND = 10.0           # s: the patience the supervisor gives a node before
 
 
 def _one(main, argv: list[str], delay: float) -> dict:
+    ready_r, ready_w = os.pipe()
     pid = os.fork()
     if pid == 0:
+        os.close(ready_r)
         os.setsid()                     # a session of its own, as Processes.start gives every node
         os.dup2(2, 1)                   # what the node prints goes with its log, not into these lines
         code = 1
         try:
+            os.write(ready_w, b"m")     # in the node's main() now
+            os.close(ready_w)
             code = main(argv)
         finally:
             sys.exit(code)
+    os.close(ready_w)
+    # the moment counts from the child's call of main(): on a loaded machine a fork may wait longer than the
+    # whole delay before it runs, and a signal before main() ends it by the default action (no node exists)
+    with os.fdopen(ready_r, "rb") as ready:
+        ready.read(1)
     time.sleep(delay)
     t0 = time.monotonic()
     os.kill(pid, signal.SIGTERM)
