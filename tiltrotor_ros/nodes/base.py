@@ -168,20 +168,23 @@ class LocalBus:
         # A recorder in the process (nodes/recorder.py RecorderNode with a bus) records what the process's nodes
         # publish and take from here: ``record(topic, bytes)``, set by the recorder; ``published`` and
         # ``taken`` are the graph topics they publish and take over DDS, which it then does not subscribe to.
+        # The recording waits as the DDS publishes do: what was taken and published is handed to the recorder
+        # in that order at the end of :meth:`deliver`, after the answer and the outbox went out.
         self.records = "recorder" in self.nodes
         self.record: Callable[[str, bytes], None] | None = None
         self.published: set[str] = set()
         self.taken: set[str] = set()
+        self._to_record: list = []
 
     def record_taken(self, topic: str, data: bytes) -> None:
         if self.record is not None:
-            self.record(topic, data)
+            self._to_record.append((topic, data))
 
     def _record(self, pub, msg) -> None:
         if self.record is not None and pub.topic_name in self.published:      # graph topics only
             data = msg if isinstance(msg, bytes) else serialize_message(msg)
             # as a DDS reader gets it: the serialized payload padded with zeros to a multiple of 4 bytes
-            self.record(pub.topic_name, data + bytes(-len(data) % 4))
+            self._to_record.append((pub.topic_name, data + bytes(-len(data) % 4)))
 
     def subscribe(self, topic: str, callback) -> None:
         self._subs[topic].append(callback)
@@ -208,6 +211,10 @@ class LocalBus:
                 pub.publish(msg)
                 if self.records:
                     self._record(pub, msg)
+        if self._to_record:
+            records, self._to_record = self._to_record, []
+            for topic, data in records:
+                self.record(topic, data)
 
 
 class _DeferredPublisher:
@@ -359,8 +366,9 @@ def run_nodes(name: str, makes: list, argv=None, bus: LocalBus | None = None) ->
             while rclpy.ok() and not stopped:
                 executor.spin_once(timeout_sec=0.1)
                 deliver()
-            # stopped: the nodes that finish their output do, in order (a composed visualisation, then recorder)
-            for node in nodes:
+            # stopped: the nodes that finish their output do, the last built first (a composed visualisation
+            # publishes its last frames, then the recorder takes what is still coming and finishes the bag)
+            for node in reversed(nodes):
                 if hasattr(node, "finish") and rclpy.ok():
                     if getattr(node, "stop_signal", 0) is None:       # (the signal it would have had alone)
                         node.stop_signal = stopped[0] if stopped else signal.SIGTERM
