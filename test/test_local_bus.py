@@ -161,9 +161,9 @@ def test_a_composed_process_sends_its_answer_first_and_the_rest_after_the_chain(
 
 def test_a_recorder_in_the_process_records_what_its_nodes_publish_and_take_once_each():
     """With a recorder among the process's nodes (the default layout) every graph topic its nodes publish is
-    recorded, every graph topic they take over DDS too, once even if two nodes take it, in the order it happened
-    and only once the answer and the outbox went out (at the end of the delivery); other topics are not; and the
-    recorder learns which topics not to subscribe to itself."""
+    recorded when it goes out over DDS (the answer at once, the rest after the chain), every graph topic they
+    take over DDS when it is taken, once even if two nodes take it; other topics are not; and the recorder
+    learns which topics not to subscribe to itself."""
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
@@ -186,14 +186,12 @@ def test_a_recorder_in_the_process_records_what_its_nodes_publish_and_take_once_
         pubs[cmd].publish(b"command")
         pubs["/not_of_the_graph"].publish(b"x")
         # (padded with zeros to a multiple of 4 bytes, as a DDS reader gets a payload)
-        assert recorded == []                    # the answer went out at once; its recording waits for the delivery
+        assert recorded == [(cmd, b"command\0")]                               # the answer at once
         bus.deliver()
         assert recorded == [(cmd, b"command\0"), (odom, b"odometry"), (status, b"status\0\0")]
         tick = wire.codec("rosgraph_msgs/msg/Clock").encode(wire.view_of(Clock()))
         for sub in clock:
             sub.callback(tick)                                                   # what the executor calls
-        assert recorded[3:] == []
-        bus.deliver()
         assert recorded[3:] == [(TOPICS["clock"], tick)]
         for n in (a, b):
             n.destroy_node()

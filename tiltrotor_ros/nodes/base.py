@@ -168,23 +168,20 @@ class LocalBus:
         # A recorder in the process (nodes/recorder.py RecorderNode with a bus) records what the process's nodes
         # publish and take from here: ``record(topic, bytes)``, set by the recorder; ``published`` and
         # ``taken`` are the graph topics they publish and take over DDS, which it then does not subscribe to.
-        # The recording waits as the DDS publishes do: what was taken and published is handed to the recorder
-        # in that order at the end of :meth:`deliver`, after the answer and the outbox went out.
         self.records = "recorder" in self.nodes
         self.record: Callable[[str, bytes], None] | None = None
         self.published: set[str] = set()
         self.taken: set[str] = set()
-        self._to_record: list = []
 
     def record_taken(self, topic: str, data: bytes) -> None:
         if self.record is not None:
-            self._to_record.append((topic, data))
+            self.record(topic, data)
 
     def _record(self, pub, msg) -> None:
         if self.record is not None and pub.topic_name in self.published:      # graph topics only
             data = msg if isinstance(msg, bytes) else serialize_message(msg)
             # as a DDS reader gets it: the serialized payload padded with zeros to a multiple of 4 bytes
-            self._to_record.append((pub.topic_name, data + bytes(-len(data) % 4)))
+            self.record(pub.topic_name, data + bytes(-len(data) % 4))
 
     def subscribe(self, topic: str, callback) -> None:
         self._subs[topic].append(callback)
@@ -211,10 +208,6 @@ class LocalBus:
                 pub.publish(msg)
                 if self.records:
                     self._record(pub, msg)
-        if self._to_record:
-            records, self._to_record = self._to_record, []
-            for topic, data in records:
-                self.record(topic, data)
 
 
 class _DeferredPublisher:
