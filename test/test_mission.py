@@ -69,6 +69,25 @@ def test_short_mission_end_to_end(short_run):
     with open(out / s["bag"], "rb") as f:
         n = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
     assert n == meta["message_count"]
+    # the default layout in lockstep: the recorder and the visualisation in the NUC process
+    run = json.loads((out / "run.json").read_text())
+    assert run["composed"] == ["estimator", "controller", "allocator", "trajectory", "recorder", "viz"]
+
+
+def test_a_real_time_mission_records_from_a_process_of_its_own_and_is_judged_on_every_tick(tmp_path, hop_file):
+    """In real time the recorder and the visualisation keep a process of their own (graph/mission.py
+    composed): the NUC process holds the NUC nodes only; the flight is tracked, the bag complete and every
+    flown tick judged, however many commands the machine's load made late (not asserted: they depend on it)."""
+    r = mission("--trajectory", str(hop_file), "--realtime", "--out", str(tmp_path / "run"))
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    run = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert run["composed"] == ["estimator", "controller", "allocator", "trajectory"]
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["realtime"] and s["verdict"] == "tracked" and s["bag_complete"], s
+    assert s["ticks_compared"] == s["ticks_flown"] == 301 and s["bag_read_complete"]
+    info = yaml.safe_load((tmp_path / "run" / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    assert counts["/tf"] == 3 * 25 + 1 and counts["/pixhawk/imu"] == 301, counts
 
 
 @pytest.mark.parametrize("problem,fragment", [

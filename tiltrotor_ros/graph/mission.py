@@ -25,12 +25,17 @@ EXIT_LOST = 4
 NUC_PROCESS = ("one", "per-node")
 
 
-def composed(nuc_process: str, viz: bool) -> tuple[str, ...]:
+def composed(nuc_process: str, viz: bool, realtime: bool = False) -> tuple[str, ...]:
     """The nodes that run in the NUC process in layout ``nuc_process`` (graph/run.py run_graph ``compose``):
     "one", the NUC nodes with the recorder (which records what they publish and take from the process, as a
-    bag is recorded on the vehicle's computer) and the visualisation (fed by the recorder); "per-node", none."""
+    bag is recorded on the vehicle's computer) and the visualisation (fed by the recorder); "per-node", none.
+    In real time the recorder and the visualisation run in a process of their own (nodes/recorder.py --viz):
+    the bag's chunks, its flushes and the frames then never stand between a tick's inputs and its command
+    (in the NUC process they made late and missing commands on this machine; docs/benchmarks.md)."""
     if nuc_process != "one":
         return ()
+    if realtime:
+        return NUC_NODES
     return (*NUC_NODES, "recorder", *(("viz",) if viz else ()))
 
 
@@ -188,10 +193,13 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
             "nuc_process": nuc_process, "scenario_file": str(scenario) if scenario else None, "viz": viz,
             "host_role": hosts["role"], "peers": hosts["peers"], "link": hosts["link"],
             "bag": str(Path("bag") / "bag.mcap")}
-    # how every node was started, for a replay of the NUC side with the same parameters (graph/replay.py), and
-    # what the judge of its bag needs to know of the run (graph/judge.py; also when judged later)
+    world = hosts["role"] == "world"        # the NUC nodes run on the other host (graph/hosts.py)
+    compose = () if world else composed(nuc_process, viz, realtime)
+    # how every node was started (``composed``: the nodes of the NUC process), for a replay of the NUC side
+    # with the same parameters (graph/replay.py), and what the judge of its bag needs to know of the run
+    # (graph/judge.py; also when judged later)
     write_json(out / "run.json", {"node_args": common, "nodes": nodes, "nuc_process": nuc_process,
-                                  "duration_s": traj.duration, "meta": meta})
+                                  "composed": list(compose), "duration_s": traj.duration, "meta": meta})
 
     def label(msgs):
         status = msgs["/sim/plant_status"][-1]
@@ -200,9 +208,7 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
 
     stop = None
     try:
-        world = hosts["role"] == "world"        # the NUC nodes run on the other host (graph/hosts.py)
         local = {n: a for n, a in nodes.items() if not (world and n in NUC_NODES)}
-        compose = () if world else composed(nuc_process, viz)
         msgs, wall = run_graph(traj.duration, local, node_args=common, progress=progress,
                                min_subscribers=min_subscribers(compose), label=label, interruptions=intr,
                                compose=compose,
