@@ -48,6 +48,7 @@ setup(
             "bench_plant = tiltrotor_ros.tools.bench_plant:main",
             "bench_control = tiltrotor_ros.tools.bench_control:main",
             "bench_graph = tiltrotor_ros.tools.bench_graph:main",
+            "bench_jitter = tiltrotor_ros.tools.bench_jitter:main",
             "hover = tiltrotor_ros.tools.hover:main",
             "step_response = tiltrotor_ros.tools.step_response:main",
             "link = tiltrotor_ros.tools.link:main",
