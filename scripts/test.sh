@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The whole test suite. Performs the set-up first (scripts/setup.sh is idempotent: ~1 s when nothing
 # changed), then runs pytest in the project environment (DDS on localhost, a domain ID of its own).
-# Extra arguments go to pytest, e.g. scripts/test.sh -k vehicle -x
+# Extra arguments go to pytest, e.g. scripts/test.sh -k vehicle -x. The 15 slowest tests are listed at the end.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/setup.sh"
@@ -10,7 +10,7 @@ source "$root/scripts/env.sh"
 cd "$root"
 echo "test.sh: ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE"
 set +e
-python -m pytest -p no:cacheprovider "$@" test
+python -m pytest -p no:cacheprovider --durations=15 "$@" test
 rc=$?
 set -e
 if [ "$rc" -eq 5 ]; then
