@@ -133,8 +133,9 @@ def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None 
     """Fly one mission with the whole graph; the summary (also written to out/summary.json).
     ``scenario``: a name of params/scenarios/ or a scenario file (sim/scenario.py), validated first.
     ``nuc_process``: "one" runs the NUC nodes (estimator, controller, allocator, trajectory publisher), the
-    recorder and the visualisation in one process (:func:`composed`, graph/compose.py), "per-node" each in
-    its own (the visualisation in the recorder's); the plant always has its own. ``viz``: with the
+    recorder and the visualisation in one process (:func:`composed`, graph/compose.py; in real time the
+    recorder and the visualisation share one of their own), "per-node" each in its own (the visualisation in
+    the recorder's); the plant always has its own. ``viz``: with the
     visualisation node (/tf, /tf_static, /viz/vehicle, /viz/path).
     ``host_role`` "world": only the world side runs here, the NUC nodes on the host of ``peers``
     (graph/hosts.py: the environment must be set by hosts.enter_role first); ``link``, the link profile

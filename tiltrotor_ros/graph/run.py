@@ -11,6 +11,7 @@ import signal
 import sys
 import time
 
+from tiltrotor_ros.graph.compose import LAST
 from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptions, Processes, listener
 
 #: the node name of run_graph's own listener, and the topics it always takes (the plant's status: every 10
@@ -91,7 +92,7 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
         programs["nuc"] = ([x for n in together for x in nodes[n]], ["tiltrotor_ros.graph.compose", ",".join(together)])
     if recorder == "nuc":
         # the recorder records what its process mates take: their subscriptions stand for its own in the handshake
-        mates = [n for n in together if n not in ("recorder", "viz")]
+        mates = [n for n in together if n not in LAST]
         node_args = [*node_args, "-p", "graph.recorder_mates:=" + ",".join(mates)]
     if "viz" in programs and "recorder" in programs and RECORDER_FEEDS_VIZ in node_args:
         # the visualisation runs in the recorder's process, fed by its takes (nodes/recorder.py RecorderWithViz)
