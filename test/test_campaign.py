@@ -210,6 +210,7 @@ def test_a_campaign_on_a_local_ray_completes_resumes_and_reports_a_failed_missio
                for r in recs)
     assert {r["nice"] for r in recs} == {os.nice(0)}, "the missions do not run at the campaign's priority"
     assert "FAILED" in stdout and "NOT ALL COMPLETED: 3 of 4 completed, 1 failed" in stdout, stdout
+    assert "had not ended" not in stderr, stderr[-3000:]     # its local Ray and missions all ended in time
     assert (out / "report.md").is_file() and (out / "rmse_by_controller.png").is_file()
     assert (out / "verdicts.png").is_file()
     s = json.loads((out / "campaign.json").read_text())

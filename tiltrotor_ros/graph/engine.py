@@ -438,6 +438,8 @@ class Session:
 
     def __exit__(self, *exc) -> bool:
         below = _descendants() if self.temp is not None else set()
+        if self._watchdog is not None:       # it ends when told, after the reaping: not one to wait for
+            below = {(p, t) for p, t in below if p != self._watchdog.pid}
         self.ray.shutdown()
         for s, h in self._old.items():
             signal.signal(s, h)
