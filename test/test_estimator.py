@@ -33,6 +33,16 @@ def test_savgol_equals_a_least_squares_fit_at_the_newest_sample():
             assert sg.derivative()[axis] == pytest.approx(np.polyval(np.polyder(c), t[-1]), abs=1e-7)
 
 
+def test_savgol_weights_equal_scipys():
+    from scipy.signal import savgol_coeffs
+
+    for window, order in ((11, 1), (15, 2), (7, 3), (9, 0)):
+        sg = SavitzkyGolay(window, order, 0.004)
+        assert sg.c0 == pytest.approx(savgol_coeffs(window, order, pos=window - 1, use="dot"), abs=1e-12)
+        assert sg.c1 == pytest.approx(savgol_coeffs(window, order, deriv=1, delta=0.004, pos=window - 1, use="dot"),
+                                      abs=1e-9)
+
+
 def test_savgol_first_order_is_exact_on_ramps_and_reports_its_delay():
     sg = SavitzkyGolay(11, 1, 0.01)
     for k in range(11):

@@ -31,7 +31,7 @@ dropped like non-finite ones. Without mocap the filter coasts on the IMU
 
 Savitzky-Golay (section 5.3)
 ----------------------------
-Over the last estimator.savgol_window IMU samples, scipy.signal.savgol_coeffs of the given order,
+Over the last estimator.savgol_window IMU samples, the least-squares polynomial of the given order,
 evaluated at the newest sample (pos = window - 1: causal, one-sided): the smoothed specific force
 (-> world acceleration) and the derivative of the angular-velocity fit (angular acceleration). The
 published angular velocity is the bias-corrected gyro itself (no smoothing lag).
@@ -45,7 +45,6 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import savgol_coeffs
 
 from tiltrotor_ros.core import compiled_kernels, shaped, so3
 
@@ -84,13 +83,14 @@ class SavitzkyGolay:
     def __init__(self, window: int, order: int, dt: float):
         if order >= window:
             raise ValueError(f"Savitzky-Golay order {order} must be below the window {window}")
-        # savgol_coeffs with use="dot" gives weights for samples oldest..newest, evaluated at pos
-        self.c0 = savgol_coeffs(window, order, deriv=0, pos=window - 1, use="dot")
-        self.c1 = savgol_coeffs(window, order, deriv=1, delta=dt, pos=window - 1, use="dot")
+        # weights for samples oldest..newest: the rows of the least-squares fit of c_0 + c_1 s + ... + c_p s^p
+        # to the window, s the sample's offset from the newest (s = 0 there: c_0 the value, c_1 / dt the slope)
+        fit = np.linalg.pinv(np.vander(np.arange(1.0 - window, 1.0), order + 1, increasing=True))
+        self.c0, self.c1 = fit[0].copy(), fit[1] / dt if order >= 1 else np.zeros(window)
         self.window, self.dt = window, dt
         self.buf: deque = deque(maxlen=window)
         k = np.arange(window)[::-1]          # samples back from the newest
-        self.delay = float((k * self.c0).sum() / self.c0.sum() * dt)
+        self.delay = round(float((k * self.c0).sum() / self.c0.sum() * dt), 12) + 0.0    # no -0.0 of rounding
 
     def push(self, x: np.ndarray):
         self.buf.append(np.asarray(x, float))
