@@ -1,5 +1,6 @@
-"""Test-suite set-up: the ROS 2 environment of the hard rule, before anything imports rclpy; the default
-parameters and vehicle; the short mission that several test modules read (flown once per session)."""
+"""Test-suite set-up: the ROS 2 environment of the hard rule, before anything imports rclpy (a domain of its own
+for each pytest-xdist worker); the tiers, turns, progress and guard of test/suite.py; the default parameters and
+vehicle; the short mission that several test modules read (flown once per session)."""
 
 import os
 import subprocess
@@ -8,8 +9,14 @@ import sys
 import pytest
 import yaml
 
+from suite import (pytest_addoption, pytest_collection_finish, pytest_collection_modifyitems,  # noqa: F401
+                   pytest_configure, pytest_runtest_logreport, pytest_runtest_protocol, pytest_sessionfinish)
 from tiltrotor_ros.rosenv import ensure_local_ros_env
 
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # the workers run graphs at the same time: each takes a domain of its own from the pool, held while it lives
+    os.environ.pop("ROS_DOMAIN_ID", None)
+    os.environ.pop("TILTROTOR_DOMAIN_LOCK_FD", None)
 ensure_local_ros_env()
 # rosidl's Python field checks (types, fixed array lengths) are off by default since Jazzy; the tests
 # run with them on, in this process and in every node process a test starts.

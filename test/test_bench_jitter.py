@@ -5,9 +5,12 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from tiltrotor_ros.tools.bench_jitter import measure
 
 
+@pytest.mark.exclusive
 def test_a_sleep_is_never_early_and_the_figures_are_ordered():
     r = measure(0.3, 0.002)
     # a sleep returns no earlier than asked: no wake-up is early, so at most seconds / period of them fit

@@ -172,6 +172,7 @@ def _rows(out):
         return {r["id"]: r for r in csv.DictReader(f)}
 
 
+@pytest.mark.serial("ray")
 def test_a_campaign_on_a_local_ray_completes_resumes_and_reports_a_failed_mission(tmp_path):
     f = _campaign(tmp_path, {"name": "four", "matrix": {"trajectories": ["hop.yaml"], "controllers": ["lqri", "pid"],
                                                         "seeds": [0, 1]}})
@@ -229,6 +230,7 @@ def test_a_campaign_on_a_local_ray_completes_resumes_and_reports_a_failed_missio
     assert _rows(out)["hop-pid-s0"]["status"] == "completed"
 
 
+@pytest.mark.serial("ray")
 def test_ctrl_c_stops_a_campaign_finishes_its_bags_and_leaves_nothing_running(tmp_path):
     # a minute of hover: the missions are in flight whenever the interruption comes, however loaded the machine
     (tmp_path / "long_hover.yaml").write_text(yaml.safe_dump({
@@ -268,6 +270,7 @@ def test_ctrl_c_stops_a_campaign_finishes_its_bags_and_leaves_nothing_running(tm
         assert json.loads((out / "runs" / i / "summary.json").read_text())["stopped"]["kind"] == "interrupted"
 
 
+@pytest.mark.serial("ray")
 def test_address_flies_on_a_running_ray_head(tmp_path):
     """A Ray head started here on loopback with a token of its own, as a user starts one from the project's
     environment; the campaign joins it with --address (a second node on the same host is refused by Ray on
@@ -311,6 +314,7 @@ def test_address_flies_on_a_running_ray_head(tmp_path):
         shutil.rmtree(temp, ignore_errors=True)
 
 
+@pytest.mark.serial("ray")
 def test_an_address_that_answers_nothing_is_said_at_once(tmp_path):
     f = _campaign(tmp_path, {"name": "none", "matrix": {"trajectories": ["hop.yaml"]}})
     r = _cli(f, "--out", tmp_path / "out", "--address", "127.0.0.1:9", timeout=60)
@@ -374,6 +378,7 @@ def test_a_returned_run_archive_is_unpacked_only_inside_its_run_directory(tmp_pa
     assert not (tmp_path / "outside").exists()
 
 
+@pytest.mark.serial("ray")
 def test_a_local_ray_writes_no_token_into_the_home(tmp_path):
     """Ray's local instance has token authentication on and writes a new token into ~/.ray/auth_token when it
     finds none (readable by the other local users there); the campaign's gives it one in its environment."""

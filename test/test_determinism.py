@@ -6,10 +6,13 @@ field by field except its wall-clock real_time_factor; summary.json except its w
 import subprocess
 import sys
 
+import pytest
+
 from conftest import fly
 from recorded import WALL_FIELDS, recorded, status_fields
 
 
+@pytest.mark.exclusive
 def test_same_seed_same_recording_in_either_layout_and_under_load(tmp_path, hop_file, hop_seed7):
     out, r = hop_seed7
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]

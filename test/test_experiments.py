@@ -93,6 +93,7 @@ class _Hop:
         return {"trajectory": str(self.waypoints), "controller": "lqri", "unwinding": False, "params_files": [f]}
 
 
+@pytest.mark.serial("ray")
 def test_a_sweep_flies_on_the_engine_and_resumes_with_reuse(tmp_path, hop_file):
     from tiltrotor_ros.graph.sweep import fly_runs
 

@@ -379,6 +379,7 @@ def _records(out, stage):
             for f in (out / "points" / stage).glob("alpha*.json")}
 
 
+@pytest.mark.serial("ray")
 def test_sweep_runs_its_chains_as_task_dependencies_and_resumes(tmp_path, capsys):
     """A tiny sweep on a local Ray: every result a file; each task started only after the tasks it depends on
     had ended (pass 1: the inner neighbour; polish: its own pass 1, its mirror's pass 1 (alpha >= 0) or polish
@@ -468,6 +469,7 @@ def test_a_sweep_task_reuses_the_model_and_its_built_nlps_across_copies(hexa):
     assert sweep._worker_model(other) is not sweep._worker_model(a)
 
 
+@pytest.mark.serial("ray")
 def test_sweep_reads_an_older_sweeps_json_lines_once(tmp_path, capsys):
     """An --out of the sweep before the engine (sweep.jsonl, checks.jsonl) resumes: its results are read into
     points/ and nothing is solved again; the euler kinematics reach the tasks (each record says which model)."""
@@ -508,6 +510,7 @@ def test_sweep_reads_an_older_sweeps_json_lines_once(tmp_path, capsys):
     (["--workers", "2", "--address", "127.0.0.1:1"], "--workers sets the size of a local Ray"),
     (["--address", "127.0.0.1:1"], "--address 127.0.0.1:1: nothing answers there"),
 ])
+@pytest.mark.serial("ray")
 def test_sweep_engine_options_are_checked(tmp_path, capsys, extra, said):
     """Bad engine options are refused with exit 2, naming the option (an address nothing answers at once)."""
     from tiltrotor_ros.studies.fasthex import cli as tool
@@ -529,6 +532,7 @@ def _alive(pid: int, start: int) -> bool:
     return fields[0] != "Z" and int(fields[19]) == start
 
 
+@pytest.mark.serial("ray")
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
 def test_a_killed_sweep_leaves_no_process(tmp_path, how):
     """A sweep stopped mid-solve (kill PID, or kill -9) leaves nothing running: no solve, no process of its local

@@ -193,7 +193,9 @@ def test_read_streams_only_what_it_keeps(short_run):
     assert f.status["commands_accepted"] == 501 and f.status["lockstep"]
 
 
-def test_every_tick_is_judged_in_five_runs_beside_two_cpu_hogs(tmp_path):
+@pytest.mark.exclusive
+@pytest.mark.parametrize("runs", [2, pytest.param(10, marks=pytest.mark.full)])
+def test_every_tick_is_judged_in_runs_beside_two_cpu_hogs(tmp_path, runs):
     """Judged from the bag, a loaded machine cannot leave ticks unjudged (the live listener it replaced
     compared 491 of 501 ticks under two hogs)."""
     from conftest import SHORT, fly
@@ -202,7 +204,7 @@ def test_every_tick_is_judged_in_five_runs_beside_two_cpu_hogs(tmp_path):
     wp.write_text(yaml.safe_dump(SHORT))
     hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
     try:
-        for i in range(5):
+        for i in range(runs):
             out = tmp_path / f"run{i}"
             r = fly(wp, out, "--viz", "off")
             assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]

@@ -87,6 +87,7 @@ def _echo(profile, n, size, timeout):
     return json.loads(r.stdout), tb.relay
 
 
+@pytest.mark.exclusive
 @NEEDS_ROOT
 def test_the_relay_delays_serialises_and_drops_as_its_profile_says(tmp_path):
     # 10 ms each way and 1 Mbit/s: a 1000-byte datagram (1042 bytes on the wire) takes 8.3 ms to send each way

@@ -74,6 +74,7 @@ def test_short_mission_end_to_end(short_run):
     assert run["composed"] == ["estimator", "controller", "allocator", "trajectory", "recorder", "viz"]
 
 
+@pytest.mark.exclusive
 def test_a_real_time_mission_records_from_a_process_of_its_own_and_is_judged_on_every_tick(tmp_path, hop_file):
     """In real time the recorder and the visualisation keep a process of their own (graph/mission.py
     composed): the NUC process holds the NUC nodes only; the flight is tracked, the bag complete and every

@@ -159,11 +159,14 @@ def test_cli_refuses_bad_input_and_writes_json(tmp_path):
     assert (tmp_path / "ok" / "evaluate.png").stat().st_size > 10_000
 
 
-def test_optimising_cost_13_finds_the_level_arms_of_a_hexacopter():
+@pytest.mark.parametrize("starts, step", [(1, 0.5), pytest.param(8, 0.25, marks=pytest.mark.full)],
+                         ids=["one start", "the study's eight starts"])
+def test_optimising_cost_13_finds_the_level_arms_of_a_hexacopter(starts, step):
     """(13) maximises the force along z_B: every arm level (beta = 0) and balanced; f_z = 6 groups."""
     from tiltrotor_ros.studies.morphology.optimize import optimize
 
-    x, cost, costs, _ = optimize(13, starts=3, seed=1, step=0.5, progress=False)
+    x, cost, costs, _ = optimize(13, starts=starts, seed=1, step=step, progress=False)
+    assert len(costs) == starts
     assert -cost == pytest.approx(6 * F, rel=3e-3) and np.all(np.abs(np.rad2deg(x[6:])) < 6.0)
     m = Morphology(6, theta=x[:6], beta=x[6:])
     assert m.force_envelope(np.array([[0.0, 0.0, 1.0]]))[0] == pytest.approx(-cost)

@@ -163,6 +163,7 @@ def test_dead_command_source_is_named_and_sigint_stops_cleanly(procs):
     assert "waiting" in procs.log("plant") and "/pixhawk/actuator_command" in procs.log("plant")
 
 
+@pytest.mark.exclusive
 def test_realtime_without_commands_goes_to_failsafe(procs):
     listener = Listener(TOPICS, name="failsafe_listener")
     try:
@@ -196,6 +197,7 @@ def test_realtime_without_commands_goes_to_failsafe(procs):
     assert max(z) <= z[0] + 1e-3 and z[-1] < z[0] - 0.3
 
 
+@pytest.mark.exclusive
 def test_realtime_starts_once_the_first_tick_is_answered(procs):
     """With a commander there, real time waits for the first tick's command before its clock starts: the command
     of t = 0 is flown over the first tick. Each actuator state names a command of an earlier tick. A commander

@@ -1,5 +1,5 @@
-"""Every node program stops when the supervisor tells it to. Each is started TILTROTOR_TEST_STOPS times (8 in
-the suite; TILTROTOR_TEST_STOPS=50 for a longer look, about 6 min) and sent SIGTERM at a random moment of its
+"""Every node program stops when the supervisor tells it to. Each is started 3 times in the default tier, 30 in the
+full one (TILTROTOR_TEST_STOPS=N for another count; 50 take about 6 min) and sent SIGTERM at a random moment of its
 first second (loading its parameters, in the start-up handshake, or running), three programs at a time,
 beside a CPU hog, with /clock ticking at 500 Hz (the trajectory node answers each one, the recorder records
 it). Each start must end within the supervisor's patience (graph/processes.py, 10 s) with exit 0 and no
@@ -24,7 +24,7 @@ from tiltrotor_ros.graph.compose import COMPOSABLE
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 
 LOOP = Path(__file__).resolve().parent / "stop_loop.py"
-STARTS = int(os.environ.get("TILTROTOR_TEST_STOPS", "8"))
+STARTS = os.environ.get("TILTROTOR_TEST_STOPS")
 SEED = int(os.environ.get("TILTROTOR_TEST_SEED", "0"))
 PRELOAD = ",".join(m for m, _ in COMPOSABLE.values())       # what a composed process imports when it starts
 # the plant waits for more subscribers than ever come: it stays in its start-up wait (its stop in flight ends
@@ -84,13 +84,14 @@ def hog():
     p.wait(timeout=10)
 
 
-def _loop(tmp_path, i, name, args):
+def _loop(tmp_path, i, name, args, starts):
     err = open(tmp_path / f"{name}.stderr", "w")
-    return subprocess.Popen([sys.executable, str(LOOP), args[0], str(STARTS), str(SEED * 100 + i), *args[1:]],
+    return subprocess.Popen([sys.executable, str(LOOP), args[0], str(starts), str(SEED * 100 + i), *args[1:]],
                             stdout=subprocess.PIPE, stderr=err, text=True)
 
 
-def test_every_node_program_stops_on_sigterm_at_any_moment(tmp_path, hog):
+@pytest.mark.parametrize("starts", [int(STARTS or 3), pytest.param(int(STARTS or 30), marks=pytest.mark.full)])
+def test_every_node_program_stops_on_sigterm_at_any_moment(tmp_path, hog, starts):
     clock = ClockTicks()
     outs, loops = {}, {}
     names = list(PROGRAMS)
@@ -98,8 +99,8 @@ def test_every_node_program_stops_on_sigterm_at_any_moment(tmp_path, hog):
         t0 = time.monotonic()
         # three programs at a time: about the processes of one run, beside the hog
         for wave in range(0, len(names), 3):
-            loops = {n: _loop(tmp_path, names.index(n), n, PROGRAMS[n]) for n in names[wave:wave + 3]}
-            outs.update({n: p.communicate(timeout=60 + 30 * STARTS)[0] for n, p in loops.items()})
+            loops = {n: _loop(tmp_path, names.index(n), n, PROGRAMS[n], starts) for n in names[wave:wave + 3]}
+            outs.update({n: p.communicate(timeout=60 + 30 * starts)[0] for n, p in loops.items()})
         wall = time.monotonic() - t0
     finally:
         for p in loops.values():
@@ -114,7 +115,7 @@ def test_every_node_program_stops_on_sigterm_at_any_moment(tmp_path, hog):
         report.append(f"{name}: {len(lines)} starts, stop median {stops[len(stops) // 2] if stops else 0:.2f} s, "
                       f"max {max(stops, default=0):.2f} s")
         bad = [x for x in lines if x["stop_s"] is None or x["exit"] != 0]
-        if len(lines) != STARTS or bad or "Traceback" in err:
-            failed.append(f"{name}: {len(lines)} of {STARTS} starts; failed {bad}\n{err[-3000:]}")
-    print(f"{len(PROGRAMS)} programs x {STARTS} starts in {wall:.0f} s\n" + "\n".join(report))
+        if len(lines) != starts or bad or "Traceback" in err:
+            failed.append(f"{name}: {len(lines)} of {starts} starts; failed {bad}\n{err[-3000:]}")
+    print(f"{len(PROGRAMS)} programs x {starts} starts in {wall:.0f} s\n" + "\n".join(report))
     assert not failed, "\n".join(failed)

@@ -14,6 +14,7 @@ found in the environment is dropped, so no ordinary run talks to another address
 
 from __future__ import annotations
 
+import atexit
 import fcntl
 import os
 import sys
@@ -41,6 +42,7 @@ def reserve_domain_id() -> int:
             f.close()
             continue
         _held.append(f)
+        atexit.register(f.close)        # held to the end, closed quietly then
         return dom
     raise RuntimeError(f"all ROS domain IDs {DOMAIN_POOL.start}..{DOMAIN_POOL.stop - 1} are held by other "
                        f"runs (locks in {d}); wait for one to end or set ROS_DOMAIN_ID")

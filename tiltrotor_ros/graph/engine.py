@@ -354,13 +354,9 @@ def _reap(known: set[tuple[int, int]], value: str, timeout: float) -> list[int]:
     end = time.monotonic() + timeout
     while time.monotonic() < end and alive():
         time.sleep(0.5)
-    left = sorted(p for p, _ in alive())
-    for pid in left:
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    return left
+    left = alive()
+    _kill(left, signal.SIGKILL)
+    return sorted(p for p, _ in left)
 
 
 class Progress:
@@ -487,34 +483,45 @@ def _holding(temp: str) -> set[tuple[int, int]]:
     return out
 
 
+#: s that the watchdog gives a local Ray's own processes after its SIGTERM (two of Ray's agents outlive their
+#: raylet by about 20 s, SIGTERM or not); the missions get the whole grace to finish their bags
+RAY_GRACE_S = 3.0
+
+
+def _kill(procs, sig) -> None:
+    for pid, _ in procs:
+        try:
+            os.kill(pid, sig)
+        except ProcessLookupError:
+            pass
+
+
 def _watch(temp: str, mark: str, grace: float) -> None:
     """The watchdog's body: block until the driver's pipe closes (it ended, well or killed); then SIGTERM the
-    local Ray's processes (found by the files they hold under ``temp``), give them and the driver's missions
-    (under ``mark``; they have had SIGTERM from their dying worker) ``grace`` s, SIGKILL the rest, remove
-    ``temp``."""
+    local Ray's processes (found by the files they hold under ``temp``) and SIGKILL those left RAY_GRACE_S
+    later; give the driver's missions (under ``mark``; they have had SIGTERM from their dying worker) ``grace``
+    s, SIGKILL the rest, remove ``temp``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)       # a Ctrl-C for the driver is not for this one
     driver = os.getppid()
     sys.stdin.buffer.read()
     me = {os.getpid(), driver}
     ray_procs = {(p, t) for p, t in _holding(temp) if p not in me}
-    for pid, _ in ray_procs:
-        try:
-            os.kill(pid, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
-    end = time.monotonic() + grace
+    _kill(ray_procs, signal.SIGTERM)
+    t0 = time.monotonic()
     while True:
         table = _table()
-        alive = {(p, t) for p, t in ray_procs | _marked(mark) | _holding(temp)
-                 if p not in me and table.get(p, (0, None))[1] == t}
-        if not alive or time.monotonic() > end:
+
+        def alive(procs):
+            return {(p, t) for p, t in procs if p not in me and table.get(p, (0, None))[1] == t}
+
+        ray_left = alive(ray_procs | _holding(temp))
+        if ray_left and time.monotonic() > t0 + RAY_GRACE_S:
+            _kill(ray_left, signal.SIGKILL)
+        left = ray_left | alive(_marked(mark))
+        if not left or time.monotonic() > t0 + grace:
             break
         time.sleep(0.5)
-    for pid, _ in alive:
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+    _kill(left, signal.SIGKILL)
     shutil.rmtree(temp, ignore_errors=True)
 
 
