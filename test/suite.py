@@ -201,7 +201,8 @@ def pytest_sessionfinish(session, exitstatus):
     say = tr.write_line if tr is not None else print
     if why is None:
         say(f"suite: {wall / 60:.1f} min, within its limit of {limit * loop / 60:.1f} min on this machine "
-            f"(calibration loop {loop:.3f} s)")
+            f"(calibration loop {loop:.3f} s: {' and '.join(f'{x:.3f}' for x in state['loops'])} s at the start "
+            f"and the end)")
     else:
         say("suite: FAILED: " + why)
         if session.exitstatus == 0:
