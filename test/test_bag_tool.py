@@ -320,5 +320,6 @@ def test_bag_sh_repair(tmp_path):
     assert (tmp_path / "bag" / "metadata.yaml").is_file() and (tmp_path / "bag" / "bag.mcap.truncated").is_file()
     r = subprocess.run([str(ROOT / "scripts" / "bag.sh"), "repair", str(tmp_path / "none")], capture_output=True,
                        text=True, timeout=120)
-    err = [line for line in r.stderr.splitlines() if not line.startswith("env.sh: warning")]
+    # (beside env.sh's note, setup.sh says a step it ran for long: the kernels' check on a loaded machine)
+    err = [line for line in r.stderr.splitlines() if not line.startswith(("env.sh: warning", "setup.sh: "))]
     assert r.returncode == 2 and len(err) == 1 and "none: no such file" in err[0], r.stderr

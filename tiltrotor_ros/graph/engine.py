@@ -508,16 +508,15 @@ def _watch(temp: str, mark: str, grace: float) -> None:
     ray_procs = {(p, t) for p, t in _holding(temp) if p not in me}
     _kill(ray_procs, signal.SIGTERM)
     t0 = time.monotonic()
+    def alive(procs, table):
+        return {(p, t) for p, t in procs if p not in me and table.get(p, (0, None))[1] == t}
+
     while True:
         table = _table()
-
-        def alive(procs):
-            return {(p, t) for p, t in procs if p not in me and table.get(p, (0, None))[1] == t}
-
-        ray_left = alive(ray_procs | _holding(temp))
+        ray_left = alive(ray_procs | _holding(temp), table)
         if ray_left and time.monotonic() > t0 + RAY_GRACE_S:
             _kill(ray_left, signal.SIGKILL)
-        left = ray_left | alive(_marked(mark))
+        left = ray_left | alive(_marked(mark), table)
         if not left or time.monotonic() > t0 + grace:
             break
         time.sleep(0.5)
