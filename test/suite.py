@@ -16,7 +16,7 @@ estimate of the time left (from the mean time per test so far).
 
 Guard. With TILTROTOR_SUITE_GUARD=1 (scripts/test.sh sets it when it runs the whole default tier) the run fails
 when it took longer than LIMIT_LOOPS calibration loops, the loop timed in the same run (at its start and at its
-end, the median of a few each): 12 minutes on the machine where one loop took REFERENCE_LOOP_S idle, longer in
+end, the median of a few each; the faster of the two, as workers still ending can slow the second): 12 minutes on the machine where one loop took REFERENCE_LOOP_S idle, longer in
 proportion on a slower or busier one."""
 
 from __future__ import annotations
@@ -194,7 +194,7 @@ def pytest_sessionfinish(session, exitstatus):
         return
     wall = time.monotonic() - state["t0"]
     state["loops"].append(calibrate())
-    loop = statistics.mean(state["loops"])
+    loop = min(state["loops"])           # the machine at its fastest in the run: the stricter limit
     limit = float(os.environ.get(LIMIT_ENV, LIMIT_LOOPS))
     why = over_limit(wall, loop, limit)
     tr = session.config.pluginmanager.get_plugin("terminalreporter")
