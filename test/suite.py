@@ -15,9 +15,9 @@ Progress. Every PROGRESS_S s the controller prints how many tests have ended, th
 estimate of the time left (from the mean time per test so far).
 
 Guard. With TILTROTOR_SUITE_GUARD=1 (scripts/test.sh sets it when it runs the whole default tier) the run fails
-when it took longer than LIMIT_LOOPS calibration loops, the loop timed in the same run (at its start and at its
-end, the median of a few each; the faster of the two, as workers still ending can slow the second): 12 minutes on the machine where one loop took REFERENCE_LOOP_S idle, longer in
-proportion on a slower or busier one."""
+when it took longer than LIMIT_LOOPS calibration loops, the loop timed in the same run: at its start and at its
+end, the median of a few each, the faster of the two (workers still ending can slow the second). That is 12
+minutes on the machine where one loop took REFERENCE_LOOP_S idle, longer in proportion on a slower or busier one."""
 
 from __future__ import annotations
 
