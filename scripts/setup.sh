@@ -30,7 +30,7 @@ venv="$root/.venv"
 state="$venv/.setup"
 PYTHON="${PYTHON:-python3.11}"
 
-log() { printf 'setup.sh: %s\n' "$*"; }
+log() { local line; while IFS= read -r line; do printf 'setup.sh: %s\n' "$line"; done <<< "$*"; }  # each line named
 quiet_log() { [ -n "${SETUP_QUIET:-}" ] || log "$@"; }  # what is only said when asked for everything
 
 fingerprint() {  # sha256 over the named files and directories (content and relative paths)
