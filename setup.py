@@ -38,6 +38,7 @@ setup(
             "vehicle_report = tiltrotor_ros.tools.vehicle_report:main",
             # the command-line tools (scripts/*.sh run the same main()s)
             "mission = tiltrotor_ros.tools.mission:main",
+            "check_node = tiltrotor_ros.tools.check_node:main",
             "replay = tiltrotor_ros.tools.replay:main",
             "bag = tiltrotor_ros.tools.bag_tool:main",
             "experiments = tiltrotor_ros.tools.experiments:main",

@@ -20,3 +20,5 @@
                                        # it when the recorder runs in the NUC process): it records what they
                                        # take, so a subscription of theirs on a topic counts as its own.
       await_ready: ""                  # plant only: e.g. "recorder,estimator,controller,allocator,trajectory".
+      outside_announce_timeout: 30.0   # s: an outside node (scripts/run.sh --node) that has not announced
+                                       # itself by then stops the run (docs/contract.md).

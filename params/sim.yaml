@@ -25,6 +25,8 @@
       lockstep_min_subscribers: 1      # lockstep starts once /pixhawk/imu has this many subscribers.
       lockstep_resend_after: 0.25      # s wall without an answer: publish the tick's sensors again
                                        # (covers a message lost while nodes discover each other).
+      lockstep_deadline: 1.0           # s wall: a lockstep tick answered later than this is past its deadline;
+      lockstep_deadline_ticks: 30      # this many in a row end the run (plant exit 5; docs/contract.md).
       lockstep_wall_timeout: 10.0      # s wall clock before a waiting plant says which topic it waits for.
       imu:
         # The paper's IMU is an ADIS16448 (Table 4). Noise densities and bias random walks: that part as

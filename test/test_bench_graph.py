@@ -5,10 +5,9 @@ and the CPU of every process is measured."""
 import yaml
 from rosbags.highlevel import AnyReader
 
-from tiltrotor_ros.core.trajectory import load_trajectory
 from tiltrotor_ros.tools.bench_graph import TRIVIAL
 from tiltrotor_ros.graph.run import run_graph
-from tiltrotor_ros.graph.mission import graph_args
+from tiltrotor_ros.graph.mission import MissionSpec
 from tiltrotor_ros.nodes.topics import TOPICS, VIZ_TOPICS
 
 
@@ -16,8 +15,9 @@ def test_trivial_graph_answers_every_tick_and_records_every_topic(tmp_path):
     wp = tmp_path / "hold.yaml"
     wp.write_text(yaml.safe_dump({"waypoints": [{"t": 0.0, "position": [0.0, 0.0, 1.0]},
                                                 {"t": 2.0, "position": [0.0, 0.0, 1.0]}]}))
-    traj = load_trajectory(wp)
-    common, nodes = graph_args(traj, wp, tmp_path / "run", viz=False)      # as scripts/bench.sh graph flies it
+    spec = MissionSpec.build(str(wp), viz=False)                          # as scripts/bench.sh graph flies it
+    traj = spec.trajectory
+    common, nodes = spec.node_args(tmp_path / "run")
     cpu = {}
     msgs, _ = run_graph(traj.duration, nodes, node_args=common, progress=False, min_subscribers=2,
                         modules={n: ["tiltrotor_ros.nodes.trivial", n] for n in TRIVIAL}, cpu=cpu)

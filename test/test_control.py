@@ -8,7 +8,8 @@ from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core.allocation import (DifferentialAllocator, alpha_bias, differential_matrix, least_norm,
                                           solve, wrap_angle)
-from tiltrotor_ros.core.control import LQRI, Reference, State, attitude_error, make_controller
+from tiltrotor_ros.controllers import make_controller
+from tiltrotor_ros.core.control import LQRI, Reference, State, attitude_error
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import NonFiniteError, ShapeError
 from tiltrotor_ros.sim import loop, metrics

@@ -9,7 +9,8 @@ from tiltrotor_ros.core import kernels
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.allocation import DifferentialAllocator
-from tiltrotor_ros.core.control import State, make_controller
+from tiltrotor_ros.controllers import make_controller
+from tiltrotor_ros.core.control import State
 from tiltrotor_ros.errors import NonFiniteError
 from tiltrotor_ros.sim.loop import figure_eight
 from tiltrotor_ros.sim.plant import Plant

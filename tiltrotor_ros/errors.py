@@ -4,6 +4,10 @@ Every error says what was wrong and how to fix it. They subclass the built-in ex
 would expect (a wrong shape is a ValueError), so generic handlers still work.
 """
 
+#: the plant's exit code when its lockstep ticks were answered too late (sim.lockstep_deadline, for
+#: sim.lockstep_deadline_ticks ticks in a row: nodes/plant.py); the supervisor names the nodes that answer
+EXIT_LATE = 5
+
 
 class TiltrotorError(Exception):
     """Base class of all errors raised by tiltrotor_ros."""

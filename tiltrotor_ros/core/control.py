@@ -39,7 +39,7 @@ from tiltrotor_ros.core import compiled_kernels, shaped
 from tiltrotor_ros.core.vehicle import check_vector, cross
 from tiltrotor_ros.errors import NonFiniteError
 
-__all__ = ["State", "Reference", "JerkCommand", "LQRI", "PID", "lqri_model", "attitude_error", "make_controller"]
+__all__ = ["State", "Reference", "JerkCommand", "LQRI", "PID", "lqri_model", "attitude_error"]
 
 
 def vee(S: np.ndarray) -> np.ndarray:
@@ -182,6 +182,10 @@ class _Base:
                 self._t, self.e_pi, self.e_Ri = t, e[3:6].copy(), e[15:18].copy()
                 return out
         return self._update_numpy(t, s, r)       # also names a non-finite input
+
+    def saturated(self) -> bool:
+        """Whether an integrator is at its anti-windup bound (tiltrotor_ros/controllers/: the interface)."""
+        return bool(np.any(np.abs(self.e_pi) >= self.lim_p) or np.any(np.abs(self.e_Ri) >= self.lim_R))
 
     def reset(self):
         self.e_pi = np.zeros(3)
@@ -328,8 +332,3 @@ class PID(_Base):
         self._prev = (a_cmd, psi_cmd)
         jb, zb, fr, tr = self.wrench_rate(s, j_cmd, psi_dot)
         return JerkCommand(jb, zb, fr, tr, e)
-
-
-def make_controller(vehicle, params):
-    kind = params["controller.type"]
-    return {"lqri": LQRI, "pid": PID}[kind].from_params(vehicle, params)

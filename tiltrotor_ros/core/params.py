@@ -21,64 +21,18 @@ from __future__ import annotations
 import difflib
 import math
 import os
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 import yaml
 
+from tiltrotor_ros import controllers as _controllers
+from tiltrotor_ros.core.spec import Spec
+from tiltrotor_ros.core.spec import real as _f
+from tiltrotor_ros.core.spec import reals as _fa
 from tiltrotor_ros.errors import ParameterError
 
 __all__ = ["Spec", "SCHEMA", "Params", "load", "default_files", "params_dir"]
-
-
-@dataclass(frozen=True)
-class Spec:
-    """What one parameter may be.
-
-    kind: ``float``, ``int``, ``bool`` or ``str`` (for arrays: the element type).
-    size: ``None`` for a scalar, an int for an array of exactly that length.
-    lo, hi: inclusive bounds (``lo_open``/``hi_open`` make them exclusive) for numbers and elements.
-    choices: allowed values for strings or ints.
-    """
-
-    kind: type
-    description: str
-    unit: str = ""
-    size: int | None = None
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    hi_open: bool = False
-    choices: tuple | None = None
-
-    def allowed(self) -> str:
-        """A human-readable statement of what this parameter accepts."""
-        what = {float: "a double", int: "an integer", bool: "true or false", str: "a string"}[self.kind]
-        if self.size is not None:
-            what = f"a list of exactly {self.size} " + {
-                float: "doubles", int: "integers", bool: "booleans", str: "strings"
-            }[self.kind]
-        rng = []
-        if self.lo is not None:
-            rng.append(f"{'>' if self.lo_open else '>='} {self.lo:g}")
-        if self.hi is not None:
-            rng.append(f"{'<' if self.hi_open else '<='} {self.hi:g}")
-        if rng:
-            what += (" each" if self.size is not None else "") + " " + " and ".join(rng)
-        if self.choices is not None:
-            what += " one of " + ", ".join(repr(c) for c in self.choices)
-        if self.unit:
-            what += f" [{self.unit}]"
-        return what
-
-
-def _f(description, unit="", **kw):
-    return Spec(float, description, unit, **kw)
-
-
-def _fa(size, description, unit="", **kw):
-    return Spec(float, description, unit, size=size, **kw)
 
 
 _N_ARMS = 6
@@ -145,6 +99,10 @@ SCHEMA: dict[str, Spec] = {
     "sim.lockstep_resend_after": _f("lockstep without the start-up handshake (graph.await_ready empty): wall time "
                                     "without an answer after which the tick's sensor messages are published "
                                     "again", "s", lo=0.0, lo_open=True),
+    "sim.lockstep_deadline": _f("lockstep: wall time from a tick's publication to its command after which the tick "
+                                "is past its deadline (0: none)", "s", lo=0.0),
+    "sim.lockstep_deadline_ticks": Spec(int, "lockstep: this many ticks in a row past sim.lockstep_deadline end the "
+                                        "run (plant exit 5)", lo=1, hi=1_000_000),
     "sim.lockstep_wall_timeout": _f("wall-clock time the plant waits for a command in lockstep before "
                                     "saying which topic it waits for", "s", lo=0.0, lo_open=True),
     "sim.imu.accel_noise_density": _f("accelerometer white noise density", "m/s^2/sqrt(Hz)", lo=0.0),
@@ -210,7 +168,8 @@ SCHEMA: dict[str, Spec] = {
     "estimator.savgol_window": Spec(int, "Savitzky-Golay window length in IMU samples", lo=2, hi=1001),
     "estimator.savgol_order": Spec(int, "Savitzky-Golay polynomial order", lo=1, hi=10),
     # --- controller ---
-    "controller.type": Spec(str, "which controller computes the jerk command", choices=("lqri", "pid")),
+    "controller.type": Spec(str, "which controller computes the jerk command (tiltrotor_ros/controllers/)",
+                            choices=_controllers.names()),
     "controller.state_source": Spec(str, "where the controller takes the state from: the estimator "
                                     "(/nuc/odometry, /nuc/acceleration) or the plant's ground truth (tests)",
                                     choices=("estimator", "ground_truth")),
@@ -222,27 +181,8 @@ SCHEMA: dict[str, Spec] = {
                                                "m s", lo=0.0),
     "controller.integrator_limit_attitude": _f("anti-windup bound of each attitude-error integral",
                                                "rad s", lo=0.0),
-    # LQRI weights (Table 5): Q = diag(k_p, k_p_i, k_v, k_a, k_R, k_R_i, k_omega, k_psi) per axis,
-    # R = diag(r_f, r_tau).
-    "lqri.k_p": _fa(3, "Q weight of the position error", lo=0.0),
-    "lqri.k_p_i": _fa(3, "Q weight of the position-error integral", lo=0.0),
-    "lqri.k_v": _fa(3, "Q weight of the velocity error", lo=0.0),
-    "lqri.k_a": _fa(3, "Q weight of the acceleration error", lo=0.0),
-    "lqri.k_R": _fa(3, "Q weight of the attitude error", lo=0.0),
-    "lqri.k_R_i": _fa(3, "Q weight of the attitude-error integral", lo=0.0),
-    "lqri.k_omega": _fa(3, "Q weight of the angular-velocity error", lo=0.0),
-    "lqri.k_psi": _fa(3, "Q weight of the angular-acceleration error", lo=0.0),
-    "lqri.r_f": _fa(3, "R weight of the linear virtual input", lo=0.0, lo_open=True),
-    "lqri.r_tau": _fa(3, "R weight of the angular virtual input", lo=0.0, lo_open=True),
-    # PID gains (Table 5, eq. 30), diagonal per axis.
-    "pid.k_p": _fa(3, "position gain", "1/s^2", lo=0.0),
-    "pid.k_p_i": _fa(3, "position-integral gain", "1/s^3", lo=0.0),
-    "pid.k_v": _fa(3, "velocity gain", "1/s", lo=0.0),
-    "pid.k_R": _fa(3, "attitude gain", "1/s^2", lo=0.0),
-    "pid.k_R_i": _fa(3, "attitude-integral gain", "1/s^3", lo=0.0),
-    "pid.k_omega": _fa(3, "angular-velocity gain", "1/s", lo=0.0),
-    "pid.k_track": _f("rate at which the measured accelerations are pulled onto the command (0: eq. 31 only)",
-                      "1/s", lo=0.0),
+    # the sections of the controllers (lqri, pid, ...: tiltrotor_ros/controllers/)
+    **_controllers.schema(),
     # --- differential allocation (Table 5, eqs. 34-36) ---
     "allocation.k_alpha": _f("weight of the tilt rates in W = blkdiag(I12, k_alpha I6)", lo=0.0, lo_open=True),
     "allocation.v_alpha": _f("tilt velocity of the null-space tasks", "rad/s", lo=0.0),
@@ -336,6 +276,9 @@ SCHEMA: dict[str, Spec] = {
     "graph.await_ready": Spec(str, "plant: comma-separated node names whose /graph/ready announcement it waits for "
                               "before its first tick, so that nothing they publish or record is lost to discovery "
                               "(empty: do not wait)"),
+    "graph.outside_announce_timeout": _f("the supervisor: wall time from the start within which an outside node "
+                                         "(scripts/run.sh --node) must announce itself, else the run stops "
+                                         "(docs/contract.md)", "s", lo=0.0, lo_open=True),
 }
 
 

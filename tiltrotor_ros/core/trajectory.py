@@ -94,6 +94,14 @@ class Trajectory:
         T = self.times[k + 1] - self.times[k]
         return k, T, float(min(max((t - self.times[k]) / T, 0.0), 1.0))
 
+    def start(self) -> dict:
+        """The plant's start at the trajectory's first pose, as parameter overrides: sim.initial.position and
+        sim.initial.rpy_deg."""
+        r0 = self.sample(float(self.times[0]))
+        rpy = Rotation.from_matrix(r0.R).as_euler("xyz", degrees=True)
+        return {"sim.initial.position": tuple(float(x) for x in r0.p),
+                "sim.initial.rpy_deg": tuple(float(x) for x in rpy)}
+
     def sample(self, t: float) -> Reference:
         """The full-state reference at time t (held at the ends)."""
         k, T, tau = self._segment(t)

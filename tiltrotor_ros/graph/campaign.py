@@ -36,15 +36,15 @@ from typing import Any
 
 import yaml
 
+from tiltrotor_ros import controllers
 from tiltrotor_ros.errors import ParameterError
 
 AXES = {"trajectories": "trajectory", "controllers": "controller", "seeds": "seed", "scenarios": "scenario",
         "overrides": "override"}
 DEFAULTS = {"controllers": ["lqri"], "seeds": [0], "scenarios": ["nominal"], "overrides": ["none"]}
-CONTROLLERS = ("lqri", "pid")
 OPTIONS = {"viz": (bool, False), "singularity": (bool, True), "unwinding": (bool, True),
            "nuc_process": (str, "one")}
-TOP = ("name", "description", "lists", "overrides", "matrix", "missions", "options")
+TOP = ("name", "description", "lists", "overrides", "nodes", "matrix", "missions", "options")
 _WORD = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
@@ -61,6 +61,7 @@ class Mission:
     params: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)
     files: list = field(default_factory=list)  # parameter files of its own, absolute (graph/sweep.py's runs)
+    nodes: dict = field(default_factory=dict)  # {role: command}: outside nodes (docs/contract.md), named controller
 
     def coords(self) -> dict:
         """The mission's place in the matrix, as the table's first columns."""
@@ -71,7 +72,7 @@ class Mission:
     def as_dict(self) -> dict:
         return {"id": self.id, "trajectory": self.trajectory, "controller": self.controller, "seed": self.seed,
                 "scenario": self.scenario, "override": self.override, "params": self.params,
-                "options": self.options, "files": list(self.files)}
+                "options": self.options, "files": list(self.files), "nodes": dict(self.nodes)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Mission":
@@ -95,6 +96,7 @@ class Mission:
         override's parameter file is ``run_dir``/params.yaml (written by the engine)."""
         o = self.options
         args = ["--trajectory", self.trajectory, "--controller", self.controller, "--seed", str(self.seed),
+                *(a for role, command in self.nodes.items() for a in ("--node", f"{role}={command}")),
                 "--out", str(run_dir), "--viz", "on" if o["viz"] else "off",
                 "--singularity", "on" if o["singularity"] else "off", "--unwinding", "on" if o["unwinding"] else "off",
                 "--nuc-process", o["nuc_process"]]
@@ -230,9 +232,13 @@ def load_campaign(path) -> Campaign:
     def scenario(where, s):
         return None if s in ("nominal", None) else named_or_file(where, "scenario", s, scenarios, "scenarios", True)
 
+    node_sets = _node_sets(path, doc.get("nodes"))
+
     def controller(where, c):
-        if c not in CONTROLLERS:
-            _fail(path, f"{where}: controller {c!r}; one of {', '.join(CONTROLLERS)}")
+        if c not in controllers.names() and c not in node_sets:
+            _fail(path, f"{where}: controller {c!r}; one of {', '.join(controllers.names())} (tiltrotor_ros/"
+                        "controllers/)" + (f" or of 'nodes' ({', '.join(node_sets)})" if node_sets else
+                                           ", or the name of a set of outside nodes under 'nodes'"))
         return c
 
     def override(where, o):
@@ -283,9 +289,33 @@ def load_campaign(path) -> Campaign:
         if mid in seen:
             _fail(path, f"{where}: mission {mid} is already in the campaign ({seen[mid]}); each mission once")
         seen[mid] = where
-        out.append(Mission(mid, t, c, s, sc, o, override_params[o], options))
+        out.append(Mission(mid, t, c, s, sc, o, override_params[o], options, nodes=node_sets.get(c, {})))
     _check_each(path, out)
     return Campaign(name, description, path, out)
+
+
+def _node_sets(path, doc) -> dict[str, dict[str, str]]:
+    """The campaign's 'nodes': {name: {role: command}}, each command checked as the main job checks --node
+    (graph/mission.py outside_nodes); a name of the controllers axis flies with its set, under that name."""
+    from tiltrotor_ros.graph.mission import outside_nodes
+
+    if doc is None:
+        return {}
+    if not isinstance(doc, dict):
+        _fail(path, "'nodes' must map names to sets of outside nodes, e.g. {se3: {controller: 'python3 -m ...'}}")
+    out = {}
+    for name, roles in doc.items():
+        if not isinstance(name, str) or not _WORD.match(name) or name in controllers.names():
+            _fail(path, f"nodes: {name!r} cannot name a set of outside nodes (one word, not a built-in controller: "
+                        f"{', '.join(controllers.names())})")
+        if not isinstance(roles, dict) or not roles or not all(isinstance(c, str) for c in roles.values()):
+            _fail(path, f"nodes.{name} must map roles to commands (text), e.g. {{controller: 'python3 -m ...'}}")
+        try:
+            outside_nodes(roles)
+        except ParameterError as exc:
+            _fail(path, f"nodes.{name}: {exc}")
+        out[name] = dict(roles)
+    return out
 
 
 def _check_each(path, missions):

@@ -1,21 +1,27 @@
-"""The main job as a library: the mission's graph (the plant, the recorder, the NUC nodes; graph_args),
-flying it (fly_mission, through graph/run.py), and what it gives back: summary.json with the verdict and the
-scenario's events (summarise), the plots and the closing lines (report). tools/mission.py is its command
-line (scripts/run.sh); experiments and benchmarks fly it too."""
+"""The main job as a library: the mission (MissionSpec: validated once, its graph's nodes and their arguments),
+flying it (fly_mission, through graph/run.py; outside nodes in place of built-in ones: docs/contract.md), and
+what it gives back: summary.json with the verdict and the scenario's events (summarise), the plots and the
+closing lines (report). tools/mission.py is its command line (scripts/run.sh); campaigns, experiments and
+benchmarks fly it too."""
 
 from __future__ import annotations
 
 import datetime
 import signal
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.graph.compose import NUC_NODES
 from tiltrotor_ros.graph.hosts import NUC_LISTENER
 from tiltrotor_ros.graph.run import RECORDER_FEEDS_VIZ
 from tiltrotor_ros.output import write_json
+
+if TYPE_CHECKING:
+    from tiltrotor_ros.core.params import Params
+    from tiltrotor_ros.core.trajectory import Trajectory
 
 ROOT = Path(__file__).resolve().parents[2]
 #: exit code of a run whose flight was lost (summary.json "verdict": "lost"); 0 tracked or degraded (and
@@ -41,8 +47,8 @@ def composed(nuc_process: str, viz: bool, realtime: bool = False) -> tuple[str, 
 
 def min_subscribers(compose) -> int:
     """The plant's sim.lockstep_min_subscribers: /pixhawk/imu's subscribers, the estimator and the recorder
-    (none of its own with the recorder in the NUC process, whose estimator's takes it records)."""
-    return 1 if "recorder" in compose else 2
+    (none of its own with the recorder and the estimator in the NUC process: it records the estimator's takes)."""
+    return 1 if "recorder" in compose and "estimator" in compose else 2
 
 
 def _fmt(v) -> str:
@@ -73,36 +79,149 @@ def read_flight(d, extra=(), warn_as="experiments"):
     return msgs, series
 
 
-def graph_args(traj, path, out: Path, controller="lqri", seed=0, realtime=False, singularity=True, unwinding=True,
-               params_files=(), scenario: Path | None = None, viz=True):
-    """(arguments for every node, {node: its own arguments}) of the main job's graph: the plant starts at
-    the trajectory's first pose, with the events of the ``scenario`` file if one is given; every publisher
-    waits for the recorder (start-up handshake). ``viz``: with the visualisation node (nodes/viz.py)."""
-    from tiltrotor_ros.nodes.topics import TOPICS, VIZ_TOPICS
+#: the roles a command of the user's can take in place of the built-in node (scripts/run.sh --node ROLE=COMMAND;
+#: docs/contract.md): the NUC nodes
+ROLES = NUC_NODES
+#: what summary.json calls a controller flown by an outside command when no --controller name is given
+OUTSIDE = "outside"
 
-    r0 = traj.sample(traj.times[0])
-    rpy0 = Rotation.from_matrix(r0.R).as_euler("xyz", degrees=True)
-    common = [a for f in params_files for a in ("--params-file", str(Path(f).resolve()))]
-    # every publisher (the plant's too) waits until the recorder's subscription is matched: nothing is lost
-    peers = ["plant", *NUC_NODES, *(["viz"] if viz else [])]
-    common += ["-p", "graph.await_readers:=recorder", "-p", "graph.peers:=" + ",".join(peers)]
-    if viz:         # the visualisation runs in the recorder's process, fed by its takes (graph/run.py)
-        common += ["-p", RECORDER_FEEDS_VIZ]
-    common += ["-p", f"sim.seed:={seed}", "-p", f"sim.initial.position:={_fmt(r0.p)}",
-               "-p", f"sim.initial.rpy_deg:={_fmt(rpy0)}", "-p", f"sim.lockstep:={'false' if realtime else 'true'}"]
-    if scenario is not None:
-        common += ["-p", f"sim.scenario:={Path(scenario).resolve()}"]
-    # the recorder is ready once its subscription has matched every publisher of every topic of the graph
-    topics = [t for k, t in TOPICS.items() if viz or k not in VIZ_TOPICS]
-    nodes = {"recorder": ["-p", f"recorder.output:={out / 'bag'}", "-p", "recorder.wait_for:=" + ",".join(topics)],
-             "estimator": [],
-             "controller": ["-p", f"controller.type:={controller}", "-p", "controller.wait_for_reference:=true"],
-             "allocator": ["-p", f"allocation.singularity_bias:={'true' if singularity else 'false'}",
-                           "-p", f"allocation.unwinding:={'true' if unwinding else 'false'}"],
-             "trajectory": ["-p", f"trajectory.file:={path}"]}
-    if viz:
-        nodes["viz"] = []
-    return common, nodes
+
+@dataclass(frozen=True)
+class MissionSpec:
+    """One mission, validated once (:meth:`build`) and passed whole to the graph: the trajectory (loaded and
+    checked), the parameters (defaults and ``params_files``, validated), the scenario file, the controller (a
+    registered one, or the name of the outside controller), the seed, the flags, the NUC side's process layout
+    and the ``outside`` nodes: (role, command) pairs whose commands run in place of those built-in nodes."""
+
+    trajectory: Trajectory
+    trajectory_file: Path
+    params: Params
+    controller: str = "lqri"
+    seed: int = 0
+    realtime: bool = False
+    singularity: bool = True
+    unwinding: bool = True
+    params_files: tuple = ()
+    scenario: Path | None = None
+    viz: bool = True
+    nuc_process: str = "one"
+    outside: tuple = ()
+
+    @classmethod
+    def build(cls, trajectory: str, controller: str | None = None, *, seed=0, realtime=False, singularity=True,
+              unwinding=True, params_files=(), scenario: str | None = None, viz=True, nuc_process="one",
+              nodes=None) -> "MissionSpec":
+        """The mission of these options, each checked before anything starts (ParameterError naming the option,
+        file, waypoint or event and the problem). ``trajectory``: a name of params/trajectories/ or a waypoint
+        file; ``scenario``: a name of params/scenarios/ or a scenario file; ``nodes``: {role: command} (a string,
+        split as a shell would, or a list), each command run in place of that built-in node of ROLES; with an
+        outside controller ``controller`` is its name (default "outside"), else a registered controller."""
+        from tiltrotor_ros import controllers
+        from tiltrotor_ros.errors import ParameterError
+
+        if nuc_process not in NUC_PROCESS:
+            raise ParameterError(f"--nuc-process {nuc_process!r}: one of {', '.join(NUC_PROCESS)}")
+        outside = outside_nodes(nodes or {})
+        if "controller" in dict(outside):
+            controller = controller or OUTSIDE
+            if controller in controllers.names():
+                raise ParameterError(f"--controller {controller}: the controller is the command of --node "
+                                     "controller=; name it with a name that is not a built-in one "
+                                     f"({', '.join(controllers.names())}), or leave --controller out")
+        else:
+            controller = controller or "lqri"
+            if controller not in controllers.names():
+                raise ParameterError(f"--controller {controller!r}: one of {', '.join(controllers.names())} "
+                                     "(tiltrotor_ros/controllers/), or fly your own with --node controller=COMMAND")
+        params, path, traj, scenario_path = prepare(trajectory, params_files, scenario)
+        return cls(traj, path, params, controller, int(seed), bool(realtime), bool(singularity), bool(unwinding),
+                   tuple(Path(f).resolve() for f in params_files), scenario_path, bool(viz), nuc_process, outside)
+
+    @property
+    def outside_roles(self) -> tuple[str, ...]:
+        return tuple(r for r, _ in self.outside)
+
+    def composed(self, world=False) -> tuple[str, ...]:
+        """The nodes of the NUC process (:func:`composed`; none on a world host), without the outside ones."""
+        if world:
+            return ()
+        return tuple(n for n in composed(self.nuc_process, self.viz, self.realtime) if n not in self.outside_roles)
+
+    def node_args(self, out: Path) -> tuple[list, dict]:
+        """(arguments for every node, {node: its own arguments}) of the mission's graph: the plant starts at the
+        trajectory's first pose, with the events of the scenario if there is one; every publisher waits for the
+        recorder (start-up handshake). The outside nodes get the same arguments as the built-in ones they
+        replace (docs/contract.md)."""
+        from tiltrotor_ros import contract
+        from tiltrotor_ros.nodes.topics import TOPICS, VIZ_TOPICS
+
+        viz = self.viz
+        common = [a for f in self.params_files for a in ("--params-file", str(f))]
+        # every publisher (the plant's too) waits until the recorder's subscription is matched: nothing is lost
+        peers = ["plant", *NUC_NODES, *(["viz"] if viz else [])]
+        common += ["-p", "graph.await_readers:=recorder", "-p", "graph.peers:=" + ",".join(peers)]
+        if viz:         # the visualisation runs in the recorder's process, fed by its takes (graph/run.py)
+            common += ["-p", RECORDER_FEEDS_VIZ]
+        common += ["-p", f"sim.seed:={self.seed}"]
+        common += [a for k, v in self.trajectory.start().items() for a in ("-p", f"{k}:={_fmt(v)}")]
+        common += ["-p", f"sim.lockstep:={'false' if self.realtime else 'true'}"]
+        if self.scenario is not None:
+            common += ["-p", f"sim.scenario:={self.scenario}"]
+        # the recorder is ready once its subscription has matched every publisher of every topic of the graph (an
+        # outside node's optional outputs aside: docs/contract.md)
+        optional = {t for r in self.outside_roles for t in contract.optional(r)}
+        topics = [t for k, t in TOPICS.items() if (viz or k not in VIZ_TOPICS) and k not in optional]
+        controller = self.controller if "controller" not in self.outside_roles else "lqri"
+        nodes = {"recorder": ["-p", f"recorder.output:={out / 'bag'}", "-p", "recorder.wait_for:=" + ",".join(topics)],
+                 "estimator": [],
+                 "controller": ["-p", f"controller.type:={controller}", "-p", "controller.wait_for_reference:=true"],
+                 "allocator": ["-p", f"allocation.singularity_bias:={'true' if self.singularity else 'false'}",
+                               "-p", f"allocation.unwinding:={'true' if self.unwinding else 'false'}"],
+                 "trajectory": ["-p", f"trajectory.file:={self.trajectory_file}"]}
+        if viz:
+            nodes["viz"] = []
+        return common, nodes
+
+    def meta(self) -> dict:
+        """What summary.json says of the mission (graph/judge.py)."""
+        return {"trajectory": self.trajectory_file.stem, "trajectory_file": str(self.trajectory_file),
+                "controller": self.controller, "seed": self.seed, "realtime": self.realtime,
+                "singularity_handling": self.singularity, "unwinding": self.unwinding,
+                "nuc_process": self.nuc_process, "scenario_file": str(self.scenario) if self.scenario else None,
+                "viz": self.viz,
+                "outside_nodes": {r: {"command": list(c), "log": f"{r}.log"} for r, c in self.outside}}
+
+
+def outside_nodes(nodes) -> tuple:
+    """((role, argv), ...) of ``nodes`` ({role: command}), in ROLES order; ParameterError naming a role that is
+    not one of ROLES, an empty command, or a program that is not there or cannot be run."""
+    import os
+    import shlex
+    import shutil
+
+    from tiltrotor_ros.errors import ParameterError
+
+    out = {}
+    for role, command in dict(nodes).items():
+        if role not in ROLES:
+            raise ParameterError(f"--node {role}=...: no such role; one of {', '.join(ROLES)} (docs/contract.md)")
+        try:
+            argv = shlex.split(command) if isinstance(command, str) else [str(a) for a in command]
+        except ValueError as exc:
+            raise ParameterError(f"--node {role}={command}: cannot split the command ({exc})") from None
+        if not argv:
+            raise ParameterError(f"--node {role}=: give the command that starts your {role}")
+        prog = argv[0]
+        if os.sep in prog:                       # a path: from here, wherever the node is started
+            prog = argv[0] = os.path.abspath(prog)
+        found = shutil.which(prog) if os.sep not in prog else (prog if os.access(prog, os.X_OK) and
+                                                               os.path.isfile(prog) else None)
+        if found is None:
+            why = "is not an executable file" if os.sep in prog else "is not on PATH"
+            raise ParameterError(f"--node {role}={command}: {prog} {why}; give a program that can be run (a path, "
+                                 "or a command on PATH such as python3)")
+        out[role] = tuple(argv)
+    return tuple((r, out[r]) for r in ROLES if r in out)
 
 
 def prepare(trajectory: str, params_files, scenario):
@@ -126,57 +245,51 @@ def prepare(trajectory: str, params_files, scenario):
     return params, path, traj, scenario_path
 
 
-def fly_mission(trajectory: str, controller="lqri", *, seed=0, out: Path | None = None, realtime=False,
-                singularity=True, unwinding=True, params_files=(), progress=True, nuc_process="one",
-                scenario: str | None = None, viz=True, host_role="all", peers=(), peer_timeout=60.0,
-                link: dict | None = None) -> dict:
-    """Fly one mission with the whole graph; the summary (also written to out/summary.json).
-    ``scenario``: a name of params/scenarios/ or a scenario file (sim/scenario.py), validated first.
-    ``nuc_process``: "one" runs the NUC nodes (estimator, controller, allocator, trajectory publisher), the
-    recorder and the visualisation in one process (:func:`composed`, graph/compose.py; in real time the
-    recorder and the visualisation share one of their own), "per-node" each in its own (the visualisation in
-    the recorder's); the plant always has its own. ``viz``: with the
-    visualisation node (/tf, /tf_static, /viz/vehicle, /viz/path).
+def fly_mission(spec: MissionSpec, *, out: Path | None = None, progress=True, host_role="all", peers=(),
+                peer_timeout=60.0, link: dict | None = None) -> dict:
+    """Fly the mission ``spec`` with the whole graph; the summary (also written to out/summary.json).
+    The NUC side's layout (``spec.nuc_process``): "one" runs the NUC nodes (estimator, controller, allocator,
+    trajectory publisher), the recorder and the visualisation in one process (:func:`composed`,
+    graph/compose.py; in real time the recorder and the visualisation share one of their own), "per-node" each
+    in its own (the visualisation in the recorder's); the plant always has its own, and so has each outside node.
     ``host_role`` "world": only the world side runs here, the NUC nodes on the host of ``peers``
     (graph/hosts.py: the environment must be set by hosts.enter_role first); ``link``, the link profile
     between the two (graph/link.py), goes into the summary."""
-    if nuc_process not in NUC_PROCESS:
-        raise ValueError(f"nuc_process {nuc_process!r}: one of {', '.join(NUC_PROCESS)}")
     if host_role not in ("all", "world"):
         raise ValueError(f"host_role {host_role!r}: fly_mission runs all or the world side (serve_nuc: the NUC side)")
+    from tiltrotor_ros.errors import ParameterError
     from tiltrotor_ros.graph.processes import Interruptions
 
-    params, path, traj, scenario_path = prepare(trajectory, params_files, scenario)
+    if host_role == "world" and spec.outside:
+        raise ParameterError("--node runs a node of the NUC side: give it on the NUC host (--host-role nuc)")
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    out = Path(out) if out else ROOT / "bags" / f"{stamp}_{path.stem}_{controller}"
+    out = Path(out) if out else ROOT / "bags" / f"{stamp}_{spec.trajectory_file.stem}_{spec.controller}"
     if (out / "bag").exists():
         raise FileExistsError(f"{out / 'bag'} exists; choose another --out (nothing was overwritten)")
     hosts = {"role": host_role, "peers": list(peers), "peer_timeout": peer_timeout, "link": link}
     # from here on a SIGINT / SIGTERM stops the graph in order (or, before it starts, right away), and no
     # later one can cut the bag or the summary short (Interruptions)
     with Interruptions("run") as intr:
-        return _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
-                    nuc_process, progress, scenario_path, viz, hosts)
+        return _fly(intr, out, spec, progress, hosts)
 
 
-def serve_nuc_side(trajectory: str, controller="lqri", *, seed=0, realtime=False, singularity=True, unwinding=True,
-                   params_files=(), progress=True, nuc_process="one", scenario: str | None = None, peers=(),
-                   peer_timeout=60.0, viz=True) -> dict:
+def serve_nuc_side(spec: MissionSpec, *, progress=True, peers=(), peer_timeout=60.0) -> dict:
     """The NUC side of a mission whose world side runs on the host of ``peers`` (graph/hosts.py): the same
-    validated arguments as fly_mission (so both sides fly the same mission), the NUC nodes only, until the
-    world's plant has gone. ``viz`` must be the world side's: with it the NUC nodes also wait for the
-    visualisation node's subscriptions before they announce themselves."""
+    mission as the world side's (the visualisation flag must be the world side's: with it the NUC nodes also
+    wait for the visualisation node's subscriptions before they announce themselves), the NUC nodes only,
+    until the world's plant has gone."""
+    from tiltrotor_ros.errors import ParameterError
     from tiltrotor_ros.graph.hosts import serve_nuc
 
-    params, path, traj, scenario_path = prepare(trajectory, params_files, scenario)
-    common, nodes = graph_args(traj, path, Path("on-the-world-host"), controller, seed, realtime, singularity,
-                               unwinding, params_files, scenario_path, viz)
-    return serve_nuc(traj.duration, common, nodes, list(peers), peer_timeout=peer_timeout,
-                     compose=nuc_process == "one", progress=progress)
+    if spec.outside:
+        raise ParameterError("--node with --host-role nuc: not supported yet; run the whole graph on one host "
+                             "(--host-role all) to fly an outside node")
+    common, nodes = spec.node_args(Path("on-the-world-host"))
+    return serve_nuc(spec.trajectory.duration, common, nodes, list(peers), peer_timeout=peer_timeout,
+                     compose=spec.nuc_process == "one", progress=progress)
 
 
-def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity, unwinding, params_files,
-         nuc_process, progress, scenario, viz, hosts) -> dict:
+def _fly(intr, out, spec: MissionSpec, progress, hosts) -> dict:
     from tiltrotor_ros.errors import ParameterError
     from tiltrotor_ros.graph.judge import Flight, JudgeError, judge_run, summarise
     from tiltrotor_ros.graph.processes import GraphStopped
@@ -187,20 +300,17 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
     except OSError as exc:
         raise ParameterError(f"--out {out}: cannot create the run directory ({exc.strerror}); choose a writable "
                              "directory") from None
-    common, nodes = graph_args(traj, path, out, controller, seed, realtime, singularity, unwinding, params_files,
-                               scenario, viz)
-    meta = {"trajectory": path.stem, "trajectory_file": str(path), "controller": controller, "seed": seed,
-            "realtime": realtime, "singularity_handling": singularity, "unwinding": unwinding,
-            "nuc_process": nuc_process, "scenario_file": str(scenario) if scenario else None, "viz": viz,
-            "host_role": hosts["role"], "peers": hosts["peers"], "link": hosts["link"],
+    duration = spec.trajectory.duration
+    common, nodes = spec.node_args(out)
+    meta = {**spec.meta(), "host_role": hosts["role"], "peers": hosts["peers"], "link": hosts["link"],
             "bag": str(Path("bag") / "bag.mcap")}
     world = hosts["role"] == "world"        # the NUC nodes run on the other host (graph/hosts.py)
-    compose = () if world else composed(nuc_process, viz, realtime)
+    compose = spec.composed(world)
     # how every node was started (``composed``: the nodes of the NUC process), for a replay of the NUC side
     # with the same parameters (graph/replay.py), and what the judge of its bag needs to know of the run
     # (graph/judge.py; also when judged later)
-    write_json(out / "run.json", {"node_args": common, "nodes": nodes, "nuc_process": nuc_process,
-                                  "composed": list(compose), "duration_s": traj.duration, "meta": meta})
+    write_json(out / "run.json", {"node_args": common, "nodes": nodes, "nuc_process": spec.nuc_process,
+                                  "composed": list(compose), "duration_s": duration, "meta": meta})
 
     def label(msgs):
         status = msgs["/sim/plant_status"][-1]
@@ -210,12 +320,14 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
     stop = None
     try:
         local = {n: a for n, a in nodes.items() if not (world and n in NUC_NODES)}
-        msgs, wall = run_graph(traj.duration, local, node_args=common, progress=progress,
+        msgs, wall = run_graph(duration, local, node_args=common, progress=progress,
                                min_subscribers=min_subscribers(compose), label=label, interruptions=intr,
                                compose=compose,
                                remote=(*NUC_NODES, NUC_LISTENER) if world else (),
                                remote_readers={"/clock": [NUC_LISTENER]} if world else None,
-                               peer_timeout=hosts["peer_timeout"], peers=",".join(hosts["peers"]))
+                               peer_timeout=hosts["peer_timeout"], peers=",".join(hosts["peers"]),
+                               outside=dict(spec.outside), logs=out,
+                               announce_timeout=spec.params["graph.outside_announce_timeout"])
     except GraphStopped as exc:
         stop, msgs, wall = exc, exc.msgs, exc.wall
     bag = bag_state(out / "bag", stop)
@@ -227,9 +339,9 @@ def _fly(intr, out, traj, path, params, controller, seed, realtime, singularity,
              "bag_complete": bag["complete"]}
     # the verdict is the bag's: judged once the recorder has closed it (graph/judge.py)
     try:
-        summary = judge_run(out, meta=meta, duration=traj.duration, params=params, facts=facts)
+        summary = judge_run(out, meta=meta, duration=duration, params=spec.params, facts=facts)
     except JudgeError as exc:              # no bag, or one without a flight in it: the judge's empty summary
-        summary = {**summarise(Flight(out / "bag"), meta, traj.duration, wall=wall)[0], **facts,
+        summary = {**summarise(Flight(out / "bag"), meta, duration, wall=wall)[0], **facts,
                    "judged_note": str(exc)}
         write_json(out / "summary.json", summary)
     summary["out"] = str(out)

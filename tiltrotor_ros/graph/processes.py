@@ -166,8 +166,18 @@ class Processes:
 
     def start(self, name: str, module: list[str], args: list[str]) -> subprocess.Popen:
         """Start node process ``name``: ``module`` is [module, leading arguments], ``args`` the rest."""
-        p = subprocess.Popen([sys.executable, "-m", *module, *args], pass_fds=self._keep,
-                             preexec_fn=_orphan_guard)
+        return self.start_command(name, [sys.executable, "-m", *module, *args])
+
+    def start_command(self, name: str, argv: list[str], log: Path | None = None) -> subprocess.Popen:
+        """Start node process ``name`` as ``argv``; its standard output and error go to ``log`` (a file, made
+        anew) if given. OSError if the program cannot be started."""
+        out = open(log, "wb") if log is not None else None
+        try:
+            p = subprocess.Popen(argv, pass_fds=self._keep, preexec_fn=_orphan_guard, stdin=subprocess.DEVNULL
+                                 if log is not None else None, stdout=out, stderr=subprocess.STDOUT if out else None)
+        finally:
+            if out is not None:
+                out.close()
         self.procs[name] = p
         return p
 

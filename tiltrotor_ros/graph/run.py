@@ -12,6 +12,7 @@ import sys
 import time
 
 from tiltrotor_ros.graph.compose import LAST
+from tiltrotor_ros.errors import EXIT_LATE
 from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptions, Processes, listener
 
 #: the node name of run_graph's own listener, and the topics it always takes (the plant's status: every 10
@@ -34,25 +35,49 @@ def listener_readers(topics=(), also=None) -> str:
     return ",".join(f"{n}@{t}" for t, ns in readers.items() for n in ns)
 
 
+def outside_readers(role: str, nodes, compose=(), feeds_viz=False, listened=()) -> str:
+    """graph.await_topic_readers of an outside node in ``role`` (docs/contract.md "Ready"): for each topic of
+    the graph the role publishes, the nodes of this graph (``nodes``, names; ``compose``, those in the NUC
+    process) that will have a subscription of their own on it: its consumers (the visualisation takes its
+    inputs from the recorder when ``feeds_viz``), the recorder unless one of its process mates already takes
+    the topic (it records what they take), and this function's listener for the ``listened`` topics."""
+    from tiltrotor_ros.nodes.topics import produced_by
+
+    started = set(nodes) | {"plant"}
+    mates = {n for n in compose if n not in LAST} if "recorder" in compose else set()
+    entries = []
+    for t in produced_by(role):
+        readers = [c for c in t.consumers if c in started and not (feeds_viz and c == "viz")]
+        if "recorder" in started and not (mates & set(readers)):
+            readers.append("recorder")
+        if t.name in listened or t.name in ALWAYS:
+            readers.append(LISTENER)
+        entries += [f"{n}@{t.name}" for n in readers]
+    return ",".join(entries)
+
+
 def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topics=None, progress=True,
               min_subscribers=2, label="", stall_timeout=60.0, modules=None, cpu=None, interruptions=None,
-              compose=(), remote=(), peer_timeout=60.0, peers="", remote_readers=None):
+              compose=(), remote=(), peer_timeout=60.0, peers="", remote_readers=None, outside=None, logs=None,
+              announce_timeout=30.0):
     """Start ``nodes`` ({name: extra ROS args}) and the plant (``duration`` s sim, lockstep) as processes,
     listen to ``topics`` ({topic: type}) until the plant ends; return (messages by topic, wall time).
     ``node_args`` go to every node. ``compose`` names nodes that run together in one process "nuc"
     (graph/compose.py; each gets the arguments of all of them), the others each in a process of its own, but
     for the visualisation, which runs in the recorder's (nodes/recorder.py ``--viz``) when ``node_args`` say
-    so (RECORDER_FEEDS_VIZ, as graph/mission.py graph_args sets it on both hosts of a graph).
+    so (RECORDER_FEEDS_VIZ, as graph/mission.py MissionSpec.node_args sets it on both hosts of a graph).
     ``modules`` ({name: [module, leading args]}) replaces a node's
     program (default tiltrotor_ros.nodes.<name>). ``remote`` names nodes that run on another host (``peers``,
     graph/hosts.py): they are not started here, but the plant starts only once each of them has announced
     itself (GraphStopped "peer_missing" naming them after ``peer_timeout`` s); ``remote_readers`` ({topic:
     [node, ...]}) are listeners there that the local publishers of those topics wait for. Every publisher of
     a topic this function listens to waits for its listener too (:func:`listener_readers`), so no tick's
-    message is missing from what it returns. ``cpu``, a dict, receives each
-    process's CPU seconds
-    at the first tick ("start") and at its last sample ("end"; every 0.2 s while it runs, so a process
-    that ended loses at most 0.2 s); "run_listener" is this process.
+    message is missing from what it returns. ``outside`` ({name: argv}) names nodes of ``nodes`` whose process is
+    a command of the user's (docs/contract.md): it gets the node's arguments after ``--ros-args -r __node:=NAME``,
+    its output goes to ``logs``/NAME.log, and it must announce itself within ``announce_timeout`` s and publish
+    the graph's topics of its role with their types (GraphStopped "contract" naming it otherwise). ``cpu``, a
+    dict, receives each process's CPU seconds at the first tick ("start") and at its last sample ("end"; every
+    0.2 s while it runs, so a process that ended loses at most 0.2 s); "run_listener" is this process.
 
     A SIGINT or SIGTERM to this process (``interruptions``, an :class:`Interruptions` this function arms
     while the graph runs; one of its own if None), a node that dies or a graph that stalls raise
@@ -65,14 +90,15 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
     try:
         node_args = [*node_args, "-p", "graph.await_topic_readers:=" + listener_readers(topics or (), remote_readers)]
         return _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_subscribers, label,
-                    stall_timeout, modules, cpu, compose, remote, peer_timeout, peers)
+                    stall_timeout, modules, cpu, compose, remote, peer_timeout, peers, outside or {}, logs,
+                    announce_timeout)
     finally:
         if own:
             intr.__exit__(None, None, None)
 
 
 def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_subscribers, label, stall_timeout,
-         modules, cpu, compose, remote, peer_timeout, peers):
+         modules, cpu, compose, remote, peer_timeout, peers, outside, logs, announce_timeout):
     from tiltrotor_ros.rosenv import ensure_local_ros_env
 
     ensure_local_ros_env()                  # before rclpy is imported; the node processes inherit it
@@ -86,7 +112,7 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
     topics = {"/sim/plant_status": PlantStatus, **(topics or {})}
     together = [n for n in compose if n in nodes]           # in the order the composed process builds them
     programs = {n: (a, (modules or {}).get(n, [f"tiltrotor_ros.nodes.{n}"])) for n, a in nodes.items()
-                if n not in compose}
+                if n not in compose and n not in outside}
     recorder = "nuc" if "recorder" in together else "recorder"       # the process stopped last
     if together:
         programs["nuc"] = ([x for n in together for x in nodes[n]], ["tiltrotor_ros.graph.compose", ",".join(together)])
@@ -116,13 +142,31 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
         # listener lost it the first ticks' messages: summary.json compared 297 of 301 ticks (CI, loaded)
         _ready_gate = ReadyGate(node, "", subscriptions=subs, peers="")
         announced: set[str] = set()
-        if remote:
+        if remote or outside:
             node.create_subscription(String, READY_TOPIC, lambda m: announced.add(m.data), READY_QOS)
+        watch = OutsideWatch(node, outside, logs, announce_timeout, announced)
         try:
             intr.armed = True
             intr.check()                                       # one that came before the graph started
             for n, (a, program) in programs.items():
                 procs.start(n, program, ["--ros-args", *node_args, *a])
+                intr.check()
+            # an outside node gets the default parameter files too (a built-in node loads them itself), before the
+            # run's own files and overrides, so that a node in any language can declare what it needs of them
+            from tiltrotor_ros.core.params import default_files
+
+            own = [a for f in default_files() for a in ("--params-file", str(f))]
+            own += [a for i, a in enumerate(node_args) if not _is_topic_readers(node_args, i)]
+            for n, argv in outside.items():
+                readers = outside_readers(n, nodes, together, RECORDER_FEEDS_VIZ in node_args, topics)
+                try:
+                    procs.start_command(n, [*argv, "--ros-args", "-r", f"__node:={n}", *own, *nodes[n], "-p",
+                                            f"graph.await_topic_readers:={readers or repr('')}"],
+                                        log=None if logs is None else watch.log(n))
+                except OSError as exc:
+                    stop = GraphStopped(f"the outside {n} ({watch.command(n)}) did not start: {exc.strerror}",
+                                        "contract", node=n)
+                    raise _Stop() from None
                 intr.check()
             # the plant's first tick waits until every node announced itself ready (the start-up handshake)
             plant = procs.start("plant", (modules or {}).get("plant", ["tiltrotor_ros.nodes.plant"]), [
@@ -160,10 +204,18 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
                 if dead:
                     name, code = dead
                     how = f"was killed by {signal.Signals(-code).name}" if code < 0 else f"exited with {code}"
+                    if name in outside:
+                        stop = GraphStopped(f"the outside {name} ({watch.command(name)}) {how} at t = {sim_t():.2f} s "
+                                            f"of the run{watch.tail(name)}", "node_died", node=name, exit_code=code)
+                        break
                     who = f"{name} ({', '.join(together)})" if name == "nuc" else name
                     stop = GraphStopped(f"node {who} {how} at t = {sim_t():.2f} s of the run; its messages are "
                                         "above", "node_died", node=name, exit_code=code)
                     break
+                if outside:
+                    stop = watch.check(started=bool(status))
+                    if stop is not None:
+                        break
                 ex.spin_once(timeout_sec=0.05)
                 if progress and time.monotonic() > next_report and status:
                     extra = label(msgs) if callable(label) else ""
@@ -200,11 +252,84 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
     if stop is None and not status:
         stop = GraphStopped(f"the plant run failed (exit {msgs['plant_exit_code']}) before it published anything",
                             "node_died", node="plant", exit_code=msgs["plant_exit_code"])
+    if stop is None and msgs["plant_exit_code"] == EXIT_LATE:
+        who = (f"the outside {', '.join(f'{n} ({watch.command(n)})' for n in outside)}" if outside else
+               "the NUC nodes")
+        stop = GraphStopped(f"the answers came too late: the plant stopped at t = {sim_t():.2f} s, its last "
+                            "sim.lockstep_deadline_ticks ticks each answered later than sim.lockstep_deadline (its "
+                            f"log above says how late); the answers come through {who}"
+                            f"{''.join(watch.tail(n) for n in outside)}", "late", node=next(iter(outside), None))
     if stop is not None:
         stop.msgs, stop.wall, stop.killed = msgs, wall, killed
         stop.exit_codes = procs.exit_codes()
         raise stop
     return msgs, wall
+
+
+def _is_topic_readers(args, i) -> bool:
+    """Whether ``args[i]`` is a graph.await_topic_readers override or the -p before one."""
+    a = args[i]
+    return a.startswith("graph.await_topic_readers:=") or (a == "-p" and i + 1 < len(args)
+                                                           and args[i + 1].startswith("graph.await_topic_readers:="))
+
+
+class OutsideWatch:
+    """What a run checks of its outside nodes (docs/contract.md): each announces itself on /graph/ready within
+    ``timeout`` s of the start (``announced``: the names heard), publishes its role's topics of the graph with
+    their types and no topic of another role. ``check`` (every 0.5 s) returns the GraphStopped ("contract",
+    naming the node, its command and its log's last lines) of the first problem, None while there is none."""
+
+    def __init__(self, node, outside: dict, logs, timeout: float, announced: set):
+        self.node, self.outside, self.logs, self.timeout, self.announced = node, outside, logs, timeout, announced
+        self._t0 = time.monotonic()
+        self._next = 0.0
+        self._heard: dict[str, float] = {}
+
+    def command(self, name) -> str:
+        import shlex
+
+        return shlex.join(self.outside[name])
+
+    def log(self, name):
+        from pathlib import Path
+
+        return Path(self.logs) / f"{name}.log"
+
+    def tail(self, name, lines=12) -> str:
+        """The last ``lines`` of the node's log, as the end of a message (empty without a log)."""
+        if self.logs is None:
+            return ""
+        try:
+            text = self.log(name).read_text(errors="replace").rstrip().splitlines()[-lines:]
+        except OSError:
+            return ""
+        body = "\n".join(f"    {x}" for x in text) if text else "    (nothing)"
+        return f"; the last lines of its output ({self.log(name)}):\n{body}"
+
+    def check(self, started: bool):
+        now = time.monotonic()
+        if now < self._next:
+            return None
+        self._next = now + 0.5
+        from tiltrotor_ros.contract import problems
+
+        for name in self.outside:
+            if name in self.announced:
+                self._heard.setdefault(name, now)
+            # what it must publish is looked for 3 s after its announcement (this listener's discovery of its
+            # publishers may come after the announcement)
+            found = problems(self.node, name, name, published=now - self._heard.get(name, now) > 3.0)
+            if found:
+                return self._stop(name, "; ".join(found))
+            if not started and name not in self.announced and now - self._t0 > self.timeout:
+                return self._stop(name, f"did not announce itself on /graph/ready within {self.timeout:g} s (it "
+                                        f"publishes String '{name}' there, transient local, once its publishers have "
+                                        "matched the readers of graph.await_topic_readers)")
+        return None
+
+    def _stop(self, name, what):
+        return GraphStopped(f"the outside {name} ({self.command(name)}) {what}: see docs/contract.md{self.tail(name)}",
+                            "contract", node=name)
 
 
 class _Stop(Exception):

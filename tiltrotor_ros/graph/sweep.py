@@ -3,7 +3,7 @@ engine (graph/engine.py: each run one Ray task, the main job unchanged, on a loc
 out/runs/<id>/, resumable with ``reuse``, stopped as a whole by Ctrl-C.
 
 A run is any object with ``id`` (str), ``describe()`` (one line) and ``mission(out)``: the main job's options as
-graph/mission.py fly_mission's keyword arguments (trajectory, controller; singularity, unwinding, params_files,
+graph/mission.py MissionSpec.build's arguments (trajectory, controller; singularity, unwinding, params_files,
 scenario), with seed 0; ``mission`` may write the files it needs (parameter or scenario files) under ``out``.
 """
 

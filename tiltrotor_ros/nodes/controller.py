@@ -1,4 +1,5 @@
-"""Controller node: the jerk-level LQRI or PID (parameter controller.type) on the NUC.
+"""Controller node: the jerk-level controller of parameter controller.type (LQRI, PID or another registered
+one: tiltrotor_ros/controllers/) on the NUC.
 
     python -m tiltrotor_ros.nodes.controller [--ros-args --params-file F -p controller.type:=pid]
 
@@ -30,7 +31,9 @@ import numpy as np
 from tiltrotor_msgs.msg import BodyJerk, ControllerStatus, EstimatorStatus
 from tiltrotor_ros import wire
 from tiltrotor_ros.core import so3
-from tiltrotor_ros.core.control import Reference, make_controller
+from tiltrotor_ros import controllers
+from tiltrotor_ros.controllers import make_controller
+from tiltrotor_ros.core.control import Reference
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.errors import TiltrotorError
 from tiltrotor_ros.nodes.base import Answer, BusNode, FramePackers, declare_params, load_params, run_node
@@ -46,7 +49,8 @@ NAME = "controller"
 class ControllerNode(BusNode):
     def __init__(self, argv, bus=None):
         super().__init__(NAME, bus)
-        params = declare_params(self, load_params(NAME, argv), ("vehicle", "controller", "lqri", "pid", "sim", "graph"))
+        params = declare_params(self, load_params(NAME, argv),
+                                ("vehicle", "controller", *controllers.names(), "sim", "graph"))
         self.params = params
         self.ctl = make_controller(Vehicle.from_params(params), params)
         self.kind = params["controller.type"]
@@ -185,8 +189,7 @@ class ControllerNode(BusNode):
             jerk = (cmd.jerk_body, cmd.angular_jerk_body, cmd.force_rate, cmd.torque_rate)
             pos_err = float(np.linalg.norm(cmd.error[0:3]))
             att_err = so3.angle(ref.R.T @ state.R)
-            saturated = bool(
-                np.any(np.abs(self.ctl.e_pi) >= self.ctl.lim_p) or np.any(np.abs(self.ctl.e_Ri) >= self.ctl.lim_R))
+            saturated = self.ctl.saturated()
             self._last_state = state
             self._last_stamp = stamp
         out = self._pack_jerk[odom.header.frame_id](stamp, *(jerk or (_ZERO3,) * 4))

@@ -34,7 +34,11 @@ At the end (sim.duration, a fault, or SIGINT / SIGTERM, which end the loop withi
 publishes its final /sim/plant_status and waits until every subscriber acknowledged its last messages
 (at most 2 s; params/fastdds.xml), so that the bag and the supervisor get them.
 
-Exit codes: 0 run ended (sim.duration reached, SIGINT/SIGTERM), 2 bad parameters, 3 simulation fault.
+Lockstep ticks answered later than sim.lockstep_deadline (wall s from the tick's publication to its command)
+for sim.lockstep_deadline_ticks ticks in a row end the run: a node that answers, but far too slowly to fly.
+
+Exit codes: 0 run ended (sim.duration reached, SIGINT/SIGTERM), 2 bad parameters, 3 simulation fault,
+5 answers too late (sim.lockstep_deadline).
 """
 
 from __future__ import annotations
@@ -60,6 +64,7 @@ from tiltrotor_msgs.msg import (AccelerationEstimate, ActuatorState, FailsafeEve
                                 ScenarioEvent)
 from tiltrotor_ros import wire
 from tiltrotor_ros.core import so3
+from tiltrotor_ros.errors import EXIT_LATE
 from tiltrotor_ros.nodes.base import FramePackers, declare_params, load_params, make_executor, run_node, take
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
 from tiltrotor_ros.nodes.topics import READY_QOS, READY_TOPIC, RELIABLE, TOPICS
@@ -67,6 +72,10 @@ from tiltrotor_ros.sim.plant import Plant, PlantFault
 
 NAME = "plant"
 WORLD, BODY = "world", "base_link"
+
+
+class LateAnswers(RuntimeError):
+    """Lockstep: sim.lockstep_deadline_ticks ticks in a row were answered after sim.lockstep_deadline."""
 
 
 class PlantNode(Node):
@@ -85,6 +94,9 @@ class PlantNode(Node):
         self.resend_after = params["sim.lockstep_resend_after"]
         self.duration_ns = int(round(params["sim.duration"] * 1e9))
         self.wall_timeout = params["sim.lockstep_wall_timeout"]
+        self.deadline = params["sim.lockstep_deadline"]
+        self.deadline_ticks = params["sim.lockstep_deadline_ticks"]
+        self._past_deadline = 0                # lockstep: ticks in a row answered after sim.lockstep_deadline
         self.min_subs = params["sim.lockstep_min_subscribers"]
         sd = lambda k: (params[f"sim.imu.{k}"] * np.sqrt(params["sim.imu_rate"])) ** 2  # noqa: E731
         self._acc_var, self._gyr_var = sd("accel_noise_density"), sd("gyro_noise_density")
@@ -299,6 +311,14 @@ class PlantNode(Node):
                 f"lockstep: waiting {time.monotonic() - t_start:.0f} s for {TOPICS['actuator_command']} stamped "
                 f"t = {o.t:.3f} s ({self.count_publishers(TOPICS['actuator_command'])} publisher(s)); the sim is "
                 "paused")
+        waited = time.monotonic() - t_start
+        if self.deadline and waited > self.deadline:
+            self._past_deadline += 1
+            if self._past_deadline >= self.deadline_ticks:
+                raise LateAnswers(f"lockstep: the last {self._past_deadline} ticks were each answered later than "
+                                  f"sim.lockstep_deadline = {self.deadline:g} s (the last after {waited:.2f} s)")
+        else:
+            self._past_deadline = 0
         self._apply(self._latest)
         return True
 
@@ -396,6 +416,11 @@ class PlantNode(Node):
                 k += 1
                 if k % 10 == 0:
                     self.publish_status()
+        except LateAnswers as exc:
+            self.get_logger().error(f"{exc}; stopping the plant (exit {EXIT_LATE})")
+            self.publish_status()
+            self._flush()
+            return EXIT_LATE
         except PlantFault as exc:
             self.fault = str(exc)
             self.get_logger().error(f"{exc}; stopping the plant (exit 3)")

@@ -14,7 +14,8 @@ import numpy as np
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.allocation import DifferentialAllocator
-from tiltrotor_ros.core.control import Reference, State, make_controller
+from tiltrotor_ros.controllers import make_controller
+from tiltrotor_ros.core.control import Reference, State
 from tiltrotor_ros.core.estimator import Estimator, ImuMeasurement, PoseMeasurement
 from tiltrotor_ros.sim.plant import Plant
 

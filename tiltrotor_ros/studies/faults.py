@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-CONTROLLERS = ("lqri", "pid")
+from tiltrotor_ros.controllers import PAPER as CONTROLLERS     # the paper's two, compared
 ONSET_S = 3.0                      # the rotor failures, as in params/scenarios/rotor_failure.yaml
 PEAK_MAX_M, RECOVERY_MAX_S, WIND_RMSE_MAX_M = 0.10, 3.0, 0.05
 PHASES = (("hover", "hover"), ("a", "a_figure_eight"))
@@ -41,7 +41,7 @@ class FaultRun:
         return f"{self.trajectory} with {self.controller}, {self.what}"
 
     def mission(self, out: Path) -> dict:
-        """fly_mission's keyword arguments (graph/sweep.py); writes a rotor failure's scenario file."""
+        """MissionSpec.build's arguments (graph/sweep.py); writes a rotor failure's scenario file."""
         scenario = self.scenario
         if self.rotor:
             import yaml

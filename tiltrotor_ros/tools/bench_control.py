@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 
-
+from tiltrotor_ros import controllers
 from tiltrotor_ros.sim.loop import step_times
 from tiltrotor_ros.tools.common import finish, seconds_and_out
 
@@ -19,7 +19,7 @@ def main(argv=None) -> int:
     rows = []
     print(f"{'controller':10s} {'ctl med':>9s} {'ctl p99':>9s} {'alloc med':>10s} {'alloc p99':>10s} "
           f"{'iter med':>9s} {'iter p99':>9s} {'3 ms / iter med':>16s}")
-    for kind in ("lqri", "pid"):
+    for kind in controllers.names():
         r = step_times(kind, args.seconds)
         rows.append(r)
         us = lambda x: f"{x * 1e6:7.1f}us"  # noqa: E731

@@ -18,7 +18,7 @@
    against the paper's 3 ms per control iteration.
 Prints a table; writes JSON with every figure. Keys kept stable for scripts: graph.real_time_factor,
 floor.real_time_factor, floor_objects.real_time_factor, no_ros.real_time_factor,
-step_times.<lqri|pid>.controller_median_us and .allocator_median_us.
+step_times.<controller>.controller_median_us and .allocator_median_us.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from tiltrotor_ros import controllers
 from tiltrotor_ros.output import write_json
 
 TRIVIAL = ("plant", "estimator", "controller", "allocator", "trajectory")
@@ -38,17 +39,13 @@ TRIVIAL = ("plant", "estimator", "controller", "allocator", "trajectory")
 def fly_graph(trajectory: str, trivial: bool, tmp: Path, nuc_process="one", objects=False) -> dict:
     """One flight of ``trajectory``: the real graph with its visualisation, or (``trivial``) the trivial nodes
     over the wire layer or (``objects``) with rclpy message objects, without visualisation."""
-    from tiltrotor_ros.core import params as P
-    from tiltrotor_ros.core.trajectory import load_trajectory
-    from tiltrotor_ros.nodes.trajectory import resolve
     from tiltrotor_ros.graph.run import plant_figures, run_graph
-    from tiltrotor_ros.graph.mission import composed, graph_args, min_subscribers
+    from tiltrotor_ros.graph.mission import MissionSpec, composed, min_subscribers
 
-    P.load()
-    path = resolve(trajectory)
-    traj = load_trajectory(path)
+    spec = MissionSpec.build(trajectory, viz=not trivial)            # the floors: the control graph only
+    traj = spec.trajectory
     out = tmp / (("trivial_objects" if objects else "trivial") if trivial else "graph")
-    common, nodes = graph_args(traj, path, out, viz=not trivial)    # the floors: the control graph only
+    common, nodes = spec.node_args(out)
     modules = {n: ["tiltrotor_ros.nodes.trivial", n, *(["--objects"] if objects else [])]
                for n in TRIVIAL} if trivial else None
     cpu: dict = {}
@@ -72,20 +69,13 @@ def fly_no_ros(trajectory: str) -> dict:
     """The same mission in one loop without ROS (sim/loop.py, with the estimator): its RTF."""
     import time
 
-    from scipy.spatial.transform import Rotation
-
     from tiltrotor_ros.core import params as P
     from tiltrotor_ros.core.trajectory import load_trajectory
     from tiltrotor_ros.nodes.trajectory import resolve
     from tiltrotor_ros.sim.loop import simulate
 
     traj = load_trajectory(resolve(trajectory))
-    r0 = traj.sample(traj.times[0])
-
-    params = P.load().with_overrides({"sim.initial.position": tuple(float(x) for x in r0.p),
-                                      "sim.initial.rpy_deg": tuple(float(x) for x in
-                                                                   Rotation.from_matrix(r0.R).as_euler("xyz", True)),
-                                      "controller.type": "lqri"})
+    params = P.load().with_overrides({**traj.start(), "controller.type": "lqri"})
     t0 = time.perf_counter()
     ticks, _ = simulate(params, traj.duration, traj.sample, estimator=True)
     wall = time.perf_counter() - t0
@@ -119,7 +109,7 @@ def main(argv=None) -> int:
     print("4/5 the same mission without ROS (one loop)", flush=True)
     no_ros = fly_no_ros(args.trajectory)
     print("5/5 controller and allocator step times (no ROS)", flush=True)
-    steps = {kind: step_times(kind, args.seconds) for kind in ("lqri", "pid")}
+    steps = {kind: step_times(kind, args.seconds) for kind in controllers.names()}
     for s in steps.values():
         s["controller_median_us"] = s["controller_median_s"] * 1e6
         s["allocator_median_us"] = s["allocator_median_s"] * 1e6

@@ -27,7 +27,7 @@ def cases(params, seconds):
     yield "figure_eight", params, seconds, figure_eight, True
     for name in ("c_fast_figure_eight", "f_roll_flip"):
         traj = load_trajectory(library()[name])
-        p = params.with_overrides({"sim.initial.position": [float(x) for x in traj.sample(0.0).p]})
+        p = params.with_overrides(traj.start())
         yield name, p, traj.duration + 0.5, traj.sample, False
 
 

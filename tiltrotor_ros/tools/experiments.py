@@ -54,7 +54,7 @@ class Run:
             + ("" if self.null_space == "project" else f", null space {self.null_space}")
 
     def mission(self, out: Path) -> dict:
-        """fly_mission's keyword arguments (graph/sweep.py), with the parameter files this run needs."""
+        """MissionSpec.build's arguments (graph/sweep.py), with the parameter files this run needs."""
         files = ([_wound_params(out)] if self.wound else []) \
             + ([_null_space_params(out, self.null_space)] if self.null_space != "project" else [])
         return {"trajectory": self.trajectory, "controller": self.controller, "singularity": self.singularity,
@@ -87,6 +87,7 @@ RUNS = (
 )
 
 from tiltrotor_ros.core import params as P  # noqa: E402
+from tiltrotor_ros.controllers import PAPER  # noqa: E402
 from tiltrotor_ros.core.verdict import Criteria  # noqa: E402
 
 BOUNDS = Criteria.from_params(P.load()).bounds()    # the tracking bounds of params/verdict.yaml
@@ -321,7 +322,7 @@ def fig_boxes(out: Path, series):
                                                   ("e_R", 180 / math.pi, "attitude error [deg]"))):
             data, labels = [], []
             for i, c in enumerate("xyz"):
-                for ctl in ("lqri", "pid"):
+                for ctl in PAPER:
                     data.append(series[f"{t}_{ctl}"][key][:, i] * scale)
                     labels.append(f"{c}\n{ctl.upper()}")
             b = ax[row][col].boxplot(data, tick_labels=labels, showfliers=False, patch_artist=True)
@@ -496,7 +497,7 @@ def report(out: Path, summaries, findings, figures) -> str:
                 f"{_mm(row['pid_position_rmse_m'])} mm; attitude RMSE LQRI {_deg(row['lqri_attitude_rmse_rad'])} deg "
                 f"vs PID {_deg(row['pid_attitude_rmse_rad'])} deg. ")
         if lost["lqri"] or lost["pid"]:
-            who = " and ".join(c.upper() for c in ("lqri", "pid") if lost[c])
+            who = " and ".join(c.upper() for c in PAPER if lost[c])
             text += (f"{who} lost the trajectory (position error above {LOST_M:g} m): not a comparison of tracking; "
                      "this trajectory is not flyable as designed here with these gains.")
         else:

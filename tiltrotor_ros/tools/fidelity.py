@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from tiltrotor_ros import controllers as registered
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.trajectory import flight_volume, library, load_trajectory
 from tiltrotor_ros.core.verdict import TRACKED, Criteria, failsafe_episodes, judge, outside_volume
@@ -36,8 +37,7 @@ BOUNDS = Criteria.from_params(P.load()).bounds()
 
 def fly_one(params, name: str, controller: str) -> dict:
     traj = load_trajectory(library()[name])
-    p = params.with_overrides({"sim.initial.position": [float(x) for x in traj.sample(0.0).p],
-                               "controller.type": controller})
+    p = params.with_overrides({**traj.start(), "controller.type": controller})
     row = {"trajectory": name, "controller": controller}
     t0 = time.monotonic()
     events = []
@@ -108,19 +108,21 @@ def _overrides(items) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--trajectories", default="all", help="comma-separated names of params/trajectories/ (all)")
-    ap.add_argument("--controllers", default="lqri,pid", help="lqri, pid or both (default)")
+    ap.add_argument("--controllers", default="lqri,pid", help="comma-separated registered controllers "
+                    "(tiltrotor_ros/controllers/; default: the paper's two)")
     ap.add_argument("--set", action="append", metavar="KEY=VALUE", help="parameter override for every run")
     ap.add_argument("--out", type=Path, help="directory for fidelity.json and fidelity.png")
     args = ap.parse_args(argv)
     names = list(library()) if args.trajectories == "all" else [x.strip() for x in args.trajectories.split(",")]
     unknown = [n for n in names if n not in library()]
     controllers = [x.strip() for x in args.controllers.split(",")]
-    bad_ctl = [c for c in controllers if c not in ("lqri", "pid")]
+    bad_ctl = [c for c in controllers if c not in registered.names()]
     try:
         if unknown:
             raise ValueError(f"--trajectories: unknown {', '.join(unknown)}; known: {', '.join(library())}")
         if bad_ctl:
-            raise ValueError(f"--controllers: unknown {', '.join(bad_ctl)}; use lqri, pid or lqri,pid")
+            raise ValueError(f"--controllers: unknown {', '.join(bad_ctl)}; a comma-separated list of "
+                             f"{', '.join(registered.names())}")
         params = P.load().with_overrides(_overrides(args.set))
     except (ValueError, TiltrotorError) as exc:
         print(f"fidelity: {exc}", file=sys.stderr)

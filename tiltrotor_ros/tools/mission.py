@@ -1,14 +1,17 @@
 """The main job: fly a trajectory with the whole graph, record every topic, write the summary and plots.
 
-    python -m tiltrotor_ros.tools.mission [--trajectory a_figure_eight] [--controller lqri|pid] [--seed 0]
+    python -m tiltrotor_ros.tools.mission [--trajectory a_figure_eight] [--controller lqri|pid|NAME] [--seed 0]
         [--out DIR] [--realtime] [--singularity on|off] [--unwinding on|off] [--params-file F ...]
-        [--nuc-process one|per-node] [--scenario NAME|FILE] [--viz on|off]
+        [--nuc-process one|per-node] [--scenario NAME|FILE] [--viz on|off] [--node ROLE=COMMAND ...]
         [--video [--video-fps 30] [--video-size 640x480]]
 
 The graph: the plant (world, Pixhawk, Vicon) and the recorder, each a process of its own, and the NUC
 nodes (estimator, controller, allocator, trajectory publisher), by default in one process with one
 executor as on the vehicle's computer (--nuc-process one; per-node: each its own process, the same
-recording). Lockstep unless --realtime. The waypoint file is validated before anything starts. Writes
+recording). Lockstep unless --realtime. --node ROLE=COMMAND runs COMMAND, a node of the user's, in place of
+the built-in estimator, controller, allocator or trajectory publisher (docs/contract.md: its topics, how it
+announces itself; its output goes to ROLE.log in DIR; summary.json "outside_nodes"). The waypoint file is
+validated before anything starts. Writes
 into DIR (default bags/<date-time>_<trajectory>_<controller>/): bag/ (MCAP + metadata.yaml),
 run.json (every node's arguments, for scripts/replay.sh), summary.json, tracking.png, errors.png,
 actuators.png. summary.json has "verdict": tracked | degraded | lost and "verdict_reasons" (criteria:
@@ -26,7 +29,8 @@ the bag could not be finished (a recorder that had to be killed), the run says s
 process, which does the stopping; a second one while it does is said and ignored.
 
 Exit codes: 0 completed and tracked or degraded; 4 lost (the run reached its end, or the plant ended it,
-e.g. diverged); 1 did not complete otherwise (a node died, the graph stalled); 130 / 143 interrupted by
+e.g. diverged); 1 did not complete otherwise (a node died, the graph stalled, an outside node broke its contract
+or answered too late); 130 / 143 interrupted by
 SIGINT / SIGTERM; 2 bad input (nothing started, nothing written).
 """
 
@@ -37,14 +41,19 @@ import signal
 import sys
 from pathlib import Path
 
+from tiltrotor_ros import controllers
 from tiltrotor_ros.graph.hosts import ROLES, await_network, check_role, enter_role
-from tiltrotor_ros.graph.mission import NUC_PROCESS, fly_mission, report, serve_nuc_side
+from tiltrotor_ros.graph.mission import NUC_PROCESS, MissionSpec, fly_mission, report, serve_nuc_side
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--trajectory", default="a_figure_eight", help="name in params/trajectories/ or a waypoint file")
-    ap.add_argument("--controller", choices=("lqri", "pid"), default="lqri")
+    ap.add_argument("--controller", help=f"a built-in controller: {', '.join(controllers.names())} (default lqri; "
+                    "tiltrotor_ros/controllers/); with --node controller=..., the name of yours (default outside)")
+    ap.add_argument("--node", action="append", default=[], metavar="ROLE=COMMAND",
+                    help="run COMMAND in place of the built-in node of ROLE (estimator, controller, allocator, "
+                    "trajectory), in lockstep or real time, judged as ours (docs/contract.md; repeatable)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, help="run directory (default bags/<date-time>_<trajectory>_<controller>/)")
     ap.add_argument("--realtime", action="store_true", help="pace to the wall clock instead of lockstep")
@@ -115,10 +124,7 @@ def main(argv=None) -> int:
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # before the graph: nothing to stop yet
     try:
-        s = fly_mission(args.trajectory, args.controller, seed=args.seed, out=args.out, realtime=args.realtime,
-                        singularity=args.singularity == "on", unwinding=args.unwinding == "on",
-                        params_files=args.params_file, nuc_process=args.nuc_process, scenario=args.scenario,
-                        viz=args.viz == "on", host_role=args.host_role, peers=peers,
+        s = fly_mission(_spec(args), out=args.out, host_role=args.host_role, peers=peers,
                         peer_timeout=args.peer_timeout, link=link)
     except (ParameterError, FileExistsError) as exc:
         print(f"run: {exc}", file=sys.stderr)
@@ -130,6 +136,29 @@ def main(argv=None) -> int:
         print(after_flight(s["out"], args.video_fps, video_size))
     print(report(s))
     return s["exit_code"]
+
+
+def node_options(values) -> dict:
+    """{role: command} of --node ROLE=COMMAND options (ParameterError for one without "=" or given twice)."""
+    from tiltrotor_ros.errors import ParameterError
+
+    out = {}
+    for v in values:
+        role, eq, command = v.partition("=")
+        if not eq:
+            raise ParameterError(f"--node {v}: give ROLE=COMMAND, e.g. --node controller='python3 my_controller.py'")
+        if role.strip() in out:
+            raise ParameterError(f"--node {role.strip()}: given twice; give each role once")
+        out[role.strip()] = command
+    return out
+
+
+def _spec(args):
+    """The mission of the command line (graph/mission.py MissionSpec; ParameterError for bad input)."""
+    return MissionSpec.build(args.trajectory, args.controller, seed=args.seed, realtime=args.realtime,
+                             singularity=args.singularity == "on", unwinding=args.unwinding == "on",
+                             params_files=args.params_file, scenario=args.scenario, viz=args.viz == "on",
+                             nuc_process=args.nuc_process, nodes=node_options(args.node))
 
 
 def _await_network(peers, timeout) -> int | None:
@@ -157,10 +186,7 @@ def _nuc_side(args, peers) -> int:
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # before the nodes: nothing to stop yet
     try:
-        r = serve_nuc_side(args.trajectory, args.controller, seed=args.seed, realtime=args.realtime,
-                           singularity=args.singularity == "on", unwinding=args.unwinding == "on",
-                           params_files=args.params_file, nuc_process=args.nuc_process, scenario=args.scenario,
-                           peers=peers, peer_timeout=args.peer_timeout, viz=args.viz == "on")
+        r = serve_nuc_side(_spec(args), peers=peers, peer_timeout=args.peer_timeout)
     except ParameterError as exc:
         print(f"run: {exc}", file=sys.stderr)
         return 2

@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 
+from tiltrotor_ros import controllers
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.sim.loop import hold, simulate
 from tiltrotor_ros.sim.metrics import tracking_errors
@@ -19,7 +20,7 @@ from tiltrotor_ros.tools.common import finish, seconds_and_out
 def main(argv=None) -> int:
     args = seconds_and_out(__doc__, 20.0, "sim seconds of the step case (hover: 10 s)", argv, name="--seconds")
     rows = []
-    for kind in ("lqri", "pid"):
+    for kind in controllers.names():
         params = P.load().with_overrides({"controller.type": kind})
         pos, att = tracking_errors(simulate(params, 10.0, hold())[0])
         hover_pos = float(np.sqrt((pos ** 2).sum(1).mean()))
