@@ -15,9 +15,10 @@ Progress. Every PROGRESS_S s the controller prints how many tests have ended, th
 estimate of the time left (from the mean time per test so far).
 
 Guard. With TILTROTOR_SUITE_GUARD=1 (scripts/test.sh sets it when it runs the whole default tier) the run fails
-when it took longer than LIMIT_LOOPS calibration loops, the loop timed in the same run: at its start and at its
-end, the median of a few each, the faster of the two (workers still ending can slow the second). That is 12
-minutes on the machine where one loop took REFERENCE_LOOP_S idle, longer in proportion on a slower or busier one."""
+when it took longer than LIMIT_LOOPS calibration loops, the loop timed in the same run, while no test runs: at its
+start and at its end, the median of a few each, and the mean of the two (a single sample of a loaded machine
+varies: beside two CPU hogs one run measured 0.178 s at its start and 0.108 s at its end). That is 12 minutes on
+the machine where one loop took REFERENCE_LOOP_S idle, longer in proportion on a slower or busier one."""
 
 from __future__ import annotations
 
@@ -194,7 +195,7 @@ def pytest_sessionfinish(session, exitstatus):
         return
     wall = time.monotonic() - state["t0"]
     state["loops"].append(calibrate())
-    loop = min(state["loops"])           # the machine at its fastest in the run: the stricter limit
+    loop = statistics.fmean(state["loops"])
     limit = float(os.environ.get(LIMIT_ENV, LIMIT_LOOPS))
     why = over_limit(wall, loop, limit)
     tr = session.config.pluginmanager.get_plugin("terminalreporter")
