@@ -231,13 +231,13 @@ def test_a_broken_outside_node_stops_the_run_naming_it(tmp_path, hop_file, stric
     s = json.loads((out / "summary.json").read_text())
     assert not s["completed"] and s["stopped"]["kind"] == kind and s["stopped"]["node"] == "controller"
     assert says in s["stopped"]["reason"] and s["outside_nodes"]["controller"]["command"][-1] == mode
-    if mode == "exit":
-        # its output is quoted from its log; it ended before the recorder opened the bag, if it had not, the bag
-        # was finished like any other
-        assert "broken: exiting with 3" in s["stopped"]["reason"]
-        assert s["bag_complete"] or not (out / "bag" / "bag.mcap").exists()
-    else:
+    # a bag begun is finished; a run stopped before the recorder opened one (a node that exits or shows a wrong
+    # type within a second, under load) has none. After ticks were flown there is one.
+    assert s["bag_complete"] or not (out / "bag" / "bag.mcap").exists()
+    if mode == "late":
         assert s["bag_complete"]
+    if mode == "exit":                   # its output is quoted from its log
+        assert "broken: exiting with 3" in s["stopped"]["reason"]
 
 
 @pytest.mark.full
