@@ -21,8 +21,8 @@ from __future__ import annotations
 
 from tiltrotor_ros.nodes.topics import READY_QOS, READY_TOPIC, RELIABLE, produced_by
 
-__all__ = ["announce_when_ready", "topics_of", "problems", "MUST", "optional", "READY_TOPIC", "READY_QOS",
-           "RELIABLE", "PARAMETER"]
+__all__ = ["announce_when_ready", "problems", "MUST", "optional", "READY_TOPIC", "READY_QOS", "RELIABLE",
+           "PARAMETER"]
 
 #: the parameter that lists the readers a node waits for before it announces itself
 PARAMETER = "graph.await_topic_readers"
@@ -65,8 +65,8 @@ def problems(observer, name: str, role: str, published: bool = False) -> list[st
     return out
 
 
-#: what a node in each role must publish, every tick it is asked (keys of nodes/topics.py TOPICS); the role's
-#: other topics it may leave out
+#: what a node in each role must publish, every tick it is asked (keys of nodes/topics.py TOPICS; the last one is
+#: its answer to the tick); the role's other topics it may leave out
 MUST = {"estimator": ("odometry", "acceleration", "estimator_status"), "controller": ("jerk_command",),
         "allocator": ("actuator_command",), "trajectory": ("reference",)}
 
@@ -74,10 +74,3 @@ MUST = {"estimator": ("odometry", "acceleration", "estimator_status"), "controll
 def optional(role: str) -> tuple[str, ...]:
     """The keys of the topics a node in ``role`` may leave out."""
     return tuple(t.key for t in produced_by(role) if t.key not in MUST[role])
-
-
-def topics_of(role: str) -> dict[str, str]:
-    """{topic name: message type} of what a node in ``role`` publishes (nodes/topics.py GRAPH)."""
-    if role not in MUST:
-        raise ValueError(f"role {role!r}: one of {', '.join(MUST)}")
-    return {t.name: t.type for t in produced_by(role)}

@@ -16,13 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from tiltrotor_ros.contract import MUST
+from tiltrotor_ros.nodes.topics import TOPICS
 from tiltrotor_ros.output import write_json
 
 #: the node name of the check's own participant (the node under test waits for its subscriptions)
 CHECKER = "check_node"
-#: the topic whose message stamped t_k is the answer to tick k, by role
-ANSWER = {"estimator": "/nuc/estimator_status", "controller": "/nuc/jerk_command",
-          "allocator": "/pixhawk/actuator_command", "trajectory": "/nuc/reference"}
+#: the topic whose message stamped t_k is the answer to tick k, by role: the last a role must publish
+ANSWER = {role: TOPICS[must[-1]] for role, must in MUST.items()}
 #: ticks without an answer in a row after which the check stops feeding the node
 SILENT_TICKS = 5
 
@@ -47,7 +48,8 @@ def role_ticks(rec, role: str) -> list[tuple[int, list[tuple[str, bytes]]]]:
     answered = sorted(_recorded_first(rec, ANSWER[role]))
     if role == "estimator":
         keep = set(inputs)
-        return [(s, [(t, d) for t, d in msgs if t in keep]) for s, msgs in _ticks(rec, False) if s in set(answered)]
+        asked = set(answered)
+        return [(s, [(t, d) for t, d in msgs if t in keep]) for s, msgs in _ticks(rec, False) if s in asked]
     by_stamp: dict[int, list] = {}
     for topic, data in ((t, d) for t in inputs for _, d in rec.by_topic(t)):
         by_stamp.setdefault(cdr_stamp_ns(data), []).append((topic, data))
