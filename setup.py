@@ -30,6 +30,7 @@ setup(
             "plant = tiltrotor_ros.nodes.plant:main",
             "estimator = tiltrotor_ros.nodes.estimator:main",
             "controller = tiltrotor_ros.nodes.controller:main",
+            "regulator = tiltrotor_ros.nodes.regulator:main",
             "allocator = tiltrotor_ros.nodes.allocator:main",
             "recorder = tiltrotor_ros.nodes.recorder:main",
             "trajectory = tiltrotor_ros.nodes.trajectory:main",

@@ -68,3 +68,15 @@
                                        # V at 0, 10, ..., 100 % charge. ASSUMPTION: the rested voltage of a
                                        # typical LiPo cell against its state of charge.
         cutoff_cell_voltage: 3.3       # V per cell under load. ASSUMPTION: the usual LiPo cut-off.
+      # Which vehicle the plant simulates: "omav" (everything above) or "fasthex", the hexarotor with dual-tilting
+      # propellers of the FAST-Hex paper (scripts/run.sh --vehicle fasthex loads params/fasthex/vehicle.yaml,
+      # which sets the keys below; sim/fasthex.py).
+      type: "omav"
+      fasthex:
+        file: ""                       # its Table I; empty: params/fasthex/fasthex.yaml.
+        alpha_deg: 0.0                 # deg, tilt alpha of every propeller for the whole flight (eq. 4b).
+        beta_deg: 0.0                  # deg, tilt beta.
+        tilt_profile: ""               # a file of alpha(t), beta(t) samples instead (sim/fasthex.py); empty: none.
+        rotor_time_constant: 0.02      # s. ASSUMPTION: the FAST-Hex paper drives the rotor accelerations
+                                       # directly (eq. 18); 20 ms is the lag of a 6 in propeller on its ESC.
+        floor_height: -1.0             # m: the paper's flight starts at the origin, so the floor is below it.

@@ -88,6 +88,22 @@ SCHEMA: dict[str, Spec] = {
                                                   "..., 100 %", "V", lo=0.0, lo_open=True, hi=10.0),
     "vehicle.battery.cutoff_cell_voltage": _f("loaded cell voltage at which the battery is empty", "V",
                                               lo=0.0, lo_open=True, hi=10.0),
+    # --- which vehicle flies (the OMAV of the keys above, or the FAST-Hex: sim/fasthex.py, docs/fasthex_flown.md) ---
+    "vehicle.type": Spec(str, "the vehicle the plant simulates: the OMAV (the vehicle.* keys) or the FAST-Hex of the "
+                         "FAST-Hex paper (vehicle.fasthex.*; scripts/run.sh --vehicle fasthex)",
+                         choices=("omav", "fasthex")),
+    "vehicle.fasthex.file": Spec(str, "the FAST-Hex's model parameters (Table I; studies/fasthex/model.py): a file, "
+                                 "empty for params/fasthex/fasthex.yaml"),
+    "vehicle.fasthex.alpha_deg": _f("the propellers' tilt alpha (eq. 4b) of the whole flight, unless "
+                                    "vehicle.fasthex.tilt_profile is given", "deg", lo=-90.0, hi=90.0),
+    "vehicle.fasthex.beta_deg": _f("the propellers' tilt beta (eq. 4b) of the whole flight, unless "
+                                   "vehicle.fasthex.tilt_profile is given", "deg", lo=-90.0, hi=90.0),
+    "vehicle.fasthex.tilt_profile": Spec(str, "a file of alpha(t), beta(t) samples flown instead of the constant "
+                                         "angles (sim/fasthex.py TiltProfile); empty: none"),
+    "vehicle.fasthex.rotor_time_constant": _f("first-order lag of a FAST-Hex rotor's speed to its command", "s",
+                                              lo=0.0, hi=1.0),
+    "vehicle.fasthex.floor_height": _f("height of the FAST-Hex world's floor (the paper's flight starts at the "
+                                       "origin)", "m", lo=-100.0, hi=100.0),
     # --- simulation: rates, sensors, initial state ---
     "sim.seed": Spec(int, "seed of the plant's random generator (sensor noise, biases)", lo=0, hi=2**32 - 1),
     "sim.lockstep": Spec(bool, "advance one control tick only after that tick's actuator command arrived"),
@@ -200,6 +216,12 @@ SCHEMA: dict[str, Spec] = {
                                                "m s", lo=0.0),
     "controller.integrator_limit_attitude": _f("anti-windup bound of each attitude-error integral",
                                                "rad s", lo=0.0),
+    # --- the FAST-Hex's regulator (core/regulator.py): PD with feed-forward at the wrench level ---
+    "regulator.position_gain": _fa(3, "K_p: acceleration per position error, world axes", "1/s^2", lo=0.0),
+    "regulator.velocity_gain": _fa(3, "K_v: acceleration per velocity error, world axes", "1/s", lo=0.0),
+    "regulator.attitude_gain": _fa(3, "K_R: angular acceleration per attitude error, body axes", "1/s^2", lo=0.0),
+    "regulator.rate_gain": _fa(3, "K_omega: angular acceleration per angular-velocity error, body axes", "1/s",
+                               lo=0.0),
     # the sections of the controllers (lqri, pid, ...: tiltrotor_ros/controllers/)
     **_controllers.schema(),
     # --- differential allocation (Table 5, eqs. 34-36) ---

@@ -356,11 +356,13 @@ def _load_samples(path: Path, doc: dict, lo, hi) -> Trajectory:
                       source=str(path), profiles=profiles)
 
 
-def library() -> dict[str, Path]:
-    """The shipped trajectories, by name (params/trajectories/*.yaml)."""
+def library(vehicle: str = "omav") -> dict[str, Path]:
+    """The shipped trajectories of ``vehicle``, by name: the OMAV's params/trajectories/*.yaml, the FAST-Hex's
+    params/fasthex/trajectories/*.yaml (in its larger flight volume)."""
     from tiltrotor_ros.core.params import params_dir
 
-    return {p.stem: p for p in sorted((params_dir() / "trajectories").glob("*.yaml"))}
+    where = params_dir() / ("trajectories" if vehicle == "omav" else f"{vehicle}/trajectories")
+    return {p.stem: p for p in sorted(where.glob("*.yaml"))}
 
 
 def body_wrenches(traj: Trajectory, vehicle, per_segment: int = 400) -> tuple[np.ndarray, np.ndarray]:

@@ -21,12 +21,15 @@ import sys
 #: The nodes of the NUC side (the vehicle's onboard computer), composed into one process by default
 #: (tools/mission.py --nuc-process one); the plant and the recorder have processes of their own.
 NUC_NODES = ("estimator", "controller", "allocator", "trajectory")
+#: the NUC nodes of each vehicle (vehicle.type): the FAST-Hex's regulator is its controller and allocation in one
+VEHICLE_NUC_NODES = {"omav": NUC_NODES, "fasthex": ("estimator", "regulator", "trajectory")}
 
 #: The nodes a composed process can hold: {name: (module, class)}. The plant and the recorder drive their
 #: own loops (the world side and the bag) and stay processes of their own.
 COMPOSABLE = {
     "estimator": ("tiltrotor_ros.nodes.estimator", "EstimatorNode"),
     "controller": ("tiltrotor_ros.nodes.controller", "ControllerNode"),
+    "regulator": ("tiltrotor_ros.nodes.regulator", "RegulatorNode"),
     "allocator": ("tiltrotor_ros.nodes.allocator", "AllocatorNode"),
     "trajectory": ("tiltrotor_ros.nodes.trajectory", "TrajectoryNode"),
     "echo_commander": ("tiltrotor_ros.stand_ins.echo_commander", "EchoCommander"),

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tiltrotor_ros.graph.compose import NUC_NODES
+from tiltrotor_ros.graph.compose import NUC_NODES, VEHICLE_NUC_NODES
 from tiltrotor_ros.graph.hosts import NUC_LISTENER
 from tiltrotor_ros.graph.run import RECORDER_FEEDS_VIZ
 from tiltrotor_ros.output import write_json
@@ -31,7 +31,12 @@ EXIT_LOST = 4
 NUC_PROCESS = ("one", "per-node")
 
 
-def composed(nuc_process: str, viz: bool, realtime: bool = False) -> tuple[str, ...]:
+#: the vehicles a mission can fly (scripts/run.sh --vehicle): {name: the parameter file that makes the graph fly it
+#: (params/, loaded before the user's --params-file), None for the default one}
+VEHICLES = {"omav": None, "fasthex": Path("fasthex") / "vehicle.yaml"}
+
+
+def composed(nuc_process: str, viz: bool, realtime: bool = False, vehicle: str = "omav") -> tuple[str, ...]:
     """The nodes that run in the NUC process in layout ``nuc_process`` (graph/run.py run_graph ``compose``):
     "one", the NUC nodes with the recorder (which records what they publish and take from the process, as a
     bag is recorded on the vehicle's computer) and the visualisation (fed by the recorder); "per-node", none.
@@ -40,9 +45,10 @@ def composed(nuc_process: str, viz: bool, realtime: bool = False) -> tuple[str, 
     (in the NUC process they made late and missing commands on this machine; docs/benchmarks.md)."""
     if nuc_process != "one":
         return ()
+    nuc = VEHICLE_NUC_NODES[vehicle]
     if realtime:
-        return NUC_NODES
-    return (*NUC_NODES, "recorder", *(("viz",) if viz else ()))
+        return nuc
+    return (*nuc, "recorder", *(("viz",) if viz else ()))
 
 
 def min_subscribers(compose) -> int:
@@ -91,7 +97,8 @@ class MissionSpec:
     """One mission, validated once (:meth:`build`) and passed whole to the graph: the trajectory (loaded and
     checked), the parameters (defaults and ``params_files``, validated), the scenario file, the controller (a
     registered one, or the name of the outside controller), the seed, the flags, the NUC side's process layout
-    and the ``outside`` nodes: (role, command) pairs whose commands run in place of those built-in nodes."""
+    and the ``outside`` nodes: (role, command) pairs whose commands run in place of those built-in nodes; the
+    ``vehicle`` (VEHICLES: the OMAV, or the FAST-Hex flown by its regulator: sim/fasthex.py)."""
 
     trajectory: Trajectory
     trajectory_file: Path
@@ -106,22 +113,45 @@ class MissionSpec:
     viz: bool = True
     nuc_process: str = "one"
     outside: tuple = ()
+    vehicle: str = "omav"
 
     @classmethod
     def build(cls, trajectory: str, controller: str | None = None, *, seed=0, realtime=False, singularity=True,
               unwinding=True, params_files=(), scenario: str | None = None, viz=True, nuc_process="one",
-              nodes=None) -> "MissionSpec":
+              nodes=None, vehicle: str = "omav") -> "MissionSpec":
         """The mission of these options, each checked before anything starts (ParameterError naming the option,
         file, waypoint or event and the problem). ``trajectory``: a name of params/trajectories/ or a waypoint
         file; ``scenario``: a name of params/scenarios/ or a scenario file; ``nodes``: {role: command} (a string,
         split as a shell would, or a list), each command run in place of that built-in node of ROLES; with an
-        outside controller ``controller`` is its name (default "outside"), else a registered controller."""
+        outside controller ``controller`` is its name (default "outside"), else a registered controller.
+        ``vehicle``: one of VEHICLES; the FAST-Hex's file comes before ``params_files``, it flies with its regulator
+        and without the visualisation (which draws the OMAV)."""
         from tiltrotor_ros import controllers
+        from tiltrotor_ros.core.params import params_dir
         from tiltrotor_ros.errors import ParameterError
 
         if nuc_process not in NUC_PROCESS:
             raise ParameterError(f"--nuc-process {nuc_process!r}: one of {', '.join(NUC_PROCESS)}")
+        if vehicle not in VEHICLES:
+            raise ParameterError(f"--vehicle {vehicle!r}: no such vehicle; one of {', '.join(VEHICLES)}")
         outside = outside_nodes(nodes or {})
+        if vehicle != "omav":
+            roles = {"controller", "allocator"} & set(dict(outside))
+            if roles:
+                raise ParameterError(f"--node {sorted(roles)[0]}=...: the {vehicle} flies with its regulator, which "
+                                     "is its controller and allocation in one; give --node estimator= or trajectory=")
+            if controller not in (None, "regulator"):
+                raise ParameterError(f"--controller {controller}: the {vehicle} flies with its regulator "
+                                     "(core/regulator.py); leave --controller out")
+            if scenario:
+                raise ParameterError(f"--scenario {scenario}: scenarios are not offered for the {vehicle}")
+            params_files = (params_dir() / VEHICLES[vehicle], *params_files)
+            params, path, traj, _ = prepare(trajectory, params_files, None)
+            if params["vehicle.type"] != vehicle:
+                raise ParameterError(f"vehicle.type is {params['vehicle.type']!r} in {params.source('vehicle.type')}, "
+                                     f"not {vehicle!r}: leave it out of your --params-file")
+            return cls(traj, path, params, "regulator", int(seed), bool(realtime), True, True,
+                       tuple(Path(f).resolve() for f in params_files), None, False, nuc_process, outside, vehicle)
         if "controller" in dict(outside):
             controller = controller or OUTSIDE
             if controller in controllers.names():
@@ -134,6 +164,9 @@ class MissionSpec:
                 raise ParameterError(f"--controller {controller!r}: one of {', '.join(controllers.names())} "
                                      "(tiltrotor_ros/controllers/), or fly your own with --node controller=COMMAND")
         params, path, traj, scenario_path = prepare(trajectory, params_files, scenario)
+        if params["vehicle.type"] != "omav":
+            raise ParameterError(f"vehicle.type is {params['vehicle.type']!r} in {params.source('vehicle.type')}: fly "
+                                 f"that vehicle with --vehicle {params['vehicle.type']}")
         return cls(traj, path, params, controller, int(seed), bool(realtime), bool(singularity), bool(unwinding),
                    tuple(Path(f).resolve() for f in params_files), scenario_path, bool(viz), nuc_process, outside)
 
@@ -145,7 +178,8 @@ class MissionSpec:
         """The nodes of the NUC process (:func:`composed`; none on a world host), without the outside ones."""
         if world:
             return ()
-        return tuple(n for n in composed(self.nuc_process, self.viz, self.realtime) if n not in self.outside_roles)
+        return tuple(n for n in composed(self.nuc_process, self.viz, self.realtime, self.vehicle)
+                     if n not in self.outside_roles)
 
     def node_args(self, out: Path) -> tuple[list, dict]:
         """(arguments for every node, {node: its own arguments}) of the mission's graph: the plant starts at the
@@ -158,7 +192,8 @@ class MissionSpec:
         viz = self.viz
         common = [a for f in self.params_files for a in ("--params-file", str(f))]
         # every publisher (the plant's too) waits until the recorder's subscription is matched: nothing is lost
-        peers = ["plant", *NUC_NODES, *(["viz"] if viz else [])]
+        nuc = VEHICLE_NUC_NODES[self.vehicle]
+        peers = ["plant", *nuc, *(["viz"] if viz else [])]
         common += ["-p", "graph.await_readers:=recorder", "-p", "graph.peers:=" + ",".join(peers)]
         if viz:         # the visualisation runs in the recorder's process, fed by its takes (graph/run.py)
             common += ["-p", RECORDER_FEEDS_VIZ]
@@ -170,7 +205,9 @@ class MissionSpec:
         # the recorder is ready once its subscription has matched every publisher of every topic of the graph (an
         # outside node's optional outputs aside: docs/contract.md)
         optional = {t for r in self.outside_roles for t in contract.optional(r)}
-        topics = [t for k, t in TOPICS.items() if (viz or k not in VIZ_TOPICS) and k not in optional]
+        # the regulator's graph has no jerk command and no allocation
+        absent = optional | (set() if self.vehicle == "omav" else {"jerk_command", "allocation_status"})
+        topics = [t for k, t in TOPICS.items() if (viz or k not in VIZ_TOPICS) and k not in absent]
         controller = self.controller if "controller" not in self.outside_roles else "lqri"
         nodes = {"recorder": ["-p", f"recorder.output:={out / 'bag'}", "-p", "recorder.wait_for:=" + ",".join(topics)],
                  "estimator": [],
@@ -178,6 +215,9 @@ class MissionSpec:
                  "allocator": ["-p", f"allocation.singularity_bias:={'true' if self.singularity else 'false'}",
                                "-p", f"allocation.unwinding:={'true' if self.unwinding else 'false'}"],
                  "trajectory": ["-p", f"trajectory.file:={self.trajectory_file}"]}
+        if self.vehicle != "omav":
+            nodes = {k: nodes[k] for k in ("recorder", "estimator", "trajectory")}
+            nodes["regulator"] = ["-p", "controller.wait_for_reference:=true"]
         if viz:
             nodes["viz"] = []
         return common, nodes
@@ -188,8 +228,17 @@ class MissionSpec:
                 "controller": self.controller, "seed": self.seed, "realtime": self.realtime,
                 "singularity_handling": self.singularity, "unwinding": self.unwinding,
                 "nuc_process": self.nuc_process, "scenario_file": str(self.scenario) if self.scenario else None,
-                "viz": self.viz,
+                "viz": self.viz, "vehicle": self.vehicle,
+                **({"tilt": self.tilt()} if self.vehicle == "fasthex" else {}),
                 "outside_nodes": {r: {"command": list(c), "log": f"{r}.log"} for r, c in self.outside}}
+
+
+    def tilt(self) -> dict:
+        """The FAST-Hex's tilt of the flight: its constant angles (deg) or its profile file."""
+        p = self.params
+        f = p["vehicle.fasthex.tilt_profile"]
+        return {"profile": str(Path(f).resolve())} if f else {"alpha_deg": p["vehicle.fasthex.alpha_deg"],
+                                                             "beta_deg": p["vehicle.fasthex.beta_deg"]}
 
 
 def outside_nodes(nodes) -> tuple:
@@ -233,8 +282,13 @@ def prepare(trajectory: str, params_files, scenario):
     from tiltrotor_ros.nodes.trajectory import resolve
 
     params = P.load(extra_files=params_files)
-    path = resolve(trajectory)
+    path = resolve(trajectory, params["vehicle.type"])
     traj = load_trajectory(path, flight_volume(params))
+    if params["vehicle.type"] == "fasthex":
+        from tiltrotor_ros.sim.fasthex import check_flight
+
+        check_flight(traj, params)
+        return params, path, traj, None
     vehicle = Vehicle.from_params(params)
     check_feasible(traj, vehicle, params["trajectory.max_rotor_speed_fraction"])
     if params["sim.battery.limit_speed"]:
@@ -322,7 +376,7 @@ def _fly(intr, out, spec: MissionSpec, progress, hosts) -> dict:
 
     stop = None
     try:
-        local = {n: a for n, a in nodes.items() if not (world and n in NUC_NODES)}
+        local = {n: a for n, a in nodes.items() if not (world and n in VEHICLE_NUC_NODES[spec.vehicle])}
         msgs, wall = run_graph(duration, local, node_args=common, progress=progress,
                                min_subscribers=min_subscribers(compose), label=label, interruptions=intr,
                                compose=compose,
@@ -401,7 +455,9 @@ def report(s: dict) -> str:
             f"RMSE {np.linalg.norm(list(s['position_rmse_m'].values())) * 1e3:.1f} mm, max "
             f"{s['position_max_error_m'] * 1e3:.1f} mm; attitude max "
             f"{np.rad2deg(s['attitude_max_error_rad']):.2f} deg; "
-            f"eta_f {s['eta_f_mean']:.3f}; output in {s['out']}")
+            + (f"eta_f {s['eta_f_mean']:.3f}; " if np.isfinite(s["eta_f_mean"]) else "")
+            + (f"energy {s['energy_j'] / 1e3:.3f} kJ; " if s.get("energy_j") is not None else "")
+            + f"output in {s['out']}")
     else:
         lines.append(f"nothing was flown; output in {s['out']}")
     for e in s.get("scenario_events", []):

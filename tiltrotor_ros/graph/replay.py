@@ -23,11 +23,19 @@ PIXHAWK = ("/clock", "/sim/lockstep", "/vicon/omav/pose", "/pixhawk/imu", "/pixh
 #: the live nodes' outputs that are compared with the recording, by node
 OUTPUTS = {"estimator": ("/nuc/odometry", "/nuc/acceleration", "/nuc/estimator_status"),
            "controller": ("/nuc/jerk_command", "/nuc/controller_status"),
-           "allocator": ("/pixhawk/actuator_command", "/nuc/allocation_status")}
+           "allocator": ("/pixhawk/actuator_command", "/nuc/allocation_status"),
+           "regulator": ("/pixhawk/actuator_command", "/nuc/controller_status")}
 CHAIN = ("estimator", "controller", "allocator")
+#: the chain of NUC nodes by the recorded run's vehicle (run.json meta.vehicle; graph/mission.py VEHICLES)
+CHAINS = {"omav": CHAIN, "fasthex": ("estimator", "regulator")}
 #: the topic whose message stamped t_k ends tick k, by last live node
 ANSWER = {"estimator": "/nuc/estimator_status", "controller": "/nuc/jerk_command",
-          "allocator": "/pixhawk/actuator_command"}
+          "allocator": "/pixhawk/actuator_command", "regulator": "/pixhawk/actuator_command"}
+
+
+def chain_of(rec: Recording) -> tuple[str, ...]:
+    """The NUC chain of the recorded run's vehicle (the OMAV's without a run.json)."""
+    return CHAINS[((rec.run or {}).get("meta") or {}).get("vehicle", "omav")]
 
 
 class ReplayError(RecordingError):
@@ -125,7 +133,7 @@ def run_params(rec: Recording, extra_files=()):
     from tiltrotor_ros.nodes.base import params_files_from_argv
 
     common = list((rec.run or {}).get("node_args", []))
-    node_args = {n: list((rec.run or {}).get("nodes", {}).get(n, [])) for n in CHAIN}
+    node_args = {n: list((rec.run or {}).get("nodes", {}).get(n, [])) for n in chain_of(rec)}
     extra = [a for f in extra_files for a in ("--params-file", str(Path(f).resolve()))]
     files = params_files_from_argv(["--ros-args", *common, *extra])
     params = P.load(extra_files=files)
@@ -224,20 +232,24 @@ def compare(rec: Recording, live: dict[str, dict[int, bytes]], until: int | None
     return res
 
 
-def replay_nuc(rec: Recording, nodes=CHAIN, out: Path | None = None, params_files=(), progress=True,
+def replay_nuc(rec: Recording, nodes=None, out: Path | None = None, params_files=(), progress=True,
                stall_timeout=60.0) -> dict:
-    """Replay the Pixhawk/Vicon side tick by tick into live NUC nodes; compare their outputs."""
+    """Replay the Pixhawk/Vicon side tick by tick into live NUC nodes (default: the whole chain of the recorded
+    vehicle, :func:`chain_of`); compare their outputs."""
     from tiltrotor_ros.bag import BagWriter
 
-    nodes = [n for n in CHAIN if n in nodes]
-    if not nodes or nodes != list(CHAIN[:len(nodes)]):
-        raise ReplayError(f"--nodes {','.join(nodes) or '(none)'}: the live nodes must be a head of the chain "
-                          "estimator -> controller -> allocator (estimator | estimator,controller | all three)")
+    chain = chain_of(rec)
+    asked = list(chain if nodes is None else nodes)
+    nodes = [n for n in chain if n in asked]
+    if not nodes or nodes != list(chain[:len(nodes)]) or len(nodes) != len(asked):
+        heads = " | ".join(",".join(chain[:k]) for k in range(1, len(chain) + 1))
+        raise ReplayError(f"--nodes {','.join(asked) or '(none)'}: the live nodes must be a head of this run's chain "
+                          f"{' -> '.join(chain)} ({heads})")
     if rec.run is None:
         print("replay: warning: no run.json beside the bag: the NUC nodes start with the default parameters (and "
               "--params-file), which may not be the recorded run's", file=sys.stderr)
     params, common, node_args = run_params(rec, params_files)
-    ticks = _ticks(rec, "controller" in nodes)
+    ticks = _ticks(rec, len(nodes) > 1)
     outputs = [t for n in nodes for t in OUTPUTS[n]]
     if not rec.complete:
         # the cut can fall between a tick's inputs and its recorded answers: replay only the ticks whose

@@ -47,18 +47,22 @@ NAME = "controller"
 
 
 class ControllerNode(BusNode):
+    """The NUC's controller (module docstring). A subclass flies another law with the same state, reference and
+    lockstep handling (nodes/regulator.py): its NAME, the parameter SECTIONS it declares, and :meth:`_setup`,
+    :meth:`_idle` and :meth:`_law`."""
+
+    NAME = NAME
+    SECTIONS = ("vehicle", "controller", *controllers.names(), "sim", "graph")
+
     def __init__(self, argv, bus=None):
-        super().__init__(NAME, bus)
-        params = declare_params(self, load_params(NAME, argv),
-                                ("vehicle", "controller", *controllers.names(), "sim", "graph"))
+        super().__init__(self.NAME, bus)
+        params = declare_params(self, load_params(self.NAME, argv), self.SECTIONS)
         self.params = params
-        self.ctl = make_controller(Vehicle.from_params(params), params)
-        self.kind = params["controller.type"]
+        self.pub_out = self._setup(params)
         self.max_age_ns = int(params["controller.max_state_age"] * 1e9)
         truth = params["controller.state_source"] == "ground_truth"
         odom_topic = TOPICS["ground_truth" if truth else "odometry"]
         acc_topic = TOPICS["ground_truth_accel" if truth else "acceleration"]
-        self.pub_jerk = self.create_publisher(BodyJerk, TOPICS["jerk_command"], RELIABLE)
         self.pub_status = self.create_publisher(ControllerStatus, TOPICS["controller_status"], RELIABLE)
         self.ready_gate = ReadyGate(self, params["graph.await_readers"])   # start-up handshake
         self.take(odom_topic, lambda m: self._on_part(m, 0), RELIABLE)
@@ -67,9 +71,6 @@ class ControllerNode(BusNode):
         if not truth:
             # while the estimator initialises it publishes a status but no state: answer those ticks
             self.take(TOPICS["estimator_status"], self._on_estimator_status, RELIABLE)
-        # the outputs as CDR bytes (tiltrotor_ros/wire.py); the header's frame is the state's
-        self._pack_jerk = FramePackers("tiltrotor_msgs/msg/BodyJerk", "header.stamp", "linear", "angular",
-                                       "force_rate", "torque_rate")
         self._status = wire.codec("tiltrotor_msgs/msg/ControllerStatus")
         self._header = wire.codec("std_msgs/msg/Header").view
         self.lockstep = params["sim.lockstep"]
@@ -81,11 +82,31 @@ class ControllerNode(BusNode):
         self._parts: dict[int, list] = {}
         self._refs: deque = deque(maxlen=200)
         self._last_stamp = -1                   # of the last state accepted
-        self.answer = Answer(self.pub_jerk, self.pub_status)
+        self.answer = Answer(self.pub_out, self.pub_status)
         self._last_state = None
         self._hold: Reference | None = None
         self.states_rejected = self.refs_rejected = 0
         self.get_logger().info(f"controller {self.kind}, state from {odom_topic} + {acc_topic}")
+
+    def _setup(self, params):
+        """Build the law (``self.ctl``, its name ``self.kind``) and its output; the output's publisher."""
+        self.ctl = make_controller(Vehicle.from_params(params), params)
+        self.kind = params["controller.type"]
+        # the outputs as CDR bytes (tiltrotor_ros/wire.py); the header's frame is the state's
+        self._pack_jerk = FramePackers("tiltrotor_msgs/msg/BodyJerk", "header.stamp", "linear", "angular",
+                                       "force_rate", "torque_rate")
+        return self.create_publisher(BodyJerk, TOPICS["jerk_command"], RELIABLE)
+
+    def _idle(self, stamp, frame) -> bytes:
+        """The output of a tick without a state (the estimator initialises, or the state was rejected): a zero
+        wrench rate, so the actuators keep their commands."""
+        return self._pack_jerk[frame](stamp, _ZERO3, _ZERO3, _ZERO3, _ZERO3)
+
+    def _law(self, stamp, frame, state, ref) -> tuple[bytes, float, float, bool]:
+        """(output, position error m, attitude error rad, saturated) of the law for ``state`` tracking ``ref``."""
+        cmd = self.ctl.update(stamp * 1e-9, state, ref)
+        out = self._pack_jerk[frame](stamp, cmd.jerk_body, cmd.angular_jerk_body, cmd.force_rate, cmd.torque_rate)
+        return out, float(np.linalg.norm(cmd.error[0:3])), so3.angle(ref.R.T @ state.R), self.ctl.saturated()
 
     def _on_reference(self, msg):
         try:
@@ -140,8 +161,7 @@ class ControllerNode(BusNode):
         stamp = msg.header.stamp
         if self.answer.repeat(stamp) or stamp < self._last_stamp:
             return                                  # the plant re-sent this tick (answered again), or older
-        # zero wrench rate: the actuators keep their commands
-        out = self._pack_jerk[msg.header.frame_id](stamp, _ZERO3, _ZERO3, _ZERO3, _ZERO3)
+        out = self._idle(stamp, msg.header.frame_id)
         status = self._status.make(header=msg.header, controller=self.kind, mode=ControllerStatus.MODE_HOLDING,
                                    reason="estimator initialising: no state yet")
         self._last_stamp = stamp
@@ -164,7 +184,8 @@ class ControllerNode(BusNode):
         if self.answer.repeat(stamp):
             return                                  # the plant re-sent this tick: the same answer again
         mode, reason, pos_err, att_err, saturated = ControllerStatus.MODE_HOLDING, "", 0.0, 0.0, False
-        jerk = None
+        out = None
+        frame = odom.header.frame_id
         try:
             if stamp < self._last_stamp:
                 raise ValueError(f"state stamped {stamp * 1e-9:.3f} s is older than the last one")
@@ -172,7 +193,7 @@ class ControllerNode(BusNode):
             state.check()
         except (ValueError, TiltrotorError) as exc:
             self.states_rejected += 1
-            self.get_logger().warn(f"state rejected: {exc}; answering with a zero wrench rate",
+            self.get_logger().warn(f"state rejected: {exc}; the actuators keep their commands",
                                    throttle_duration_sec=1.0)
             reason = f"state rejected: {exc}"
         else:
@@ -185,15 +206,12 @@ class ControllerNode(BusNode):
             else:
                 self._hold = None
                 mode = ControllerStatus.MODE_TRACKING
-            cmd = self.ctl.update(stamp * 1e-9, state, ref)
-            jerk = (cmd.jerk_body, cmd.angular_jerk_body, cmd.force_rate, cmd.torque_rate)
-            pos_err = float(np.linalg.norm(cmd.error[0:3]))
-            att_err = so3.angle(ref.R.T @ state.R)
-            saturated = self.ctl.saturated()
+            out, pos_err, att_err, saturated = self._law(stamp, frame, state, ref)
             self._last_state = state
             self._last_stamp = stamp
-        out = self._pack_jerk[odom.header.frame_id](stamp, *(jerk or (_ZERO3,) * 4))
-        status = self._status.view(self._header(stamp, odom.header.frame_id), pos_err, att_err, self.states_rejected,
+        if out is None:
+            out = self._idle(stamp, frame)
+        status = self._status.view(self._header(stamp, frame), pos_err, att_err, self.states_rejected,
                                    self.refs_rejected, saturated, mode, self.kind, reason)
         self.answer.send(stamp, out, self._status.encode(status))
 

@@ -1,4 +1,5 @@
-"""Plant node: the MuJoCo OMAV with its Pixhawk (IMU, actuators) and Vicon, owner of /clock.
+"""Plant node: the MuJoCo OMAV (or, with vehicle.type fasthex, the FAST-Hex: sim/fasthex.py) with its Pixhawk (IMU,
+actuators) and Vicon, owner of /clock.
 
     python -m tiltrotor_ros.nodes.plant [--ros-args --params-file F ... -p sim.seed:=3]
 
@@ -69,7 +70,7 @@ from tiltrotor_ros.errors import EXIT_LATE
 from tiltrotor_ros.nodes.base import FramePackers, declare_params, load_params, make_executor, run_node, take
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
 from tiltrotor_ros.nodes.topics import READY_QOS, READY_TOPIC, RELIABLE, TOPICS
-from tiltrotor_ros.sim.plant import Plant, PlantFault
+from tiltrotor_ros.sim.plant import PlantFault, make_plant
 
 NAME = "plant"
 WORLD, BODY = "world", "base_link"
@@ -81,7 +82,8 @@ class LateAnswers(RuntimeError):
 
 class PlantNode(Node):
     #: what is simulated (stand_ins/trivial.py puts a plant without physics here, for the messaging floor)
-    plant_class = Plant
+    #: what makes the plant of the parameters (sim/plant.py make_plant: the OMAV's or the FAST-Hex's)
+    plant_class = staticmethod(make_plant)
     #: SIGINT / SIGTERM end the loop (rclpy installs no handlers: run_nodes), so that the final status is
     #: published and delivered before the process exits
     handles_signals = True

@@ -25,8 +25,9 @@ from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
 NAME = "trajectory"
 
 
-def resolve(name_or_path: str) -> Path:
-    lib = library()
+def resolve(name_or_path: str, vehicle: str = "omav") -> Path:
+    """The file of a trajectory given by its name (core/trajectory.py library of ``vehicle``) or its path."""
+    lib = library(vehicle)
     return lib[name_or_path] if name_or_path in lib else Path(name_or_path)
 
 
@@ -34,8 +35,13 @@ class TrajectoryNode(BusNode):
     def __init__(self, argv, bus=None):
         super().__init__(NAME, bus)
         params = declare_params(self, load_params(NAME, argv), ("trajectory", "vehicle", "graph"))
-        self.traj = load_trajectory(resolve(params["trajectory.file"]), flight_volume(params))
-        check_feasible(self.traj, Vehicle.from_params(params), params["trajectory.max_rotor_speed_fraction"])
+        self.traj = load_trajectory(resolve(params["trajectory.file"], params["vehicle.type"]), flight_volume(params))
+        if params["vehicle.type"] == "fasthex":
+            from tiltrotor_ros.sim.fasthex import check_flight
+
+            check_flight(self.traj, params)
+        else:
+            check_feasible(self.traj, Vehicle.from_params(params), params["trajectory.max_rotor_speed_fraction"])
         self.pub = self.create_publisher(FullStateReference, TOPICS["reference"], RELIABLE)
         self.ready_gate = ReadyGate(self, params["graph.await_readers"])   # start-up handshake
         self.take(TOPICS["clock"], self._on_clock, RELIABLE)

@@ -32,7 +32,7 @@ import numpy as np
 from tiltrotor_ros.core.vehicle import Vehicle, rot_y, rot_z
 from tiltrotor_ros.errors import ParameterError
 
-__all__ = ["build_mjcf", "core_mass_properties", "ROTOR_NAMES", "TILT_NAMES"]
+__all__ = ["build_mjcf", "actuators_and_imu", "core_mass_properties", "ROTOR_NAMES", "TILT_NAMES"]
 
 ROTOR_NAMES = tuple(f"rotor_{j}" for j in range(1, 13))
 TILT_NAMES = tuple(f"tilt_{i}" for i in range(1, 7))
@@ -74,6 +74,21 @@ def core_mass_properties(params):
             "vehicle.tilt_group_mass / vehicle.tilt_group_inertia or raise vehicle.inertia",
             key="vehicle.tilt_group_mass", value=m_g)
     return m_core, c, J_core
+
+
+def actuators_and_imu(*actuators: str) -> str:
+    """The end of a world's MJCF: the ``actuators`` (MJCF lines) and the IMU's accelerometer and gyro at the site
+    ``imu`` (the plant reads them by these names)."""
+    lines = "\n".join(actuators)
+    return f"""  <actuator>
+{lines}
+  </actuator>
+  <sensor>
+    <accelerometer name="imu_accel" site="imu"/>
+    <gyro name="imu_gyro" site="imu"/>
+  </sensor>
+</mujoco>
+"""
 
 
 def build_mjcf(params, vehicle: Vehicle | None = None) -> str:
@@ -132,13 +147,4 @@ def build_mjcf(params, vehicle: Vehicle | None = None) -> str:
       <site name="imu" pos="0 0 0"/>{''.join(arms)}
     </body>
   </worldbody>
-  <actuator>
-{rotors}
-{tilts}
-  </actuator>
-  <sensor>
-    <accelerometer name="imu_accel" site="imu"/>
-    <gyro name="imu_gyro" site="imu"/>
-  </sensor>
-</mujoco>
-"""
+{actuators_and_imu(rotors, tilts)}"""

@@ -186,12 +186,34 @@ class Counters:
     reasons: dict = field(default_factory=dict)
 
 
+def make_plant(params, *, seed: int | None = None) -> "Plant":
+    """The plant of ``params``' vehicle.type: the OMAV (:class:`Plant`) or the FAST-Hex (sim/fasthex.py)."""
+    if params["vehicle.type"] == "fasthex":
+        from tiltrotor_ros.sim.fasthex import FastHexPlant
+
+        return FastHexPlant(params, seed=seed)
+    return Plant(params, seed=seed)
+
+
 class Plant:
+    """The OMAV's plant (module docstring): MuJoCo physics, actuators, IMU, mocap, failsafe, power, scenarios.
+
+    The vehicle-specific parts are the class attributes and the methods a subclass replaces (sim/fasthex.py
+    FastHexPlant): the model (:meth:`_make_vehicle`, :meth:`_mjcf`), the lags (:meth:`_lags`), the failsafe's
+    allocation (:meth:`_allocate`); commands and observations keep the messages' 12 rotors and 6 tilts."""
+
+    #: MuJoCo names of the rotors' actuators and sites, the tilt joints and actuators, the free body
+    rotor_names = ROTOR_NAMES
+    tilt_names = TILT_NAMES
+    body = "omav"
+    #: the slots of the actuator messages (tiltrotor_msgs ActuatorCommand, ActuatorState)
+    ROTOR_SLOTS, TILT_SLOTS = 12, 6
+
     def __init__(self, params, *, seed: int | None = None):
         self.params = params
-        self.vehicle = Vehicle.from_params(params)
-        sp, vp = params.section("sim"), params.section("vehicle")
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(params, self.vehicle))
+        self.vehicle = self._make_vehicle(params)
+        sp = params.section("sim")
+        self.model = mujoco.MjModel.from_xml_string(self._mjcf(params))
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.dt_ns = int(round(1e9 / sp["physics_rate"]))
@@ -201,21 +223,21 @@ class Plant:
         self.mocap_every = int(round(sp["physics_rate"] / sp["mocap_rate"]))
         self.mocap_latency_ns = int(round(params["sim.mocap.latency"] * 1e9))
         # named indices, resolved once
-        self._rotor_act = np.array([m.actuator(n).id for n in ROTOR_NAMES])
-        self._tilt_act = np.array([m.actuator(n).id for n in TILT_NAMES])
-        self._tilt_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in TILT_NAMES])
-        self._tilt_qvel = np.array([m.jnt_dofadr[m.joint(n).id] for n in TILT_NAMES])
-        free = m.joint("omav")
+        self._rotor_act = np.array([m.actuator(n).id for n in self.rotor_names], int)
+        self._tilt_act = np.array([m.actuator(n).id for n in self.tilt_names], int)
+        self._tilt_qpos = np.array([m.jnt_qposadr[m.joint(n).id] for n in self.tilt_names], int)
+        self._tilt_qvel = np.array([m.jnt_dofadr[m.joint(n).id] for n in self.tilt_names], int)
+        free = m.joint(self.body)
         self._qpos0, self._qvel0 = m.jnt_qposadr[free.id], m.jnt_dofadr[free.id]
         self._acc_adr = m.sensor_adr[m.sensor("imu_accel").id]
         self._gyr_adr = m.sensor_adr[m.sensor("imu_gyro").id]
         # actuator models
         self.c_f = self.vehicle.c_f
         self.w_min, self.w_max = self.vehicle.w_min, self.vehicle.w_max
-        tau_r, tau_a = vp["rotor_time_constant"], vp["tilt_time_constant"]
+        tau_r, tau_a = self._lags(params)
         self._rotor_keep = np.exp(-self.dt / tau_r) if tau_r > 0 else 0.0
         self._tilt_gain = (1.0 - np.exp(-self.dt / tau_a)) / self.dt   # exact first-order step
-        self.tilt_rate_max = vp["tilt_rate_max"]
+        self.tilt_rate_max = params["vehicle.tilt_rate_max"]
         # electrical power and battery (core/motor.py, core/battery.py): metered on the speeds of every physics step
         self.motor, self.battery = self.vehicle.motor, self.vehicle.battery
         self.limit_speed = params["sim.battery.limit_speed"]
@@ -259,6 +281,23 @@ class Plant:
         self._imu_pending: list[ImuSample] = []
         self._set_initial_state()
 
+    # ------------------------------------------------------------------ the vehicle
+    def _make_vehicle(self, params):
+        """The rigid-body and actuator model the plant flies (core/vehicle.py Vehicle)."""
+        return Vehicle.from_params(params)
+
+    def _mjcf(self, params) -> str:
+        """The MJCF text of the world (sim/model.py)."""
+        return build_mjcf(params, self.vehicle)
+
+    def _lags(self, params) -> tuple[float, float]:
+        """(rotor time constant, tilt time constant), s."""
+        return params["vehicle.rotor_time_constant"], params["vehicle.tilt_time_constant"]
+
+    def _allocate(self, wrench) -> tuple[np.ndarray, np.ndarray]:
+        """(rotor speeds rad/s, tilt references rad) that give the body ``wrench`` [f; tau] (the failsafe's)."""
+        return actuator_targets(self.vehicle, wrench, self.data.qpos[self._tilt_qpos])
+
     # ------------------------------------------------------------------ state
     def _set_initial_state(self):
         p = self.params
@@ -267,17 +306,16 @@ class Plant:
         d.qpos[self._qpos0:self._qpos0 + 3] = p["sim.initial.position"]
         x, y, z, w = R0.as_quat()
         d.qpos[self._qpos0 + 3:self._qpos0 + 7] = [w, x, y, z]       # MuJoCo: w x y z
-        d.qpos[self._tilt_qpos] = p["sim.initial.tilt_angle"]
+        a0 = np.asarray(p["sim.initial.tilt_angle"], dtype=float)[:len(self._tilt_qpos)]
+        d.qpos[self._tilt_qpos] = a0
         if p["sim.initial.hover"]:
             omega, alpha = self.vehicle.hover(R0.as_matrix())
             # keep each arm's initial (possibly wound) angle: choose the hover tilt closest to it
-            a0 = np.asarray(p["sim.initial.tilt_angle"])
             alpha = a0 + np.angle(np.exp(1j * (alpha - a0)))
             d.qpos[self._tilt_qpos] = alpha
             self.rotor_speed = np.clip(omega, 0.0, self.w_max)
         else:
-            alpha = np.asarray(p["sim.initial.tilt_angle"], dtype=float)
-            self.rotor_speed = np.asarray(p["sim.initial.rotor_speed"], dtype=float).copy()
+            self.rotor_speed = np.asarray(p["sim.initial.rotor_speed"], dtype=float)[:self.vehicle.n_rotors].copy()
         self.cmd_rotor = self.rotor_speed.copy()
         self.cmd_tilt = np.array(d.qpos[self._tilt_qpos])
         self._last_cmd_step = 0
@@ -315,10 +353,10 @@ class Plant:
             a = np.asarray(tilt_angle, dtype=float)
         except (TypeError, ValueError):
             return "not numeric"
-        if w.shape != (12,):
-            return f"rotor_speed has shape {w.shape}, needs (12,)"
-        if a.shape != (6,):
-            return f"tilt_angle has shape {a.shape}, needs (6,)"
+        if w.shape != (self.ROTOR_SLOTS,):
+            return f"rotor_speed has shape {w.shape}, needs ({self.ROTOR_SLOTS},)"
+        if a.shape != (self.TILT_SLOTS,):
+            return f"tilt_angle has shape {a.shape}, needs ({self.TILT_SLOTS},)"
         if not np.all(np.isfinite(w)):
             return "rotor_speed contains NaN or Inf"
         if not np.all(np.isfinite(a)):
@@ -342,8 +380,8 @@ class Plant:
         if self._failsafe in ("descend", "landed"):      # latched: valid, counted, not flown
             self.counters.commands_overridden += 1
             return True
-        self.cmd_rotor = np.clip(np.asarray(rotor_speed, dtype=float), self.w_min, self.w_max)
-        self.cmd_tilt = np.array(tilt_angle, dtype=float)
+        self.cmd_rotor = np.clip(np.asarray(rotor_speed, dtype=float)[:self.vehicle.n_rotors], self.w_min, self.w_max)
+        self.cmd_tilt = np.array(tilt_angle, dtype=float)[:len(self._tilt_qpos)]
         self.counters.commands_accepted += 1
         self._last_cmd_step = self._step
         self._failsafe = "off"
@@ -390,7 +428,7 @@ class Plant:
         wrench = descent_wrench(v.mass, v.inertia, v.gravity, R, d.qvel[self._qvel0:self._qvel0 + 3],
                                 d.qvel[self._qvel0 + 3:self._qvel0 + 6], p["sim.failsafe_descent_speed"],
                                 p["sim.failsafe_velocity_gain"], p["sim.failsafe_rate_damping"])
-        speed, self._fs_tilt = actuator_targets(v, wrench, d.qpos[self._tilt_qpos])
+        speed, self._fs_tilt = self._allocate(wrench)
         return np.minimum(speed, self.w_max), self._fs_tilt
 
     def _check_geofence(self) -> None:
@@ -422,10 +460,10 @@ class Plant:
         self._drag_k = 0.5 * params["sim.aero.air_density"] * params["sim.aero.body_drag_area"]
         self._wind = None                   # (mean (3,), wind axes (3, 3), DrydenTurbulence or None)
         self._gusts: list[tuple[float, object]] = []
-        self._rotor_sites = np.array([self.model.site(n).id for n in ROTOR_NAMES])
+        self._rotor_sites = np.array([self.model.site(n).id for n in self.rotor_names])
         self._rotor_bodies = self.model.site_bodyid[self._rotor_sites]
         self._rotor_roots = self.model.body_rootid[self._rotor_bodies]
-        self._core_body = self.model.body("omav").id
+        self._core_body = self.model.body(self.body).id
         self._aero_bodies = np.unique(self._rotor_bodies)
         self._aero_sum = (self._aero_bodies[:, None] == self._rotor_bodies[None, :]).astype(float)
         self.air_velocity = np.zeros(3)
@@ -641,7 +679,7 @@ class Plant:
 
     def power_state(self) -> PowerState:
         """The electrical side now (the last tick's power, the energy so far, the battery)."""
-        return PowerState(self.rotor_power.copy(), self.rotor_energy.copy(), float(self.bus_voltage),
+        return PowerState(self._slots(self.rotor_power), self._slots(self.rotor_energy), float(self.bus_voltage),
                           float(self.bus_current), float(self.soc), float(self.speed_cap))
 
     def _check_health(self):
@@ -691,8 +729,8 @@ class Plant:
         w, x, y, z = d.qpos[self._qpos0 + 3:self._qpos0 + 7]
         return Observation(
             stamp_ns=self.stamp_ns, imu=imu, mocap=due,
-            rotor_speed=self.rotor_speed.copy(),
-            tilt_angle=np.array(d.qpos[self._tilt_qpos]), tilt_rate=np.array(d.qvel[self._tilt_qvel]),
+            rotor_speed=self._slots(self.rotor_speed), tilt_angle=self._slots(self.tilt_angles(), self.TILT_SLOTS),
+            tilt_rate=self._slots(self.tilt_rates(), self.TILT_SLOTS),
             position=np.array(d.qpos[self._qpos0:self._qpos0 + 3]), quat_xyzw=np.array([x, y, z, w]),
             velocity=np.array(d.qvel[self._qvel0:self._qvel0 + 3]),
             angular_velocity=np.array(d.qvel[self._qvel0 + 3:self._qvel0 + 6]),
@@ -701,6 +739,21 @@ class Plant:
             accel_bias=self.accel_bias.copy(), gyro_bias=self.gyro_bias.copy(), failsafe=self._failsafe,
             power=self.power_state())
 
+    def tilt_angles(self) -> np.ndarray:
+        """The tilt angles now, rad (the OMAV's six arms)."""
+        return self.data.qpos[self._tilt_qpos]
+
+    def tilt_rates(self) -> np.ndarray:
+        """The tilt rates now, rad/s."""
+        return self.data.qvel[self._tilt_qvel]
+
+    def _slots(self, x, n: int | None = None) -> np.ndarray:
+        """A copy of ``x`` in the messages' ``n`` slots (default the rotors'), zero where the vehicle has none."""
+        n = self.ROTOR_SLOTS if n is None else n
+        out = np.zeros(n)
+        out[:len(x)] = x
+        return out
+
     # ------------------------------------------------------------------ analysis helpers
     def set_actuator_state(self, rotor_speed, tilt_angle):
         """Put the actuators directly into a state (speeds (12,) rad/s, tilts (6,) rad, at rest) and
@@ -708,9 +761,9 @@ class Plant:
         reason = self.check_command(rotor_speed, tilt_angle)
         if reason:
             raise ValueError(f"set_actuator_state: {reason}")
-        self.rotor_speed = np.array(rotor_speed, dtype=float)
+        self.rotor_speed = np.array(rotor_speed, dtype=float)[:self.vehicle.n_rotors]
         self.cmd_rotor = self.rotor_speed.copy()
-        self.cmd_tilt = np.array(tilt_angle, dtype=float)
+        self.cmd_tilt = np.array(tilt_angle, dtype=float)[:len(self._tilt_qpos)]
         self.data.qpos[self._tilt_qpos] = self.cmd_tilt
         self.data.qvel[self._tilt_qvel] = 0.0
         self._apply_actuators(self.cmd_rotor, self.cmd_tilt, lag=False)

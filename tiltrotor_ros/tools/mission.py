@@ -48,12 +48,16 @@ from tiltrotor_ros.graph.mission import NUC_PROCESS, MissionSpec, fly_mission, r
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--trajectory", default="a_figure_eight", help="name in params/trajectories/ or a waypoint file")
+    ap.add_argument("--trajectory", help="name in params/trajectories/ (--vehicle fasthex: params/fasthex/"
+                    "trajectories/) or a waypoint file (default a_figure_eight; fasthex: boundary)")
     ap.add_argument("--controller", help=f"a built-in controller: {', '.join(controllers.names())} (default lqri; "
                     "tiltrotor_ros/controllers/); with --node controller=..., the name of yours (default outside)")
     ap.add_argument("--node", action="append", default=[], metavar="ROLE=COMMAND",
                     help="run COMMAND in place of the built-in node of ROLE (estimator, controller, allocator, "
                     "trajectory), in lockstep or real time, judged as ours (docs/contract.md; repeatable)")
+    ap.add_argument("--vehicle", default="omav", help="omav (default) or fasthex: the FAST-Hex of the FAST-Hex paper, "
+                    "flown by its regulator with params/fasthex/vehicle.yaml, trajectories from params/fasthex/"
+                    "trajectories/ (docs/fasthex_flown.md)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, help="run directory (default bags/<date-time>_<trajectory>_<controller>/)")
     ap.add_argument("--realtime", action="store_true", help="pace to the wall clock instead of lockstep")
@@ -155,10 +159,11 @@ def node_options(values) -> dict:
 
 def _spec(args):
     """The mission of the command line (graph/mission.py MissionSpec; ParameterError for bad input)."""
-    return MissionSpec.build(args.trajectory, args.controller, seed=args.seed, realtime=args.realtime,
+    trajectory = args.trajectory or ("boundary" if args.vehicle == "fasthex" else "a_figure_eight")
+    return MissionSpec.build(trajectory, args.controller, seed=args.seed, realtime=args.realtime,
                              singularity=args.singularity == "on", unwinding=args.unwinding == "on",
                              params_files=args.params_file, scenario=args.scenario, viz=args.viz == "on",
-                             nuc_process=args.nuc_process, nodes=node_options(args.node))
+                             nuc_process=args.nuc_process, nodes=node_options(args.node), vehicle=args.vehicle)
 
 
 def _await_network(peers, timeout) -> int | None:

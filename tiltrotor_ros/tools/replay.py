@@ -56,8 +56,8 @@ def main(argv=None) -> int:
     ap.add_argument("--await-ready", default="", help="play: comma-separated nodes whose /graph/ready announcement "
                     "it waits for before the first message")
     ap.add_argument("--nuc", action="store_true", help="replay the Pixhawk/Vicon side into live NUC nodes")
-    ap.add_argument("--nodes", default=",".join(CHAIN), help="--nuc: live nodes (a head of "
-                    "estimator,controller,allocator)")
+    ap.add_argument("--nodes", help="--nuc: live nodes, a head of the run's chain (default all of it: "
+                    f"{','.join(CHAIN)}; the FAST-Hex's estimator,regulator)")
     ap.add_argument("--out", type=Path, help="--nuc: output directory (default <run>/replay_<date-time>/); "
                     "--video: the MP4 file (default <run>/video.mp4)")
     ap.add_argument("--params-file", action="append", default=[], type=Path,
@@ -78,7 +78,8 @@ def main(argv=None) -> int:
     try:
         rec = load(args.bag, warn_as="replay")
         if args.nuc:
-            r = replay_nuc(rec, [n.strip() for n in args.nodes.split(",") if n.strip()], args.out, args.params_file)
+            nodes = None if args.nodes is None else [n.strip() for n in args.nodes.split(",") if n.strip()]
+            r = replay_nuc(rec, nodes, args.out, args.params_file)
         else:
             topics = [t.strip() for t in args.topics.split(",")] if args.topics else None
             r = play(rec, args.rate, topics, args.wait, [n.strip() for n in args.await_ready.split(",") if n.strip()])
