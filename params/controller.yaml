@@ -11,13 +11,14 @@
       integrator_limit_position: 0.5   # m s, anti-windup bound per axis. ASSUMPTION (not in the paper).
       integrator_limit_attitude: 0.5   # rad s, anti-windup bound per axis. ASSUMPTION.
     regulator:                         # the FAST-Hex's regulator (core/regulator.py; --vehicle fasthex only).
-      # Critically damped loops, the position loop (2 rad/s) five times slower than the attitude loop
-      # (10 rad/s), both well under the rotors' 1 / 0.02 s: the FAST-Hex paper's regulator ([13] there,
-      # section IV-A) is PD with feed-forward, but its gains are not printed.
-      position_gain: [4.0, 4.0, 4.0]   # 1/s^2 = omega_n^2
-      velocity_gain: [4.0, 4.0, 4.0]   # 1/s = 2 zeta omega_n
-      attitude_gain: [100.0, 100.0, 100.0]
-      rate_gain: [20.0, 20.0, 20.0]
+      # Critically damped loops, the position loop (4 rad/s) five times slower than the attitude loop
+      # (20 rad/s), which stays 2.5 times under the rotors' 1 / 0.02 s: the FAST-Hex paper's regulator ([13]
+      # there, section IV-A) is PD with feed-forward, but its gains are not printed. Softer loops (2 and 10 rad/s)
+      # lose the minimum-energy optima, whose thrusts ride the bound 0 (docs/fasthex_flown.md).
+      position_gain: [16.0, 16.0, 16.0]   # 1/s^2 = omega_n^2
+      velocity_gain: [8.0, 8.0, 8.0]      # 1/s = 2 zeta omega_n
+      attitude_gain: [400.0, 400.0, 400.0]
+      rate_gain: [40.0, 40.0, 40.0]
     lqri:                              # Table 5, LQRI: Q = diag(...) per axis, R = diag(r_f, r_tau).
       k_p: [200.0, 200.0, 200.0]
       k_p_i: [50.0, 50.0, 50.0]

@@ -196,3 +196,76 @@ def test_a_singular_tilt_profile_is_refused_before_the_flight(tmp_path):
     assert r.returncode == 2, r.stderr
     assert "singular configuration of the FAST-Hex (case" in r.stderr and "at t = 0.8" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr and not out.exists()
+
+
+@pytest.fixture(scope="module")
+def tilted_optimum():
+    """A minimum-energy optimum of problem (19) at (30, 0) deg (euler kinematics, a graded Radau mesh): a 3 s hop of
+    1 m with 30 deg of yaw between hovers."""
+    from tiltrotor_ros.studies.fasthex import ocp
+    from tiltrotor_ros.studies.fasthex.model import FastHex, load_params
+
+    model = FastHex(load_params())
+    a = math.radians(30.0)
+    wh = model.hover_speed_level(a, 0.0)
+    x0 = np.zeros(18)
+    x0[12:] = wh
+    xf = x0.copy()
+    xf[[0, 2, 4]] = [0.6, 0.5, 0.6]
+    xf[10] = math.radians(30.0)
+    pb = ocp.OcpProblem(alpha=a, beta=0.0, x0=x0, xf=xf, duration=3.0)
+    sol = ocp.solve(model, pb, ocp.RadauMesh.graded(3.0, uniform=3, degree=6), kinematics="euler")
+    assert sol.converged
+    return model, sol
+
+
+def test_an_optimum_becomes_a_sampled_trajectory(tilted_optimum, tmp_path):
+    """The sampled file of an optimum: at its samples the acceleration is eq. (18)'s (the model's dynamics), the jerk
+    the finite difference of that acceleration along the optimum; between them the reference stays on the
+    optimum's path."""
+    from tiltrotor_ros.core.trajectory import load_trajectory
+    from tiltrotor_ros.tools.fasthex_flights import optimum_samples
+
+    model, sol = tilted_optimum
+    rows = optimum_samples(model, sol)
+    F = model.allocation(sol.alpha, sol.beta)
+
+    def acc(t):
+        X, U = sol.at(np.atleast_1d(t))
+        return model.dynamics(X[0], U[0], F[:3], F[3:], kinematics="euler")[[1, 3, 5]]
+
+    for r in rows[1:-1:7]:
+        np.testing.assert_allclose(r["acceleration"], acc(r["t"]), atol=1e-9)
+        h = 1e-5
+        np.testing.assert_allclose(r["jerk"], (acc(r["t"] + h) - acc(r["t"] - h)) / (2 * h), rtol=1e-3, atol=1e-3)
+    f = tmp_path / "optimum.yaml"
+    f.write_text(yaml.safe_dump({"name": "optimum", "description": "test", "samples": rows}))
+    traj = load_trajectory(f, (np.array([-5.0, -5.0, -1.0]), np.array([5.0, 5.0, 5.0])))
+    tm = np.linspace(0.01, 2.99, 157)
+    X, _ = sol.at(tm)
+    worst = max(np.linalg.norm(traj.sample(float(t)).p - x[[0, 2, 4]]) for t, x in zip(tm, X))
+    assert worst < 1e-4, worst
+
+
+@pytest.mark.full
+def test_the_fasthex_comparisons_fly(tmp_path):
+    """tools/fasthex_flights.py on the paper's (0, 0) case: the regulator on the boundary problem and the optimum
+    (solved here, the refined euler one) flown, both metered; the regulator's energy is its upright hover's and
+    nothing (the paper's motor model: its load torque depends on the speed alone, eq. 9c, so the 8 m climb is
+    free); the optimum's planned energy is the solver's."""
+    from tiltrotor_ros.studies.fasthex import cli
+    from tiltrotor_ros.tools import fasthex_flights as FF
+
+    ocp_dir = tmp_path / "ocp"
+    assert cli.main(["energy", "--case", "0,0", "--kinematics", "euler", "--no-plot", "--out", str(ocp_dir)]) == 0
+    doc, problems, curves = FF.fasthex(tmp_path / "out", [ocp_dir], cases=((0.0, 0.0),))
+    assert problems == []
+    reg, opt = doc["regulator"]["0,0"], doc["optimum_flown"]["0,0"]
+    hover = doc["hover_power_w"]["0,0"] * 15.0
+    assert reg["verdict"] == "tracked" and reg["energy_j"] == pytest.approx(hover, rel=0.01)
+    assert opt["completed"] and opt["planned_energy_j"] == pytest.approx(
+        json.loads((ocp_dir / "energy.json").read_text())["cases"][0]["models"]["euler"]["refined"]["energy_kJ"] * 1e3)
+    t, p = curves["0,0"]
+    from scipy.integrate import trapezoid
+    assert trapezoid(p, t) == pytest.approx(opt["planned_energy_j"], rel=2e-3)
+    assert (tmp_path / "out" / "runs" / "optimum_0_0" / "bag" / "bag.mcap").is_file()

@@ -16,7 +16,10 @@ this project:
   (the usual hierarchical law), the collective thrust is f_W . R e3 and u is the least-norm solution of the
   four rows [z force; torque].
 
-Thrusts are clipped to [c_f w_min^2, c_f w_max^2] and the rotor speeds are sqrt(u / c_f). Units: SI, rad."""
+Thrusts must lie in [c_f w_min^2, c_f w_max^2]: when the exact solution leaves that range (a thrust below 0: a
+minimum-energy optimum rides that bound), the thrusts are the bounded least-squares approximation of the wrench, the
+torque weighted above the force (the attitude first), not the exact solution clipped (which would turn the
+vehicle). The rotor speeds are sqrt(u / c_f). Units: SI, rad."""
 
 from __future__ import annotations
 
@@ -31,6 +34,8 @@ from tiltrotor_ros.errors import ParameterError
 __all__ = ["Gains", "Regulator", "RegulatorOutput", "full_rank"]
 
 _E3 = np.array([0.0, 0.0, 1.0])
+#: a wrench no bounded thrusts make exactly is approximated with the torque rows this many times the force rows
+TORQUE_WEIGHT = 100.0
 
 
 def full_rank(F, rtol: float = 1e-9) -> bool:
@@ -107,9 +112,21 @@ class Regulator:
             thrust = float(f_w @ (R @ _E3))
             wrench = np.concatenate([[0.0, 0.0, thrust], tau])
             u = np.linalg.lstsq(F[2:], wrench[2:], rcond=None)[0]
-        clipped = np.clip(u, self.u_min, self.u_max)
-        return RegulatorOutput(np.sqrt(clipped / self.c_f), clipped, wrench, R_d, float(np.linalg.norm(e_p)),
-                               so3.angle(R_d.T @ R), bool(np.any(np.abs(clipped - u) > 1e-9 * self.u_max)))
+        saturated = bool(np.any(u < self.u_min) or np.any(u > self.u_max))
+        if saturated:
+            u = self._bounded(F if full else F[2:], wrench if full else wrench[2:])
+        return RegulatorOutput(np.sqrt(u / self.c_f), u, wrench, R_d, float(np.linalg.norm(e_p)),
+                               so3.angle(R_d.T @ R), saturated)
+
+    def _bounded(self, F, wrench) -> np.ndarray:
+        """The thrusts within [u_min, u_max] closest to ``wrench`` (bounded least squares), the torque rows weighted
+        TORQUE_WEIGHT times the force rows (in N and N m): near a bound the attitude is kept first."""
+        from scipy.optimize import lsq_linear
+
+        k = F.shape[0] - 3
+        w = np.concatenate([np.ones(k), np.full(3, TORQUE_WEIGHT)])
+        return np.clip(lsq_linear(w[:, None] * F, w * wrench, bounds=(self.u_min, self.u_max), method="bvls").x,
+                       self.u_min, self.u_max)
 
 
 def _thrust_attitude(f_w, R_ref) -> np.ndarray:

@@ -40,6 +40,9 @@ __all__ = ["FastHexPlant", "FastHexBody", "TiltProfile", "fasthex_of", "tilt_pro
 ROTOR_NAMES = tuple(f"rotor_{i}" for i in range(1, 7))
 #: a tilt whose allocation's smallest singular value is below this fraction of its largest is singular here
 SINGULAR_RATIO = 1e-3
+#: check_flight lets a trajectory need a pull of up to this fraction of the top thrust: a minimum-energy optimum
+#: rides the bound w = 0 and its interpolation between samples dips just below it (the regulator clips it to 0)
+PULL_TOLERANCE = 0.01
 
 
 def _fmt(v) -> str:
@@ -313,8 +316,9 @@ class FastHexPlant(Plant):
 def check_flight(traj, params, fraction: float | None = None) -> None:
     """Refuse (ParameterError naming the time) a trajectory the FAST-Hex of ``params`` cannot fly: a tilt singular on
     it (:func:`check_tilt`), or a wrench the rigid body needs along it (core/trajectory.py body_wrenches) that takes
-    a negative thrust or one above ``fraction`` (default trajectory.max_rotor_speed_fraction) of the rotors' top
-    speed; for the conventional hexarotor, which tilts its body to point its thrust, only the collective thrust."""
+    a negative thrust (beyond PULL_TOLERANCE) or one above ``fraction`` (default trajectory.max_rotor_speed_fraction)
+    of the rotors' top speed; for the conventional hexarotor, which tilts its body to point its thrust, only the
+    collective thrust."""
     from tiltrotor_ros.core.trajectory import body_wrenches
 
     body = FastHexBody(fasthex_of(params), tilt_profile_of(params))
@@ -331,10 +335,11 @@ def check_flight(traj, params, fraction: float | None = None) -> None:
             u = np.linalg.solve(body.allocation(float(t)), w)
             k = int(np.argmax(np.maximum(u - u_max, -u)))
             need, what = u[k], f"propeller {k + 1} to thrust"
-            bad = not 0.0 <= need <= u_max
+            bad = not -PULL_TOLERANCE * u_max <= need <= u_max
         if bad:
             speed = math.copysign(math.sqrt(abs(need) / body.c_f), need)
             raise ParameterError(
                 f"at t = {t:.3f} s the trajectory needs {what} {need:.2f} N (speed {speed:.0f} rad/s), outside "
-                f"[0, {u_max:.2f}] N ({fraction:g} of the top speed {body.w_max:g} rad/s, "
+                f"[{0.0 if flat else -PULL_TOLERANCE * u_max:.2f}, {u_max:.2f}] N"
+                f" ({fraction:g} of the top speed {body.w_max:g} rad/s, "
                 "trajectory.max_rotor_speed_fraction) at this tilt; slow it down or change the tilt", file=traj.source)

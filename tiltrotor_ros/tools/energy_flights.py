@@ -2,6 +2,12 @@
 
     python -m tiltrotor_ros.tools.energy_flights omav [--trajectory NAME|FILE] [--from K] [--duration S]
         [--controller NAME] [--nodes N] [--out DIR]
+    python -m tiltrotor_ros.tools.energy_flights fasthex [--ocp DIR ...] [--out DIR]
+    python -m tiltrotor_ros.tools.energy_flights flown [--ocp DIR ...] [--out DIR]
+
+fasthex: the FAST-Hex paper's comparisons flown in the graph (tools/fasthex_flights.py): its regulator on the
+paper's boundary problem against the minimum-energy optimum, and the optima flown closed loop. flown: both papers'
+comparisons, fasthex's and omav's (into omav/), in one report.
 
 omav: the OMAV's minimum-energy rest-to-rest flight between waypoints K and K + 1 of a waypoint trajectory
 (default (a), the figure eight; default K: the pair farthest apart), planned with the FAST-Hex paper's method
@@ -63,6 +69,100 @@ def _write_samples(path: Path, name: str, description: str, rows: list) -> Path:
     return path
 
 
+def fasthex(args) -> int:
+    from tiltrotor_ros.tools import fasthex_flights as FF
+
+    out = _out(args, "fasthex")
+    doc, problems, curves = FF.main_fasthex(out, args.ocp)
+    figure = _fasthex_figure(out, doc, curves)
+    write_json(out / "summary.json", {"fasthex": doc, "figure": figure, "problems": problems})
+    lines = ["# FAST-Hex: the paper's comparisons, flown", "", *FF.report_lines(doc), "", f"Figure: `{figure}`."]
+    if problems:
+        lines += ["", "Problems: " + "; ".join(problems) + "."]
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    print(f"report: {out / 'report.md'}")
+    return 1 if problems else 0
+
+
+def flown(args) -> int:
+    """Both papers' comparisons into one report: the FAST-Hex's, then the OMAV's (into omav/)."""
+    from tiltrotor_ros.tools import fasthex_flights as FF
+
+    out = _out(args, "flown")
+    doc, problems, curves = FF.main_fasthex(out, args.ocp)
+    figure = _fasthex_figure(out, doc, curves)
+    args.out = out / "omav"
+    code = omav(args)
+    if code in (130, 143):
+        return code
+    import json
+
+    om = json.loads((out / "omav" / "summary.json").read_text())
+    problems += [f"OMAV: {p}" for p in om.get("problems", [])]
+    write_json(out / "summary.json", {"fasthex": doc, "omav": om, "figure": figure, "problems": problems})
+    body = (out / "omav" / "report.md").read_text().splitlines()
+    lines = ["# Both papers' energy comparisons, flown", "", *FF.report_lines(doc), "", f"Figure: `{figure}`.", "",
+             "## OMAV" + body[0].lstrip("#").split(":", 1)[1], *body[1:]]
+    if problems:
+        lines += ["", "Problems: " + "; ".join(problems) + "."]
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    print(f"report: {out / 'report.md'}")
+    return 1 if problems or code else 0
+
+
+def _out(args, name: str) -> Path:
+    out = args.out or ROOT / "bags" / "energy" / f"{name}_{datetime.datetime.now():%Y%m%d-%H%M%S}"
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _fasthex_figure(out: Path, doc: dict, curves: dict) -> str:
+    """energy_fasthex.png: the paths (the optimum planned, flown, and the regulator's), and the power over time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from tiltrotor_ros.graph.judge import read
+
+    fig = plt.figure(figsize=(13, 8.5))
+    for col, key in enumerate(doc["regulator"]):
+        ax = fig.add_subplot(2, 2, col + 1, projection="3d")
+        axp = fig.add_subplot(2, 2, col + 3)
+        for name, r, style in (("regulator on the boundary problem", doc["regulator"][key], "C2"),
+                               ("optimum (19) flown", doc["optimum_flown"].get(key), "k")):
+            if r is None:
+                continue
+            fl = read(out / r["run"] / "bag")
+            order = np.argsort(np.frombuffer(fl.truth_t, np.int64))
+            p = np.frombuffer(fl.truth_p, float).reshape(-1, 3)[order]
+            ax.plot(p[:, 0], p[:, 1], p[:, 2], style, lw=1.2, label=f"{name}: {r['energy_j'] / 1e3:.3f} kJ")
+            if name.startswith("optimum"):
+                ref = np.array([fl.ref[k][0] for k in sorted(fl.ref)])
+                ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=0.8, label=f"optimum planned: "
+                        f"{r['planned_energy_j'] / 1e3:.3f} kJ")
+            po = np.argsort(np.frombuffer(fl.power_t, np.int64))
+            axp.plot(np.frombuffer(fl.power_t, np.int64)[po] * 1e-9, np.frombuffer(fl.power, float)[po], style,
+                     lw=0.8, label=name)
+        if key in curves:
+            axp.plot(*curves[key], "k--", lw=0.8, label="optimum (19) planned")
+        ax.set_title(f"alpha, beta = {key.replace(',', ', ')} deg")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m]")
+        ax.legend(loc="upper left", fontsize=7)
+        axp.set_xlabel("t [s]")
+        axp.set_ylabel("electrical power [W]")
+        axp.set_yscale("log")
+        axp.legend(loc="best", fontsize=7)
+    fig.suptitle("FAST-Hex in the graph: the regulator and the minimum-energy optima, metered")
+    fig.tight_layout()
+    f = out / "energy_fasthex.png"
+    fig.savefig(f, dpi=100)
+    plt.close(fig)
+    return f.name
+
+
 def omav(args) -> int:
     from tiltrotor_ros.core import params as P
     from tiltrotor_ros.core.trajectory import load_trajectory
@@ -78,8 +178,7 @@ def omav(args) -> int:
     k = farthest_pair(whole) if args.from_ is None else args.from_
     if not 0 <= k < n:
         raise TiltrotorError(f"--from {k}: the trajectory {source.name} has waypoints 0..{n}; give 0..{n - 1}")
-    out = args.out or ROOT / "bags" / "energy" / f"omav_{datetime.datetime.now():%Y%m%d-%H%M%S}"
-    out.mkdir(parents=True, exist_ok=True)
+    out = _out(args, "omav")
     segment = load_trajectory(_segment_file(out, whole, source.name, k, args.duration))
     vehicle = Vehicle.from_params(P.load())
     T = segment.duration
@@ -210,7 +309,14 @@ def _positive(text: str) -> float:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="energy", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = ap.add_subparsers(dest="cmd", required=True, metavar="{omav}")
+    sub = ap.add_subparsers(dest="cmd", required=True, metavar="{omav,fasthex,flown}")
+    for name, what in (("fasthex", "the FAST-Hex's regulator and minimum-energy optima, flown"),
+                       ("flown", "both: the FAST-Hex's comparisons and the OMAV's, one report")):
+        q = sub.add_parser(name, help=what)
+        q.add_argument("--ocp", action="append", default=[], type=Path, help="an output directory of "
+                       "scripts/fasthex.sh energy --kinematics euler holding the optima (repeatable; default: solve "
+                       "them, ~15 min)")
+        q.add_argument("--out", type=Path, help=f"output directory (default bags/energy/{name}_<date-time>/)")
     p = sub.add_parser("omav", help="the OMAV's minimum-energy flight against minimum snap, planned and flown")
     p.add_argument("--trajectory", default="a_figure_eight", help="a waypoint trajectory: a name or a file")
     p.add_argument("--from", dest="from_", type=int, help="waypoint K: fly K -> K + 1 (default: the pair farthest "
@@ -226,6 +332,11 @@ def main(argv=None) -> int:
     from tiltrotor_ros import controllers
 
     args = build_parser().parse_args(argv)
+    if args.cmd == "flown":                     # the OMAV part with its defaults
+        args.trajectory, args.from_, args.duration, args.controller, args.nodes = "a_figure_eight", None, None, \
+            "lqri", 30
+    if args.cmd == "fasthex":
+        args.nodes, args.controller = 30, "lqri"
     if args.nodes < 5 or args.nodes > 200:
         print(f"energy: --nodes {args.nodes}: give 5..200", file=sys.stderr)
         return 2
@@ -236,7 +347,7 @@ def main(argv=None) -> int:
         print(f"energy: --out {args.out} is not empty: give a new directory", file=sys.stderr)
         return 2
     try:
-        return omav(args)
+        return {"omav": omav, "fasthex": fasthex, "flown": flown}[args.cmd](args)
     except TiltrotorError as exc:
         print(f"energy: {exc}", file=sys.stderr)
         return 2
