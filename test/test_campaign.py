@@ -21,6 +21,7 @@ import yaml
 from conftest import HOP
 from tiltrotor_ros.bag import has_footer
 from tiltrotor_ros.core import params as P
+from tiltrotor_ros.errors import ParameterError
 from tiltrotor_ros.graph.campaign import load_campaign
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,6 +61,14 @@ BAD = [
       "matrix": {"trajectories": ["hop.yaml"], "overrides": ["heavy"]}}, "hop-lqri-s0-heavy would not start",
      "overrides.heavy"),
     ({"name": "two words", "matrix": {"trajectories": ["hop.yaml"]}}, "'name'", "one word"),
+    ({"name": "x", "vehicle": "blimp", "matrix": {"trajectories": ["hop"]}}, "vehicle: 'blimp'",
+     "one of omav, fasthex"),
+    ({"name": "x", "vehicle": "fasthex", "matrix": {"trajectories": ["hop"], "controllers": ["pid"]}},
+     "matrix.controllers", "flies with its regulator"),
+    ({"name": "x", "vehicle": "fasthex", "matrix": {"trajectories": ["hop"], "scenarios": ["wind_moderate"]}},
+     "matrix.scenarios", "scenarios are not offered for the fasthex"),
+    ({"name": "x", "vehicle": "fasthex", "matrix": {"trajectories": ["a_figure_eight"]}}, "matrix.trajectories",
+     "params/fasthex/trajectories/"),
 ]
 
 
@@ -92,6 +101,32 @@ def test_the_matrix_is_every_combination_and_an_override_is_a_parameter_file(tmp
     assert args[args.index("--params-file") + 1] == str(tmp_path / "run" / "params.yaml")
     assert args[args.index("--scenario") + 1] == "wind_moderate" and args[args.index("--viz") + 1] == "off"
     assert "--params-file" not in next(x for x in c.missions if x.id == "hover-lqri-s3").mission_args(tmp_path)
+
+
+def test_a_fasthex_campaign_flies_its_regulator_on_its_trajectories(tmp_path):
+    """vehicle: fasthex: the trajectories are the FAST-Hex's, the controllers axis defaults to its regulator, and every
+    mission is flown with --vehicle fasthex (checked like the main job: a tilt override that is singular is refused)."""
+    c = load_campaign(ROOT / "examples" / "campaigns" / "fasthex_tilts.yaml")
+    assert [m.id for m in c.missions] == ["hop-regulator-s0-flat", "hop-regulator-s0-tilt30", "hop-regulator-s0-paper"]
+    args = c.missions[2].mission_args(tmp_path / "run")
+    assert args[args.index("--vehicle") + 1] == "fasthex" and args[args.index("--controller") + 1] == "regulator"
+    assert c.missions[0].as_dict()["vehicle"] == "fasthex"
+    f = _campaign(tmp_path, {"name": "x", "vehicle": "fasthex",
+                             "overrides": {"sideways": {"vehicle.fasthex.alpha_deg": 90.0}},
+                             "matrix": {"trajectories": ["hop"], "overrides": ["sideways"]}})
+    with pytest.raises(ParameterError, match="hop-regulator-s0-sideways would not start: .*case 1"):
+        load_campaign(f)
+
+
+@pytest.mark.full
+def test_the_fasthex_example_campaign_flies(tmp_path):
+    r = _cli(ROOT / "examples" / "campaigns" / "fasthex_tilts.yaml", "--out", tmp_path / "out", timeout=600)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    rows = list(csv.DictReader((tmp_path / "out" / "campaign.csv").open()))
+    assert {row["id"]: row["status"] for row in rows} == {f"hop-regulator-s0-{o}": "completed"
+                                                          for o in ("flat", "tilt30", "paper")}
+    assert all(json.loads((tmp_path / "out" / "runs" / row["id"] / "summary.json").read_text())["vehicle"] == "fasthex"
+               for row in rows)
 
 
 def _ray_listeners():

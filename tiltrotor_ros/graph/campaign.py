@@ -6,6 +6,7 @@ parameter overrides, plus missions listed one by one::
 
     name: lqri_vs_pid                       # required: a word ([A-Za-z0-9_.-])
     description: ...
+    vehicle: omav                           # or fasthex (its trajectories, its regulator; default omav)
     lists:                                  # named lists: any axis may give a list's name instead of a list
       gentle: [a_figure_eight, b_figure_eight_80deg]
     overrides:                              # named parameter sets: dotted keys of params/*.yaml, validated
@@ -22,7 +23,9 @@ parameter overrides, plus missions listed one by one::
 
 Everything is checked before anything flies (ParameterError naming the file, the field and the fix), each
 distinct mission as the main job checks it (the trajectory's feasibility with the overridden parameters, the
-scenario file). A mission's id is ``<trajectory>-<controller>-s<seed>[-<scenario>][-<override>]``.
+scenario file). A mission's id is ``<trajectory>-<controller>-s<seed>[-<scenario>][-<override>]``. With
+``vehicle: fasthex`` the trajectories are names of params/fasthex/trajectories/ (or files), the one controller is
+its regulator (the default of the controllers axis), and there are no scenarios or outside controllers.
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ AXES = {"trajectories": "trajectory", "controllers": "controller", "seeds": "see
 DEFAULTS = {"controllers": ["lqri"], "seeds": [0], "scenarios": ["nominal"], "overrides": ["none"]}
 OPTIONS = {"viz": (bool, False), "singularity": (bool, True), "unwinding": (bool, True),
            "nuc_process": (str, "one")}
-TOP = ("name", "description", "lists", "overrides", "nodes", "matrix", "missions", "options")
+TOP = ("name", "description", "vehicle", "lists", "overrides", "nodes", "matrix", "missions", "options")
 _WORD = re.compile(r"^[A-Za-z0-9_.-]+$")
 
 
@@ -62,6 +65,7 @@ class Mission:
     options: dict = field(default_factory=dict)
     files: list = field(default_factory=list)  # parameter files of its own, absolute (graph/sweep.py's runs)
     nodes: dict = field(default_factory=dict)  # {role: command}: outside nodes (docs/contract.md), named controller
+    vehicle: str = "omav"                    # graph/mission.py VEHICLES
 
     def coords(self) -> dict:
         """The mission's place in the matrix, as the table's first columns."""
@@ -72,7 +76,7 @@ class Mission:
     def as_dict(self) -> dict:
         return {"id": self.id, "trajectory": self.trajectory, "controller": self.controller, "seed": self.seed,
                 "scenario": self.scenario, "override": self.override, "params": self.params,
-                "options": self.options, "files": list(self.files), "nodes": dict(self.nodes)}
+                "options": self.options, "files": list(self.files), "nodes": dict(self.nodes), "vehicle": self.vehicle}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Mission":
@@ -95,7 +99,8 @@ class Mission:
         """The main job's command-line arguments (tools/mission.py) that fly this mission into ``run_dir``; the
         override's parameter file is ``run_dir``/params.yaml (written by the engine)."""
         o = self.options
-        args = ["--trajectory", self.trajectory, "--controller", self.controller, "--seed", str(self.seed),
+        args = ["--vehicle", self.vehicle, "--trajectory", self.trajectory, "--controller", self.controller,
+                "--seed", str(self.seed),
                 *(a for role, command in self.nodes.items() for a in ("--node", f"{role}={command}")),
                 "--out", str(run_dir), "--viz", "on" if o["viz"] else "off",
                 "--singularity", "on" if o["singularity"] else "off", "--unwinding", "on" if o["unwinding"] else "off",
@@ -211,6 +216,13 @@ def load_campaign(path) -> Campaign:
     if options["nuc_process"] not in ("one", "per-node"):
         _fail(path, f"options.nuc_process must be one or per-node (got {options['nuc_process']!r})")
 
+    from tiltrotor_ros.graph.mission import VEHICLES
+
+    vehicle = doc.get("vehicle", "omav")
+    if vehicle not in VEHICLES:
+        _fail(path, f"vehicle: {vehicle!r} is no vehicle; one of {', '.join(VEHICLES)}")
+    fasthex = vehicle != "omav"
+
     def named_or_file(where, what, value, names, folder, nominal=False):
         """A name of params/<folder>/ as it is, or a file relative to the campaign file as an absolute path."""
         either = f"{'nominal, ' if nominal else ''}a name of params/{folder}/"
@@ -224,17 +236,25 @@ def load_campaign(path) -> Campaign:
                   f"(relative to the campaign file: {f})")
         return str(f)
 
-    library, scenarios = trajectories(), S.library()
+    library, scenarios = trajectories(vehicle), S.library()
 
     def trajectory(where, t):
-        return named_or_file(where, "trajectory", t, library, "trajectories")
+        return named_or_file(where, "trajectory", t, library, "trajectories" if not fasthex else
+                             f"{vehicle}/trajectories")
 
     def scenario(where, s):
+        if fasthex and s not in ("nominal", None):
+            _fail(path, f"{where}: scenario {s!r}: scenarios are not offered for the {vehicle}; leave them out")
         return None if s in ("nominal", None) else named_or_file(where, "scenario", s, scenarios, "scenarios", True)
 
     node_sets = _node_sets(path, doc.get("nodes"))
 
     def controller(where, c):
+        if fasthex:
+            if c != "regulator":
+                _fail(path, f"{where}: controller {c!r}: the {vehicle} flies with its regulator; give 'regulator' or "
+                            "leave the controllers out")
+            return c
         if c not in controllers.names() and c not in node_sets:
             _fail(path, f"{where}: controller {c!r}; one of {', '.join(controllers.names())} (tiltrotor_ros/"
                         "controllers/)" + (f" or of 'nodes' ({', '.join(node_sets)})" if node_sets else
@@ -261,7 +281,7 @@ def load_campaign(path) -> Campaign:
         axes = {}
         for axis, one in AXES.items():
             where = f"matrix.{axis}"
-            raw = matrix.get(axis, DEFAULTS.get(axis))
+            raw = matrix.get(axis, ["regulator"] if fasthex and axis == "controllers" else DEFAULTS.get(axis))
             values = _seeds(path, where, raw, lists) if axis == "seeds" else _axis_values(path, lists, where, raw)
             axes[axis] = values if axis == "seeds" else [check[one](where, v) for v in values]
         for t, c, s, sc, o in itertools.product(*(axes[a] for a in AXES)):
@@ -277,7 +297,8 @@ def load_campaign(path) -> Campaign:
         if bad:
             _fail(path, f"{where}: unknown field {', '.join(bad)}; a mission has {', '.join(AXES.values())}")
         seed = _seeds(path, where + ".seed", [m.get("seed", 0)], {})[0]
-        points.append((trajectory(where, m["trajectory"]), controller(where, m.get("controller", "lqri")), seed,
+        default = "regulator" if fasthex else "lqri"
+        points.append((trajectory(where, m["trajectory"]), controller(where, m.get("controller", default)), seed,
                        scenario(where, m.get("scenario", "nominal")), override(where, m.get("override", "none")),
                        where))
     if not points:
@@ -289,7 +310,8 @@ def load_campaign(path) -> Campaign:
         if mid in seen:
             _fail(path, f"{where}: mission {mid} is already in the campaign ({seen[mid]}); each mission once")
         seen[mid] = where
-        out.append(Mission(mid, t, c, s, sc, o, override_params[o], options, nodes=node_sets.get(c, {})))
+        out.append(Mission(mid, t, c, s, sc, o, override_params[o], options, nodes=node_sets.get(c, {}),
+                           vehicle=vehicle))
     _check_each(path, out)
     return Campaign(name, description, path, out)
 
@@ -321,7 +343,8 @@ def _node_sets(path, doc) -> dict[str, dict[str, str]]:
 def _check_each(path, missions):
     """Each distinct (trajectory, override, scenario) as the main job checks it before it flies (graph/mission.py
     prepare: the merged parameters and their cross checks, the trajectory's feasibility, the scenario file)."""
-    from tiltrotor_ros.graph.mission import prepare
+    from tiltrotor_ros.core.params import params_dir
+    from tiltrotor_ros.graph.mission import VEHICLES, prepare
 
     done = set()
     with tempfile.TemporaryDirectory(prefix="campaign-check-") as tmp:
@@ -330,7 +353,7 @@ def _check_each(path, missions):
             if key in done:
                 continue
             done.add(key)
-            files = []
+            files = [params_dir() / VEHICLES[m.vehicle]] if VEHICLES[m.vehicle] else []
             text = m.params_file_text()
             if text:
                 f = Path(tmp) / f"{m.override}.yaml"
