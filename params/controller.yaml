@@ -14,7 +14,7 @@
       # Critically damped loops, the position loop (4 rad/s) five times slower than the attitude loop
       # (20 rad/s), which stays 2.5 times under the rotors' 1 / 0.02 s: the FAST-Hex paper's regulator ([13]
       # there, section IV-A) is PD with feed-forward, but its gains are not printed. Softer loops (2 and 10 rad/s)
-      # lose the minimum-energy optima, whose thrusts ride the bound 0 (docs/fasthex_flown.md).
+      # track the conventional hexarotor's hop five times worse (docs/fasthex_flown.md).
       position_gain: [16.0, 16.0, 16.0]   # 1/s^2 = omega_n^2
       velocity_gain: [8.0, 8.0, 8.0]      # 1/s = 2 zeta omega_n
       attitude_gain: [400.0, 400.0, 400.0]

@@ -1,5 +1,6 @@
 # Measured actuator state, Pixhawk -> NUC (/pixhawk/actuator_state).
-# Rotor and arm order as in ActuatorCommand.msg.
+# Rotor and arm order as in ActuatorCommand.msg. The FAST-Hex: rotor_speed 1..6 its propellers (7..12 are 0),
+# tilt_angle and tilt_rate 1 and 2 its alpha, beta and their rates (the others 0).
 
 # stamp: sim time of the measurement; frame_id: body frame ("base_link", FLU).
 std_msgs/Header header

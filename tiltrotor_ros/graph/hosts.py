@@ -151,7 +151,7 @@ def serve_nuc(duration: float, common: list, nodes: dict, peers: list[str], *, p
     until the world host's plant has gone. Returns {"ticks", "sim_time_s", "completed", "wall_time_s"} (ticks:
     the /clock messages heard); raises GraphStopped: "peer_missing" if no plant appears within ``peer_timeout``
     s of the start, "stalled" without a tick for ``stall_timeout`` s, "node_died", "interrupted"."""
-    from tiltrotor_ros.graph.compose import NUC_NODES
+    from tiltrotor_ros.graph.compose import VEHICLE_NUC_NODES
     from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptions, Processes, listener
     from tiltrotor_ros.rosenv import ensure_local_ros_env
 
@@ -174,7 +174,8 @@ def serve_nuc(duration: float, common: list, nodes: dict, peers: list[str], *, p
         _ready_gate = ReadyGate(node, "", subscriptions=[sub], peers="", topic_readers="")
         try:
             intr.armed = True
-            names = [n for n in NUC_NODES if n in nodes]
+            every = dict.fromkeys(n for chain in VEHICLE_NUC_NODES.values() for n in chain)
+            names = [n for n in every if n in nodes]
             if compose:
                 procs.start("nuc", ["tiltrotor_ros.graph.compose", ",".join(names)],
                             ["--ros-args", *common, *[a for n in names for a in nodes[n]]])

@@ -380,7 +380,7 @@ def _fly(intr, out, spec: MissionSpec, progress, hosts) -> dict:
         msgs, wall = run_graph(duration, local, node_args=common, progress=progress,
                                min_subscribers=min_subscribers(compose), label=label, interruptions=intr,
                                compose=compose,
-                               remote=(*NUC_NODES, NUC_LISTENER) if world else (),
+                               remote=(*VEHICLE_NUC_NODES[spec.vehicle], NUC_LISTENER) if world else (),
                                remote_readers={"/clock": [NUC_LISTENER]} if world else None,
                                peer_timeout=hosts["peer_timeout"], peers=",".join(hosts["peers"]),
                                outside=dict(spec.outside), logs=out,
