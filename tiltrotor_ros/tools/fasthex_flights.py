@@ -65,9 +65,26 @@ def find_optimum(dirs, a: float, b: float):
     points), or None."""
     from tiltrotor_ros.studies.fasthex import ocp
 
+    found = optimum_file(dirs, a, b)
+    return ocp.Solution.load_npz(found) if found else None
+
+
+def optimum_file(dirs, a: float, b: float) -> Path | None:
+    """The file of :func:`find_optimum`'s optimum, or None."""
     found = sorted((f for d in dirs for f in Path(d).glob(f"trajectory_{_tag(a, b)}_euler_radau_n*.npz")),
                    key=lambda f: int(f.stem.rsplit("_n", 1)[1]))
-    return ocp.Solution.load_npz(found[-1]) if found else None
+    return found[-1] if found else None
+
+
+def speed_floor(npz: Path) -> float:
+    """The lower rotor-speed bound (rad/s) of the problem an optimum file was solved with: the fasthex.speed_min of
+    the parameter file its energy.json names (0: the paper's, problem (19))."""
+    import json
+
+    from tiltrotor_ros.studies.fasthex.model import load_params
+
+    rep = json.loads((npz.parent / "energy.json").read_text())
+    return float(load_params(rep["params_file"]).speed_min)
 
 
 def solve_optima(out: Path, missing) -> None:
@@ -148,11 +165,12 @@ def fasthex(out: Path, ocp_dirs=(), cases=CASES) -> tuple[dict, list[str], dict]
 
     model = FastHex(load_params())
     out.mkdir(parents=True, exist_ok=True)
-    sols = {c: find_optimum(ocp_dirs, *c) for c in cases}
-    missing = [c for c, s in sols.items() if s is None]
+    files = {c: optimum_file(ocp_dirs, *c) for c in cases}
+    missing = [c for c, f in files.items() if f is None]
     if missing:
         solve_optima(out / "ocp", missing)
-        sols.update({c: find_optimum([out / "ocp"], *c) for c in missing})
+        files.update({c: optimum_file([out / "ocp"], *c) for c in missing})
+    sols = {c: find_optimum([f.parent], *c) if f else None for c, f in files.items()}
     problems = [f"no optimum for ({a:g}, {b:g})" for (a, b), s in sols.items() if s is None]
     regulated, optima, curves = {}, {}, {}
     for a, b in cases:
@@ -179,7 +197,8 @@ def fasthex(out: Path, ocp_dirs=(), cases=CASES) -> tuple[dict, list[str], dict]
         s = _fly(out, f"optimum_{a:g}_{b:g}", str(f), pf)
         optima[key] = {**_figures(s), "run": f"runs/optimum_{a:g}_{b:g}", "planned_energy_j": sol.energy_J,
                        "points": sol.n, "flown_over_planned": s["energy_j"] / sol.energy_J if s.get("energy_j")
-                       else None, "planned_boundary_layers": boundary_layers(*curves[key], hover)}
+                       else None, "planned_boundary_layers": boundary_layers(*curves[key], hover),
+                       "ocp_file": str(files[(a, b)]), "speed_min_rad_s": speed_floor(files[(a, b)])}
         if not s.get("completed"):                # a flight that did not finish; a verdict is a result
             problems.append(f"the optimum at ({a:g}, {b:g}) did not complete")
     doc = {"paper": {"regulator_kJ": PAPER["regulator_kJ"], "ratio": PAPER["ratio"],
@@ -222,7 +241,9 @@ def report_lines(doc: dict) -> list[str]:
         p = r["position_rmse_m"] or {}
         rmse = "/".join(f"{p[a] * 1e3:.1f}" for a in "xyz") if p else "-"
         bl = r["planned_boundary_layers"]
-        L.append(f"| ({key.replace(',', ', ')}) | {r['planned_energy_j'] / 1e3:.4f} | {bl['energy_j'] / 1e3:.4f} "
+        floor = f", w >= {r['speed_min_rad_s']:g} rad/s" if r["speed_min_rad_s"] else ""
+        L.append(f"| ({key.replace(',', ', ')}{floor}) | {r['planned_energy_j'] / 1e3:.4f} | "
+                 f"{bl['energy_j'] / 1e3:.4f} "
                  f"({bl['hover_j'] / 1e3:.4f}) | {r['energy_j'] / 1e3:.4f} | "
                  f"{r['flown_over_planned']:.4f} | {rmse} | {r['position_max_error_m'] * 1e3:.1f} | "
                  f"{math.degrees(r['attitude_max_error_rad']):.2f} | {r['verdict']} |")
