@@ -7,7 +7,7 @@
 # where its log is and how to retry.
 #
 # --video: also the Debian packages of headless OpenGL (Mesa EGL) that the video renderer needs
-# (tiltrotor_ros/video.py, docs/video.md), installed with apt-get when missing (as root; otherwise it says the
+# (tiltrotor_ros/views/video.py, docs/video.md), installed with apt-get when missing (as root; otherwise it says the
 # command to run). Without it nothing outside .venv is touched.
 #
 # Environment: PYTHON (default python3.11; the ROS 2 wheels are cp311), SETUP_FORCE=1 redoes every step,

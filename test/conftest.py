@@ -11,7 +11,7 @@ import yaml
 
 from suite import (pytest_addoption, pytest_collection_finish, pytest_collection_modifyitems,  # noqa: F401
                    pytest_configure, pytest_runtest_logreport, pytest_runtest_protocol, pytest_sessionfinish)
-from tiltrotor_ros.rosenv import ensure_local_ros_env
+from tiltrotor_ros.runtime.rosenv import ensure_local_ros_env
 
 if os.environ.get("PYTEST_XDIST_WORKER"):
     # the workers run graphs at the same time: each takes a domain of its own from the pool, held while it lives

@@ -6,7 +6,7 @@ import json
 from rclpy.serialization import deserialize_message
 
 from tiltrotor_msgs.msg import PlantStatus
-from tiltrotor_ros.bag import read_records
+from tiltrotor_ros.bagio.bag import read_records
 
 #: summary.json fields that report the wall clock (documented in docs/runs.md)
 WALL_FIELDS = {"wall_time_s", "real_time_factor", "tick_lag_s", "nuc_process"}

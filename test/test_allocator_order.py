@@ -13,7 +13,7 @@ import numpy as np
 import rclpy
 
 from tiltrotor_msgs.msg import ActuatorState, BodyJerk
-from tiltrotor_ros import wire
+from tiltrotor_ros.bagio import wire
 from tiltrotor_ros.nodes.allocator import AllocatorNode
 from tiltrotor_ros.nodes.base import ns_to_stamp
 

@@ -1,5 +1,5 @@
 """Bags that independent tools accept, and scripts/bag.sh repair: bags written by the recorder's own
-writing code (tiltrotor_ros.bag.BagWriter) are cut at seeded random byte offsets and repaired; what is
+writing code (tiltrotor_ros.bagio.bag.BagWriter) are cut at seeded random byte offsets and repaired; what is
 checked is read with readers that share no code with the repair: mcap's indexed (summary) reader, rosbags,
 the chunk records parsed from the uncut file, and the summary section parsed here with struct."""
 
@@ -22,7 +22,7 @@ from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import String
 
-from tiltrotor_ros.bag import BagWriter
+from tiltrotor_ros.bagio.bag import BagWriter
 from tiltrotor_ros.tools.bag_tool import main
 
 ROOT = Path(__file__).resolve().parents[1]

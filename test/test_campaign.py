@@ -19,9 +19,9 @@ import pytest
 import yaml
 
 from conftest import HOP
-from tiltrotor_ros.bag import has_footer
+from tiltrotor_ros.bagio.bag import has_footer
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 from tiltrotor_ros.graph.campaign import load_campaign
 
 ROOT = Path(__file__).resolve().parents[1]

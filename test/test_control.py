@@ -11,7 +11,7 @@ from tiltrotor_ros.core.allocation import (DifferentialAllocator, alpha_bias, di
 from tiltrotor_ros.controllers import make_controller
 from tiltrotor_ros.core.control import LQRI, Reference, State, attitude_error
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.errors import NonFiniteError, ShapeError
+from tiltrotor_ros.runtime.errors import NonFiniteError, ShapeError
 from tiltrotor_ros.sim import loop, metrics
 
 

@@ -13,7 +13,7 @@ from scipy.integrate import quad, solve_ivp
 from tiltrotor_ros.core.battery import Battery
 from tiltrotor_ros.core.motor import Motor
 from tiltrotor_ros.core.trajectory import check_endurance, load_trajectory
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 from tiltrotor_ros.sim.plant import Plant
 from tiltrotor_ros.studies.fasthex.model import FastHex, default_params_file, load_params
 

@@ -1,4 +1,4 @@
-"""scripts/env.sh and tiltrotor_ros.rosenv: localhost-only discovery, and a domain ID unique to each run."""
+"""scripts/env.sh and tiltrotor_ros.runtime.rosenv: localhost-only discovery, and a domain ID unique to each run."""
 
 import fcntl
 import os
@@ -94,7 +94,7 @@ def test_concurrent_runs_get_distinct_ids_released_at_exit(tmp_path):
 def test_python_side_shares_the_pool(tmp_path):
     held = hold(tmp_path, [i for i in range(1, 102) if i != 13])
     try:
-        code = "from tiltrotor_ros.rosenv import ensure_local_ros_env as e; print(e()['ROS_DOMAIN_ID'])"
+        code = "from tiltrotor_ros.runtime.rosenv import ensure_local_ros_env as e; print(e()['ROS_DOMAIN_ID'])"
         r = subprocess.run([sys.executable, "-c", code], env=clean_env(tmp_path), capture_output=True, text=True,
                            timeout=60)
         assert r.returncode == 0, r.stderr

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.core.verdict import failsafe_episodes
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 from tiltrotor_ros.sim.failsafe import actuator_targets, descent_wrench
 from tiltrotor_ros.sim.plant import Plant
 

@@ -15,7 +15,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.studies.fasthex.model import FastHex, FastHexParams, load_params
-from tiltrotor_ros.errors import NonFiniteError, ParameterError
+from tiltrotor_ros.runtime.errors import NonFiniteError, ParameterError
 
 L = 0.315                     # Table I
 CF, CTAU = 9.902e-4, 1.896e-5

@@ -14,7 +14,7 @@ import yaml
 
 from conftest import fly
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 
 VEHICLE_FILE = P.params_dir() / "fasthex" / "vehicle.yaml"
 
@@ -25,7 +25,7 @@ def fasthex_params(**overrides):
 
 
 def plant_at(alpha_deg, beta_deg, **overrides):
-    from tiltrotor_ros.sim.plant import make_plant
+    from tiltrotor_ros.sim import make_plant
 
     return make_plant(fasthex_params(**{"vehicle.fasthex.alpha_deg": float(alpha_deg),
                                         "vehicle.fasthex.beta_deg": float(beta_deg), **overrides}))
@@ -121,7 +121,7 @@ def test_the_regulator_tracks_without_ros():
     from tiltrotor_ros.core.control import State
     from tiltrotor_ros.core.regulator import Gains, Regulator
     from tiltrotor_ros.core.trajectory import flight_volume, library, load_trajectory
-    from tiltrotor_ros.sim.plant import make_plant
+    from tiltrotor_ros.sim import make_plant
 
     for name, tilt, bound in (("boundary", (55.0, 15.0), 0.003), ("hop", (0.0, 0.0), 0.1)):
         prm = fasthex_params(**{"vehicle.fasthex.alpha_deg": tilt[0], "vehicle.fasthex.beta_deg": tilt[1]})

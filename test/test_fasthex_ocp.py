@@ -20,7 +20,7 @@ from numpy.polynomial import legendre as npleg
 
 from tiltrotor_ros.studies.fasthex import ocp
 from tiltrotor_ros.studies.fasthex.model import FastHex, load_params
-from tiltrotor_ros.errors import NonFiniteError, ParameterError
+from tiltrotor_ros.runtime.errors import NonFiniteError, ParameterError
 
 
 @pytest.fixture(scope="module")

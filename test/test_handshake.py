@@ -10,7 +10,7 @@ import rclpy
 from rclpy.node import Node
 
 from tiltrotor_msgs.msg import BodyJerk
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 from tiltrotor_ros.graph.run import LISTENER, listener_readers
 from tiltrotor_ros.nodes.base import make_executor
 from tiltrotor_ros.nodes.controller import ControllerNode

@@ -22,7 +22,7 @@ import pytest
 import yaml
 from rosbags.highlevel import AnyReader
 
-from tiltrotor_ros.bag import has_footer
+from tiltrotor_ros.bagio.bag import has_footer
 
 ROOT = Path(__file__).resolve().parents[1]
 HOP = {"name": "hop", "description": "test: a 0.4 m hop with a 30 deg yaw",

@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from recorded import WALL_FIELDS
 from tiltrotor_ros.graph.judge import FACTS, aligned_quaternions, read
-from tiltrotor_ros.wire import Schema
+from tiltrotor_ros.bagio.wire import Schema
 
 
 def bag_tool(*args):
@@ -131,7 +131,7 @@ def test_bad_input_is_refused_and_nothing_is_written(run_copy, tmp_path):
         assert r.returncode == 2 and fragment in r.stderr and "Traceback" not in r.stderr, (path, r.stderr)
     assert not (not_bag.parent / "summary.json").exists()
     # a bag without the topics a verdict needs: the NUC's reference left out
-    from tiltrotor_ros.bag import BagWriter, read_records
+    from tiltrotor_ros.bagio.bag import BagWriter, read_records
 
     schemas, channels, messages, _ = read_records(copy / "bag" / "bag.mcap")
     d = tmp_path / "noref"

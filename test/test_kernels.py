@@ -11,7 +11,7 @@ from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.allocation import DifferentialAllocator
 from tiltrotor_ros.controllers import make_controller
 from tiltrotor_ros.core.control import State
-from tiltrotor_ros.errors import NonFiniteError
+from tiltrotor_ros.runtime.errors import NonFiniteError
 from tiltrotor_ros.sim.loop import figure_eight
 from tiltrotor_ros.sim.plant import Plant
 

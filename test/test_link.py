@@ -15,7 +15,7 @@ import yaml
 
 from netns import NEEDS_ROOT
 from recorded import WALL_FIELDS, recorded, status_fields
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 from tiltrotor_ros.graph.link import library, load_link, netem_command
 
 ECHO = textwrap.dedent("""

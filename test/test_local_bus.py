@@ -9,7 +9,7 @@ import numpy as np
 import rclpy
 
 from tiltrotor_msgs.msg import ActuatorState, BodyJerk, EstimatorStatus
-from tiltrotor_ros import wire
+from tiltrotor_ros.bagio import wire
 from tiltrotor_ros.graph.compose import NUC_NODES
 from tiltrotor_ros.nodes.allocator import AllocatorNode
 from tiltrotor_ros.nodes.base import LocalBus, make_executor, ns_to_stamp

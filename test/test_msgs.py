@@ -77,7 +77,7 @@ def test_round_trip_through_cdr():
 
 PUBLISHER = textwrap.dedent("""
     import sys, time, rclpy
-    from tiltrotor_ros.rosenv import ensure_local_ros_env
+    from tiltrotor_ros.runtime.rosenv import ensure_local_ros_env
     ensure_local_ros_env()
     rclpy.init()
     import tiltrotor_msgs.msg as m

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from tiltrotor_ros import wire
-from tiltrotor_ros.bag import read_records
-from tiltrotor_ros.recording import load
+from tiltrotor_ros.bagio import wire
+from tiltrotor_ros.bagio.bag import read_records
+from tiltrotor_ros.bagio.recording import load
 
 FIXTURE = Path(__file__).resolve().parents[1] / "bags" / "reference" / "old_run"
 

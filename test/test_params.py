@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 
 
 def write(tmp_path, name, params, node="/**"):

@@ -7,7 +7,7 @@ from scipy.spatial.transform import Rotation
 
 import mujoco
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 from tiltrotor_ros.sim.model import build_mjcf
 from tiltrotor_ros.sim.plant import Plant, PlantFault
 

@@ -15,7 +15,7 @@ from rosbags.highlevel import AnyReader
 
 from graph import Procs
 from tiltrotor_msgs.msg import ActuatorCommand
-from tiltrotor_ros.bag import BagWriter, message_definition, read_records
+from tiltrotor_ros.bagio.bag import BagWriter, message_definition, read_records
 
 QOS = [{"history": 1, "depth": 100, "reliability": 1, "durability": 2, "deadline": {"sec": 0, "nsec": 0},
         "lifespan": {"sec": 0, "nsec": 0}, "liveliness": 1, "liveliness_lease_duration": {"sec": 0, "nsec": 0},

@@ -17,7 +17,7 @@ from mcap.writer import Writer
 from rosgraph_msgs.msg import Clock
 
 from graph import Listener
-from tiltrotor_ros.bag import has_footer
+from tiltrotor_ros.bagio.bag import has_footer
 from tiltrotor_ros.nodes.base import stamp_to_ns
 
 HOP = {"name": "hop", "description": "test: a 0.2 m hop",

@@ -13,7 +13,7 @@ from scipy.signal import welch
 from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 from tiltrotor_ros.sim.plant import Plant
 from tiltrotor_ros.sim.scenario import library, load_scenario
 from tiltrotor_ros.sim.wind import DrydenTurbulence, dryden_psd, low_altitude

@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.trajectory import _septic_basis, _spline, check_feasible, library, load_trajectory
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 
 
 def write(tmp_path, waypoints, name="user.yaml", **extra):

@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core.vehicle import Vehicle, check_vector, cross, cross_rows
-from tiltrotor_ros.errors import NonFiniteError, ShapeError
+from tiltrotor_ros.runtime.errors import NonFiniteError, ShapeError
 
 
 def random_vehicle(rng, n=6, k=2):

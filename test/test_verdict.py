@@ -7,7 +7,7 @@ import pytest
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.trajectory import flight_volume
 from tiltrotor_ros.core.verdict import DEGRADED, LOST, TRACKED, Criteria, judge, outside_volume
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 
 C = Criteria()
 GOOD = dict(position_rmse_axis=[0.003, 0.004, 0.002], position_max_error=0.02, attitude_rmse_deg=0.5)

@@ -1,4 +1,4 @@
-"""The video of a run (tiltrotor_ros/video.py, scripts/replay.sh BAG --video) from a synthetic bag written with
+"""The video of a run (tiltrotor_ros/views/video.py, scripts/replay.sh BAG --video) from a synthetic bag written with
 the project's BagWriter: the vehicle flies 1 m along x in 2 s while it yaws and its arms tilt. The MP4 must
 decode with the frames and size asked for, and in the fixed camera's view the vehicle's pixels must sit
 where a pinhole projection of the ground truth, computed here from the camera's pose and field of view,
@@ -13,10 +13,10 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from tiltrotor_msgs.msg import ActuatorState
 
-from tiltrotor_ros.bag import BagWriter
+from tiltrotor_ros.bagio.bag import BagWriter
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.tools.replay import main
-from tiltrotor_ros.video import FrameRenderer, VideoError, check_gl, fixed_view
+from tiltrotor_ros.views.video import FrameRenderer, VideoError, check_gl, fixed_view
 
 QOS = [{"history": 1, "depth": 100, "reliability": 1, "durability": 2, "deadline": {"sec": 0, "nsec": 0},
         "lifespan": {"sec": 0, "nsec": 0}, "liveliness": 1, "liveliness_lease_duration": {"sec": 0, "nsec": 0},

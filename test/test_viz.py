@@ -160,10 +160,10 @@ def test_paths_are_the_recorded_reference_and_flight(bag):
 def test_scene_against_the_vehicle_model_without_ros():
     """scene.py's frames composed by its own compose() give each rotor at l x_A +- h n_j with z along the
     thrust axis n_j of core/vehicle.py (a second formulation of the same geometry)."""
-    from tiltrotor_ros.scene import BASE, Transform, compose
+    from tiltrotor_ros.views.scene import BASE, Transform, compose
 
     params = P.load()
-    from tiltrotor_ros.scene import Scene
+    from tiltrotor_ros.views.scene import Scene
 
     scene = Scene(params)
     veh = scene.vehicle
@@ -185,7 +185,7 @@ def test_the_vehicle_markers_packed_are_the_markers_encoded_whole():
     """nodes/viz.py VehicleMarkers writes the stamps, colours and thrust lengths into one prototype's bytes: the
     same bytes as the frame's markers built and encoded whole, for random speeds, stopped and NaN rotors."""
     from tiltrotor_ros.nodes import viz as V
-    from tiltrotor_ros.scene import Scene
+    from tiltrotor_ros.views.scene import Scene
 
     scene = Scene(P.load())
     packed = V.VehicleMarkers(scene)
@@ -209,7 +209,7 @@ def test_the_foxglove_layout_names_only_topics_and_fields_that_exist():
     import re
     from pathlib import Path
 
-    from tiltrotor_ros.bag import message_class
+    from tiltrotor_ros.bagio.bag import message_class
     from tiltrotor_ros.nodes.topics import TOPIC_TYPES, TOPICS
 
     layout = json.loads((Path(__file__).resolve().parents[1] / "docs/foxglove/tiltrotor_layout.json").read_text())

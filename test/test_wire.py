@@ -1,5 +1,5 @@
-"""The wire layer (tiltrotor_ros/wire.py) against rclpy's serializer and two independent readers, for every message
-type of the graph: random messages (NaN, infinities, extreme integers, empty and long strings with non-ASCII
+"""The wire layer (tiltrotor_ros/bagio/wire.py) against rclpy's serializer and two independent readers, for every
+message type of the graph: random messages (NaN, infinities, extreme integers, empty and long strings with non-ASCII
 characters, sequences empty and long, fixed arrays full) encoded by the layer are rclpy's bytes except for
 alignment padding (zero in the layer's, whatever the buffer held in rclpy's); the layer decodes rclpy's bytes to
 the message that was written; rclpy, rosbags and mcap_ros2 decode the layer's bytes to it. The packers write the
@@ -18,8 +18,8 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import Stores, get_typestore
 
-from tiltrotor_ros import wire
-from tiltrotor_ros.bag import message_definition
+from tiltrotor_ros.bagio import wire
+from tiltrotor_ros.bagio.bag import message_definition
 from tiltrotor_ros.nodes.topics import TOPIC_TYPES
 
 TYPES = sorted(set(TOPIC_TYPES.values()) | {"std_msgs/msg/String", "builtin_interfaces/msg/Duration"})

@@ -37,7 +37,7 @@ from scipy.linalg import solve_continuous_are
 
 from tiltrotor_ros.core import compiled_kernels, shaped
 from tiltrotor_ros.core.vehicle import check_vector, cross
-from tiltrotor_ros.errors import NonFiniteError
+from tiltrotor_ros.runtime.errors import NonFiniteError
 
 __all__ = ["State", "Reference", "JerkCommand", "LQRI", "PID", "lqri_model", "attitude_error"]
 

@@ -3,7 +3,7 @@
 The parameter *values* live only in the YAML files under ``params/`` (ROS 2 parameter-file format,
 loadable with ``--ros-args --params-file``). This module holds what a value may be: its type, size,
 range, unit and description. :func:`load` reads one or more files (later files override earlier
-ones), and refuses anything it cannot vouch for with a :class:`~tiltrotor_ros.errors.ParameterError`
+ones), and refuses anything it cannot vouch for with a :class:`~tiltrotor_ros.runtime.errors.ParameterError`
 naming the file, the key, the value and what is allowed:
 
 - unknown keys (with a "did you mean" suggestion),
@@ -30,7 +30,7 @@ from tiltrotor_ros import controllers as _controllers
 from tiltrotor_ros.core.spec import Spec
 from tiltrotor_ros.core.spec import real as _f
 from tiltrotor_ros.core.spec import reals as _fa
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 
 __all__ = ["Spec", "SCHEMA", "Params", "load", "default_files", "params_dir"]
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.control import vee
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 
 __all__ = ["Gains", "Regulator", "RegulatorOutput", "full_rank"]
 

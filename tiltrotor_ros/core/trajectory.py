@@ -32,7 +32,7 @@ from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.control import Reference
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 
 __all__ = ["Trajectory", "load_trajectory", "flight_volume", "library", "check_feasible"]
 

@@ -38,7 +38,7 @@ import numpy as np
 
 from tiltrotor_ros.core.battery import Battery
 from tiltrotor_ros.core.motor import Motor
-from tiltrotor_ros.errors import NonFiniteError, ShapeError
+from tiltrotor_ros.runtime.errors import NonFiniteError, ShapeError
 
 _EPS_RANK = np.finfo(float).eps      # a singular value below eps max(shape) s_max counts as zero (condition_of)
 

@@ -40,7 +40,7 @@ from typing import Any
 import yaml
 
 from tiltrotor_ros import controllers
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 
 AXES = {"trajectories": "trajectory", "controllers": "controller", "seeds": "seed", "scenarios": "scenario",
         "overrides": "override"}

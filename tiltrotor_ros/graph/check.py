@@ -18,7 +18,7 @@ import numpy as np
 
 from tiltrotor_ros.contract import MUST
 from tiltrotor_ros.nodes.topics import TOPICS
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.runtime.output import write_json
 
 #: the node name of the check's own participant (the node under test waits for its subscriptions)
 CHECKER = "check_node"
@@ -36,7 +36,7 @@ def role_ticks(rec, role: str) -> list[tuple[int, list[tuple[str, bytes]]]]:
     """[(stamp, [(topic, bytes), ...])] of the inputs of ``role`` recorded in ``rec``, one entry per tick the
     recorded node answered (ANSWER), in the order the graph delivers them: the estimator's as the plant published
     them in the tick (graph/replay.py), the others' every input stamped with the tick."""
-    from tiltrotor_ros.bag import cdr_stamp_ns
+    from tiltrotor_ros.bagio.bag import cdr_stamp_ns
     from tiltrotor_ros.graph.replay import _recorded_first, _ticks
     from tiltrotor_ros.nodes.topics import consumed_by
 
@@ -60,7 +60,7 @@ def role_ticks(rec, role: str) -> list[tuple[int, list[tuple[str, bytes]]]]:
 
 
 def nonfinite(value) -> bool:
-    """Whether a wire-layer view (tiltrotor_ros/wire.py) holds a NaN or an infinity in any numeric field."""
+    """Whether a wire-layer view (tiltrotor_ros/bagio/wire.py) holds a NaN or an infinity in any numeric field."""
     if isinstance(value, float):
         return not math.isfinite(value)
     if isinstance(value, np.ndarray):
@@ -73,8 +73,9 @@ def nonfinite(value) -> bool:
 def check_node(role: str, argv: list[str], rec, out: Path, params_files=(), progress=True) -> dict:
     """Run ``argv`` as the ``role`` node, feed it the recorded inputs of ``rec`` tick by tick, and judge it; the
     result (also out/check.json). The node's output goes to out/ROLE.log."""
-    from tiltrotor_ros import contract, wire
-    from tiltrotor_ros.bag import cdr_stamp_ns, message_class
+    from tiltrotor_ros import contract
+    from tiltrotor_ros.bagio import wire
+    from tiltrotor_ros.bagio.bag import cdr_stamp_ns, message_class
     from tiltrotor_ros.core.params import default_files
     from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptions, Processes, listener
     from tiltrotor_ros.graph.replay import _publishers, run_params

@@ -25,7 +25,7 @@ import socket
 import struct
 import time
 
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 from tiltrotor_ros.graph.compose import module_of
 
 ROLES = ("all", "world", "nuc")
@@ -136,7 +136,7 @@ def await_network(peers: list[str], timeout: float, progress=True) -> list[str]:
 def enter_role(role: str, peers: list[str], domain: int) -> None:
     """Set this process's environment (inherited by its nodes) for its side of a graph that spans hosts. Must run
     before anything initialises ROS (rosenv.apply_discovery reads it)."""
-    from tiltrotor_ros.rosenv import HOST_ROLE_ENV
+    from tiltrotor_ros.runtime.rosenv import HOST_ROLE_ENV
 
     os.environ[HOST_ROLE_ENV] = role
     os.environ["ROS_STATIC_PEERS"] = ";".join(peers)
@@ -153,7 +153,7 @@ def serve_nuc(duration: float, common: list, nodes: dict, peers: list[str], *, p
     s of the start, "stalled" without a tick for ``stall_timeout`` s, "node_died", "interrupted"."""
     from tiltrotor_ros.graph.compose import VEHICLE_NUC_NODES
     from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptions, Processes, listener
-    from tiltrotor_ros.rosenv import ensure_local_ros_env
+    from tiltrotor_ros.runtime.rosenv import ensure_local_ros_env
 
     ensure_local_ros_env()
     from rosgraph_msgs.msg import Clock

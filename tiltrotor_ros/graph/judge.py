@@ -88,9 +88,9 @@ class Flight:
 def read(path) -> Flight:
     """Stream the bag at ``path`` (a run directory, its bag/ directory or the .mcap file) into a
     :class:`Flight`. JudgeError for a path that is not a readable MCAP bag of the ros2 profile."""
-    from tiltrotor_ros.bag import scan
-    from tiltrotor_ros.recording import RecordingError, locate
-    from tiltrotor_ros.wire import Schema, WireError
+    from tiltrotor_ros.bagio.bag import scan
+    from tiltrotor_ros.bagio.recording import RecordingError, locate
+    from tiltrotor_ros.bagio.wire import Schema, WireError
 
     try:
         mcap, _ = locate(path)
@@ -302,7 +302,7 @@ def judge_run(run_dir, *, bag=None, meta=None, duration=None, params=None, facts
     ``bag``: the file to judge (default: the directory's bag/). JudgeError for a directory that holds no run,
     or cannot be written.
     """
-    from tiltrotor_ros.output import write_json
+    from tiltrotor_ros.runtime.output import write_json
 
     d = Path(run_dir)
     if not (d / "bag").is_dir():
@@ -331,7 +331,7 @@ def judge_run(run_dir, *, bag=None, meta=None, duration=None, params=None, facts
     if "bag_complete" in facts:
         summary["bag_complete"] = facts["bag_complete"]
     else:                                       # the bag as it is now: finished, with its metadata.yaml
-        from tiltrotor_ros.bag import has_footer
+        from tiltrotor_ros.bagio.bag import has_footer
 
         summary["bag_complete"] = has_footer(flight.path) and (flight.path.parent / "metadata.yaml").is_file()
     try:

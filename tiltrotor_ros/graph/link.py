@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 
 FIELDS = {"latency_ms": (0.0, 10_000.0), "jitter_ms": (0.0, 10_000.0), "loss_percent": (0.0, 100.0),
           "bandwidth_mbit": (0.001, 100_000.0)}

@@ -17,7 +17,7 @@ import numpy as np
 from tiltrotor_ros.graph.compose import NUC_NODES, VEHICLE_NUC_NODES
 from tiltrotor_ros.graph.hosts import NUC_LISTENER
 from tiltrotor_ros.graph.run import RECORDER_FEEDS_VIZ
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.runtime.output import write_json
 
 if TYPE_CHECKING:
     from tiltrotor_ros.core.params import Params
@@ -71,7 +71,7 @@ def read_flight(d, extra=(), warn_as="experiments"):
     SUMMARY_TOPICS and ``extra`` as rclpy messages, one per stamp (Recording.decoded), and the series the
     plots draw (graph/judge.py summarise). None if the bag cannot be read or holds no flight."""
     from tiltrotor_ros.graph.judge import JudgeError, read, summarise
-    from tiltrotor_ros.recording import RecordingError, load
+    from tiltrotor_ros.bagio.recording import RecordingError, load
 
     try:
         rec = load(d, warn_as=warn_as)
@@ -128,7 +128,7 @@ class MissionSpec:
         and without the visualisation (which draws the OMAV)."""
         from tiltrotor_ros import controllers
         from tiltrotor_ros.core.params import params_dir
-        from tiltrotor_ros.errors import ParameterError
+        from tiltrotor_ros.runtime.errors import ParameterError
 
         if nuc_process not in NUC_PROCESS:
             raise ParameterError(f"--nuc-process {nuc_process!r}: one of {', '.join(NUC_PROCESS)}")
@@ -248,7 +248,7 @@ def outside_nodes(nodes) -> tuple:
     import shlex
     import shutil
 
-    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.runtime.errors import ParameterError
 
     out = {}
     for role, command in dict(nodes).items():
@@ -314,7 +314,7 @@ def fly_mission(spec: MissionSpec, *, out: Path | None = None, progress=True, ho
     between the two (graph/link.py), goes into the summary."""
     if host_role not in ("all", "world"):
         raise ValueError(f"host_role {host_role!r}: fly_mission runs all or the world side (serve_nuc: the NUC side)")
-    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.runtime.errors import ParameterError
     from tiltrotor_ros.graph.processes import Interruptions
 
     if host_role == "world" and spec.outside:
@@ -335,7 +335,7 @@ def serve_nuc_side(spec: MissionSpec, *, progress=True, peers=(), peer_timeout=6
     mission as the world side's (the visualisation flag must be the world side's: with it the NUC nodes also
     wait for the visualisation node's subscriptions before they announce themselves), the NUC nodes only,
     until the world's plant has gone."""
-    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.runtime.errors import ParameterError
     from tiltrotor_ros.graph.hosts import serve_nuc
 
     if spec.outside:
@@ -347,7 +347,7 @@ def serve_nuc_side(spec: MissionSpec, *, progress=True, peers=(), peer_timeout=6
 
 
 def _fly(intr, out, spec: MissionSpec, progress, hosts) -> dict:
-    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.runtime.errors import ParameterError
     from tiltrotor_ros.graph.judge import Flight, JudgeError, judge_run, summarise
     from tiltrotor_ros.graph.processes import GraphStopped
     from tiltrotor_ros.graph.run import run_graph
@@ -409,7 +409,7 @@ def _fly(intr, out, spec: MissionSpec, progress, hosts) -> dict:
 
 def bag_state(bag_dir: Path, stop=None) -> dict:
     """Whether the run's bag was finished (footer, summary, metadata.yaml) and, if not, what to do."""
-    from tiltrotor_ros.bag import has_footer
+    from tiltrotor_ros.bagio.bag import has_footer
 
     mcap = bag_dir / "bag.mcap"
     if not mcap.exists():

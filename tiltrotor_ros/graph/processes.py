@@ -90,7 +90,7 @@ class Interruptions:
 def listener(name: str):
     """(node, executor) of a supervisor: a ROS context of its own on the run's local domain, without
     rclpy's signal handlers (SIGINT / SIGTERM are :class:`Interruptions`'), shut down on leaving."""
-    from tiltrotor_ros.rosenv import ensure_local_ros_env
+    from tiltrotor_ros.runtime.rosenv import ensure_local_ros_env
 
     ensure_local_ros_env()
     import rclpy

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltrotor_ros.bag import cdr_stamp_ns, message_class
+from tiltrotor_ros.bagio.bag import cdr_stamp_ns, message_class
 from tiltrotor_ros.graph.compose import module_of
-from tiltrotor_ros.recording import Recording, RecordingError
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.bagio.recording import Recording, RecordingError
+from tiltrotor_ros.runtime.output import write_json
 
 SKIP = {"/rosout", "/parameter_events", "/graph/ready"}
 #: replayed in --nuc mode (the Pixhawk/Vicon side); the plant publishes them in this order in a tick
@@ -236,7 +236,7 @@ def replay_nuc(rec: Recording, nodes=None, out: Path | None = None, params_files
                stall_timeout=60.0) -> dict:
     """Replay the Pixhawk/Vicon side tick by tick into live NUC nodes (default: the whole chain of the recorded
     vehicle, :func:`chain_of`); compare their outputs."""
-    from tiltrotor_ros.bag import BagWriter
+    from tiltrotor_ros.bagio.bag import BagWriter
 
     chain = chain_of(rec)
     asked = list(chain if nodes is None else nodes)

@@ -12,7 +12,7 @@ import sys
 import time
 
 from tiltrotor_ros.graph.compose import LAST, module_of
-from tiltrotor_ros.errors import EXIT_LATE
+from tiltrotor_ros.runtime.errors import EXIT_LATE
 from tiltrotor_ros.graph.processes import GraphStopped, Interrupted, Interruptions, Processes, listener
 
 #: the node name of run_graph's own listener, and the topics it always takes (the plant's status: every 10
@@ -99,7 +99,7 @@ def run_graph(duration: float, nodes: dict, *, node_args=(), plant_args=(), topi
 
 def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_subscribers, label, stall_timeout,
          modules, cpu, compose, remote, peer_timeout, peers, outside, logs, announce_timeout):
-    from tiltrotor_ros.rosenv import ensure_local_ros_env
+    from tiltrotor_ros.runtime.rosenv import ensure_local_ros_env
 
     ensure_local_ros_env()                  # before rclpy is imported; the node processes inherit it
     from std_msgs.msg import String
@@ -366,7 +366,7 @@ def _await_remote(node, ex, intr, procs, remote, announced, timeout, peers, prog
 def plant_figures(msgs, wall, duration) -> dict:
     """The run's figures from the plant's last /sim/plant_status (``msgs`` of :func:`run_graph`)."""
     from tiltrotor_ros.graph.judge import status_figures
-    from tiltrotor_ros.wire import view_of
+    from tiltrotor_ros.bagio.wire import view_of
 
     s = msgs["/sim/plant_status"][-1]
     v = view_of(s)

@@ -43,7 +43,7 @@ class AllocatorNode(BusNode):
         self.ready_gate = ReadyGate(self, params["graph.await_readers"])   # start-up handshake
         self.take(TOPICS["actuator_state"], self._on_state, RELIABLE)
         self.take(TOPICS["jerk_command"], self._on_jerk, RELIABLE)
-        # the outputs as CDR bytes (tiltrotor_ros/wire.py), with the header of the jerk command they answer
+        # the outputs as CDR bytes (tiltrotor_ros/bagio/wire.py), with the header of the jerk command they answer
         self._pack_cmd = FramePackers("tiltrotor_msgs/msg/ActuatorCommand", "header.stamp", "rotor_speed", "tilt_angle")
         self._pack_status = FramePackers(
             "tiltrotor_msgs/msg/AllocationStatus", "header.stamp", "condition_number", "force_efficiency",

@@ -18,11 +18,11 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 
-from tiltrotor_ros import wire
+from tiltrotor_ros.bagio import wire
 from tiltrotor_ros.core import params as P
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 from tiltrotor_ros.nodes.topics import TOPIC_TYPE
-from tiltrotor_ros.rosenv import apply_discovery
+from tiltrotor_ros.runtime.rosenv import apply_discovery
 
 
 def params_files_from_argv(argv: Iterable[str]) -> list[str]:
@@ -113,7 +113,7 @@ class Answer:
 
 def take(node: Node, topic: str, callback, qos, type_name: str | None = None, record=None):
     """A raw subscription of ``node`` on ``topic`` (of the graph's type for it, or ``type_name``) whose
-    ``callback`` gets each message as its wire-layer view (tiltrotor_ros/wire.py); malformed bytes are dropped,
+    ``callback`` gets each message as its wire-layer view (tiltrotor_ros/bagio/wire.py); malformed bytes are dropped,
     counted and warned about (wire.guard). ``record(topic, bytes)`` gets every message first."""
     type_name = type_name or TOPIC_TYPE[topic]
     decode = wire.guard(node, topic, type_name, callback)

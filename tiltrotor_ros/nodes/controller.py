@@ -29,13 +29,13 @@ from collections import deque
 import numpy as np
 
 from tiltrotor_msgs.msg import BodyJerk, ControllerStatus, EstimatorStatus
-from tiltrotor_ros import wire
+from tiltrotor_ros.bagio import wire
 from tiltrotor_ros.core import so3
 from tiltrotor_ros import controllers
 from tiltrotor_ros.controllers import make_controller
 from tiltrotor_ros.core.control import Reference
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.errors import TiltrotorError
+from tiltrotor_ros.runtime.errors import TiltrotorError
 from tiltrotor_ros.nodes.base import Answer, BusNode, FramePackers, declare_params, load_params, run_node
 from tiltrotor_ros.nodes.handshake import ReadyGate
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPICS
@@ -92,7 +92,7 @@ class ControllerNode(BusNode):
         """Build the law (``self.ctl``, its name ``self.kind``) and its output; the output's publisher."""
         self.ctl = make_controller(Vehicle.from_params(params), params)
         self.kind = params["controller.type"]
-        # the outputs as CDR bytes (tiltrotor_ros/wire.py); the header's frame is the state's
+        # the outputs as CDR bytes (tiltrotor_ros/bagio/wire.py); the header's frame is the state's
         self._pack_jerk = FramePackers("tiltrotor_msgs/msg/BodyJerk", "header.stamp", "linear", "angular",
                                        "force_rate", "torque_rate")
         return self.create_publisher(BodyJerk, TOPICS["jerk_command"], RELIABLE)

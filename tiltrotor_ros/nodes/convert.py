@@ -1,4 +1,4 @@
-"""Wire-layer views (tiltrotor_ros/wire.py) to core objects (quaternions: x, y, z, w in messages and scipy)."""
+"""Wire-layer views (tiltrotor_ros/bagio/wire.py) to core objects (quaternions: x, y, z, w in messages and scipy)."""
 
 from __future__ import annotations
 

@@ -60,7 +60,7 @@ class EstimatorNode(BusNode):
         self.pub_odom = self.create_publisher(Odometry, TOPICS["odometry"], RELIABLE)
         self.pub_acc = self.create_publisher(AccelerationEstimate, TOPICS["acceleration"], RELIABLE)
         self.pub_status = self.create_publisher(EstimatorStatus, TOPICS["estimator_status"], RELIABLE)
-        # the outputs as CDR bytes (tiltrotor_ros/wire.py): a prototype each, the tick's numbers written in
+        # the outputs as CDR bytes (tiltrotor_ros/bagio/wire.py): a prototype each, the tick's numbers written in
         self._pack_odom = FramePackers("nav_msgs/msg/Odometry", "header.stamp", "pose.pose.position",
                                        "pose.pose.orientation", "pose.covariance", "twist.twist.linear",
                                        "twist.twist.angular", "twist.covariance", child_frame_id=BODY)[WORLD]

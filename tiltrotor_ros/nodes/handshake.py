@@ -7,7 +7,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 from tiltrotor_ros.nodes.topics import CONSUMERS, READY_QOS, READY_TOPIC, TOPICS
 
 

@@ -64,13 +64,14 @@ from std_msgs.msg import String
 
 from tiltrotor_msgs.msg import (AccelerationEstimate, ActuatorState, FailsafeEvent, PlantStatus, LockstepTick,
                                 PowerState, ScenarioEvent)
-from tiltrotor_ros import wire
+from tiltrotor_ros.bagio import wire
 from tiltrotor_ros.core import so3
-from tiltrotor_ros.errors import EXIT_LATE
+from tiltrotor_ros.runtime.errors import EXIT_LATE
 from tiltrotor_ros.nodes.base import FramePackers, declare_params, load_params, make_executor, run_node, take
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
 from tiltrotor_ros.nodes.topics import READY_QOS, READY_TOPIC, RELIABLE, TOPICS
-from tiltrotor_ros.sim.plant import PlantFault, make_plant
+from tiltrotor_ros.sim import make_plant
+from tiltrotor_ros.sim.plant import PlantFault
 
 NAME = "plant"
 WORLD, BODY = "world", "base_link"
@@ -82,7 +83,7 @@ class LateAnswers(RuntimeError):
 
 class PlantNode(Node):
     #: what is simulated (stand_ins/trivial.py puts a plant without physics here, for the messaging floor)
-    #: what makes the plant of the parameters (sim/plant.py make_plant: the OMAV's or the FAST-Hex's)
+    #: what makes the plant of the parameters (sim/__init__.py make_plant: the OMAV's or the FAST-Hex's)
     plant_class = staticmethod(make_plant)
     #: SIGINT / SIGTERM end the loop (rclpy installs no handlers: run_nodes), so that the final status is
     #: published and delivered before the process exits

@@ -14,7 +14,7 @@ publishers check their side (graph.await_readers: recorder), and a plant told to
 of the newest /clock (the plant's time; before the first /clock: 0), so a bag replays on the run's own
 timeline (the /clock time is read from its 12 CDR bytes; no message is deserialised). Each channel's
 metadata carries the publishers' offered QoS profiles. SIGINT/SIGTERM finish the file (with the
-``rosbag2`` metadata record and a summary that MCAP validators accept, tiltrotor_ros/bag.py) and write
+``rosbag2`` metadata record and a summary that MCAP validators accept, tiltrotor_ros/bagio/bag.py) and write
 metadata.yaml; a recorder that is killed leaves the chunks written so far readable, and
 ``scripts/bag.sh repair BAG`` rewrites them into a complete bag (docs/bags.md).
 
@@ -34,8 +34,8 @@ import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from tiltrotor_ros.bag import BagWriter, cdr_stamp_ns, message_class
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.bagio.bag import BagWriter, cdr_stamp_ns, message_class
+from tiltrotor_ros.runtime.errors import ParameterError
 from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, run_node, spin_until_quiet
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
 from tiltrotor_ros.nodes.topics import READY_TOPIC, TOPIC_TYPES, TOPICS

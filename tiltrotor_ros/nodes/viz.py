@@ -2,7 +2,7 @@
 
     python -m tiltrotor_ros.nodes.viz --ros-args -p viz.rate:=25.0
 
-Publishes (tiltrotor_ros/scene.py has the frames and shapes):
+Publishes (tiltrotor_ros/views/scene.py has the frames and shapes):
 
 - /tf (tf2_msgs/TFMessage): world -> base_link (ground truth, /sim/ground_truth), world -> base_link_estimate
   (the estimator's /nuc/odometry, once it has one), base_link -> arm_i at the measured tilt
@@ -41,12 +41,12 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
 from tiltrotor_msgs.msg import EstimatorStatus
-from tiltrotor_ros import wire
-from tiltrotor_ros.bag import cdr_stamp_ns
+from tiltrotor_ros.bagio import wire
+from tiltrotor_ros.bagio.bag import cdr_stamp_ns
 from tiltrotor_ros.nodes.base import declare_params, load_params, make_executor, run_node, spin_until_quiet, take
 from tiltrotor_ros.nodes.handshake import ReadyGate, names
 from tiltrotor_ros.nodes.topics import RELIABLE, STATIC_QOS, TOPIC_TYPE, TOPICS
-from tiltrotor_ros.scene import BASE, ESTIMATE, WORLD, Scene, Transform
+from tiltrotor_ros.views.scene import BASE, ESTIMATE, WORLD, Scene, Transform
 
 NAME = "viz"
 
@@ -57,7 +57,7 @@ INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=
 MAX_PENDING = 250
 
 
-# the outputs as wire-layer views, encoded to CDR bytes (tiltrotor_ros/wire.py)
+# the outputs as wire-layer views, encoded to CDR bytes (tiltrotor_ros/bagio/wire.py)
 _TF = wire.codec("tf2_msgs/msg/TFMessage")
 _STAMPED = wire.codec("geometry_msgs/msg/TransformStamped").view
 _TRANSFORM = wire.codec("geometry_msgs/msg/Transform").view
@@ -137,7 +137,7 @@ class VizNode(Node):
         self.pub_static = self.create_publisher(TFMessage, TOPICS["tf_static"], STATIC_QOS)
         self.pub_vehicle = self.create_publisher(MarkerArray, TOPICS["viz_vehicle"], RELIABLE)
         self.pub_path = self.create_publisher(MarkerArray, TOPICS["viz_path"], RELIABLE)
-        # every message goes out as CDR bytes with zeroed padding (tiltrotor_ros/wire.py): the standard
+        # every message goes out as CDR bytes with zeroed padding (tiltrotor_ros/bagio/wire.py): the standard
         # TransformStamped and Marker have aligned fields after strings, whose padding rclpy leaves as it finds it
         self.pub_static.publish(_tf_bytes(self.scene.static_transforms(), 0))
         self.ready_gate = ReadyGate(self, params["graph.await_readers"],    # start-up handshake

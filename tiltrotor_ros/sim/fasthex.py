@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 from tiltrotor_ros.sim.model import actuators_and_imu
 from tiltrotor_ros.sim.plant import Plant
 

@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from tiltrotor_ros.core.vehicle import Vehicle, rot_y, rot_z
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 
 __all__ = ["build_mjcf", "actuators_and_imu", "core_mass_properties", "ROTOR_NAMES", "TILT_NAMES"]
 

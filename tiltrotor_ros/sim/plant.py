@@ -65,7 +65,7 @@ from scipy.spatial.transform import Rotation
 
 from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.vehicle import Vehicle, cross, cross_rows
-from tiltrotor_ros.errors import ParameterError, TiltrotorError
+from tiltrotor_ros.runtime.errors import ParameterError, TiltrotorError
 from tiltrotor_ros.sim.failsafe import actuator_targets, descent_wrench
 from tiltrotor_ros.sim.model import ROTOR_NAMES, TILT_NAMES, build_mjcf
 from tiltrotor_ros.sim.scenario import Scenario, load_scenario, resolve
@@ -184,15 +184,6 @@ class Counters:
     last_reject_reason: str = ""
     failsafe_activations: int = 0
     reasons: dict = field(default_factory=dict)
-
-
-def make_plant(params, *, seed: int | None = None) -> "Plant":
-    """The plant of ``params``' vehicle.type: the OMAV (:class:`Plant`) or the FAST-Hex (sim/fasthex.py)."""
-    if params["vehicle.type"] == "fasthex":
-        from tiltrotor_ros.sim.fasthex import FastHexPlant
-
-        return FastHexPlant(params, seed=seed)
-    return Plant(params, seed=seed)
 
 
 class Plant:

@@ -37,7 +37,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 
 #: fields of each event kind: {field: (kind, default)}; kind "rotor" / "arm" are 1-based indices,
 #: "vec3" three finite numbers, "pos" a number > 0, "nonneg" >= 0, "fraction" in [0, 1), "turbulence" a mapping

@@ -11,7 +11,7 @@ acceleration and status; the controller each tick's odometry + acceleration + re
 command and status; the allocator each jerk command with an actuator command and status; the
 trajectory publisher each /clock with a reference.
 
-By default they move messages as the real nodes do, over the wire layer (tiltrotor_ros/wire.py: raw
+By default they move messages as the real nodes do, over the wire layer (tiltrotor_ros/bagio/wire.py: raw
 subscriptions decoded to views, bytes published from packers): the messaging floor. With ``--objects`` they
 build, publish and take rclpy message objects instead (the floor of rclpy's object API, kept as a reference).
 """
@@ -34,7 +34,7 @@ from tiltrotor_ros.nodes.handshake import ReadyGate
 from tiltrotor_ros.nodes.topics import RELIABLE, TOPIC_TYPES, TOPICS
 from tiltrotor_ros.nodes.plant import PlantNode
 from tiltrotor_ros.sim.plant import Counters, ImuSample, MocapSample, Observation, PowerState
-from tiltrotor_ros import wire
+from tiltrotor_ros.bagio import wire
 
 #: set by main(): rclpy message objects (True) or the wire layer
 OBJECTS = False

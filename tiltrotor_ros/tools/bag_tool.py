@@ -12,7 +12,7 @@ and the summary.json it replaces. A bag cut short is judged on its complete chun
 ("bag_read_complete": false, "judged_note"). Exit 0 judged, 2 bad input (not a run directory, not a bag, a
 bag without ground truth, reference or plant status, a directory that cannot be written; nothing written).
 
-snapshot: the vehicle at one instant drawn from the bag's /tf, /tf_static and markers (tiltrotor_ros/snapshot.py),
+snapshot: the vehicle at one instant drawn from the bag's /tf, /tf_static and markers (tiltrotor_ros/views/snapshot.py),
 at the visualisation frame nearest --t (default: mid-run), into --out (default: snapshot_<t>.png in the run
 directory, or beside the bag). Exit 0 drawn, 2 bad input (no such bag, no visualisation in it, --t outside it).
 
@@ -47,8 +47,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltrotor_ros import recording
-from tiltrotor_ros.bag import ROSBAG2_METADATA, BagWriter, bag_info, has_footer, scan, write_metadata_yaml
+from tiltrotor_ros.bagio import recording
+from tiltrotor_ros.bagio.bag import ROSBAG2_METADATA, BagWriter, bag_info, has_footer, scan, write_metadata_yaml
 
 KEPT = ".truncated"
 PARTIAL = ".repairing"
@@ -246,7 +246,7 @@ def _report(mcap: Path, s, kept: Path, dry_run: bool, out) -> dict:
 
 
 def snapshot(bag, t, out) -> int:
-    from tiltrotor_ros.snapshot import draw
+    from tiltrotor_ros.views.snapshot import draw
 
     rec = recording.load(bag, warn_as="bag")
     if t is not None and not (np.isfinite(t) and t >= 0):

@@ -31,7 +31,7 @@ import tempfile
 from pathlib import Path
 
 from tiltrotor_ros import controllers
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.runtime.output import write_json
 
 TRIVIAL = ("plant", "estimator", "controller", "allocator", "trajectory")
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.runtime.output import write_json
 
 THRESHOLDS_MS = (1.0, 2.0, 5.0)
 

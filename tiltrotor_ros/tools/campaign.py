@@ -46,7 +46,7 @@ def main(argv=None) -> int:
     ap.add_argument("--retry-failed", action="store_true", help="fly failed missions of an earlier run again")
     ap.add_argument("--list", action="store_true", help="list the missions and exit")
     args = ap.parse_args(argv)
-    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.runtime.errors import ParameterError
     from tiltrotor_ros.graph.campaign import load_campaign
 
     try:

@@ -41,11 +41,11 @@ def main(argv=None) -> int:
     ap.add_argument("--params-file", action="append", default=[], type=Path,
                     help="parameter file for the node (and the flight), e.g. another sim.lockstep_deadline")
     args = ap.parse_args(argv)
-    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.runtime.errors import ParameterError
     from tiltrotor_ros.graph.check import CheckError, check_node
     from tiltrotor_ros.graph.mission import ROOT, MissionSpec, fly_mission, outside_nodes
     from tiltrotor_ros.graph.processes import GraphStopped
-    from tiltrotor_ros.recording import RecordingError, load
+    from tiltrotor_ros.bagio.recording import RecordingError, load
 
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     out = args.out or ROOT / "bags" / f"check_{stamp}_{args.role}"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.runtime.output import write_json
 
 
 def seconds_and_out(doc: str, seconds: float, what: str, argv=None, name="--seconds") -> argparse.Namespace:

@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from tiltrotor_ros.errors import TiltrotorError
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.runtime.errors import TiltrotorError
+from tiltrotor_ros.runtime.output import write_json
 
 ROOT = Path(__file__).resolve().parents[2]
 #: samples per second of the trajectory files

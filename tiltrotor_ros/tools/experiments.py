@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.runtime.output import write_json
 
 ROOT = Path(__file__).resolve().parents[2]
 WOUND = (0, 2, 3, 5)

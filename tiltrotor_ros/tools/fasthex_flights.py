@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from tiltrotor_ros.errors import TiltrotorError
+from tiltrotor_ros.runtime.errors import TiltrotorError
 
 #: the tilts of the comparisons (deg) and the paper's figures for them (section IV)
 CASES = ((55.0, 15.0), (0.0, 0.0))

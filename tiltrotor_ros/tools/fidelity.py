@@ -24,11 +24,11 @@ from tiltrotor_ros import controllers as registered
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.trajectory import flight_volume, library, load_trajectory
 from tiltrotor_ros.core.verdict import TRACKED, Criteria, failsafe_episodes, judge, outside_volume
-from tiltrotor_ros.errors import TiltrotorError
+from tiltrotor_ros.runtime.errors import TiltrotorError
 from tiltrotor_ros.sim.loop import simulate
 from tiltrotor_ros.sim.metrics import tracking_errors
 from tiltrotor_ros.sim.plant import PlantFault
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.runtime.output import write_json
 
 
 #: the default bounds (params/verdict.yaml as shipped)

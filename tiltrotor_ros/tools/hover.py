@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from tiltrotor_ros.graph.processes import GraphStopped, exit_code
 from tiltrotor_ros.graph.run import plant_figures, run_graph
 from tiltrotor_ros.sim.metrics import attitude_errors, rmse, tracking_figures
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.runtime.output import write_json
 
 #: the nodes that close the loop here (no trajectory publisher: the controller holds its start pose)
 LOOP_NODES = ("estimator", "controller", "allocator")

@@ -28,7 +28,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from tiltrotor_ros.errors import ParameterError
+from tiltrotor_ros.runtime.errors import ParameterError
 from tiltrotor_ros.graph.link import Relay, library, load_link, netem_command
 
 
@@ -115,8 +115,8 @@ BASELINES = ("one-host", "direct")
 
 def _study(args) -> int:
     from tiltrotor_ros.graph.mission import ROOT
-    from tiltrotor_ros.output import write_json
-    from tiltrotor_ros.rosenv import ensure_local_ros_env
+    from tiltrotor_ros.runtime.output import write_json
+    from tiltrotor_ros.runtime.rosenv import ensure_local_ros_env
 
     names = [p.strip() for p in args.profiles.split(",") if p.strip()]
     profiles = [(n, None if n in BASELINES else load_link(n)) for n in names]

@@ -17,7 +17,7 @@ run.json (every node's arguments, for scripts/replay.sh), summary.json, tracking
 actuators.png. summary.json has "verdict": tracked | degraded | lost and "verdict_reasons" (criteria:
 params/verdict.yaml, core/verdict.py), the failsafe episodes and where the vehicle left the flight volume;
 the last line printed is the verdict and why. --video: then video.mp4, rendered from the bag after the
-summary and plots (tiltrotor_ros/video.py, docs/video.md); its options and the GL context are checked
+summary and plots (tiltrotor_ros/views/video.py, docs/video.md); its options and the GL context are checked
 before the flight (exit 2); a video that cannot be made is said, and the exit code stays the flight's.
 
 Interruptions: Ctrl-C (SIGINT, once or more), SIGTERM (e.g. ``timeout``), a node that dies or a graph
@@ -88,7 +88,7 @@ def main(argv=None) -> int:
     ap.add_argument("--link", help="--host-role world|nuc: the link profile between the hosts (params/links/ or a "
                     "file), said in summary.json; it is put on the link by tools/link.py (netem or relay)")
     args = ap.parse_args(argv)
-    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.runtime.errors import ParameterError
 
     if not 0 <= args.seed <= 2 ** 32 - 1:
         print(f"run: --seed {args.seed}: the seed must be an integer in 0 .. {2 ** 32 - 1}", file=sys.stderr)
@@ -111,7 +111,7 @@ def main(argv=None) -> int:
         print(f"run: {exc}", file=sys.stderr)
         return 2
     if args.video:                                 # checked first: bad input is said before any wait
-        from tiltrotor_ros.video import VideoError, after_flight, video_options
+        from tiltrotor_ros.views.video import VideoError, after_flight, video_options
 
         try:
             video_size = video_options(args.video_fps, args.video_size)
@@ -144,7 +144,7 @@ def main(argv=None) -> int:
 
 def node_options(values) -> dict:
     """{role: command} of --node ROLE=COMMAND options (ParameterError for one without "=" or given twice)."""
-    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.runtime.errors import ParameterError
 
     out = {}
     for v in values:
@@ -186,7 +186,7 @@ def _await_network(peers, timeout) -> int | None:
 def _nuc_side(args, peers) -> int:
     """--host-role nuc: the NUC nodes until the world host's plant has gone. Exit 0 when the plant reached the
     mission's end, 1 when it went away before (or never came: said), 130 / 143 interrupted, 2 bad input."""
-    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.runtime.errors import ParameterError
     from tiltrotor_ros.graph.processes import GraphStopped, exit_code
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # before the nodes: nothing to stop yet

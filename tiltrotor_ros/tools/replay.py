@@ -25,7 +25,7 @@ replay.png and bag/ (the live outputs and the replayed inputs). With --check the
 every output is identical.
 
 Video (--video): no ROS graph; the run is rendered from the bag to an MP4 (default <run>/video.mp4, or
-beside a bare .mcap): the chase and the fixed camera side by side, each --size pixels (tiltrotor_ros/video.py,
+beside a bare .mcap): the chase and the fixed camera side by side, each --size pixels (tiltrotor_ros/views/video.py,
 docs/video.md). It needs an offscreen OpenGL context (MUJOCO_GL=egl by default; scripts/setup.sh --video).
 
 A missing file, a file that is not MCAP or not a ROS 2 (cdr) bag, and a bag without the topics a mode
@@ -44,7 +44,7 @@ import sys
 from pathlib import Path
 
 from tiltrotor_ros.graph.replay import CHAIN, play, replay_nuc
-from tiltrotor_ros.recording import RecordingError, load
+from tiltrotor_ros.bagio.recording import RecordingError, load
 
 
 def main(argv=None) -> int:
@@ -72,7 +72,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     if args.video:
         return _video(args)
-    from tiltrotor_ros.errors import ParameterError
+    from tiltrotor_ros.runtime.errors import ParameterError
     from tiltrotor_ros.graph.processes import GraphStopped, exit_code
 
     try:
@@ -106,8 +106,8 @@ def main(argv=None) -> int:
 
 
 def _video(args) -> int:
-    from tiltrotor_ros.errors import ParameterError
-    from tiltrotor_ros.video import VideoError, parse_size, render_video
+    from tiltrotor_ros.runtime.errors import ParameterError
+    from tiltrotor_ros.views.video import VideoError, parse_size, render_video
 
     try:
         r = render_video(args.bag, args.out, args.fps, parse_size(args.size), warn_as="replay")

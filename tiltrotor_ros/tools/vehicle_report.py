@@ -15,8 +15,8 @@ import numpy as np
 
 from tiltrotor_ros.core import params as P
 from tiltrotor_ros.core.vehicle import Vehicle
-from tiltrotor_ros.errors import ParameterError
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.runtime.errors import ParameterError
+from tiltrotor_ros.runtime.output import write_json
 
 
 def report(vehicle: Vehicle) -> dict:

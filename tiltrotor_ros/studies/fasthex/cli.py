@@ -22,7 +22,7 @@ import math
 import sys
 from pathlib import Path
 
-from tiltrotor_ros.errors import TiltrotorError
+from tiltrotor_ros.runtime.errors import TiltrotorError
 from tiltrotor_ros.studies.fasthex import ocp
 from tiltrotor_ros.studies.fasthex.energy import energy, parse_case, parse_kinematics
 from tiltrotor_ros.studies.fasthex.singularities import singularities

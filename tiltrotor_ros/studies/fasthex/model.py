@@ -77,7 +77,7 @@ import yaml
 from tiltrotor_ros.core.battery import Battery
 from tiltrotor_ros.core.motor import Motor
 from tiltrotor_ros.core.vehicle import SOC_POINTS, Vehicle, battery_of, rot_x, rot_y, rot_z
-from tiltrotor_ros.errors import NonFiniteError, ParameterError, ShapeError
+from tiltrotor_ros.runtime.errors import NonFiniteError, ParameterError, ShapeError
 
 __all__ = ["FastHexParams", "FastHex", "load_params", "default_params_file", "check_angle",
            "STATE_NAMES", "N_STATES", "N_INPUTS", "euler_to_R", "KINEMATICS", "check_kinematics",

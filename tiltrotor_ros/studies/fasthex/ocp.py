@@ -61,7 +61,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tiltrotor_ros.errors import NonFiniteError, ParameterError, ShapeError
+from tiltrotor_ros.runtime.errors import NonFiniteError, ParameterError, ShapeError
 from tiltrotor_ros.studies.fasthex.model import (
     KINEMATICS,
     N_INPUTS,

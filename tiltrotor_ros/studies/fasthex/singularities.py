@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.runtime.output import write_json
 from tiltrotor_ros.studies.fasthex.common import PAPER, clean, model_of, out_dir, plt_agg
 
 

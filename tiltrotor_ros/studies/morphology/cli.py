@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltrotor_ros.output import write_json
+from tiltrotor_ros.runtime.output import write_json
 from tiltrotor_ros.studies.morphology.model import FixedRotorDesign, Morphology, directions, metrics
 from tiltrotor_ros.studies.morphology.optimize import OCTA, fixed_designs, is_octahedron, optimize
 

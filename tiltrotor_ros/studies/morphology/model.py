@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tiltrotor_ros.core.vehicle import check_vector, rot_y, rot_z
-from tiltrotor_ros.errors import NonFiniteError, ShapeError
+from tiltrotor_ros.runtime.errors import NonFiniteError, ShapeError
 
 __all__ = ["MassModel", "Morphology", "FixedRotorDesign", "directions", "volume", "metrics"]
 

@@ -30,7 +30,7 @@ from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Header, Me
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
-from tiltrotor_ros.wire import message_class  # noqa: F401  (part of this module's interface)
+from tiltrotor_ros.bagio.wire import message_class  # noqa: F401  (part of this module's interface)
 
 __all__ = ["BagWriter", "message_definition", "read_records", "scan", "Scan", "has_footer", "bag_info",
            "write_metadata_yaml", "cdr_stamp_ns", "message_class", "PRIMITIVES", "ROSBAG2_METADATA"]

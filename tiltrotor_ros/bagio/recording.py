@@ -37,7 +37,7 @@ class Recording:
         twice."""
         from rclpy.serialization import deserialize_message
 
-        from tiltrotor_ros.bag import message_class
+        from tiltrotor_ros.bagio.bag import message_class
 
         msgs = {t: [] for t in topics}
         seen = {t: set() for t in topics}
@@ -73,7 +73,7 @@ def locate(path) -> tuple[Path, Path | None]:
 def load(path, warn_as="recording") -> Recording:
     """Read a bag (see locate); RecordingError on anything that is not a readable ROS 2 bag. An incomplete
     bag is read as far as its complete chunks go, with a warning that starts with ``warn_as``."""
-    from tiltrotor_ros.bag import read_records
+    from tiltrotor_ros.bagio.bag import read_records
 
     mcap, run_dir = locate(path)
     try:
@@ -119,7 +119,7 @@ def _migrations(mcap, schemas, channels, warn_as) -> dict:
     """{channel id: bytes -> installed bytes or None} for the channels whose schema differs from the installed
     definition of their type (wire.Migration), said once per type; a type that is not installed is left as
     recorded."""
-    from tiltrotor_ros.wire import Migration, Schema, WireError
+    from tiltrotor_ros.bagio.wire import Migration, Schema, WireError
 
     out, said = {}, set()
     for cid, c in channels.items():

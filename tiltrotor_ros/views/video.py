@@ -133,7 +133,7 @@ def _stamp(m) -> float:
 
 
 def track_of(rec, warn_as="video") -> Track:
-    """The Track of a Recording (tiltrotor_ros.recording); VideoError if it holds no ground truth."""
+    """The Track of a Recording (tiltrotor_ros.bagio.recording); VideoError if it holds no ground truth."""
     msgs = rec.decoded([GROUND_TRUTH, ACTUATORS])
     truth = msgs[GROUND_TRUTH]
     if not truth:
@@ -344,13 +344,13 @@ def default_output(rec) -> Path:
 
 
 def render_video(source, out=None, fps: float = 30.0, size=(640, 480), progress=True, warn_as="video") -> dict:
-    """Render the run at ``source`` (a run directory, its bag/ or the .mcap; tiltrotor_ros.recording.load) to
+    """Render the run at ``source`` (a run directory, its bag/ or the .mcap; tiltrotor_ros.bagio.recording.load) to
     ``out`` (default: default_output). Written under a temporary name and renamed when complete, so a failed
     render leaves no partial video. VideoError (or RecordingError) on bad input; an existing ``out`` is not
     overwritten. Returns what was done: out, frames, fps, size, render and total wall times."""
     import imageio.v2 as imageio
 
-    from tiltrotor_ros.recording import load
+    from tiltrotor_ros.bagio.recording import load
 
     if not (math.isfinite(fps) and 1 <= fps <= 240):
         raise VideoError(f"--fps {fps:g}: give a frame rate in 1 .. 240")
@@ -401,8 +401,8 @@ def video_options(fps: float, size_text: str) -> tuple[int, int]:
 def after_flight(run_dir, fps: float, size) -> str:
     """Render ``run_dir``/video.mp4 after a flight; the line to print, which says why if it was not made (a
     failed video does not change the flight's outcome: its summary and plots are already written)."""
-    from tiltrotor_ros.errors import ParameterError
-    from tiltrotor_ros.recording import RecordingError
+    from tiltrotor_ros.runtime.errors import ParameterError
+    from tiltrotor_ros.bagio.recording import RecordingError
 
     try:
         r = render_video(run_dir, Path(run_dir) / "video.mp4", fps, size, warn_as="run: video")

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tiltrotor_ros.recording import Recording, RecordingError
-from tiltrotor_ros.scene import BASE, Transform, compose
+from tiltrotor_ros.bagio.recording import Recording, RecordingError
+from tiltrotor_ros.views.scene import BASE, Transform, compose
 
 VIZ_TOPICS = ("/tf", "/tf_static", "/viz/vehicle", "/viz/path")
 
@@ -32,7 +32,7 @@ def frame_at(rec: Recording, t: float | None):
     nearest ``t`` s (None: the middle of the run). RecordingError if the bag has no visualisation."""
     from rclpy.serialization import deserialize_message
 
-    from tiltrotor_ros.bag import message_class
+    from tiltrotor_ros.bagio.bag import message_class
 
     missing = [tp for tp in ("/tf", "/tf_static", "/viz/vehicle") if tp not in rec.types]
     if missing:

@@ -1,0 +1,1 @@
+"""What every layer stands on: the errors (errors), JSON output (output), the ROS environment (rosenv)."""
