@@ -122,6 +122,8 @@ def bag_info(topics: list[dict], counts: list[int], t0: int, t1: int, file_name:
 
 
 def write_metadata_yaml(directory, info: dict) -> Path:
+    """Write ``info`` (see bag_info) to ``directory``/metadata.yaml, under the key ``rosbag2_bagfile_information``;
+    returns the file's path."""
     path = Path(directory) / "metadata.yaml"
     path.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False))
     return path
@@ -171,6 +173,7 @@ class BagWriter:
         self._declared[topic] = ((schema_name, schema_encoding, bytes(schema_data)), message_encoding, dict(metadata))
 
     def has_topic(self, topic: str) -> bool:
+        """Whether ``topic`` has been declared (add_topic or add_channel), with or without a message written."""
         return topic in self._declared
 
     def _register(self, topic: str) -> int:
@@ -188,6 +191,9 @@ class BagWriter:
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None,
               sequence: int | None = None) -> None:
+        """Write one message of a declared topic: ``data`` its serialized bytes, logged at ``log_time_ns`` (ns); the
+        publish time defaults to the log time and ``sequence`` to the topic's number of messages so far. The topic's
+        schema and channel go into the file with its first message; a topic never declared raises KeyError."""
         ch = self._channels.get(topic) or self._register(topic)
         self._w.add_message(channel_id=ch, log_time=int(log_time_ns),
                             publish_time=int(log_time_ns if publish_time_ns is None else publish_time_ns),
@@ -208,15 +214,19 @@ class BagWriter:
         self._w.add_metadata(name, data)
 
     def add_attachment(self, a: Attachment) -> None:
+        """Write an Attachment record (e.g. one read from another file) with its create and log times, name, media type
+        and data."""
         self._w.add_attachment(create_time=a.create_time, log_time=a.log_time, name=a.name,
                                media_type=a.media_type, data=a.data)
 
     @property
     def message_count(self) -> int:
+        """The number of messages written so far, all topics."""
         return sum(self._count.values())
 
     @property
     def topic_counts(self) -> dict[str, int]:
+        """{topic: messages written so far} of each topic that has one."""
         return dict(self._count)
 
     def info(self) -> dict:
@@ -241,6 +251,8 @@ class BagWriter:
             self.write_metadata_yaml()
 
     def write_metadata_yaml(self) -> Path:
+        """Write the bag's metadata.yaml as of now (see info) into its directory, as ``close(metadata_yaml=False)``
+        leaves to the caller; returns the file's path."""
         return write_metadata_yaml(self.dir, self.info())
 
     def discard(self) -> None:
@@ -342,6 +354,7 @@ class Scan:
 
     @property
     def message_count(self) -> int:
+        """The number of messages read, all channels (orphans not counted)."""
         return sum(self.counts.values())
 
 

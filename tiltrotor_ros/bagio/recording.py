@@ -21,6 +21,9 @@ class RecordingError(Exception):
 
 @dataclass
 class Recording:
+    """A loaded recording (see load): its .mcap file, the run directory and its run.json (None unless the bag is a
+    run's), each topic's message type, and every message as (log_time_ns, topic, serialized bytes) in log-time order;
+    ``complete`` is False for a bag cut short."""
     path: Path                       # the .mcap file
     run_dir: Path | None             # the scripts/run.sh directory, if BAG is one (run.json, summary.json)
     types: dict[str, str]            # topic -> pkg/msg/Type
@@ -29,6 +32,8 @@ class Recording:
     run: dict | None = field(default=None)
 
     def by_topic(self, topic):
+        """(log_time_ns, serialized bytes) of every message of ``topic``, in log-time order (empty for a topic the bag
+        lacks)."""
         return [(t, d) for t, tp, d in self.messages if tp == topic]
 
     def decoded(self, topics) -> dict:

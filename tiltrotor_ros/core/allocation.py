@@ -218,6 +218,11 @@ def fault_command(vehicle: Vehicle, rotor_ok, alpha, x, tilting, stuck):
 
 @dataclass(frozen=True)
 class AllocationResult:
+    """What DifferentialAllocator.step gives for one tick: the commands to send, the applied actuator rates u (rotor
+    accelerations, rad/s^2, then tilt rates, rad/s), boolean masks of the rotors at a speed bound (w_min, w_max) or
+    the acceleration bound and of the arms at the tilt-rate bound, which null-space tasks were active, the rate
+    errors left by saturation and figures of the new command."""
+
     omega: np.ndarray               # rotor speed commands to send (12,), rad/s (led by the lag compensation)
     alpha: np.ndarray               # tilt commands to send (6,), rad (unwrapped; led likewise)
     rates: np.ndarray               # applied actuator rates (18,) after saturation
@@ -323,6 +328,9 @@ class DifferentialAllocator:
 
     @classmethod
     def from_params(cls, vehicle, params):
+        """The allocator of a validated Params: its ``allocation`` section, with vehicle.tilt_rate_max and the rotor and
+        servo time constants vehicle.*_time_constant (the lag compensation's only when allocation.lag_compensation is
+        set)."""
         a = params.section("allocation")
         return cls(vehicle, k_alpha=a["k_alpha"], v_alpha=a["v_alpha"], v_omega=a["v_omega"],
                    rotor_acceleration_max=a["rotor_acceleration_max"], tilt_rate_max=params["vehicle.tilt_rate_max"],
@@ -342,6 +350,9 @@ class DifferentialAllocator:
                    tilt_fault_tolerance=a["fault_tilt_tolerance"], fault_detection_time=a["fault_detection_time"])
 
     def reset(self, omega, alpha):
+        """Start from rotor speeds ``omega`` (kn,) rad/s and tilts ``alpha`` (n,) rad: they become the commanded state
+        and their wrench the intended one; unwinding, transits, the filtered force rate and the actuator model of
+        observe start afresh, the excluded actuators stay excluded. ShapeError / NonFiniteError for a bad input."""
         self.omega = check_vector(omega, self.v.n_rotors, "omega").copy()
         self.alpha = check_vector(alpha, self.v.n_arms, "alpha").copy()
         self._unwinding[:] = False

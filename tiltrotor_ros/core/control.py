@@ -43,6 +43,7 @@ __all__ = ["State", "Reference", "JerkCommand", "LQRI", "PID", "lqri_model", "at
 
 
 def vee(S: np.ndarray) -> np.ndarray:
+    """The vector (3,) of a skew-symmetric matrix ``S`` (3, 3): (S[2, 1], S[0, 2], S[1, 0]), the inverse of skew."""
     return np.array([S[2, 1], S[0, 2], S[1, 0]])
 
 
@@ -88,6 +89,8 @@ class State:
     psi: np.ndarray
 
     def check(self, name="state"):
+        """Raise ShapeError or NonFiniteError, naming the field as ``<name>.<field>``, unless every vector is a finite
+        (3,) array and R a finite 3x3 matrix."""
         if _valid(self, _STATE_VECTORS):
             return
         for f in _STATE_VECTORS:
@@ -111,10 +114,13 @@ class Reference:
 
     @classmethod
     def hold(cls, p, R):
+        """The reference that holds position ``p`` (world, m) and attitude ``R`` (3x3), every derivative zero."""
         z = np.zeros(3)
         return cls(np.asarray(p, float), z, z, z, np.asarray(R, float), z, z, z)
 
     def check(self, name="reference"):
+        """Raise ShapeError or NonFiniteError, naming the field as ``<name>.<field>``, unless every vector is a finite
+        (3,) array and R a finite 3x3 matrix."""
         if _valid(self, _REFERENCE_VECTORS):
             return
         for f in _REFERENCE_VECTORS:
@@ -125,6 +131,9 @@ class Reference:
 
 @dataclass(frozen=True)
 class JerkCommand:
+    """One controller tick's output (``update``): the commanded jerk and angular jerk (body), the body force and torque
+    rates the differential allocation is to produce, and the error vector e (24,) of eq. (21) after the tick."""
+
     jerk_body: np.ndarray          # B(j), m/s^3
     angular_jerk_body: np.ndarray  # B(zeta), rad/s^3
     force_rate: np.ndarray         # d f_B / dt, N/s
@@ -250,6 +259,8 @@ class LQRI(_Base):
 
     @classmethod
     def from_params(cls, vehicle, params):
+        """The LQRI of a validated Params: Q from the lqri.k_* weights, in the error vector's order, R from lqri.r_f and
+        lqri.r_tau, and the integrator limits controller.integrator_limit_*."""
         lq = params.section("lqri")
         q = np.concatenate([lq[k] for k in ("k_p", "k_p_i", "k_v", "k_a", "k_R", "k_R_i", "k_omega", "k_psi")])
         r = np.concatenate([lq["r_f"], lq["r_tau"]])
@@ -294,11 +305,15 @@ class PID(_Base):
 
     @classmethod
     def from_params(cls, vehicle, params):
+        """The PID of a validated Params: the gains and k_track of its ``pid`` section, the nominal tick 1 /
+        sim.control_rate (s) and the integrator limits controller.integrator_limit_*."""
         return cls(vehicle, **params.section("pid"), dt_nominal=1.0 / params["sim.control_rate"],
                    integrator_limit_position=params["controller.integrator_limit_position"],
                    integrator_limit_attitude=params["controller.integrator_limit_attitude"])
 
     def reset(self):
+        """Clear the integrators, the last tick's time and the previous commands (the next tick differentiates from the
+        measured accelerations)."""
         super().reset()
         self._prev = None
 

@@ -65,6 +65,8 @@ _I3, _I15 = np.eye(3), np.eye(15)
 
 @dataclass(frozen=True)
 class ImuMeasurement:
+    """One IMU sample: its stamp (ns), the specific force (body, m/s^2) and the angular rate (body, rad/s)."""
+
     stamp_ns: int
     accel: np.ndarray   # specific force, body, m/s^2
     gyro: np.ndarray    # rad/s
@@ -72,6 +74,8 @@ class ImuMeasurement:
 
 @dataclass(frozen=True)
 class PoseMeasurement:
+    """One mocap pose: the time it was measured (ns), the position (world ENU, m, (3,)) and the attitude R_WB (3x3)."""
+
     stamp_ns: int       # measurement time
     position: np.ndarray
     R: np.ndarray
@@ -93,15 +97,19 @@ class SavitzkyGolay:
         self.delay = round(float((k * self.c0).sum() / self.c0.sum() * dt), 12) + 0.0    # no -0.0 of rounding
 
     def push(self, x: np.ndarray):
+        """Append one sample (a full window drops its oldest)."""
         self.buf.append(np.asarray(x, float))
 
     def ready(self) -> bool:
+        """Whether the window is full (the fit is used only then)."""
         return len(self.buf) == self.window
 
     def value(self) -> np.ndarray:
+        """The fit's value at the newest sample; the newest sample itself until the window is full."""
         return self.c0 @ np.array(self.buf) if self.ready() else self.buf[-1]
 
     def derivative(self) -> np.ndarray:
+        """The fit's derivative at the newest sample (the samples' unit per s); zeros until the window is full."""
         return self.c1 @ np.array(self.buf) if self.ready() else np.zeros_like(self.buf[-1])
 
 
@@ -147,6 +155,9 @@ class ErrorStateEKF:
 
     # ------------------------------------------------------------------ state
     def initialize(self, pose: PoseMeasurement, imu: ImuMeasurement | None):
+        """Start the filter at ``pose``, at rest: zero velocity and biases, the start-up covariance (3 sigma of the
+        mocap noise for position and attitude, 0.1 m/s for velocity, init_bias_std for the biases), stamped at
+        ``imu`` (at the pose without one), with an empty history."""
         self.p, self.v, self.R = pose.position.copy(), np.zeros(3), pose.R.copy()
         self.ba, self.bg = np.zeros(3), np.zeros(3)
         sp, sa = np.sqrt(self.Rm[0, 0]), np.sqrt(self.Rm[3, 3])
@@ -219,6 +230,8 @@ class ErrorStateEKF:
                          self.P.copy(), imu)
 
     def predict(self, imu: ImuMeasurement):
+        """Propagate from the previous IMU sample to ``imu`` (the first sample only sets the time), keep a snapshot of
+        the state at it and drop the snapshots older than buffer_time before it."""
         if self.last_imu is not None:
             self._propagate(self.last_imu, imu)
         else:
@@ -229,6 +242,8 @@ class ErrorStateEKF:
             self.hist.popleft()
 
     def innovation(self, pose: PoseMeasurement):
+        """(r, S, nis) of ``pose`` against the current state: the residual r (6,) = (z_p - p (world, m), Log(R^T z_R)
+        (body, rad)), its covariance S (6, 6) and the normalised innovation squared r^T S^-1 r."""
         r = np.concatenate([pose.position - self.p, _log(self.R.T @ pose.R)])
         S = self.H @ self.P @ self.H.T + self.Rm
         return r, S, float(r @ np.linalg.solve(S, r))
@@ -280,6 +295,11 @@ class ErrorStateEKF:
 
 @dataclass
 class EstimatorOutput:
+    """The published estimate at the newest IMU sample (Estimator.output): position and velocity (world ENU, m, m/s),
+    attitude R_WB, angular velocity (body, rad/s), acceleration (world, m/s^2), angular acceleration (body, rad/s^2),
+    the error covariance, the STATE_* validity, the time since the last applied pose (s) and the bias estimates
+    (body, m/s^2 and rad/s)."""
+
     stamp_ns: int
     p: np.ndarray
     v: np.ndarray
@@ -296,6 +316,9 @@ class EstimatorOutput:
 
 @dataclass
 class Counters:
+    """The Estimator's counts: IMU samples and poses received, poses rejected as outliers, inputs dropped as invalid
+    (and the count per reason), filter resets, and the last pose's normalised innovation squared."""
+
     imu_received: int = 0
     mocap_received: int = 0
     mocap_rejected_outliers: int = 0
@@ -340,6 +363,7 @@ class Estimator:
 
     @property
     def savgol_delay(self) -> float:
+        """Group delay of the Savitzky-Golay smoother at low frequency, s."""
         return self.sg_acc.delay
 
     def _drop(self, reason):
@@ -350,6 +374,10 @@ class Estimator:
 
     # ------------------------------------------------------------------ inputs
     def predict(self, imu: ImuMeasurement) -> bool:
+        """Take one IMU sample: checked (finite, within the sensor's range, stamped after the last one), fed to the
+        smoothers and propagated (before the first pose the smoothers only; the filter starts on the first sample after
+        it), then the poses that were ahead of it and are now due are applied. Whether it was used; a dropped sample is
+        counted with its reason."""
         self.counters.imu_received += 1
         if not (np.all(np.isfinite(imu.accel)) and np.all(np.isfinite(imu.gyro))):
             return self._drop("imu non-finite")
@@ -398,6 +426,11 @@ class Estimator:
         return True
 
     def correct(self, pose: PoseMeasurement) -> bool:
+        """Take one mocap pose: checked (finite, a rotation, neither stale, duplicate, out of order nor too far in the
+        future), gated on its normalised innovation, and applied at its own stamp with the later IMU samples
+        propagated again. A first pose waits for an IMU sample to start the filter, one slightly ahead of the newest
+        sample for the samples of its time. False when it is dropped or rejected as an outlier (reset_count
+        rejections in a row reset the filter to it: True)."""
         self.counters.mocap_received += 1
         if not (np.all(np.isfinite(pose.position)) and np.all(np.isfinite(pose.R))):
             return self._drop("mocap non-finite")

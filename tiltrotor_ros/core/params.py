@@ -348,6 +348,7 @@ DEFAULT_FILES = ("vehicle.yaml", "sim.yaml", "estimator.yaml", "controller.yaml"
 
 
 def default_files() -> list[Path]:
+    """The paths of the default parameter files (DEFAULT_FILES in params_dir()), in load order."""
     return [params_dir() / name for name in DEFAULT_FILES]
 
 
@@ -378,6 +379,8 @@ class Params(Mapping):
         return self._sources[key]
 
     def section(self, prefix: str) -> dict[str, Any]:
+        """The keys of the section ``prefix`` (with or without its trailing dot) with the prefix removed, and their
+        values."""
         p = prefix.rstrip(".") + "."
         return {k[len(p):]: v for k, v in self._values.items() if k.startswith(p)}
 

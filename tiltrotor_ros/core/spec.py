@@ -51,8 +51,10 @@ class Spec:
 
 
 def real(description, unit="", **kw):
+    """The Spec of a float scalar; ``kw`` sets the other fields of Spec (lo, hi, ...)."""
     return Spec(float, description, unit, **kw)
 
 
 def reals(size, description, unit="", **kw):
+    """The Spec of a float array of exactly ``size`` entries; ``kw`` sets the other fields of Spec (lo, hi, ...)."""
     return Spec(float, description, unit, size=size, **kw)

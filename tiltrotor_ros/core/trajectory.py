@@ -80,6 +80,10 @@ def _rest_to_rest(tau):
 
 @dataclass(frozen=True)
 class Trajectory:
+    """A full-pose reference trajectory (load_trajectory): for each segment k, from times[k] to times[k + 1], a
+    7th-order position polynomial per axis (world, m) in normalised segment time, and a turn phi[k] about a fixed
+    body axis from the attitude R_wp[k]; ``sample(t)`` gives the Reference."""
+
     name: str
     times: np.ndarray            # (N+1,) waypoint times, s
     coeffs: np.ndarray           # (N, 3, 8) position polynomials in normalised segment time
@@ -90,6 +94,7 @@ class Trajectory:
 
     @property
     def duration(self) -> float:
+        """Time from the first to the last waypoint (or sample), s."""
         return float(self.times[-1] - self.times[0])
 
     def __post_init__(self):

@@ -92,16 +92,19 @@ def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def rot_x(a: float) -> np.ndarray:
+    """Rotation matrix (3, 3) about x by ``a`` rad."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def rot_y(a: float) -> np.ndarray:
+    """Rotation matrix (3, 3) about y by ``a`` rad."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def rot_z(a: float) -> np.ndarray:
+    """Rotation matrix (3, 3) about z by ``a`` rad."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
@@ -198,10 +201,12 @@ class Vehicle:
     # ------------------------------------------------------------------ sizes and geometry
     @property
     def n_arms(self) -> int:
+        """Number of tilting arms n."""
         return self.arm_angles.size
 
     @property
     def n_rotors(self) -> int:
+        """Number of rotors k n."""
         return self.spin.size
 
     @property
@@ -302,6 +307,8 @@ class Vehicle:
         return self.n_rotors * float(self.motor.steady_power(self.hover_speed()))
 
     def within_limits(self, omega) -> bool:
+        """Whether every rotor speed of ``omega`` (kn,) rad/s is within [w_min, w_max]; ShapeError / NonFiniteError for
+        a bad ``omega``."""
         omega = check_vector(omega, self.n_rotors, "omega")
         return bool(np.all(omega >= self.w_min) and np.all(omega <= self.w_max))
 

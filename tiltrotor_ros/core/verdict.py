@@ -26,6 +26,10 @@ TRACKED, DEGRADED, LOST = "tracked", "degraded", "lost"
 
 @dataclass(frozen=True)
 class Criteria:
+    """The bounds of the verdict (section ``verdict``, params/verdict.yaml): position errors and RMSE in m, attitude
+    RMSE in deg, a scenario event's recovery band (m) and time (s), and whether leaving the flight volume or a
+    failsafe episode makes a run lost."""
+
     lost_position_error: float = 0.5
     lost_outside_flight_volume: bool = True
     lost_on_failsafe: bool = True
@@ -37,6 +41,7 @@ class Criteria:
 
     @classmethod
     def from_params(cls, params) -> "Criteria":
+        """The Criteria of a validated Params' ``verdict`` section."""
         return cls(**params.section("verdict"))
 
     def bounds(self) -> dict:

@@ -74,12 +74,14 @@ class Mission:
                 "override": self.override}
 
     def as_dict(self) -> dict:
+        """The mission as a plain dict of its fields (the engine's task argument and a record's spec)."""
         return {"id": self.id, "trajectory": self.trajectory, "controller": self.controller, "seed": self.seed,
                 "scenario": self.scenario, "override": self.override, "params": self.params,
                 "options": self.options, "files": list(self.files), "nodes": dict(self.nodes), "vehicle": self.vehicle}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Mission":
+        """The mission of a dict made by as_dict()."""
         return cls(**d)
 
     def params_file_text(self) -> str | None:
@@ -116,6 +118,8 @@ class Mission:
 
 @dataclass(frozen=True)
 class Campaign:
+    """A loaded campaign: its name, description, the file it was read from and its missions (a list of Mission)."""
+
     name: str
     description: str
     file: Path

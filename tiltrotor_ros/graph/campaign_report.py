@@ -53,6 +53,7 @@ def rows(campaign: Campaign, runs: Path, records: dict) -> list[dict]:
 
 
 def write_csv(path: Path, table: list[dict]) -> None:
+    """Write ``table`` to the CSV file ``path``: the FIRST columns, then every other key sorted; None as empty."""
     cols = list(FIRST) + sorted({k for r in table for k in r} - set(FIRST))
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")

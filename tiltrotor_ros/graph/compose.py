@@ -58,6 +58,8 @@ def node_classes(names: list[str]) -> list:
 
 
 def main(argv=None) -> int:
+    """Run the nodes named in ``argv[1]`` (comma-separated) in this process with one executor and a LocalBus;
+    returns the exit code (2 for bad arguments)."""
     from tiltrotor_ros.nodes.base import LocalBus, run_nodes
     from tiltrotor_ros.nodes.handshake import names as split_names
     from tiltrotor_ros.nodes.topics import TOPICS, local_topics

@@ -101,9 +101,11 @@ class Board:
         self.where = {}
 
     def started(self, mid, host):
+        """Note that mission ``mid`` started on ``host``."""
         self.where[mid] = host
 
     def get(self):
+        """The missions started so far: {mission id: host}, a copy."""
         return dict(self.where)
 
 
@@ -222,6 +224,7 @@ def unpack(record: dict, runs: Path) -> None:
 
 
 def read_record(run_dir: Path) -> dict | None:
+    """The mission record of ``run_dir`` (its mission.json), or None when it is missing or not valid JSON."""
     f = run_dir / "mission.json"
     if not f.is_file():
         return None
@@ -374,6 +377,8 @@ class Progress:
         self.tty = stream.isatty()
 
     def line(self) -> str:
+        """The progress line: missions done (and from before), running and failed of the total, the elapsed s and
+        an ETA in min from the mean wall time of the missions finished."""
         left = self.total - self.skipped - self.done - self.failed
         eta = "?"
         if self.walls:
@@ -385,6 +390,8 @@ class Progress:
                 f"{self.failed} failed; {time.monotonic() - self.t0:.0f} s, ETA {eta}")
 
     def show(self, force=False):
+        """Print the progress line, at most once a second on a terminal (in place) and once every 10 s otherwise,
+        or at once with ``force``."""
         now = time.monotonic()
         if force or now - self._last > (1.0 if self.tty else 10.0):
             self._last = now
@@ -392,6 +399,7 @@ class Progress:
             self.stream.flush()
 
     def say(self, text: str):
+        """Print ``text`` on a line of its own, then the progress line."""
         self.stream.write(("\r\033[K" if self.tty else "") + text + "\n")
         self.show(force=True)
 

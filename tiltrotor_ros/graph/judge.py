@@ -62,6 +62,7 @@ class Flight:
 
     @property
     def ticks(self) -> int:
+        """The number of /sim/ground_truth samples kept, one per stamp (control tick)."""
         return len(self.truth_t)
 
     def pairs(self):

@@ -31,6 +31,8 @@ _PACKET_OUTGOING = 4
 
 @dataclass(frozen=True)
 class LinkProfile:
+    """A link profile: one-way latency and its jitter (ms), loss probability (%) and bandwidth (Mbit/s)."""
+
     name: str
     description: str
     latency_ms: float
@@ -39,10 +41,12 @@ class LinkProfile:
     bandwidth_mbit: float
 
     def as_dict(self) -> dict:
+        """The profile's fields as a dict."""
         return asdict(self)
 
 
 def links_dir() -> Path:
+    """The directory of the shipped link profiles (params/links/)."""
     from tiltrotor_ros.core.params import params_dir
 
     return params_dir() / "links"

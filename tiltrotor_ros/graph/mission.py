@@ -172,6 +172,7 @@ class MissionSpec:
 
     @property
     def outside_roles(self) -> tuple[str, ...]:
+        """The roles (of ROLES) that outside nodes fill, in the order given."""
         return tuple(r for r, _ in self.outside)
 
     def composed(self, world=False) -> tuple[str, ...]:

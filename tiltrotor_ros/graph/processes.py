@@ -199,6 +199,8 @@ class Processes:
         return out
 
     def exit_codes(self) -> dict[str, int | None]:
+        """The exit code of every process by name, as last polled (None: running or not yet polled; negative: the
+        signal that killed it)."""
         return {n: p.returncode for n, p in self.procs.items()}
 
     def stop(self, recorder: str | None = "recorder", patience=(10.0, 10.0, 30.0)) -> list[str]:

@@ -286,11 +286,13 @@ class OutsideWatch:
         self._heard: dict[str, float] = {}
 
     def command(self, name) -> str:
+        """The outside node's command line, shell-quoted."""
         import shlex
 
         return shlex.join(self.outside[name])
 
     def log(self, name):
+        """The path of the outside node's log file in ``logs``."""
         from pathlib import Path
 
         return Path(self.logs) / f"{name}.log"
@@ -307,6 +309,9 @@ class OutsideWatch:
         return f"; the last lines of its output ({self.log(name)}):\n{body}"
 
     def check(self, started: bool):
+        """The GraphStopped of the first outside node that breaks its role's contract or, while the plant has not
+        started (``started`` false), did not announce itself within the timeout; None when there is none or when
+        called again within 0.5 s."""
         now = time.monotonic()
         if now < self._next:
             return None

@@ -19,6 +19,9 @@ WORLD_ADDR, NUC_ADDR = "192.0.2.1", "192.0.2.2"
 
 @dataclass
 class Testbed:
+    """The two-host testbed of :func:`linked_hosts`: the network namespaces of the world, NUC and relay sides, the
+    hosts' addresses, and the relay's counts once it has stopped."""
+
     world: str                          # namespace names
     nuc: str
     relay_ns: str

@@ -33,6 +33,12 @@ NAME = "allocator"
 
 
 class AllocatorNode(BusNode):
+    """The NUC's differential actuator allocator (module docstring). It starts from the first
+    /pixhawk/actuator_state and answers each /nuc/jerk_command with a /pixhawk/actuator_command and a
+    /nuc/allocation_status of the same stamp; it takes a rotor that stopped or a servo that stuck out of the
+    allocation. In lockstep a command waits for its tick's actuator state. ``bus``: the LocalBus of a composed
+    process (None: a process of its own)."""
+
     def __init__(self, argv, bus=None):
         super().__init__(NAME, bus)
         params = declare_params(self, load_params(NAME, argv), ("vehicle", "allocation", "sim", "graph"))
@@ -129,6 +135,7 @@ class AllocatorNode(BusNode):
 
 
 def main(argv=None) -> int:
+    """Run the allocator node as a process of its own; returns the exit code."""
     return run_node(NAME, AllocatorNode, argv)
 
 

@@ -75,10 +75,12 @@ def declare_params(node: Node, params: P.Params, sections: Iterable[str]) -> P.P
 
 
 def ns_to_stamp(ns: int, stamp) -> None:
+    """Set ``stamp`` (a builtin_interfaces/Time) to the time ``ns`` (ns)."""
     stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
 
 
 def stamp_to_ns(stamp) -> int:
+    """The time of ``stamp`` (a builtin_interfaces/Time) in ns."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
@@ -174,6 +176,7 @@ class LocalBus:
         self.taken: set[str] = set()
 
     def record_taken(self, topic: str, data: bytes) -> None:
+        """Have the process's recorder, once it is set, record ``data``: the bytes a node here took on ``topic``."""
         if self.record is not None:
             self.record(topic, data)
 
@@ -184,9 +187,11 @@ class LocalBus:
             self.record(pub.topic_name, data + bytes(-len(data) % 4))
 
     def subscribe(self, topic: str, callback) -> None:
+        """Have ``callback`` get every message posted on the bus topic ``topic`` (KeyError for another topic)."""
         self._subs[topic].append(callback)
 
     def post(self, topic: str, msg) -> None:
+        """Queue ``msg`` for every subscriber of the bus topic ``topic``; :meth:`deliver` runs them."""
         for callback in self._subs[topic]:
             self._queue.append((callback, msg))
 
@@ -252,6 +257,9 @@ class BusNode(Node):
         super().__init__(name, **kwargs)
 
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        """Node.create_publisher; with a bus, the publisher also hands its messages on inside the process on a bus
+        topic, publishes at once on an urgent one (recorded by a recorder in the process), and otherwise makes
+        its DDS publishes at the end of the bus's delivery."""
         pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
         bus = self.bus
         if bus is None:

@@ -217,6 +217,7 @@ class ControllerNode(BusNode):
 
 
 def main(argv=None) -> int:
+    """Run the controller node as a process of its own; returns the exit code."""
     return run_node(NAME, ControllerNode, argv)
 
 

@@ -42,6 +42,10 @@ def _cov6(A, B) -> np.ndarray:
 
 
 class EstimatorNode(BusNode):
+    """The NUC's estimator (module docstring): takes /vicon/omav/pose, /pixhawk/imu and /sim/lockstep, and for
+    every IMU sample publishes /nuc/odometry, /nuc/acceleration and /nuc/estimator_status stamped with it.
+    ``bus``: the LocalBus of a composed process (None: a process of its own)."""
+
     def __init__(self, argv, bus=None):
         super().__init__(NAME, bus)
         params = declare_params(self, load_params(NAME, argv), ("vehicle", "estimator", "sim", "graph"))
@@ -183,6 +187,7 @@ class EstimatorNode(BusNode):
 
 
 def main(argv=None) -> int:
+    """Run the estimator node as a process of its own; returns the exit code."""
     return run_node(NAME, EstimatorNode, argv)
 
 

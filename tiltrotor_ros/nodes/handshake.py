@@ -108,6 +108,8 @@ class ReadyGate:
         return out
 
     def check(self) -> bool:
+        """Whether the node is ready; the first time it is, stop polling and start announcing (if ``announce``).
+        While not, warn (throttled) what it waits for once ``warn_after`` s have passed."""
         if self.ready:
             return True
         pending = self.pending()

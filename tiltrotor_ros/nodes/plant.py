@@ -82,6 +82,13 @@ class LateAnswers(RuntimeError):
 
 
 class PlantNode(Node):
+    """The world side's plant node (module docstring): it steps the simulated vehicle (``plant_class``) one
+    control tick at a time, in lockstep with /pixhawk/actuator_command or paced to the wall clock, after the
+    start-up handshake. Each tick it publishes /clock, /pixhawk/imu, /vicon/omav/pose, /pixhawk/actuator_state,
+    /sim/ground_truth, /sim/ground_truth_acceleration, /sim/imu_bias, /sim/power (and /sim/lockstep in
+    lockstep); /sim/plant_status every 10th tick and at the end, /sim/failsafe and /sim/scenario as they happen.
+    :meth:`run` is the loop."""
+
     #: what is simulated (stand_ins/trivial.py puts a plant without physics here, for the messaging floor)
     #: what makes the plant of the parameters (sim/__init__.py make_plant: the OMAV's or the FAST-Hex's)
     plant_class = staticmethod(make_plant)
@@ -228,6 +235,8 @@ class PlantNode(Node):
                                                 e.current, e.soc, e.speed_cap))
 
     def publish_status(self) -> None:
+        """Publish /sim/plant_status (real-time factor, tick lags in s, command and tick counters, mode, failsafe
+        state); in real time also warn, at most once a second, when more commands were late or missing."""
         c = self.plant.counters
         wall = time.monotonic() - self._wall0 if self._wall0 else 0.0
         p50 = p99 = lag_max = 0.0
@@ -382,6 +391,10 @@ class PlantNode(Node):
         self._scenario_sent = len(self.plant.scenario_log)
 
     def run(self) -> int:
+        """Wait until the first tick can go (the start-up handshake; in lockstep a commander and the IMU
+        subscribers), then fly until sim.duration (0: until stopped), a signal, a simulation fault or answers too
+        late; publish the final status and wait for it to be delivered. Returns the exit code: 0 ended,
+        3 simulation fault, EXIT_LATE (5) answers too late."""
         mode = "lockstep" if self.lockstep else "real time"
         self.get_logger().info(f"OMAV plant: {mode}, physics {self.params['sim.physics_rate']:g} Hz, control "
                                f"{self.params['sim.control_rate']:g} Hz, seed {self.params['sim.seed']}, "
@@ -464,6 +477,7 @@ class PlantNode(Node):
 
 
 def main(argv=None) -> int:
+    """Run the plant node as a process of its own; returns the exit code."""
     return run_node(NAME, PlantNode, argv)
 
 

@@ -65,6 +65,11 @@ def _qos_dict(q) -> dict:
 
 
 class RecorderNode(Node):
+    """The recorder (module docstring): every topic of the graph, and any other it discovers, into the MCAP bag
+    at recorder.output, stored as received (CDR), stamped with the sim time of the newest /clock; it announces
+    itself on /graph/ready once the topics of recorder.wait_for are matched. :meth:`tap` hands what it takes on
+    to another node of its process."""
+
     def __init__(self, argv, bus=None):
         """``bus``: the LocalBus of a composed process (graph/compose.py, built after the other nodes): what its
         nodes publish and take over DDS is recorded from there (LocalBus.record), without a subscription of
@@ -162,6 +167,8 @@ class RecorderNode(Node):
         self.bag.close()
 
     def destroy_node(self):
+        """Finish the bag (SIGINT and SIGTERM blocked from then on), say how many messages it holds, destroy the
+        node."""
         self._finish_bag()
         # (a signal may have shut the context down already: rosout would refuse the line)
         print(f"[recorder] bag finished: {self.bag.message_count} messages in {self.bag.path}", file=sys.stderr,
@@ -194,6 +201,8 @@ class RecorderWithViz:
         self.viz.stop_signal = signum
 
     def run(self) -> int:
+        """Spin both nodes until a signal or shutdown; then let the visualisation publish its last frames and the
+        recorder take what is still coming. Returns 0."""
         while self.viz.stop_signal is None and rclpy.ok():
             self.executor_.spin_once(timeout_sec=0.1)
         if rclpy.ok():
@@ -202,11 +211,14 @@ class RecorderWithViz:
         return 0
 
     def destroy_node(self):
+        """Destroy the visualisation node, then the recorder (which finishes the bag)."""
         self.viz.destroy_node()
         return self.recorder.destroy_node()
 
 
 def main(argv=None) -> int:
+    """Run the recorder as a process of its own, with the visualisation node in it when ``--viz`` comes before
+    the ROS arguments; returns the exit code."""
     argv = list(sys.argv if argv is None else argv)
     if "--viz" in argv[1:argv.index("--ros-args") if "--ros-args" in argv else len(argv)]:
         argv.remove("--viz")

@@ -64,6 +64,7 @@ class RegulatorNode(ControllerNode):
 
 
 def main(argv=None) -> int:
+    """Run the regulator node as a process of its own; returns the exit code."""
     return run_node(NAME, RegulatorNode, argv)
 
 

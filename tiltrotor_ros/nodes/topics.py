@@ -37,6 +37,7 @@ class Topic:
 
     @property
     def profile(self) -> QoSProfile:
+        """The topic's QoS profile (QOS[qos])."""
         return QOS[self.qos]
 
 

@@ -32,6 +32,11 @@ def resolve(name_or_path: str, vehicle: str = "omav") -> Path:
 
 
 class TrajectoryNode(BusNode):
+    """The trajectory publisher (module docstring): loads trajectory.file (a name of vehicle.type's library or a
+    path) and checks it against the flight volume and the vehicle's limits; then for each /clock publishes
+    /nuc/reference stamped with that time. ``bus``: the LocalBus of a composed process (None: a process of its
+    own)."""
+
     def __init__(self, argv, bus=None):
         super().__init__(NAME, bus)
         params = declare_params(self, load_params(NAME, argv), ("trajectory", "vehicle", "graph"))
@@ -57,6 +62,7 @@ class TrajectoryNode(BusNode):
 
 
 def main(argv=None) -> int:
+    """Run the trajectory node as a process of its own; returns the exit code."""
     return run_node(NAME, TrajectoryNode, argv)
 
 

@@ -101,11 +101,18 @@ class VehicleMarkers:
         self._pack = wire.Packer(_MARKERS, ([_marker(x, 0) for x in shapes],), paths).pack
 
     def pack(self, stamp_ns: int, rotor_speed) -> bytes:
+        """The /viz/vehicle CDR bytes of the frame stamped ``stamp_ns`` (ns) with the measured rotor speeds
+        ``rotor_speed`` (n_rotors,), rad/s."""
         looks = self.scene.rotor_looks(rotor_speed)
         return self._pack(*([stamp_ns] * self.n), *(c for c, _ in looks), *(length for _, length in looks))
 
 
 class VizNode(Node):
+    """The visualisation node (module docstring): from /sim/ground_truth, /pixhawk/actuator_state and, where
+    graph.peers has their nodes, /nuc/estimator_status, /nuc/odometry and /nuc/reference, it publishes one frame
+    every 1 / viz.rate s of sim time once the tick's inputs have come: /tf, /viz/vehicle, and /viz/path at
+    viz.path_rate; /tf_static once."""
+
     handles_signals = True
 
     def __init__(self, argv, recorder=None):
@@ -237,6 +244,7 @@ class VizNode(Node):
         self.stop_signal = signum                # the loop ends within one spin (run_nodes: handles_signals)
 
     def run(self) -> int:
+        """A process of its own: spin until a signal or shutdown, then :meth:`finish`. Returns 0."""
         while self.stop_signal is None and rclpy.ok(context=self.context):
             self.executor_.spin_once(timeout_sec=0.1)
         if rclpy.ok(context=self.context):
@@ -261,6 +269,7 @@ class VizNode(Node):
 
 
 def main(argv=None) -> int:
+    """Run the visualisation node as a process of its own; returns the exit code."""
     return run_node(NAME, VizNode, argv)
 
 

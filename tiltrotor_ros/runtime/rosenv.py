@@ -26,6 +26,7 @@ _held = []  # lock files kept open for the life of the process
 
 
 def lock_dir() -> Path:
+    """The directory of the domain ID lock files: $TILTROTOR_LOCK_DIR, else /tmp/tiltrotor_ros-domains."""
     return Path(os.environ.get("TILTROTOR_LOCK_DIR", "/tmp/tiltrotor_ros-domains"))
 
 

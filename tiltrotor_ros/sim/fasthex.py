@@ -66,6 +66,7 @@ class TiltProfile:
 
     @property
     def constant(self) -> bool:
+        """Whether the tilt is constant (a single sample)."""
         return len(self.times) == 1
 
     @classmethod
@@ -187,6 +188,7 @@ class FastHexBody:
 
     @property
     def p(self):
+        """The model's parameters (studies/fasthex/model.py FastHexParams)."""
         return self.fasthex.p
 
     mass = property(lambda self: self.p.mass)
@@ -288,6 +290,8 @@ class FastHexPlant(Plant):
         return self.vehicle.speeds_for(wrench, self.t), np.zeros(0)
 
     def check_command(self, rotor_speed, tilt_angle) -> str:
+        """Plant.check_command, and every rotor speed past the FAST-Hex's six 0: '' when acceptable, else the
+        reason it is not."""
         reason = super().check_command(rotor_speed, tilt_angle)
         if reason:
             return reason

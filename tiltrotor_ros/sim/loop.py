@@ -23,6 +23,7 @@ __all__ = ["Tick", "simulate", "hold", "figure_eight", "step_times"]
 
 
 def hold(p=(0.0, 0.0, 1.0)):
+    """A reference function of time that holds position ``p`` (m, world) at level attitude."""
     ref = Reference.hold(np.asarray(p, float), np.eye(3))
     return lambda t: ref
 
@@ -41,6 +42,8 @@ def figure_eight(t, period=20.0, size=(1.0, 0.5), height=1.0):
 
 @dataclass(frozen=True)
 class Tick:
+    """One control tick of :func:`simulate`: the plant's observation, the estimate and the reference flown."""
+
     obs: object          # plant Observation at this tick (ground truth and sensors)
     estimate: object     # EstimatorOutput or None (no estimator, or not started yet)
     reference: Reference

@@ -83,6 +83,8 @@ class PlantFault(TiltrotorError, RuntimeError):
 
 @dataclass(frozen=True)
 class ImuSample:
+    """One IMU sample: its time (ns), specific force (m/s^2) and angular velocity (rad/s), body frame, (3,) each."""
+
     stamp_ns: int
     accel: np.ndarray        # specific force, body frame, m/s^2
     gyro: np.ndarray         # angular velocity, body frame, rad/s
@@ -90,6 +92,9 @@ class ImuSample:
 
 @dataclass(frozen=True)
 class MocapSample:
+    """One motion-capture pose: the time it was measured (ns), position (3,) in world ENU (m) and attitude R_WB as a
+    quaternion (4,), x y z w."""
+
     stamp_ns: int            # time the pose was measured
     position: np.ndarray     # world ENU, m
     quat_xyzw: np.ndarray    # R_WB, x y z w
@@ -119,6 +124,7 @@ class Observation:
 
     @property
     def t(self) -> float:
+        """The tick's sim time, s."""
         return self.stamp_ns * 1e-9
 
 
@@ -157,6 +163,7 @@ class FailsafeEvent:
 
     @property
     def t(self) -> float:
+        """The time of the change, s of sim time."""
         return self.stamp_ns * 1e-9
 
 
@@ -173,11 +180,15 @@ class ScenarioRecord:
 
     @property
     def t(self) -> float:
+        """The time of the event, s of sim time."""
         return self.stamp_ns * 1e-9
 
 
 @dataclass
 class Counters:
+    """The plant's counters since start-up: commands accepted, rejected (with the last reason) and overridden by
+    the failsafe, and failsafe activations."""
+
     commands_accepted: int = 0
     commands_rejected: int = 0
     commands_overridden: int = 0      # valid, but the failsafe had taken over
@@ -322,18 +333,22 @@ class Plant:
 
     @property
     def stamp_ns(self) -> int:
+        """Sim time now, ns (a whole number of physics steps)."""
         return self._step * self.dt_ns
 
     @property
     def t(self) -> float:
+        """Sim time now, s."""
         return self.stamp_ns * 1e-9
 
     @property
     def tick_ns(self) -> int:
+        """The control tick, ns (sim.physics_rate / sim.control_rate physics steps)."""
         return self.steps_per_tick * self.dt_ns
 
     @property
     def failsafe(self) -> str:
+        """The failsafe state now: "off", "hold", "descend" or "landed" (sim/failsafe.py STATES)."""
         return self._failsafe
 
     # ------------------------------------------------------------------ commands

@@ -59,6 +59,8 @@ MIN_TURBULENCE_WIND = 0.5
 
 @dataclass(frozen=True)
 class Event:
+    """One event of a scenario, validated: its kind (a key of KINDS), onset time and fields."""
+
     index: int                 # position in the file, 0-based
     t: float                   # s sim time of the onset
     kind: str
@@ -84,6 +86,8 @@ class Event:
 
 @dataclass(frozen=True)
 class Scenario:
+    """A loaded scenario: its name, description, the file it came from and its events (Event, in file order)."""
+
     name: str
     description: str
     source: str                # the file
@@ -95,6 +99,7 @@ class Scenario:
         return any(e.kind in ("wind", "gust") for e in self.events)
 
     def describe(self) -> dict:
+        """The scenario as written (name, description, file, events), for the bag and the summary."""
         return {"name": self.name, "description": self.description, "file": self.source,
                 "events": [e.describe() for e in self.events]}
 

@@ -23,6 +23,10 @@ NAME = "echo_commander"
 
 
 class EchoCommander(BusNode):
+    """The echo commander (module docstring): answers each /pixhawk/actuator_state with a /pixhawk/actuator_command
+    of the same stamp and frame, the hover command of the initial attitude (sim.initial.rpy_deg). ``bus``: the
+    LocalBus of a composed process (None: a process of its own)."""
+
     def __init__(self, argv, bus=None):
         super().__init__(NAME, bus)
         params = declare_params(self, load_params(NAME, argv), ("vehicle", "sim", "graph"))
@@ -39,6 +43,7 @@ class EchoCommander(BusNode):
 
 
 def main(argv=None) -> int:
+    """Run the echo commander as a process of its own; returns the exit code."""
     return run_node(NAME, EchoCommander, argv)
 
 

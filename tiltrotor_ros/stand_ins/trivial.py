@@ -55,17 +55,22 @@ class NullPlant:
 
     @property
     def stamp_ns(self) -> int:
+        """Sim time now, ns (a whole number of control ticks)."""
         return self.k * self.tick_ns
 
     @property
     def t(self) -> float:
+        """Sim time now, s."""
         return self.stamp_ns * 1e-9
 
     def set_command(self, rotor_speed, tilt_angle) -> bool:
+        """Accept (and count) any command; True."""
         self.counters.commands_accepted += 1
         return True
 
     def observe(self) -> Observation:
+        """The tick's Observation: at rest at the origin, level, zero actuators and biases, a full battery; one IMU
+        sample, and a pose when one measured sim.mocap.latency ago falls on the mocap schedule."""
         s, z3 = self.stamp_ns, np.zeros(3)
         measured = s - self.latency_ns
         mocap = [MocapSample(measured, z3, np.array([0.0, 0.0, 0.0, 1.0]))] \
@@ -75,11 +80,15 @@ class NullPlant:
                            PowerState(np.zeros(12), np.zeros(12), 0.0, 0.0, 1.0, 0.0))
 
     def advance(self) -> Observation:
+        """Move to the next control tick; its Observation."""
         self.k += 1
         return self.observe()
 
 
 class TrivialPlant(PlantNode):
+    """The real plant node around a NullPlant; with ``--objects`` it takes the command and publishes the per-tick
+    messages as rclpy message objects."""
+
     plant_class = NullPlant
 
     def __init__(self, argv):
@@ -191,6 +200,9 @@ class _Trivial(Node):
 
 
 class TrivialEstimator(_Trivial):
+    """The estimator's stand-in: takes /vicon/omav/pose, /sim/lockstep and /pixhawk/imu, and answers each IMU sample
+    with default /nuc/odometry, /nuc/acceleration and /nuc/estimator_status of its stamp."""
+
     def __init__(self, argv):
         super().__init__("estimator", argv)
         self._listen("mocap", lambda s: None)
@@ -204,6 +216,9 @@ class TrivialEstimator(_Trivial):
 
 
 class TrivialController(_Trivial):
+    """The controller's stand-in: takes /nuc/estimator_status, and answers each stamp once its /nuc/odometry,
+    /nuc/acceleration and /nuc/reference have come with default /nuc/jerk_command and /nuc/controller_status."""
+
     def __init__(self, argv):
         super().__init__("controller", argv)
         self._parts: dict[int, set] = {}
@@ -223,6 +238,9 @@ class TrivialController(_Trivial):
 
 
 class TrivialAllocator(_Trivial):
+    """The allocator's stand-in: takes /pixhawk/actuator_state, and answers each /nuc/jerk_command with default
+    /pixhawk/actuator_command and /nuc/allocation_status of its stamp."""
+
     def __init__(self, argv):
         super().__init__("allocator", argv)
         self._listen("actuator_state", lambda s: None)
@@ -235,6 +253,8 @@ class TrivialAllocator(_Trivial):
 
 
 class TrivialTrajectory(_Trivial):
+    """The trajectory publisher's stand-in: answers each /clock with a default /nuc/reference of its time."""
+
     def __init__(self, argv):
         super().__init__("trajectory", argv)
         (self.pub,), self._send = self._outputs("reference")
@@ -250,6 +270,8 @@ ROLES = {"plant": TrivialPlant, "estimator": TrivialEstimator, "controller": Tri
 
 
 def main(argv=None) -> int:
+    """Run the stand-in of the role ``argv[1]`` (a key of ROLES), with rclpy message objects when ``--objects``
+    follows it; returns the exit code (2 without a known role)."""
     global OBJECTS
     argv = list(sys.argv if argv is None else argv)
     role = argv[1] if len(argv) > 1 else ""

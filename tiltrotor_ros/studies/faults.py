@@ -27,6 +27,9 @@ OTHERS = ("servo_stuck", "mocap_dropout", "wind_moderate")
 
 @dataclass(frozen=True)
 class FaultRun:
+    """One run of the fault study: its ``id``, trajectory, controller, and either the rotor that fails (1-based) or a
+    scenario of params/scenarios/."""
+
     id: str
     trajectory: str
     controller: str
@@ -35,9 +38,11 @@ class FaultRun:
 
     @property
     def what(self) -> str:
+        """The fault in words: "rotor j fails at 3 s", or the scenario's name."""
         return f"rotor {self.rotor} fails at {ONSET_S:g} s" if self.rotor else self.scenario
 
     def describe(self) -> str:
+        """The run in words: trajectory, controller and fault."""
         return f"{self.trajectory} with {self.controller}, {self.what}"
 
     def mission(self, out: Path) -> dict:
@@ -146,6 +151,9 @@ def envelopes(series: dict, dirs=None) -> dict:
 
 
 def targets(table: list[dict]) -> dict:
+    """The targets over the rows of :func:`rows`: rotor failures flown, met and missed, how many excluded the failed
+    rotor, the worst peak error (m) and recovery time (s; inf where there is none), and per controller whether the
+    wind target was met and the position RMSE (m)."""
     rotor = [r for r in table if r["rotor"]]
     wind = [r for r in table if r["fault"] == "wind_moderate"]
     return {"rotor_failures_flown": len(rotor), "rotor_failures_met": sum(r["target_met"] for r in rotor),
@@ -161,6 +169,8 @@ def targets(table: list[dict]) -> dict:
 
 # ---------------------------------------------------------------------------------------------- figures
 def fig_rotor_failures(out: Path, table: list[dict]) -> str | None:
+    """Peak position error (mm) and recovery time (s) per failed rotor, in hover and on (a), both controllers: writes
+    fig_rotor_failures.png into ``out`` and returns its name; None without rotor-failure rows."""
     rotor = [r for r in table if r["rotor"]]
     if not rotor:
         return None
@@ -194,6 +204,9 @@ def fig_rotor_failures(out: Path, table: list[dict]) -> str | None:
 
 
 def fig_time_series(out: Path, series: dict, summaries: dict) -> str | None:
+    """Position error norm (mm) over time on (a) with rotor 1 failing, the stuck servo, the mocap dropout and the wind,
+    both controllers: writes fig_fault_time_series.png into ``out`` and returns its name; None when none of those
+    runs has a series."""
     ids = [i for i in ("a_rotor01_lqri", "a_rotor01_pid", "a_servo_stuck_lqri", "a_servo_stuck_pid",
                        "a_mocap_dropout_lqri", "a_mocap_dropout_pid", "a_wind_moderate_lqri", "a_wind_moderate_pid")
            if i in series]

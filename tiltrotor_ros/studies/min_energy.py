@@ -84,6 +84,7 @@ class Plan:
 
     @property
     def t_nodes(self) -> np.ndarray:
+        """The times of the LGL nodes (n,), s from the start."""
         return (self.tau + 1.0) * self.duration / 2.0
 
     def derivatives(self, t) -> tuple[np.ndarray, ...]:

@@ -246,6 +246,8 @@ def _report(mcap: Path, s, kept: Path, dry_run: bool, out) -> dict:
 
 
 def snapshot(bag, t, out) -> int:
+    """``snapshot``: draw the vehicle of ``bag`` at sim time ``t`` (s; None: mid-run) into the PNG ``out`` (None:
+    snapshot_<t>.png in the run directory or beside the bag); 0. BagToolError for a bad --t."""
     from tiltrotor_ros.views.snapshot import draw
 
     rec = recording.load(bag, warn_as="bag")
@@ -264,6 +266,8 @@ def snapshot(bag, t, out) -> int:
 
 
 def judge(path, plots=True) -> int:
+    """``judge``: rewrite the summary.json (and with ``plots`` the plots) of the run directory of ``path`` from its bag;
+    0. BagToolError when it is not a writable run directory or cannot be judged."""
     from tiltrotor_ros.graph.judge import JudgeError, judge_run
 
     mcap, run_dir = recording.locate(path)
@@ -287,6 +291,7 @@ def judge(path, plots=True) -> int:
 
 
 def main(argv=None) -> int:
+    """The ``scripts/bag.sh`` command (usage and exit codes: module docstring)."""
     ap = argparse.ArgumentParser(prog="scripts/bag.sh", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)

@@ -15,6 +15,7 @@ from tiltrotor_ros.sim.loop import step_times
 from tiltrotor_ros.tools.common import finish, seconds_and_out
 
 def main(argv=None) -> int:
+    """The ``bench_control`` benchmark (usage: module docstring); returns 0."""
     args = seconds_and_out(__doc__, 20.0, "sim seconds per controller", argv, name="--seconds")
     rows = []
     print(f"{'controller':10s} {'ctl med':>9s} {'ctl p99':>9s} {'alloc med':>10s} {'alloc p99':>10s} "

@@ -85,6 +85,7 @@ def fly_no_ros(trajectory: str) -> dict:
 
 
 def main(argv=None) -> int:
+    """The ``bench_graph`` benchmark (usage: module docstring); 0 when the three graph flights completed, else 1."""
     from tiltrotor_ros.sim.loop import step_times
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

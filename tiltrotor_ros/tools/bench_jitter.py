@@ -44,6 +44,7 @@ def measure(seconds: float, period: float) -> dict:
 
 
 def main(argv=None) -> int:
+    """The ``bench_jitter`` measurement (usage: module docstring); 0, or 2 for bad arguments or an unwritable --out."""
     ap = argparse.ArgumentParser(prog="bench_jitter", description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=30.0, help="how long to measure (default 30)")
     ap.add_argument("--period-ms", type=float, default=1.0, help="the sleep between wake-ups (default 1)")

@@ -18,6 +18,7 @@ from tiltrotor_ros.graph.run import plant_figures, run_graph
 
 
 def bench_mujoco(params, steps: int) -> float:
+    """Physics steps per second of plain mujoco.mj_step on the plant's model (fixed controls), over ``steps`` steps."""
     plant = Plant(params)           # same model and state; plain mj_step with fixed controls
     m, d = plant.model, plant.data
     t0 = time.perf_counter()
@@ -27,6 +28,7 @@ def bench_mujoco(params, steps: int) -> float:
 
 
 def bench_core(params, ticks: int) -> float:
+    """Physics steps per second of the plant core (no ROS) over ``ticks`` control ticks of a constant command."""
     plant = Plant(params)
     w, a = plant.cmd_rotor.copy(), plant.cmd_tilt.copy()
     t0 = time.perf_counter()
@@ -37,12 +39,15 @@ def bench_core(params, ticks: int) -> float:
 
 
 def bench_node(params, sim_seconds: float) -> tuple[float, float]:
+    """(physics steps per second, real-time factor) of the plant node in lockstep against the echo commander, over
+    ``sim_seconds`` s of sim time."""
     msgs, wall = run_graph(sim_seconds, {"echo_commander": []}, progress=False, min_subscribers=0)
     rtf = plant_figures(msgs, wall, sim_seconds)["real_time_factor"]
     return rtf * params["sim.physics_rate"], rtf
 
 
 def main(argv=None) -> int:
+    """The ``bench_plant`` benchmark (usage: module docstring); returns 0."""
     args = seconds_and_out(__doc__, 10.0, "simulated time per measurement", argv, name="--sim-seconds")
     params = P.load()
     rate = params["sim.physics_rate"]

@@ -30,11 +30,13 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def resolve(name: str) -> Path:
+    """params/campaigns/<name>.yaml if there is one, otherwise ``name`` as a path."""
     lib = {p.stem: p for p in sorted((ROOT / "params" / "campaigns").glob("*.yaml"))}
     return lib.get(name, Path(name))
 
 
 def main(argv=None) -> int:
+    """The ``scripts/campaign.sh`` command (usage and exit codes: module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("file", help="campaign file: a name of params/campaigns/ or a path")
     ap.add_argument("--out", type=Path, help="output directory (default bags/campaign_<name>_<date-time>/)")

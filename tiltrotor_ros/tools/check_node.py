@@ -31,6 +31,7 @@ HOP = {"name": "check_hop", "description": "the flight scripts/check_node.sh fee
 
 
 def main(argv=None) -> int:
+    """The ``scripts/check_node.sh`` command (usage and exit codes: module docstring)."""
     from tiltrotor_ros.graph.check import ANSWER
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -81,6 +82,9 @@ def main(argv=None) -> int:
 
 
 def report(r: dict) -> str:
+    """The result ``r`` of a check (graph/check.py check_node) as the text to print: ticks answered, latency (ms)
+    against the deadline, outputs per topic, where the report and the node's log are, whether it conforms and why
+    not."""
     lat = r["latency_s"]
     lines = [f"{r['role']}: {r['answered']} of {r['ticks']} ticks answered"
              + (f"; latency p50 {lat['p50'] * 1e3:.1f} ms, p99 {lat['p99'] * 1e3:.1f} ms, max "

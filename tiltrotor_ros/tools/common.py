@@ -17,6 +17,7 @@ def seconds_and_out(doc: str, seconds: float, what: str, argv=None, name="--seco
 
 
 def finish(args, data) -> int:
+    """Write ``data`` as JSON to ``args.out`` when given; returns 0, the tool's exit status."""
     if args.out:
         write_json(args.out, data)
     return 0

@@ -70,6 +70,8 @@ def _write_samples(path: Path, name: str, description: str, rows: list) -> Path:
 
 
 def fasthex(args) -> int:
+    """``fasthex``: the FAST-Hex paper's comparisons flown in the graph (tools/fasthex_flights.py); writes summary.json,
+    report.md and energy_fasthex.png; 0, or 1 when there were problems."""
     from tiltrotor_ros.tools import fasthex_flights as FF
 
     out = _out(args, "fasthex")
@@ -164,6 +166,9 @@ def _fasthex_figure(out: Path, doc: dict, curves: dict) -> str:
 
 
 def omav(args) -> int:
+    """``omav``: plan the minimum-energy flight between waypoints K and K + 1, fly it and the minimum-snap flight in the
+    graph; writes both trajectory files, summary.json, report.md and energy_flown.png. 0; 1 when a flight was not
+    tracked or the plan not optimal; 130 / 143 when a flight was interrupted. TiltrotorError for a bad --from."""
     from tiltrotor_ros.core import params as P
     from tiltrotor_ros.core.trajectory import load_trajectory
     from tiltrotor_ros.core.vehicle import Vehicle
@@ -307,6 +312,7 @@ def _positive(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``energy`` argument parser: the subcommands omav, fasthex and flown with their options."""
     ap = argparse.ArgumentParser(prog="energy", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True, metavar="{omav,fasthex,flown}")
@@ -329,6 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """The ``scripts/energy.sh`` command (usage and exit codes: module docstring)."""
     from tiltrotor_ros import controllers
 
     args = build_parser().parse_args(argv)

@@ -32,6 +32,7 @@ def cases(params, seconds):
 
 
 def main(argv=None) -> int:
+    """The ``estimator_accuracy`` tool (usage: module docstring); returns 0."""
     args = seconds_and_out(__doc__, 30.0, "sim seconds of the hover and slow figure-eight cases", argv,
                            name="--seconds")
     rows = []

@@ -36,6 +36,9 @@ BOUNDS = Criteria.from_params(P.load()).bounds()
 
 
 def fly_one(params, name: str, controller: str) -> dict:
+    """Fly the library trajectory ``name`` (its duration + 1 s) with ``controller`` and the estimator in the loop: its
+    row of figures (position RMSE per axis and largest error, m; attitude RMSE and largest error, deg; estimator
+    resets, rejected poses, wall time, s) and its verdict; a run whose plant diverged is lost."""
     traj = load_trajectory(library()[name])
     p = params.with_overrides({**traj.start(), "controller.type": controller})
     row = {"trajectory": name, "controller": controller}
@@ -106,6 +109,7 @@ def _overrides(items) -> dict:
 
 
 def main(argv=None) -> int:
+    """The ``fidelity`` tool (usage and exit codes: module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--trajectories", default="all", help="comma-separated names of params/trajectories/ (all)")
     ap.add_argument("--controllers", default="lqri,pid", help="comma-separated registered controllers "

@@ -58,6 +58,7 @@ def hover(duration: float, node_args=(), *, closed_loop=True, progress=True) -> 
 
 
 def main(argv=None) -> int:
+    """The ``hover`` tool (usage: module docstring); 0 when the flight completed, 1 otherwise, 130 / 143 interrupted."""
     argv = list(sys.argv[1:] if argv is None else argv)
     extra = []
     if "--" in argv:

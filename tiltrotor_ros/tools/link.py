@@ -33,6 +33,7 @@ from tiltrotor_ros.graph.link import Relay, library, load_link, netem_command
 
 
 def main(argv=None) -> int:
+    """The ``link`` command (usage and exit codes: module docstring)."""
     ap = argparse.ArgumentParser(prog="link", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
     sub.add_parser("profiles", help="the shipped link profiles")

@@ -47,6 +47,7 @@ from tiltrotor_ros.graph.mission import NUC_PROCESS, MissionSpec, fly_mission, r
 
 
 def main(argv=None) -> int:
+    """The main job's command, scripts/run.sh (usage and exit codes: module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--trajectory", help="name in params/trajectories/ (--vehicle fasthex: params/fasthex/"
                     "trajectories/) or a waypoint file (default a_figure_eight; fasthex: boundary)")

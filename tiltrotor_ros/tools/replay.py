@@ -48,6 +48,7 @@ from tiltrotor_ros.bagio.recording import RecordingError, load
 
 
 def main(argv=None) -> int:
+    """The ``scripts/replay.sh`` command (usage and exit codes: module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("bag", help="run directory, bag directory or .mcap file")
     ap.add_argument("--rate", type=float, default=1.0, help="play: times real time (0: as fast as possible)")

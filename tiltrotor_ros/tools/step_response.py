@@ -18,6 +18,7 @@ from tiltrotor_ros.tools.common import finish, seconds_and_out
 
 
 def main(argv=None) -> int:
+    """The ``step_response`` tool (usage: module docstring); returns 0."""
     args = seconds_and_out(__doc__, 20.0, "sim seconds of the step case (hover: 10 s)", argv, name="--seconds")
     rows = []
     for kind in controllers.names():

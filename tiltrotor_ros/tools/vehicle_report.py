@@ -20,6 +20,9 @@ from tiltrotor_ros.runtime.output import write_json
 
 
 def report(vehicle: Vehicle) -> dict:
+    """The key figures of ``vehicle``: mass (kg), weight (N), arms, rotors, a rotor's largest thrust (N), thrust to
+    weight, and its hover level and rolled 90 deg (rotor speeds rad/s, tilts rad, within the limits, eta_f, condition
+    number)."""
     omega, alpha = vehicle.hover()
     f_max_rotor = vehicle.c_f * vehicle.w_max ** 2
     # best and worst attitude for hover: tilts at 90 deg (x-y hover) vs level
@@ -50,6 +53,7 @@ def report(vehicle: Vehicle) -> dict:
 
 
 def main(argv=None) -> int:
+    """The ``vehicle_report`` tool (usage: module docstring); 0, or 2 for an invalid parameter file."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--params-file", action="append", default=[],
                     help="extra ROS 2 parameter file overriding params/*.yaml (repeatable)")

@@ -226,9 +226,12 @@ class FrameRenderer:
         self.renderer = _gl_renderer(m, self.height, self.width)
 
     def close(self):
+        """Release the GL renderer and its context."""
         self.renderer.close()
 
     def pose(self, position, quat_wxyz, tilt):
+        """Pose the model: its free joint at ``position`` (world, m) with the attitude quaternion ``quat_wxyz`` (w, x,
+        y, z), the arms' tilt joints at ``tilt`` (6,) rad; kinematics only."""
         d = self.data
         d.qpos[self.free:self.free + 3] = position
         d.qpos[self.free + 3:self.free + 7] = quat_wxyz
@@ -236,6 +239,7 @@ class FrameRenderer:
         self.mj.mj_kinematics(self.model, d)
 
     def camera(self, view: View):
+        """The MuJoCo free camera of ``view``, looking at the posed vehicle's position when ``view.lookat`` is None."""
         cam = self.mj.MjvCamera()
         cam.type = self.mj.mjtCamera.mjCAMERA_FREE
         cam.lookat[:] = self.data.qpos[self.free:self.free + 3] if view.lookat is None else view.lookat
@@ -323,6 +327,8 @@ class Progress:
         self.next_at, self.quarter = 0.0, 0
 
     def update(self, done: int):
+        """Report ``done`` of the total frames: on a terminal in place (at most every 0.2 s, and at the end), otherwise
+        a line at each quarter passed."""
         now = time.monotonic()
         el = now - self.t0
         eta = el / done * (self.total - done) if done else float("nan")

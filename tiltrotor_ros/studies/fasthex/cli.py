@@ -51,6 +51,7 @@ def _finite(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``fasthex`` argument parser: the subcommands singularities, energy and sweep with their options."""
     ap = argparse.ArgumentParser(prog="fasthex", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True, metavar="{singularities,energy,sweep}")
@@ -133,6 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """The ``fasthex`` command (usage: module docstring); the subcommand's exit status, 2 for bad input."""
     ap = build_parser()
     args = ap.parse_args(argv)
     if args.cmd == "energy" and not args.case:

@@ -27,10 +27,13 @@ def load_model(params_file, speed_unit=None, **overrides) -> FastHex:
 
 
 def model_of(args, **overrides) -> FastHex:
+    """The FAST-Hex model of ``args.params`` (None: the default file), with ``args.speed_unit`` (if set) and
+    ``overrides`` applied."""
     return load_model(args.params, getattr(args, "speed_unit", None), **overrides)
 
 
 def out_dir(args, what: str) -> Path:
+    """The output directory ``args.out`` (default bags/fasthex/<what>_<date-time>/), created if missing."""
     out = args.out or ROOT / "bags" / "fasthex" / f"{what}_{datetime.now().strftime('%Y%m%d-%H%M%S')}"
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -38,6 +41,7 @@ def out_dir(args, what: str) -> Path:
 
 
 def plt_agg():
+    """matplotlib.pyplot on the non-interactive Agg backend."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -47,6 +51,7 @@ def plt_agg():
 
 
 def finite_or_none(v):
+    """``v``, or None when it is None or a non-finite float (NaN, Inf)."""
     return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
 
 

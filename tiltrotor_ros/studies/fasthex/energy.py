@@ -51,6 +51,7 @@ def _check_solution(model: FastHex, sol: ocp.Solution, problem: ocp.OcpProblem) 
 
 
 def parse_case(text: str) -> tuple[float, float]:
+    """``--case`` ALPHA,BETA (deg) as a pair of floats; argparse.ArgumentTypeError unless two finite numbers."""
     try:
         a, b = (float(v) for v in text.split(","))
     except ValueError:
@@ -61,6 +62,8 @@ def parse_case(text: str) -> tuple[float, float]:
 
 
 def parse_kinematics(text: str) -> list[str]:
+    """``--kinematics`` as a list of attitude models (comma-separated, each in ocp.KINEMATICS, no repeats);
+    argparse.ArgumentTypeError otherwise."""
     vals = [v.strip() for v in text.split(",")]
     bad = [v for v in vals if v not in ocp.KINEMATICS]
     if bad or not vals or len(set(vals)) != len(vals):
@@ -148,6 +151,9 @@ def _print_table(rows: list[dict]) -> None:
 
 
 def energy(args) -> int:
+    """``fasthex energy``: problem (19) for each --case and --kinematics on the --mesh levels, refined (unless
+    --no-refine) and checked open loop; writes energy.json, the trajectories and fig6_abc.png. Exit status 0 every
+    refinement within --tol, 3 some ended outside it, 1 a solve failed."""
     model = model_of(args)
     out = out_dir(args, "energy")
     p = model.p

@@ -118,6 +118,7 @@ N_STATES_QUAT = 19
 
 
 def check_kinematics(kinematics: str) -> str:
+    """``kinematics`` if it is one of :data:`KINEMATICS`; ValueError otherwise."""
     if kinematics not in KINEMATICS:
         raise ValueError(f"unknown attitude kinematics {kinematics!r}: use one of {', '.join(KINEMATICS)}")
     return kinematics
@@ -490,10 +491,12 @@ class FastHex:
     # ------------------------------------------------------------------ geometry (eqs. 2-4)
     @property
     def l(self) -> float:
+        """Arm length l, m: the distance of every propeller from O_B (eq. 4a)."""
         return self.p.arm_length
 
     @property
     def c_f_tau(self) -> float:
+        """c_f^tau = c_tau / c_f, m: drag torque per thrust (eq. 3b)."""
         return self.p.c_f_tau
 
     def rotor_positions(self) -> np.ndarray:
@@ -545,6 +548,7 @@ class FastHex:
         return -54.0 * ca * cb ** 2 * (self.V(a) * sa * cb ** 2 + self.c_f_tau * sb ** 2) ** 2 * self.W(a)
 
     def singular_values(self, alpha, beta) -> np.ndarray:
+        """The singular values of F(alpha, beta), (6,), in descending order."""
         return np.linalg.svd(self.allocation(alpha, beta), compute_uv=False)
 
     def rank(self, alpha, beta, rtol: float = 1e-9) -> int:

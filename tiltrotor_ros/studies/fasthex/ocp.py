@@ -261,6 +261,7 @@ class RadauMesh:
 
     @property
     def segments(self) -> int:
+        """Number of segments."""
         return len(self.edges) - 1
 
     @property
@@ -333,6 +334,7 @@ class Solution:
 
     @property
     def duration(self) -> float:
+        """t_f - t_0, s."""
         return float(self.tf - self.t0)
 
     @property
@@ -342,6 +344,7 @@ class Solution:
 
     @property
     def mesh(self) -> RadauMesh | None:
+        """The Radau mesh of a "radau" solution (its edges normalised to [0, 1]); None for the global schemes."""
         if self.scheme != "radau":
             return None
         return RadauMesh(tuple((np.asarray(self.edges) - self.t0) / self.duration), self.degree)
@@ -372,6 +375,9 @@ class Solution:
         return X, U
 
     def summary(self) -> dict:
+        """JSON-ready figures of the solve: angles (deg), nodes, scheme, kinematics, energy (kJ), solver status,
+        iterations, solve and build times (s), max defect; for "radau" also the segments, the degree and the
+        max segment error."""
         d = dict(alpha_deg=math.degrees(self.alpha), beta_deg=math.degrees(self.beta),
                  n_collocation=self.n, scheme=self.scheme, kinematics=self.kinematics,
                  energy_kJ=self.energy_J / 1000.0, converged=self.converged,
@@ -384,6 +390,8 @@ class Solution:
         return d
 
     def save_npz(self, path) -> None:
+        """Write t, X, U, the angles, energy, status, scheme and kinematics (for "radau" also the edges and degree) to
+        the compressed NPZ file ``path``."""
         extra = dict(edges=np.asarray(self.edges), degree=self.degree) if self.scheme == "radau" else {}
         np.savez_compressed(path, t=self.t, X=self.X, U=self.U, alpha=self.alpha, beta=self.beta, n=self.n,
                             energy_J=self.energy_J, status=self.status, converged=self.converged,
@@ -391,11 +399,14 @@ class Solution:
                             kinematics=self.kinematics, **extra)
 
     def save_csv(self, path) -> None:
+        """Write the CSV file ``path``: a header row, then t, the 18 states and the inputs eta1..eta6 per time."""
         header = ",".join(["t"] + list(STATE_NAMES) + [f"eta{i}" for i in range(1, 7)])
         np.savetxt(path, np.column_stack([self.t, self.X, self.U]), delimiter=",", header=header, comments="")
 
     @classmethod
     def load_npz(cls, path) -> "Solution":
+        """A solution read from a file of :meth:`save_npz` (the IPOPT status, iterations and times are not stored:
+        empty, 0)."""
         d = np.load(path)
         extra = dict(edges=d["edges"], degree=int(d["degree"])) if "edges" in d.files else {}
         return cls(alpha=float(d["alpha"]), beta=float(d["beta"]), n=int(d["n"]), t=d["t"], X=d["X"], U=d["U"],

@@ -13,6 +13,9 @@ from tiltrotor_ros.studies.fasthex.common import PAPER, clean, model_of, out_dir
 
 # ---------------------------------------------------------------------------------- singularities
 def singularities(args) -> int:
+    """``fasthex singularities``: rank and delta_A of F at the singular cases of section II-B, the critical angles, and
+    delta_A, det F over alpha with beta = 0 (Fig. 3); writes singularities.json and fig3_underactuation.png. Exit
+    status 0 when every rank agrees with the paper's, 1 otherwise."""
     model = model_of(args)
     out = out_dir(args, "singularities")
     deg = math.degrees

@@ -50,9 +50,11 @@ class Store:
         self.points = out / "points"
 
     def path(self, stage: str, key: str) -> Path:
+        """The JSON file of the result of ``stage`` at alpha key ``key``."""
         return self.points / stage / f"alpha{key}.json"
 
     def traj(self, key: str) -> Path:
+        """The NPZ file of the best trajectory at alpha key ``key``."""
         return self.out / "trajectories" / f"alpha{key}.npz"
 
     def read(self, stage: str) -> dict:
@@ -68,6 +70,7 @@ class Store:
         return got
 
     def write(self, stage: str, key: str, rec: dict) -> None:
+        """Write ``rec`` (made JSON-safe) as the file of ``stage`` and ``key``: whole (a temporary file, renamed)."""
         f = self.path(stage, key)
         f.parent.mkdir(parents=True, exist_ok=True)
         tmp = f.with_name(f".{f.name}.tmp")
@@ -75,6 +78,7 @@ class Store:
         os.replace(tmp, f)
 
     def save(self, key: str, sol: ocp.Solution) -> None:
+        """Write ``sol`` as the trajectory of ``key``: whole (a temporary file, renamed)."""
         f = self.traj(key)
         f.parent.mkdir(parents=True, exist_ok=True)
         tmp = f.with_name(f".{f.stem}.tmp.npz")
@@ -293,6 +297,9 @@ class _Plan:
 
 
 def sweep(args) -> int:
+    """``fasthex sweep``: problem (19) over alpha on Ray (module docstring), resumed from the files in --out; writes
+    sweep.json and the plots. Exit status 0; 1 a task failed; 2 --out holds a sweep of other kinematics, or Ray
+    failed; 130 interrupted."""
     model = model_of(args)
     out = out_dir(args, "sweep")
     store = Store(out)

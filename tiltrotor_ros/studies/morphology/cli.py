@@ -77,6 +77,9 @@ def arm_frame(m: Morphology) -> np.ndarray:
 
 # ---------------------------------------------------------------------------------------------- plots
 def plot_design(path: Path, design, title: str, R0=None, hover_mass=None, step=0.1):
+    """Write the PNG ``path`` of ``design``: its force envelope (N) coloured by eta_f, its torque envelope (N m) holding
+    ``hover_mass`` (kg; default the design's mass) along z_B, and eta_f over the hover directions; on the direction
+    grid of ``step``, in the body axes rotated by ``R0``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -111,6 +114,7 @@ def plot_design(path: Path, design, title: str, R0=None, hover_mass=None, step=0
 
 # ---------------------------------------------------------------------------------------------- subcommands
 def cmd_evaluate(args) -> int:
+    """``evaluate``: the metrics of one morphology; writes evaluate.json and evaluate.png, prints the figures; 0."""
     m = _morph(args)
     R0 = arm_frame(m) if args.align_arms else None
     res = metrics(m, directions(args.step), R0=R0, hover_mass=args.hover_mass)
@@ -130,6 +134,8 @@ def _print(res):
 
 
 def cmd_optimize(args) -> int:
+    """``optimize``: minimise cost (13) or (14) over theta and beta from --starts starts; writes optimize.json (the
+    optimum's metrics, arm directions, whether they form an octahedron) and optimize.png; 0."""
     n, L = args.n, args.arm_length
     t0 = time.monotonic()
     print(f"optimising cost ({args.cost}) over theta, beta ({2 * n} variables) from {args.starts} starts", flush=True)
@@ -154,6 +160,8 @@ def cmd_optimize(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    """``sweep``: the metrics over beta * [1, -1, 1, ...] for beta from 0 to --beta-max-deg (Fig. 3), and the beta of
+    the largest f_min; writes sweep.json and sweep.png; 0."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -206,6 +214,8 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_compare(args) -> int:
+    """``compare``: tiltrotors a) and b) against Table 2, and b), c), d) relative to a) against Table 3; writes
+    compare.json and a PNG per design, prints both tables; 0."""
     dirs = directions(args.step)
     out = _out(args, "compare")
     L_env, L_in = args.arm_length, args.inertia_arm_length
@@ -261,6 +271,7 @@ def _fmt(v):
 
 
 def main(argv=None) -> int:
+    """The morphology tool (usage: module docstring); the subcommand's exit status, 2 for bad input."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
 

@@ -217,6 +217,7 @@ class Morphology(_Envelopes):
     # geometry ----------------------------------------------------------------------------------
     @property
     def gamma(self) -> np.ndarray:
+        """(n,) arm angles gamma_i = 2 pi (i - 1) / n about z_B, rad."""
         return 2 * np.pi * np.arange(self.n) / self.n
 
     def arm_rotations(self) -> np.ndarray:
@@ -225,6 +226,7 @@ class Morphology(_Envelopes):
 
     @property
     def spin(self) -> np.ndarray:
+        """(n,) spin s_i of each group: -1 on arms 1, 3, 5, ..., +1 on arms 2, 4, 6, ..."""
         return np.where(np.arange(self.n) % 2 == 0, -1.0, 1.0)
 
     @property
@@ -234,14 +236,17 @@ class Morphology(_Envelopes):
 
     @property
     def f_min(self) -> float:
+        """Smallest force of one rotor group, N."""
         return self.c_f * self.w_min ** 2
 
     @property
     def mass(self) -> float:
+        """Total mass, kg (the mass model, eqs. 38a-c)."""
         return self.mass_model.mass(self.n, self.arm_length, tilting=True)
 
     @property
     def inertia(self) -> np.ndarray:
+        """Inertia about O_B in B (3, 3), kg m^2 (the mass model, eqs. 39-41)."""
         return self.mass_model.inertia(self.arm_rotations(), self.arm_length, tilting=True)
 
     def allocation(self, R0=None) -> np.ndarray:
@@ -328,14 +333,17 @@ class FixedRotorDesign(_Envelopes):
 
     @property
     def n(self) -> int:
+        """Number of rotors."""
         return len(self.positions)
 
     @property
     def mass(self) -> float:
+        """Total mass, kg (the mass model without tilt actuation, one arm per rotor)."""
         return self.mass_model.mass(self.n, self.arm_length, tilting=False)
 
     @property
     def inertia(self) -> np.ndarray:
+        """Inertia about O_B in B (3, 3), kg m^2: the mass model with one arm of ``arm_length`` towards each rotor."""
         rots = []
         for p in np.asarray(self.positions, float):
             x = p / np.linalg.norm(p)
@@ -343,6 +351,8 @@ class FixedRotorDesign(_Envelopes):
         return self.mass_model.inertia(np.stack(rots), self.arm_length, tilting=False)
 
     def allocation(self, R0=None) -> np.ndarray:
+        """(6, m) static allocation over the rotors' thrusts in N: wrench = A f. ``R0`` (3x3) rotates the whole vehicle
+        (the body axes in which the metrics are expressed)."""
         R0 = np.eye(3) if R0 is None else np.asarray(R0, float)
         A = np.empty((6, self.n))
         for j, (p, u) in enumerate(zip(np.asarray(self.positions, float), np.asarray(self.axes, float))):
