@@ -73,9 +73,9 @@ def test_composed_nodes_hand_a_topic_on_inside_the_process_and_still_publish_it(
         ex = make_executor()
         ex.add_node(outside)
         end = time.monotonic() + 10.0
-        while ctl.pub_jerk.get_subscription_count() < 1 and time.monotonic() < end:
+        while ctl.pub_out.get_subscription_count() < 1 and time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
-        assert ctl.pub_jerk.get_subscription_count() == 1
+        assert ctl.pub_out.get_subscription_count() == 1
 
         stamp = 10_000_000
         w, _ = alloc.alloc.v.hover()
