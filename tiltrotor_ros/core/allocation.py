@@ -328,24 +328,23 @@ class DifferentialAllocator:
 
     @classmethod
     def from_params(cls, vehicle, params):
-        """The allocator of a validated Params: its ``allocation`` section, with vehicle.tilt_rate_max and the rotor and
-        servo time constants vehicle.*_time_constant (the lag compensation's only when allocation.lag_compensation is
-        set)."""
+        """The allocator of ``vehicle`` (core/vehicle.py) with the ``allocation`` section of a validated Params: the
+        vehicle's tilt rate limit and its rotor and servo time constants (the lag compensation's only when
+        allocation.lag_compensation is set)."""
         a = params.section("allocation")
         return cls(vehicle, k_alpha=a["k_alpha"], v_alpha=a["v_alpha"], v_omega=a["v_omega"],
-                   rotor_acceleration_max=a["rotor_acceleration_max"], tilt_rate_max=params["vehicle.tilt_rate_max"],
+                   rotor_acceleration_max=a["rotor_acceleration_max"], tilt_rate_max=vehicle.tilt_rate_max,
                    efficient_configuration=a["efficient_configuration"], unwinding=a["unwinding"],
                    singularity_bias=a["singularity_bias"], bias_angle=a["singularity_bias_angle"],
                    k_wrench=a["k_wrench"],
-                   lag_compensation=((params["vehicle.rotor_time_constant"], params["vehicle.tilt_time_constant"])
+                   lag_compensation=((vehicle.rotor_time_constant, vehicle.tilt_time_constant)
                                      if a["lag_compensation"] else (0.0, 0.0)),
                    unwinding_max_force_rate=a["unwinding_max_force_rate"],
                    unwinding_quiet_time=a["unwinding_quiet_time"],
                    feed_forward=a["target_feed_forward"], transit_angle=a["transit_angle"],
                    transit_rate=a["transit_rate"], null_space=a["null_space"],
                    fault_detection=a["fault_detection"],
-                   actuator_time_constants=(params["vehicle.rotor_time_constant"],
-                                            params["vehicle.tilt_time_constant"]),
+                   actuator_time_constants=(vehicle.rotor_time_constant, vehicle.tilt_time_constant),
                    rotor_fault_tolerance=a["fault_rotor_speed_tolerance"],
                    tilt_fault_tolerance=a["fault_tilt_tolerance"], fault_detection_time=a["fault_detection_time"])
 

@@ -138,6 +138,13 @@ class Vehicle:
     rotors_per_arm: int = 2
     motor: Motor | None = None      # each rotor's motor with its propeller (electrical power; None: not modelled)
     battery: Battery | None = None  # the supply of all motors (None: not modelled)
+    rotor_time_constant: float = 0.0   # s: first-order lag of a rotor's speed to its command (0: ideal)
+    tilt_time_constant: float = 0.0    # s: tau_alpha of a tilt servo (eq. 10; 0: not modelled)
+    tilt_rate_max: float = math.inf    # rad/s: a tilt servo's rate limit
+    tilt_group_mass: float = 0.0       # kg: one tilting rotor group (part of ``mass``)
+    tilt_group_inertia: np.ndarray = field(default_factory=lambda: np.zeros(3))  # kg m^2: one group's principal
+    #                                    inertia about its centre, arm frame (x = the tilt axis)
+    rotor_axial_offset: float = 0.0    # m: the upper (+) and lower (-) rotor from the arm tip along the rotor axis
 
     def __post_init__(self):
         n = np.asarray(self.arm_angles).size
@@ -152,6 +159,13 @@ class Vehicle:
         put("arm_inclinations", check_vector(self.arm_inclinations, n, "arm_inclinations"))
         put("inertia", check_vector(self.inertia, 3, "inertia"))
         put("com_offset", check_vector(self.com_offset, 3, "com_offset"))
+        put("tilt_group_inertia", check_vector(self.tilt_group_inertia, 3, "tilt_group_inertia"))
+        for name in ("rotor_time_constant", "tilt_time_constant", "tilt_rate_max", "tilt_group_mass",
+                     "rotor_axial_offset"):
+            v = float(getattr(self, name))
+            if math.isnan(v) or v < 0.0:
+                raise ValueError(f"{name} must be a non-negative number, got {v}")
+            put(name, v)
         spin = check_vector(self.spin, k * n, "spin")
         if not np.all(np.abs(spin) == 1.0):
             raise ValueError(f"spin entries must be +1 or -1, got {spin.tolist()}")
@@ -196,7 +210,10 @@ class Vehicle:
             arm_angles=np.deg2rad(v["arm_angles_deg"]), arm_inclinations=np.deg2rad(v["arm_inclination_deg"]),
             c_f=v["rotor_thrust_coefficient"], c_d=v["rotor_drag_coefficient"], spin=v["rotor_spin"],
             w_min=v["rotor_speed_min"], w_max=v["rotor_speed_max"], gravity=v["gravity"],
-            com_offset=v["com_offset"], rotors_per_arm=2, motor=motor_of(v), battery=battery_of(v))
+            com_offset=v["com_offset"], rotors_per_arm=2, motor=motor_of(v), battery=battery_of(v),
+            rotor_time_constant=v["rotor_time_constant"], tilt_time_constant=v["tilt_time_constant"],
+            tilt_rate_max=v["tilt_rate_max"], tilt_group_mass=v["tilt_group_mass"],
+            tilt_group_inertia=v["tilt_group_inertia"], rotor_axial_offset=v["rotor_axial_offset"])
 
     # ------------------------------------------------------------------ sizes and geometry
     @property

@@ -185,6 +185,8 @@ class FastHexBody:
     profile: TiltProfile
     n_rotors: int = 6
     n_arms: int = 0
+    #: no tilt servos: the tilt is the flight's profile
+    tilt_rate_max = math.inf
 
     @property
     def p(self):

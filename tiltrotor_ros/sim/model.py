@@ -1,7 +1,8 @@
 """MuJoCo model (MJCF) of the OMAV, generated from the validated parameters (no rclpy).
 
-Nothing here is typed in by hand beside params/: every length, mass, angle and coefficient comes from
-:class:`~tiltrotor_ros.core.params.Params`.
+Nothing here is typed in by hand beside params/: every length, mass, angle and coefficient comes from the
+:class:`~tiltrotor_ros.core.vehicle.Vehicle` of the validated parameters (core/params.py), the physics rate from
+them.
 
 Bodies
 ------
@@ -29,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tiltrotor_ros.core.vehicle import Vehicle, rot_y, rot_z
+from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.runtime.errors import ParameterError
 
 __all__ = ["build_mjcf", "actuators_and_imu", "core_mass_properties", "ROTOR_NAMES", "TILT_NAMES"]
@@ -42,25 +43,25 @@ def _fmt(v) -> str:
     return " ".join(f"{x:.17g}" for x in np.atleast_1d(v))
 
 
-def core_mass_properties(params):
-    """(mass, COM (3,), inertia (3x3) about that COM) of the core body, body frame.
+def core_mass_properties(vehicle: Vehicle):
+    """(mass kg, COM (3,) m, inertia (3x3) kg m^2 about that COM) of the core body of ``vehicle``, body frame.
 
-    Total mass m and the inertia J about O_B (the COM when com_offset is 0) minus the six tilting
-    groups at alpha = 0 (parallel-axis theorem). Refuses parameters that leave no physical core.
+    Total mass m and the inertia J about O_B (the COM when com_offset is 0) minus the tilting groups at alpha = 0
+    (parallel-axis theorem), each on its arm frame (Vehicle.arm_frames). Refuses a vehicle that leaves no physical
+    core.
     """
-    v = params.section("vehicle")
-    m, m_g = v["mass"], v["tilt_group_mass"]
-    r_com = np.asarray(v["com_offset"])
-    J_total = np.diag(v["inertia"])              # about the vehicle COM
-    I_g = np.diag(v["tilt_group_inertia"])
-    m_core = m - 6 * m_g
+    v = vehicle
+    m, m_g = v.mass, v.tilt_group_mass
+    r_com = v.com_offset
+    J_total = np.diag(v.inertia)                 # about the vehicle COM
+    I_g = np.diag(v.tilt_group_inertia)
+    m_core = m - v.n_arms * m_g
     # inertia of everything about O_B
     J_origin = J_total + m * (r_com @ r_com * np.eye(3) - np.outer(r_com, r_com))
     J_core_origin = J_origin.copy()
     first_moment = m * r_com
-    for gamma, beta in zip(np.deg2rad(v["arm_angles_deg"]), np.deg2rad(v["arm_inclination_deg"])):
-        R = rot_z(gamma) @ rot_y(-beta)
-        p = v["arm_length"] * R[:, 0]
+    for R in v.arm_frames:
+        p = v.arm_length * R[:, 0]
         J_core_origin -= R @ I_g @ R.T + m_g * (p @ p * np.eye(3) - np.outer(p, p))
         first_moment = first_moment - m_g * p
     c = first_moment / m_core
@@ -94,24 +95,21 @@ def actuators_and_imu(*actuators: str) -> str:
 def build_mjcf(params, vehicle: Vehicle | None = None) -> str:
     """The MJCF text of the OMAV world described by ``params``; ``vehicle`` is their
     :class:`~tiltrotor_ros.core.vehicle.Vehicle` (built from them if not given)."""
-    vp, sp = params.section("vehicle"), params.section("sim")
     veh = vehicle if vehicle is not None else Vehicle.from_params(params)
-    dt = 1.0 / sp["physics_rate"]
-    m_core, c_core, J_core = core_mass_properties(params)
-    l, h = vp["arm_length"], vp["rotor_axial_offset"]
-    m_g = vp["tilt_group_mass"]
-    I_g = np.asarray(vp["tilt_group_inertia"])
+    dt = 1.0 / params["sim.physics_rate"]
+    m_core, c_core, J_core = core_mass_properties(veh)
+    l, h = veh.arm_length, veh.rotor_axial_offset
+    m_g = veh.tilt_group_mass
+    I_g = veh.tilt_group_inertia
     f_max = veh.c_f * veh.w_max ** 2
     # Velocity servo gain: reach the velocity target within a physics step. The hinge's effective
     # inertia is at most the group's axial inertia plus its share of the core's; 50x that over dt
     # makes the implicit velocity update settle to within ~2% of the target in one step.
     kv = 50.0 * (I_g[0] + max(J_core[0, 0], J_core[1, 1])) / dt
-    rate = vp["tilt_rate_max"]
+    rate = veh.tilt_rate_max
     arms = []
     for i in range(6):
-        gamma, beta = np.deg2rad(vp["arm_angles_deg"][i]), np.deg2rad(vp["arm_inclination_deg"][i])
-        # arm frame R_BA = Rz(gamma) Ry(-beta): MuJoCo's intrinsic "zyx"-free form is a rotation matrix
-        R = rot_z(gamma) @ rot_y(-beta)
+        R = veh.arm_frames[i]         # arm frame R_BA = Rz(gamma) Ry(-beta), given to MuJoCo as its x and y axes
         xyaxes = _fmt(np.concatenate([R[:, 0], R[:, 1]]))
         up, low = i, i + 6
         arms.append(f"""
@@ -136,7 +134,7 @@ def build_mjcf(params, vehicle: Vehicle | None = None) -> str:
     full = _fmt([J_core[0, 0], J_core[1, 1], J_core[2, 2], J_core[0, 1], J_core[0, 2], J_core[1, 2]])
     return f"""<mujoco model="omav">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{dt:.17g}" gravity="0 0 {-vp['gravity']:.17g}" integrator="implicitfast"/>
+  <option timestep="{dt:.17g}" gravity="0 0 {-veh.gravity:.17g}" integrator="implicitfast"/>
   <worldbody>
     <geom name="floor" type="plane" size="5 5 0.1" rgba="0.85 0.85 0.85 1"/>
     <body name="omav" pos="0 0 1">

@@ -239,7 +239,7 @@ class Plant:
         tau_r, tau_a = self._lags(params)
         self._rotor_keep = np.exp(-self.dt / tau_r) if tau_r > 0 else 0.0
         self._tilt_gain = (1.0 - np.exp(-self.dt / tau_a)) / self.dt   # exact first-order step
-        self.tilt_rate_max = params["vehicle.tilt_rate_max"]
+        self.tilt_rate_max = self.vehicle.tilt_rate_max
         # electrical power and battery (core/motor.py, core/battery.py): metered on the speeds of every physics step
         self.motor, self.battery = self.vehicle.motor, self.vehicle.battery
         self.limit_speed = params["sim.battery.limit_speed"]
@@ -294,7 +294,7 @@ class Plant:
 
     def _lags(self, params) -> tuple[float, float]:
         """(rotor time constant, tilt time constant), s."""
-        return params["vehicle.rotor_time_constant"], params["vehicle.tilt_time_constant"]
+        return self.vehicle.rotor_time_constant, self.vehicle.tilt_time_constant
 
     def _allocate(self, wrench) -> tuple[np.ndarray, np.ndarray]:
         """(rotor speeds rad/s, tilt references rad) that give the body ``wrench`` [f; tau] (the failsafe's)."""
@@ -510,7 +510,7 @@ class Plant:
             tau = f["time_constant"]
             self._tilt_gain[f["arm"]] = (1.0 - np.exp(-self.dt / tau)) / self.dt if tau > 0 else 1.0 / self.dt
             # a slowed servo: never faster than the servo itself (the MJCF velocity actuator's range)
-            self.tilt_rate_max[f["arm"]] = min(f["rate_limit"], self.params["vehicle.tilt_rate_max"])
+            self.tilt_rate_max[f["arm"]] = min(f["rate_limit"], self.vehicle.tilt_rate_max)
             extra["rate_limit_applied"] = float(self.tilt_rate_max[f["arm"]])
         elif k == "mocap_dropout":
             self._dropout_until = self.stamp_ns + int(round(f["duration"] * 1e9))

@@ -91,10 +91,9 @@ class Scene:
     """Frames and shapes of the vehicle of ``params`` (validated Params: vehicle section, viz.thrust_scale)."""
 
     def __init__(self, params):
-        v = params.section("vehicle")
         self.vehicle = Vehicle.from_params(params)
-        self.arm_length = float(v["arm_length"])
-        self.axial_offset = float(v["rotor_axial_offset"])
+        self.arm_length = self.vehicle.arm_length
+        self.axial_offset = self.vehicle.rotor_axial_offset
         self.thrust_scale = float(params["viz.thrust_scale"])
         n = self.vehicle.n_arms
         self._static = [Transform(arm_frame(j % n), rotor_frame(j),
