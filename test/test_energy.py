@@ -62,7 +62,7 @@ def test_the_omav_hover_power_matches_a_hand_calculation(omav, params):
     assert omav.hover_power() == pytest.approx(12 * (0.11 * i + k * w) * i, rel=1e-12)
     assert omav.hover_power() == pytest.approx(561.0, abs=1.0)
     # the plant at rest in its hover allocation meters the same power, tick after tick
-    plant = Plant(params)
+    plant = Plant.from_params(params)
     for _ in range(20):
         plant.set_command(plant.cmd_rotor, plant.cmd_tilt)
         o = plant.advance()
@@ -123,7 +123,7 @@ def test_the_speed_a_voltage_holds_is_where_the_ode_settles(omav):
 
 
 def test_the_plant_meters_a_speed_step_like_the_exact_integral(params):
-    plant = Plant(params.with_overrides({"sim.command_timeout": 10.0}))
+    plant = Plant.from_params(params.with_overrides({"sim.command_timeout": 10.0}))
     motor, tau = plant.motor, params["vehicle.rotor_time_constant"]
     w0 = plant.rotor_speed.copy()
     cmd = w0 * 1.15
@@ -203,7 +203,7 @@ def test_a_sagging_battery_caps_the_speeds_and_ends_in_the_low_battery_failsafe(
     # within a second. The commands ramp up from the hover speeds by 10 rad/s a tick.
     low = {"vehicle.battery.cells": 3, "sim.battery.initial_soc": 0.6, "vehicle.battery.capacity": 0.02,
            "sim.command_timeout": 100.0}
-    plant = Plant(params.with_overrides({**low, "sim.battery.limit_speed": True}))
+    plant = Plant.from_params(params.with_overrides({**low, "sim.battery.limit_speed": True}))
     caps, cmd, capped, speed = [], plant.cmd_rotor.copy(), 0, plant.rotor_speed.copy()
     for _ in range(300):
         cmd = np.minimum(cmd + 10.0, plant.w_max)
@@ -224,7 +224,7 @@ def test_a_sagging_battery_caps_the_speeds_and_ends_in_the_low_battery_failsafe(
     assert event.state == "descend" and "low battery" in event.cause and "cut-off 9.90 V" in event.cause
     assert o.power.voltage < plant.battery.cutoff_voltage
     # metered only (the default): the same commands fly, whatever the charge
-    ideal = Plant(params.with_overrides(low))
+    ideal = Plant.from_params(params.with_overrides(low))
     cmd = ideal.cmd_rotor.copy()
     for _ in range(len(caps) + 10):
         cmd = np.minimum(cmd + 10.0, ideal.w_max)

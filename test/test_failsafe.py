@@ -70,7 +70,7 @@ def test_actuator_targets_give_the_wrench_once_the_arms_are_there(base):
 
 
 def _fly_into_failsafe(p, setup=None, seconds=6.0):
-    plant = Plant(p)
+    plant = Plant.from_params(p)
     if setup:
         setup(plant)
     assert plant.set_command(plant.cmd_rotor, plant.cmd_tilt)
@@ -130,7 +130,7 @@ def test_the_geofence_starts_the_failsafe_and_it_is_latched(base):
     """Thrown out of the geofence while commanded: the descent starts the tick it is outside, with the
     axis and the bound in its cause; commands after it are valid but overridden, not flown."""
     p = base.with_overrides({"sim.geofence_max": [0.3, 2.0, 3.0]})
-    plant = Plant(p)
+    plant = Plant.from_params(p)
     _qvel(plant, lin=[1.0, 0, 0])
     for _ in range(60):
         assert plant.set_command(plant.cmd_rotor, plant.cmd_tilt)
@@ -152,5 +152,5 @@ def test_a_geofence_that_cannot_hold_the_start_is_refused(base, overrides, key):
     """An empty flight volume, or a start outside it, is a parameter error naming the key (the run would
     otherwise be in failsafe from its first tick)."""
     with pytest.raises(ParameterError) as err:
-        Plant(base.with_overrides(overrides))
+        Plant.from_params(base.with_overrides(overrides))
     assert err.value.key == key

@@ -40,7 +40,7 @@ def test_plant_tilts_follow_the_integrated_commands_with_lag_compensation(params
     the allocator's integrated tilts: a 3 rad/s ramp on every arm is followed to 2 mrad (0.14 rad behind
     without the lead)."""
     for lead_on in (True, False):
-        plant = Plant(params)
+        plant = Plant.from_params(params)
         o = plant.observe()
         a0 = o.tilt_angle.copy()
         lead = DifferentialAllocator.lead_time(params["vehicle.tilt_time_constant"], 0.01) if lead_on else 0.0

@@ -61,7 +61,7 @@ def test_compiled_controllers_are_the_numpy_ones_in_closed_loop(kind):
     """A fast figure-eight (6 s period) flown on ground truth: the compiled controller and the numpy one see the
     same states and references at every tick and give the same jerk commands and errors to 1e-12."""
     params = P.load().with_overrides({"controller.type": kind})
-    plant = Plant(params)
+    plant = Plant.from_params(params)
     ref_ctl, fast_ctl = make_controller(plant.vehicle, params), make_controller(plant.vehicle, params)
     ref_ctl.compiled = False
     al = DifferentialAllocator.from_params(plant.vehicle, params)

@@ -39,7 +39,7 @@ def test_model_is_generated_from_the_parameters(base, tmp_path):
 
 
 def test_applied_wrench_equals_core_allocation(base):
-    plant = Plant(base)
+    plant = Plant.from_params(base)
     rng = np.random.default_rng(0)
     for _ in range(50):
         omega = rng.uniform(plant.w_min, plant.w_max, 12)
@@ -59,7 +59,7 @@ def test_momentum_balance_gives_the_core_wrench():
     p = params_with(vehicle__gravity=0.0, sim__initial__hover=False)
     rng = np.random.default_rng(1)
     for _ in range(10):
-        plant = Plant(p)
+        plant = Plant.from_params(p)
         m, d = plant.model, plant.data
         omega = rng.uniform(plant.w_min, plant.w_max, 12)
         alpha = rng.uniform(-np.pi, np.pi, 6)
@@ -87,7 +87,7 @@ def fit_time_constant(t, x, x_inf):
 
 def test_servo_step_is_the_first_order_lag_of_eq10(base):
     p = base.with_overrides({"vehicle.gravity": 0.0, "sim.initial.hover": False})
-    plant = Plant(p)
+    plant = Plant.from_params(p)
     target = np.full(6, 0.2)       # small: the initial rate 4 rad/s stays below the 5.9 rad/s limit
     plant.set_command(np.zeros(12), target)
     plant.rotor_speed[:] = 0.0
@@ -104,7 +104,7 @@ def test_servo_step_is_the_first_order_lag_of_eq10(base):
 
 def test_servo_torque_reacts_on_the_core(base):
     """Tilting one arm turns the core the other way about that arm's axis (total angular momentum 0)."""
-    plant = Plant(base.with_overrides({"vehicle.gravity": 0.0, "sim.initial.hover": False}))
+    plant = Plant.from_params(base.with_overrides({"vehicle.gravity": 0.0, "sim.initial.hover": False}))
     plant.set_command(np.zeros(12), [0.5, 0, 0, 0, 0, 0])
     plant.rotor_speed[:] = 0.0
     plant.cmd_rotor[:] = 0.0       # below w_min a command is clamped; here the rotors are simply off
@@ -121,7 +121,7 @@ def test_servo_torque_reacts_on_the_core(base):
 
 def test_servo_respects_the_rate_limit(base):
     p = base.with_overrides({"vehicle.gravity": 0.0, "sim.initial.hover": False})
-    plant = Plant(p)
+    plant = Plant.from_params(p)
     plant.set_command(np.zeros(12), np.full(6, 2.0))
     rates = []
     for _ in range(20):
@@ -134,7 +134,7 @@ def test_servo_respects_the_rate_limit(base):
 
 
 def test_rotor_lag_and_clamp(base):
-    plant = Plant(base.with_overrides({"vehicle.gravity": 0.0, "sim.initial.hover": False}))
+    plant = Plant.from_params(base.with_overrides({"vehicle.gravity": 0.0, "sim.initial.hover": False}))
     plant.set_actuator_state(np.full(12, 400.0), np.zeros(6))
     plant.set_command(np.full(12, 800.0), np.zeros(6))
     t, w = [0.0], [400.0]
@@ -153,7 +153,7 @@ def test_rotor_lag_and_clamp(base):
 
 
 def test_imu_at_rest_reads_plus_g_within_noise(base):
-    plant = Plant(base)           # hover allocation: the vehicle holds still in the air
+    plant = Plant.from_params(base)           # hover allocation: the vehicle holds still in the air
     acc, gyr = [], []
     for _ in range(2000):
         plant.set_command(plant.cmd_rotor, plant.cmd_tilt)
@@ -172,7 +172,7 @@ def test_imu_at_rest_reads_plus_g_within_noise(base):
 
 
 def test_mocap_rate_latency_and_noise(base):
-    plant = Plant(base)
+    plant = Plant.from_params(base)
     got = []   # (arrival stamp, sample)
     for _ in range(400):
         plant.set_command(plant.cmd_rotor, plant.cmd_tilt)
@@ -191,7 +191,7 @@ def test_mocap_rate_latency_and_noise(base):
 
 def test_free_fall_accelerates_at_g(base):
     # no command and no failsafe within the 0.5 s (its timeout 10 s): rotors stay at 0 (the initial state)
-    plant = Plant(base.with_overrides({"sim.initial.hover": False, "sim.initial.position": (0.0, 0.0, 2.5),
+    plant = Plant.from_params(base.with_overrides({"sim.initial.hover": False, "sim.initial.position": (0.0, 0.0, 2.5),
                                        "sim.command_timeout": 10.0}))
     for _ in range(50):
         o = plant.advance()
@@ -203,7 +203,7 @@ def test_free_fall_accelerates_at_g(base):
 
 
 def run_streams(params, ticks=60):
-    plant = Plant(params)
+    plant = Plant.from_params(params)
     imu, mocap = [], []
     for _ in range(ticks):
         plant.set_command(plant.cmd_rotor * 1.001, plant.cmd_tilt + 0.01)
@@ -233,7 +233,7 @@ def test_same_seed_identical_streams_different_seed_different_noise(base):
     ([700.0] * 12, [0.0] * 5 + [30.0], "tilt_command_limit"),
 ])
 def test_bad_commands_are_rejected_and_the_last_valid_held(base, rotor, tilt, fragment):
-    plant = Plant(base)
+    plant = Plant.from_params(base)
     good_w, good_a = plant.cmd_rotor.copy(), plant.cmd_tilt.copy()
     assert not plant.set_command(rotor, tilt)
     assert plant.counters.commands_rejected == 1 and fragment in plant.counters.last_reject_reason
@@ -244,7 +244,7 @@ def test_bad_commands_are_rejected_and_the_last_valid_held(base, rotor, tilt, fr
 
 def test_wound_arms_start_wound(base):
     wound = (2 * np.pi, 2 * np.pi, 0.0, 0.0, -2 * np.pi, 4 * np.pi)
-    plant = Plant(base.with_overrides({"sim.initial.tilt_angle": wound}))
+    plant = Plant.from_params(base.with_overrides({"sim.initial.tilt_angle": wound}))
     o = plant.observe()
     assert np.allclose(o.tilt_angle, wound, atol=1e-9)
     for _ in range(20):
@@ -254,7 +254,7 @@ def test_wound_arms_start_wound(base):
 
 
 def test_divergence_latches_a_fault(base):
-    plant = Plant(base)
+    plant = Plant.from_params(base)
     plant.data.qvel[0] = np.nan
     with pytest.raises(PlantFault, match="diverged"):
         plant.advance()

@@ -27,7 +27,7 @@ def scenario(tmp_path, *events, name="s"):
 
 def plant_with(tmp_path, *events, **over):
     p = P.load().with_overrides({"sim.scenario": str(scenario(tmp_path, *events)), **over})
-    return Plant(p)
+    return Plant.from_params(p)
 
 
 def hold_ticks(plant, n):
@@ -73,7 +73,7 @@ def test_an_event_after_the_run_leaves_the_physics_bit_for_bit(tmp_path):
     runs = []
     for p in (P.load(), P.load().with_overrides(
             {"sim.scenario": str(scenario(tmp_path, {"t": 100.0, "kind": "imu_bias_step", "accel": [1, 0, 0]}))})):
-        plant = Plant(p)
+        plant = Plant.from_params(p)
         runs.append([(o.position.tobytes(), o.rotor_speed.tobytes(), [s.accel.tobytes() for s in o.imu],
                       [s.position.tobytes() for s in o.mocap]) for o in hold_ticks(plant, 150)])
     assert runs[0] == runs[1]
@@ -92,7 +92,7 @@ def test_a_failed_rotor_makes_no_thrust_and_spins_down_with_its_time_constant(tm
     assert np.allclose(plant.applied_wrench_body(), expected, atol=1e-6 * np.abs(expected).max())
     assert plant.data.actuator_force[plant._rotor_act[2]] == 0.0
     # its reported speed (ESC telemetry) decays as w0 exp(-(t - t_fail) / tau)
-    tau = plant.params["vehicle.rotor_time_constant"]
+    tau = plant.vehicle.rotor_time_constant
     t = np.array([x.t for x in obs])
     w = np.array([x.rotor_speed[2] for x in obs])
     after = t > 0.05 + 1e-9
@@ -138,7 +138,7 @@ def test_a_stuck_servo_holds_its_angle_and_a_slowed_one_turns_at_its_new_rate(tm
     assert o.tilt_angle[0] == pytest.approx(a0[0] + 1.0, abs=0.01)
     assert plant.scenario_log[0].detail["angle"] == pytest.approx(a0[1])
     # a servo is never made faster than it is
-    assert plant.scenario_log[2].detail["rate_limit_applied"] == plant.params["vehicle.tilt_rate_max"]
+    assert plant.scenario_log[2].detail["rate_limit_applied"] == plant.vehicle.tilt_rate_max
 
 
 def test_mocap_dropout_and_latency_spike(tmp_path):
@@ -173,14 +173,14 @@ def test_wind_forces_are_rotor_drag_and_body_drag_from_the_vehicle_geometry(tmp_
     plant.set_command(o.rotor_speed, o.tilt_angle)
     plant._run_events()
     plant._apply_aero()
-    p = plant.params
+    p = plant.sim
     R = Rotation.from_quat(o.quat_xyzw).as_matrix()
     axes = R @ plant.vehicle.thrust_axes(o.tilt_angle).T            # (3, 12) world rotor axes
     rel = -wind
-    per_rotor = [-p["sim.aero.rotor_drag_coefficient"] * o.rotor_speed[j] * (rel - (rel @ axes[:, j]) * axes[:, j])
+    per_rotor = [-p["aero.rotor_drag_coefficient"] * o.rotor_speed[j] * (rel - (rel @ axes[:, j]) * axes[:, j])
                  for j in range(12)]
     force = np.sum(per_rotor, axis=0)
-    force += -0.5 * p["sim.aero.air_density"] * p["sim.aero.body_drag_area"] * np.linalg.norm(rel) * rel
+    force += -0.5 * p["aero.air_density"] * p["aero.body_drag_area"] * np.linalg.norm(rel) * rel
     m, d = plant.model, plant.data
     assert np.allclose(d.xfrc_applied.sum(axis=0)[:3], force, rtol=1e-9, atol=1e-12)
     assert np.allclose(plant.air_velocity, wind)
@@ -190,7 +190,7 @@ def test_wind_forces_are_rotor_drag_and_body_drag_from_the_vehicle_geometry(tmp_
     pos = d.site_xpos[plant._rotor_sites]
     for j, b in enumerate(plant._rotor_bodies):
         mujoco.mj_applyFT(m, d, per_rotor[j], np.zeros(3), pos[j], b, ref)
-    body = -0.5 * p["sim.aero.air_density"] * p["sim.aero.body_drag_area"] * np.linalg.norm(rel) * rel
+    body = -0.5 * p["aero.air_density"] * p["aero.body_drag_area"] * np.linalg.norm(rel) * rel
     mujoco.mj_applyFT(m, d, body, np.zeros(3), d.qpos[:3].copy(), plant._core_body, ref)
     mujoco.mj_forward(m, d)
     qacc = d.qacc.copy()

@@ -396,7 +396,8 @@ class PlantNode(Node):
         late; publish the final status and wait for it to be delivered. Returns the exit code: 0 ended,
         3 simulation fault, EXIT_LATE (5) answers too late."""
         mode = "lockstep" if self.lockstep else "real time"
-        self.get_logger().info(f"OMAV plant: {mode}, physics {self.params['sim.physics_rate']:g} Hz, control "
+        which = "FAST-Hex" if self.params["vehicle.type"] == "fasthex" else "OMAV"
+        self.get_logger().info(f"{which} plant: {mode}, physics {self.params['sim.physics_rate']:g} Hz, control "
                                f"{self.params['sim.control_rate']:g} Hz, seed {self.params['sim.seed']}, "
                                f"duration {self.params['sim.duration']:g} s (0 = until stopped)")
         self._wait_for_peers()

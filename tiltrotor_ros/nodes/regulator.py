@@ -36,9 +36,9 @@ class RegulatorNode(ControllerNode):
     def _setup(self, params):
         from scipy.spatial.transform import Rotation
 
-        from tiltrotor_ros.sim.fasthex import FastHexBody, fasthex_of, tilt_profile_of
+        from tiltrotor_ros.sim.fasthex import FastHexPlant
 
-        self.body = FastHexBody(fasthex_of(params), tilt_profile_of(params))
+        self.body = FastHexPlant.vehicle_of(params)
         b = self.body
         self.ctl = Regulator(b.mass, b.inertia, b.gravity, b.c_f, b.w_min, b.w_max, Gains.from_params(params))
         self.kind = NAME

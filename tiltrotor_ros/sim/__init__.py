@@ -7,7 +7,7 @@ def make_plant(params, *, seed: int | None = None):
     if params["vehicle.type"] == "fasthex":
         from tiltrotor_ros.sim.fasthex import FastHexPlant
 
-        return FastHexPlant(params, seed=seed)
+        return FastHexPlant.from_params(params, seed=seed)
     from tiltrotor_ros.sim.plant import Plant
 
-    return Plant(params, seed=seed)
+    return Plant.from_params(params, seed=seed)

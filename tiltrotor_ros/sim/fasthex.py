@@ -179,10 +179,13 @@ def _singular_case(fx, a, b) -> str:
 class FastHexBody:
     """What the plant needs of the FAST-Hex (the fields of core/vehicle.py Vehicle it uses): mass kg, principal
     inertia (3,) kg m^2, g, c_f N/(rad/s)^2, c_f^tau m, the spin signs, the speed range rad/s, the motor and the
-    battery, and the model itself (``fasthex``) with the flight's tilt (``profile``)."""
+    battery, and the model itself (``fasthex``) with the flight's tilt (``profile``), the rotors' lag and the height
+    of the floor."""
 
     fasthex: object
     profile: TiltProfile
+    rotor_time_constant: float = 0.0   # s: first-order lag of a rotor's speed to its command (0: ideal)
+    floor_height: float = -1.0         # m: the world's floor under the flight, which starts at the origin
     n_rotors: int = 6
     n_arms: int = 0
     #: no tilt servos: the tilt is the flight's profile
@@ -264,12 +267,18 @@ class FastHexPlant(Plant):
     tilt_names = ()
     body = "fasthex"
 
-    def __init__(self, params, *, seed: int | None = None):
-        if params["sim.scenario"]:
+    @classmethod
+    def vehicle_of(cls, params) -> FastHexBody:
+        """The FAST-Hex of a validated Params: vehicle.fasthex.* (:func:`fasthex_of`, :func:`tilt_profile_of`)."""
+        return FastHexBody(fasthex_of(params), tilt_profile_of(params), params["vehicle.fasthex.rotor_time_constant"],
+                           params["vehicle.fasthex.floor_height"])
+
+    def __init__(self, vehicle: FastHexBody, sim: dict, *, seed: int | None = None):
+        if sim["scenario"]:
             raise ParameterError("scenarios are not offered for the FAST-Hex: leave sim.scenario empty",
-                                 key="sim.scenario", value=params["sim.scenario"])
+                                 key="sim.scenario", value=sim["scenario"])
         self._quat = np.empty(4)
-        super().__init__(params, seed=seed)
+        super().__init__(vehicle, sim, seed=seed)
 
     @cached_property
     def _sites(self) -> np.ndarray:
@@ -279,14 +288,13 @@ class FastHexPlant(Plant):
         self.model.site_sameframe[sites] = 0
         return sites
 
-    def _make_vehicle(self, params):
-        return FastHexBody(fasthex_of(params), tilt_profile_of(params))
+    def _mjcf(self) -> str:
+        """The FAST-Hex world's MJCF (:func:`build_fasthex_mjcf`)."""
+        return build_fasthex_mjcf(self.vehicle, self.sim["physics_rate"], self.vehicle.floor_height)
 
-    def _mjcf(self, params) -> str:
-        return build_fasthex_mjcf(self.vehicle, params["sim.physics_rate"], params["vehicle.fasthex.floor_height"])
-
-    def _lags(self, params) -> tuple[float, float]:
-        return params["vehicle.fasthex.rotor_time_constant"], 1.0      # no servo: the tilt's lag is unused
+    def _lags(self) -> tuple[float, float]:
+        """(the rotors' time constant, 1 s: no servo, the tilt's lag is unused)."""
+        return self.vehicle.rotor_time_constant, 1.0
 
     def _allocate(self, wrench):
         return self.vehicle.speeds_for(wrench, self.t), np.zeros(0)
@@ -327,7 +335,7 @@ def check_flight(traj, params, fraction: float | None = None) -> None:
     collective thrust."""
     from tiltrotor_ros.core.trajectory import body_wrenches
 
-    body = FastHexBody(fasthex_of(params), tilt_profile_of(params))
+    body = FastHexPlant.vehicle_of(params)
     check_tilt(body.fasthex, body.profile, traj.duration)
     fraction = params["trajectory.max_rotor_speed_fraction"] if fraction is None else fraction
     u_max = body.c_f * (fraction * body.w_max) ** 2

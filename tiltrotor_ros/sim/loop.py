@@ -58,7 +58,7 @@ def simulate(params, seconds: float, reference: Callable[[float], Reference] = h
     drop (None) a pose, ``imu_hook(sample)`` returns the samples to feed instead of one); the controller
     flies on its estimate once it exists (``fly_on_estimate``), else on ground truth.
     """
-    plant = Plant(params)
+    plant = Plant.from_params(params)
     v = plant.vehicle
     ctl, alloc = make_controller(v, params), DifferentialAllocator.from_params(v, params)
     est = Estimator(params) if estimator else None
@@ -109,7 +109,7 @@ def step_times(kind: str, seconds: float) -> dict:
     the plant core, controller ``kind``: medians, 99th percentiles and the ratio to the paper's 3 ms per
     iteration on the onboard NUC (section 6.5)."""
     params = P.load().with_overrides({"controller.type": kind})
-    plant = Plant(params)
+    plant = Plant.from_params(params)
     ctl = make_controller(plant.vehicle, params)
     al = DifferentialAllocator.from_params(plant.vehicle, params)
     o = plant.observe()

@@ -33,7 +33,7 @@ import numpy as np
 from tiltrotor_ros.core.vehicle import Vehicle
 from tiltrotor_ros.runtime.errors import ParameterError
 
-__all__ = ["build_mjcf", "actuators_and_imu", "core_mass_properties", "ROTOR_NAMES", "TILT_NAMES"]
+__all__ = ["build_mjcf", "vehicle_mjcf", "actuators_and_imu", "core_mass_properties", "ROTOR_NAMES", "TILT_NAMES"]
 
 ROTOR_NAMES = tuple(f"rotor_{j}" for j in range(1, 13))
 TILT_NAMES = tuple(f"tilt_{i}" for i in range(1, 7))
@@ -95,8 +95,12 @@ def actuators_and_imu(*actuators: str) -> str:
 def build_mjcf(params, vehicle: Vehicle | None = None) -> str:
     """The MJCF text of the OMAV world described by ``params``; ``vehicle`` is their
     :class:`~tiltrotor_ros.core.vehicle.Vehicle` (built from them if not given)."""
-    veh = vehicle if vehicle is not None else Vehicle.from_params(params)
-    dt = 1.0 / params["sim.physics_rate"]
+    return vehicle_mjcf(vehicle if vehicle is not None else Vehicle.from_params(params), params["sim.physics_rate"])
+
+
+def vehicle_mjcf(veh: Vehicle, physics_rate: float) -> str:
+    """The MJCF text of the OMAV world of the vehicle ``veh``, integrated at ``physics_rate`` Hz."""
+    dt = 1.0 / physics_rate
     m_core, c_core, J_core = core_mass_properties(veh)
     l, h = veh.arm_length, veh.rotor_axial_offset
     m_g = veh.tilt_group_mass

@@ -3,7 +3,7 @@
 Time is kept as an integer count of physics steps (nanosecond stamps stay exact). One *control tick*
 is ``physics_rate / control_rate`` physics steps. Use:
 
-    plant = Plant(params)
+    plant = Plant.from_params(params)   # or Plant(vehicle, params.section("sim"))
     out = plant.observe()              # sensor output at t = 0
     while ...:
         plant.set_command(omega, alpha)  # rotor speeds (12,) rad/s, tilt references (6,) rad
@@ -67,7 +67,7 @@ from tiltrotor_ros.core import so3
 from tiltrotor_ros.core.vehicle import Vehicle, cross, cross_rows
 from tiltrotor_ros.runtime.errors import ParameterError, TiltrotorError
 from tiltrotor_ros.sim.failsafe import actuator_targets, descent_wrench
-from tiltrotor_ros.sim.model import ROTOR_NAMES, TILT_NAMES, build_mjcf
+from tiltrotor_ros.sim.model import ROTOR_NAMES, TILT_NAMES, vehicle_mjcf
 from tiltrotor_ros.sim.scenario import Scenario, load_scenario, resolve
 from tiltrotor_ros.sim.wind import DrydenTurbulence, gust, low_altitude, wind_axes
 
@@ -200,9 +200,13 @@ class Counters:
 class Plant:
     """The OMAV's plant (module docstring): MuJoCo physics, actuators, IMU, mocap, failsafe, power, scenarios.
 
-    The vehicle-specific parts are the class attributes and the methods a subclass replaces (sim/fasthex.py
-    FastHexPlant): the model (:meth:`_make_vehicle`, :meth:`_mjcf`), the lags (:meth:`_lags`), the failsafe's
-    allocation (:meth:`_allocate`); commands and observations keep the messages' 12 rotors and 6 tilts."""
+    A plant takes the vehicle it flies (core/vehicle.py Vehicle: everything physical) and the simulation's
+    configuration ``sim`` (the "sim" section of the validated parameters, keys without "sim.": rates, sensors,
+    failsafe, geofence, battery, initial state, scenario); :meth:`from_params` builds both from a Params. The
+    vehicle-specific parts are the class attributes and the methods a subclass replaces (sim/fasthex.py
+    FastHexPlant): the vehicle of the parameters (:meth:`vehicle_of`), the world (:meth:`_mjcf`), the lags
+    (:meth:`_lags`), the failsafe's allocation (:meth:`_allocate`); commands and observations keep the messages'
+    12 rotors and 6 tilts."""
 
     #: MuJoCo names of the rotors' actuators and sites, the tilt joints and actuators, the free body
     rotor_names = ROTOR_NAMES
@@ -211,11 +215,20 @@ class Plant:
     #: the slots of the actuator messages (tiltrotor_msgs ActuatorCommand, ActuatorState)
     ROTOR_SLOTS, TILT_SLOTS = 12, 6
 
-    def __init__(self, params, *, seed: int | None = None):
-        self.params = params
-        self.vehicle = self._make_vehicle(params)
-        sp = params.section("sim")
-        self.model = mujoco.MjModel.from_xml_string(self._mjcf(params))
+    @classmethod
+    def vehicle_of(cls, params):
+        """The vehicle this plant flies, of a validated Params (core/vehicle.py Vehicle)."""
+        return Vehicle.from_params(params)
+
+    @classmethod
+    def from_params(cls, params, *, seed: int | None = None) -> "Plant":
+        """The plant of a validated Params: :meth:`vehicle_of` and its "sim" section."""
+        return cls(cls.vehicle_of(params), params.section("sim"), seed=seed)
+
+    def __init__(self, vehicle, sim: dict, *, seed: int | None = None):
+        self.vehicle = vehicle
+        self.sim = sp = dict(sim)
+        self.model = mujoco.MjModel.from_xml_string(self._mjcf())
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.dt_ns = int(round(1e9 / sp["physics_rate"]))
@@ -223,7 +236,7 @@ class Plant:
         self.steps_per_tick = int(round(sp["physics_rate"] / sp["control_rate"]))
         self.imu_every = int(round(sp["physics_rate"] / sp["imu_rate"]))
         self.mocap_every = int(round(sp["physics_rate"] / sp["mocap_rate"]))
-        self.mocap_latency_ns = int(round(params["sim.mocap.latency"] * 1e9))
+        self.mocap_latency_ns = int(round(sp["mocap.latency"] * 1e9))
         # named indices, resolved once
         self._rotor_act = np.array([m.actuator(n).id for n in self.rotor_names], int)
         self._tilt_act = np.array([m.actuator(n).id for n in self.tilt_names], int)
@@ -236,26 +249,26 @@ class Plant:
         # actuator models
         self.c_f = self.vehicle.c_f
         self.w_min, self.w_max = self.vehicle.w_min, self.vehicle.w_max
-        tau_r, tau_a = self._lags(params)
+        tau_r, tau_a = self._lags()
         self._rotor_keep = np.exp(-self.dt / tau_r) if tau_r > 0 else 0.0
         self._tilt_gain = (1.0 - np.exp(-self.dt / tau_a)) / self.dt   # exact first-order step
         self.tilt_rate_max = self.vehicle.tilt_rate_max
         # electrical power and battery (core/motor.py, core/battery.py): metered on the speeds of every physics step
         self.motor, self.battery = self.vehicle.motor, self.vehicle.battery
-        self.limit_speed = params["sim.battery.limit_speed"]
-        self.soc = params["sim.battery.initial_soc"]
+        self.limit_speed = sp["battery.limit_speed"]
+        self.soc = sp["battery.initial_soc"]
         self._speeds = np.empty((self.steps_per_tick + 1, self.vehicle.n_rotors))   # a tick's speeds, step by step
         self._mid = np.empty((2, self.steps_per_tick, self.vehicle.n_rotors))       # their midpoints and rates
         self.rotor_energy = np.zeros(self.vehicle.n_rotors)
         self.rotor_power = np.zeros(self.vehicle.n_rotors)
         self.speed_cap = self.w_max
-        self.tilt_limit = params["sim.tilt_command_limit"]
-        self.command_timeout_ns = int(round(params["sim.command_timeout"] * 1e9))
-        self.geofence = (np.array(params["sim.geofence_min"]), np.array(params["sim.geofence_max"]))
+        self.tilt_limit = sp["tilt_command_limit"]
+        self.command_timeout_ns = int(round(sp["command_timeout"] * 1e9))
+        self.geofence = (np.array(sp["geofence_min"]), np.array(sp["geofence_max"]))
         if np.any(self.geofence[0] >= self.geofence[1]):
             raise ParameterError(f"the geofence is empty: min {self.geofence[0].tolist()} is not below max "
                                  f"{self.geofence[1].tolist()} on every axis", key="sim.geofence_min")
-        p0 = np.asarray(params["sim.initial.position"], dtype=float)
+        p0 = np.asarray(sp["initial.position"], dtype=float)
         if np.any(p0 < self.geofence[0]) or np.any(p0 > self.geofence[1]):
             raise ParameterError(f"the initial position {p0.tolist()} m is outside the geofence "
                                  f"{self.geofence[0].tolist()} .. {self.geofence[1].tolist()} m: move it inside or "
@@ -263,36 +276,32 @@ class Plant:
         self._floor = m.geom("floor").id
         self.failsafe_events: list[FailsafeEvent] = []
         # noise
-        seed = params["sim.seed"] if seed is None else seed
+        seed = sp["seed"] if seed is None else seed
         # streams 0 and 1 are the IMU's and the mocap's whether or not a scenario draws from stream 2
         self._imu_rng, self._mocap_rng, self._wind_rng = (
             np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
         rate = sp["imu_rate"]
-        g = lambda k: params[f"sim.imu.{k}"]  # noqa: E731
+        g = lambda k: sp[f"imu.{k}"]  # noqa: E731
         self._acc_sd, self._gyr_sd = g("accel_noise_density") * np.sqrt(rate), g("gyro_noise_density") * np.sqrt(rate)
         self._acc_rw = g("accel_bias_random_walk") / np.sqrt(rate)
         self._gyr_rw = g("gyro_bias_random_walk") / np.sqrt(rate)
         self.accel_bias = self._imu_rng.normal(0.0, g("accel_bias_initial_std"), 3)
         self.gyro_bias = self._imu_rng.normal(0.0, g("gyro_bias_initial_std"), 3)
-        self._pos_sd, self._att_sd = params["sim.mocap.position_std"], params["sim.mocap.attitude_std"]
+        self._pos_sd, self._att_sd = sp["mocap.position_std"], sp["mocap.attitude_std"]
         self.counters = Counters()
         self._fault: PlantFault | None = None
         self._step = 0
         self._mocap_queue: list[tuple[int, MocapSample]] = []       # (due stamp, sample)
-        self._init_scenario(params)
+        self._init_scenario()
         self._imu_pending: list[ImuSample] = []
         self._set_initial_state()
 
     # ------------------------------------------------------------------ the vehicle
-    def _make_vehicle(self, params):
-        """The rigid-body and actuator model the plant flies (core/vehicle.py Vehicle)."""
-        return Vehicle.from_params(params)
-
-    def _mjcf(self, params) -> str:
+    def _mjcf(self) -> str:
         """The MJCF text of the world (sim/model.py)."""
-        return build_mjcf(params, self.vehicle)
+        return vehicle_mjcf(self.vehicle, self.sim["physics_rate"])
 
-    def _lags(self, params) -> tuple[float, float]:
+    def _lags(self) -> tuple[float, float]:
         """(rotor time constant, tilt time constant), s."""
         return self.vehicle.rotor_time_constant, self.vehicle.tilt_time_constant
 
@@ -302,22 +311,22 @@ class Plant:
 
     # ------------------------------------------------------------------ state
     def _set_initial_state(self):
-        p = self.params
+        p = self.sim
         d = self.data
-        R0 = Rotation.from_euler("xyz", p["sim.initial.rpy_deg"], degrees=True)
-        d.qpos[self._qpos0:self._qpos0 + 3] = p["sim.initial.position"]
+        R0 = Rotation.from_euler("xyz", p["initial.rpy_deg"], degrees=True)
+        d.qpos[self._qpos0:self._qpos0 + 3] = p["initial.position"]
         x, y, z, w = R0.as_quat()
         d.qpos[self._qpos0 + 3:self._qpos0 + 7] = [w, x, y, z]       # MuJoCo: w x y z
-        a0 = np.asarray(p["sim.initial.tilt_angle"], dtype=float)[:len(self._tilt_qpos)]
+        a0 = np.asarray(p["initial.tilt_angle"], dtype=float)[:len(self._tilt_qpos)]
         d.qpos[self._tilt_qpos] = a0
-        if p["sim.initial.hover"]:
+        if p["initial.hover"]:
             omega, alpha = self.vehicle.hover(R0.as_matrix())
             # keep each arm's initial (possibly wound) angle: choose the hover tilt closest to it
             alpha = a0 + np.angle(np.exp(1j * (alpha - a0)))
             d.qpos[self._tilt_qpos] = alpha
             self.rotor_speed = np.clip(omega, 0.0, self.w_max)
         else:
-            self.rotor_speed = np.asarray(p["sim.initial.rotor_speed"], dtype=float)[:self.vehicle.n_rotors].copy()
+            self.rotor_speed = np.asarray(p["initial.rotor_speed"], dtype=float)[:self.vehicle.n_rotors].copy()
         self.cmd_rotor = self.rotor_speed.copy()
         self.cmd_tilt = np.array(d.qpos[self._tilt_qpos])
         self._last_cmd_step = 0
@@ -423,7 +432,7 @@ class Plant:
         return any(self._floor in (c.geom1, c.geom2) for c in d.contact[:d.ncon])
 
     def _failsafe_targets(self) -> tuple[np.ndarray, np.ndarray]:
-        d, v, p = self.data, self.vehicle, self.params
+        d, v, p = self.data, self.vehicle, self.sim
         if self._failsafe == "descend" and self._on_floor():
             self._failsafe = "landed"
             self._event("landed", "floor contact: rotors stopped")
@@ -432,8 +441,8 @@ class Plant:
         w, x, y, z = d.qpos[self._qpos0 + 3:self._qpos0 + 7]
         R = Rotation.from_quat([x, y, z, w]).as_matrix()
         wrench = descent_wrench(v.mass, v.inertia, v.gravity, R, d.qvel[self._qvel0:self._qvel0 + 3],
-                                d.qvel[self._qvel0 + 3:self._qvel0 + 6], p["sim.failsafe_descent_speed"],
-                                p["sim.failsafe_velocity_gain"], p["sim.failsafe_rate_damping"])
+                                d.qvel[self._qvel0 + 3:self._qvel0 + 6], p["failsafe_descent_speed"],
+                                p["failsafe_velocity_gain"], p["failsafe_rate_damping"])
         speed, self._fs_tilt = self._allocate(wrench)
         return np.minimum(speed, self.w_max), self._fs_tilt
 
@@ -446,10 +455,11 @@ class Plant:
                                 f"[{lo[axis]:g}, {hi[axis]:g}] (sim.geofence_min/max)")
 
     # ------------------------------------------------------------------ scenario
-    def _init_scenario(self, params):
+    def _init_scenario(self):
         """The off-nominal events of sim.scenario and the aerodynamics (sim.aero.*); without them every
         fault field below stays None and the physics is the nominal one."""
-        name = params["sim.scenario"]
+        sp = self.sim
+        name = sp["scenario"]
         self.scenario: Scenario | None = load_scenario(resolve(name)) if name else None
         self.scenario_log: list[ScenarioRecord] = []
         events = sorted(self.scenario.events, key=lambda e: (e.t, e.index)) if self.scenario else []
@@ -461,9 +471,9 @@ class Plant:
         self._tilt_hold: dict[int, float] = {}        # arm -> angle a stuck servo holds
         self._dropout_until = self._latency_until = -1
         self._extra_latency_ns = 0
-        self.aero = bool(params["sim.aero.enabled"] or (self.scenario is not None and self.scenario.windy))
-        self._c_rd = params["sim.aero.rotor_drag_coefficient"]
-        self._drag_k = 0.5 * params["sim.aero.air_density"] * params["sim.aero.body_drag_area"]
+        self.aero = bool(sp["aero.enabled"] or (self.scenario is not None and self.scenario.windy))
+        self._c_rd = sp["aero.rotor_drag_coefficient"]
+        self._drag_k = 0.5 * sp["aero.air_density"] * sp["aero.body_drag_area"]
         self._wind = None                   # (mean (3,), wind axes (3, 3), DrydenTurbulence or None)
         self._gusts: list[tuple[float, object]] = []
         self._rotor_sites = np.array([self.model.site(n).id for n in self.rotor_names])

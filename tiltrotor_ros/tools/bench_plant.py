@@ -19,7 +19,7 @@ from tiltrotor_ros.graph.run import plant_figures, run_graph
 
 def bench_mujoco(params, steps: int) -> float:
     """Physics steps per second of plain mujoco.mj_step on the plant's model (fixed controls), over ``steps`` steps."""
-    plant = Plant(params)           # same model and state; plain mj_step with fixed controls
+    plant = Plant.from_params(params)           # same model and state; plain mj_step with fixed controls
     m, d = plant.model, plant.data
     t0 = time.perf_counter()
     for _ in range(steps):
@@ -29,7 +29,7 @@ def bench_mujoco(params, steps: int) -> float:
 
 def bench_core(params, ticks: int) -> float:
     """Physics steps per second of the plant core (no ROS) over ``ticks`` control ticks of a constant command."""
-    plant = Plant(params)
+    plant = Plant.from_params(params)
     w, a = plant.cmd_rotor.copy(), plant.cmd_tilt.copy()
     t0 = time.perf_counter()
     for _ in range(ticks):
