@@ -1,4 +1,4 @@
-"""Aggressive flight (issue: fly every trajectory the real OMAV flew): the allocator's additions checked
+"""Aggressive flight (every trajectory the real OMAV flew): the allocator's additions checked
 against independent formulations, then the fast figure-eight (c), the cartwheel (e), the roll flip (f) and
 the pitch flip (g) flown with both controllers on the estimator, in the loop without ROS, against the
 tracking bounds of params/verdict.yaml.

@@ -30,7 +30,7 @@ its largest entry moves at v (see preferred_rates for why).
 
 Additions to the paper's allocation, each a parameter (params/controller.yaml) and each found by
 flying the paper's aggressive trajectories (cartwheel (e), roll flip (f), pitch flip (g); docs/fidelity.md
-has the before/after figures):
+has their ablations):
 - target feed-forward (allocation.target_feed_forward): u* also contains the rate at which the optimum
   itself moves with the requested wrench rate, d(w*, alpha*)/dt, from the optimum one tick ahead. Without
   it the efficient configuration trails any manoeuvre faster than v_alpha = 1 rad/s (pitch flip: tilts
