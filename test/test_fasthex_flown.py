@@ -269,3 +269,10 @@ def test_the_fasthex_comparisons_fly(tmp_path):
     from scipy.integrate import trapezoid
     assert trapezoid(p, t) == pytest.approx(opt["planned_energy_j"], rel=2e-3)
     assert (tmp_path / "out" / "runs" / "optimum_0_0" / "bag" / "bag.mcap").is_file()
+
+
+def test_an_omav_trajectory_name_is_refused_for_the_fasthex(tmp_path):
+    out = tmp_path / "run"
+    r = fly("a_figure_eight", out, "--vehicle", "fasthex", timeout=120)
+    assert r.returncode == 2 and "one of boundary, hop (params/fasthex/trajectories/)" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and not out.exists()

@@ -282,8 +282,15 @@ def prepare(trajectory: str, params_files, scenario):
     from tiltrotor_ros.core.vehicle import Vehicle
     from tiltrotor_ros.nodes.trajectory import resolve
 
+    from tiltrotor_ros.core.trajectory import library
+    from tiltrotor_ros.runtime.errors import ParameterError
+
     params = P.load(extra_files=params_files)
     path = resolve(trajectory, params["vehicle.type"])
+    if not path.is_file() and params["vehicle.type"] != "omav":
+        raise ParameterError(f"{trajectory}: no such trajectory of the {params['vehicle.type']} nor a file; give a "
+                             f"waypoint YAML file or one of {', '.join(library(params['vehicle.type']))} "
+                             f"(params/{params['vehicle.type']}/trajectories/)")
     traj = load_trajectory(path, flight_volume(params))
     if params["vehicle.type"] == "fasthex":
         from tiltrotor_ros.sim.fasthex import check_flight
