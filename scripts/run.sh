@@ -6,7 +6,8 @@
 # (TRACKED, DEGRADED or LOST and why; params/verdict.yaml), or STOPPED and why. Exit: 0 completed (tracked or
 # degraded), 4 lost, 1 did not complete otherwise (a node died, the graph stalled), 130 / 143 interrupted by
 # SIGINT / SIGTERM (the bag is finished and summary.json written all the same), 2 bad input.
-#   scripts/run.sh [--trajectory NAME|FILE] [--controller lqri|pid] [--seed N] [--out DIR] [--realtime]
+#   scripts/run.sh [--vehicle omav|fasthex] [--trajectory NAME|FILE] [--controller lqri|pid] [--seed N] [--out DIR]
+#                  [--realtime]
 #                  [--singularity on|off] [--unwinding on|off] [--params-file FILE ...]
 #                  [--scenario NAME|FILE] [--viz on|off] [--video [--video-fps N] [--video-size WxH]]
 #                                                                                        (--help for more)

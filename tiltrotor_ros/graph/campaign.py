@@ -223,7 +223,7 @@ def load_campaign(path) -> Campaign:
     from tiltrotor_ros.graph.mission import VEHICLES
 
     vehicle = doc.get("vehicle", "omav")
-    if vehicle not in VEHICLES:
+    if not isinstance(vehicle, str) or vehicle not in VEHICLES:
         _fail(path, f"vehicle: {vehicle!r} is no vehicle; one of {', '.join(VEHICLES)}")
     fasthex = vehicle != "omav"
 

@@ -542,7 +542,8 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
     records, todo = {}, []
     for m in missions:
         rec = read_record(runs / m.id)
-        if rec is not None and rec.get("spec") != m.as_dict():
+        # a record written before missions named their vehicle flew the OMAV
+        if rec is not None and {"vehicle": "omav", **(rec.get("spec") or {})} != m.as_dict():
             raise CampaignError(f"{runs / m.id} holds mission {m.id} as an earlier campaign file defined it (other "
                                 "parameters or options); give another --out, or delete that directory to fly it anew")
         if rec is None and (runs / m.id / "bag").exists():

@@ -277,6 +277,9 @@ class FastHexPlant(Plant):
         if sim["scenario"]:
             raise ParameterError("scenarios are not offered for the FAST-Hex: leave sim.scenario empty",
                                  key="sim.scenario", value=sim["scenario"])
+        if sim["aero.enabled"]:
+            raise ParameterError("the aerodynamics (sim.aero.*) are the OMAV's, not offered for the FAST-Hex: set "
+                                 "sim.aero.enabled false", key="sim.aero.enabled", value=True)
         self._quat = np.empty(4)
         super().__init__(vehicle, sim, seed=seed)
 
@@ -347,9 +350,10 @@ def check_flight(traj, params, fraction: float | None = None) -> None:
             bad = need > u_max
         else:
             u = np.linalg.solve(body.allocation(float(t)), w)
-            k = int(np.argmax(np.maximum(u - u_max, -u)))
+            beyond = np.maximum(u - u_max, -PULL_TOLERANCE * u_max - u)      # > 0: outside the allowed range
+            k = int(np.argmax(beyond))
             need, what = u[k], f"propeller {k + 1} to thrust"
-            bad = not -PULL_TOLERANCE * u_max <= need <= u_max
+            bad = beyond[k] > 0.0
         if bad:
             speed = math.copysign(math.sqrt(abs(need) / body.c_f), need)
             raise ParameterError(

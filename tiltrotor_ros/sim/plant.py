@@ -251,7 +251,8 @@ class Plant:
         self.w_min, self.w_max = self.vehicle.w_min, self.vehicle.w_max
         tau_r, tau_a = self._lags()
         self._rotor_keep = np.exp(-self.dt / tau_r) if tau_r > 0 else 0.0
-        self._tilt_gain = (1.0 - np.exp(-self.dt / tau_a)) / self.dt   # exact first-order step
+        # exact first-order step (a servo without lag reaches its reference in one step)
+        self._tilt_gain = (1.0 - np.exp(-self.dt / tau_a)) / self.dt if tau_a > 0 else 1.0 / self.dt
         self.tilt_rate_max = self.vehicle.tilt_rate_max
         # electrical power and battery (core/motor.py, core/battery.py): metered on the speeds of every physics step
         self.motor, self.battery = self.vehicle.motor, self.vehicle.battery

@@ -125,7 +125,7 @@ def _fasthex_figure(out: Path, doc: dict, curves: dict) -> str:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from tiltrotor_ros.graph.judge import read
+    from tiltrotor_ros.graph.judge import JudgeError, read
 
     fig = plt.figure(figsize=(13, 8.5))
     for col, key in enumerate(doc["regulator"]):
@@ -135,7 +135,10 @@ def _fasthex_figure(out: Path, doc: dict, curves: dict) -> str:
                                ("optimum (19) flown", doc["optimum_flown"].get(key), "k")):
             if r is None:
                 continue
-            fl = read(out / r["run"] / "bag")
+            try:
+                fl = read(out / r["run"] / "bag")
+            except JudgeError:                  # a flight without a readable bag: the report says so
+                continue
             order = np.argsort(np.frombuffer(fl.truth_t, np.int64))
             p = np.frombuffer(fl.truth_p, float).reshape(-1, 3)[order]
             ax.plot(p[:, 0], p[:, 1], p[:, 2], style, lw=1.2, label=f"{name}: {r['energy_j'] / 1e3:.3f} kJ")

@@ -217,6 +217,11 @@ def hover_power(model, a: float, b: float) -> float:
     return float(np.sum(model.p.motor.steady_power(np.sqrt(u / model.p.c_f))))
 
 
+def _num(x, scale: float = 1.0, fmt: str = ".4f") -> str:
+    """``x * scale`` formatted, or "-" for a figure a flight that did not finish lacks."""
+    return "-" if x is None else format(x * scale, fmt)
+
+
 def report_lines(doc: dict) -> list[str]:
     """The FAST-Hex part of the report (markdown lines)."""
     L = ["## FAST-Hex", "",
@@ -228,11 +233,9 @@ def report_lines(doc: dict) -> list[str]:
     for key, r in doc["regulator"].items():
         paper = f"{doc['paper']['regulator_kJ']:.4f} / {doc['paper']['optimum_kJ'][key]:.4f} = " \
                 f"{doc['paper']['ratio']:.4f}" if key == "55,15" else f"- / {doc['paper']['optimum_kJ'][key]:.4f}"
-        ratio = f"{r['ratio_to_optimum']:.4f}" if r["ratio_to_optimum"] else "-"
-        opt = f"{r['optimum_energy_j'] / 1e3:.4f}" if r["optimum_energy_j"] else "-"
-        L.append(f"| ({key.replace(',', ', ')}) | {r['energy_j'] / 1e3:.4f} | {opt} | {ratio} | {paper} | "
-                 f"{doc['hover_power_w'][key] * 15 / 1e3:.4f} | {r['position_max_error_m'] * 1e3:.1f} | "
-                 f"{r['verdict']} |")
+        L.append(f"| ({key.replace(',', ', ')}) | {_num(r['energy_j'], 1e-3)} | {_num(r['optimum_energy_j'], 1e-3)} | "
+                 f"{_num(r['ratio_to_optimum'])} | {paper} | {doc['hover_power_w'][key] * 15 / 1e3:.4f} | "
+                 f"{_num(r['position_max_error_m'], 1e3, '.1f')} | {r['verdict']} |")
     L += ["", "### (2) The optima flown by the regulator", "",
           "| tilt (deg) | planned [kJ] | of it: first and last 0.25 s [kJ] (hover: [kJ]) | flown [kJ] | "
           "flown / planned | pos RMSE x/y/z [mm] | pos max [mm] | att max [deg] | verdict |",
@@ -242,11 +245,11 @@ def report_lines(doc: dict) -> list[str]:
         rmse = "/".join(f"{p[a] * 1e3:.1f}" for a in "xyz") if p else "-"
         bl = r["planned_boundary_layers"]
         floor = f", w >= {r['speed_min_rad_s']:g} rad/s" if r["speed_min_rad_s"] else ""
+        att = r["attitude_max_error_rad"]
         L.append(f"| ({key.replace(',', ', ')}{floor}) | {r['planned_energy_j'] / 1e3:.4f} | "
-                 f"{bl['energy_j'] / 1e3:.4f} "
-                 f"({bl['hover_j'] / 1e3:.4f}) | {r['energy_j'] / 1e3:.4f} | "
-                 f"{r['flown_over_planned']:.4f} | {rmse} | {r['position_max_error_m'] * 1e3:.1f} | "
-                 f"{math.degrees(r['attitude_max_error_rad']):.2f} | {r['verdict']} |")
+                 f"{bl['energy_j'] / 1e3:.4f} ({bl['hover_j'] / 1e3:.4f}) | {_num(r['energy_j'], 1e-3)} | "
+                 f"{_num(r['flown_over_planned'])} | {rmse} | {_num(r['position_max_error_m'], 1e3, '.1f')} | "
+                 f"{_num(None if att is None else math.degrees(att), 1.0, '.2f')} | {r['verdict']} |")
     return L
 
 

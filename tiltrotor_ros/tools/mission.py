@@ -111,6 +111,9 @@ def main(argv=None) -> int:
     except ParameterError as exc:
         print(f"run: {exc}", file=sys.stderr)
         return 2
+    if args.video and args.vehicle != "omav":
+        print(f"run: --video draws the OMAV; leave it out with --vehicle {args.vehicle}", file=sys.stderr)
+        return 2
     if args.video:                                 # checked first: bad input is said before any wait
         from tiltrotor_ros.views.video import VideoError, after_flight, video_options
 

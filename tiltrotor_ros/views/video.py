@@ -185,6 +185,9 @@ def _look_xml(params, width: int, height: int) -> str:
     view's size. Bodies, joints and geoms are the plant's."""
     from tiltrotor_ros.sim.model import build_mjcf
 
+    if params["vehicle.type"] != "omav":
+        raise VideoError(f"the video draws the OMAV; a run of the {params['vehicle.type']} has no video (its plots "
+                         "and bag are the run's)")
     xml = build_mjcf(params)
     look = f"""  <visual>
     <global offwidth="{width}" offheight="{height}"/>
