@@ -344,12 +344,15 @@ def check_flight(traj, params, fraction: float | None = None) -> None:
     u_max = body.c_f * (fraction * body.w_max) ** 2
     times, wrenches = body_wrenches(traj, body)
     flat = conventional(body.profile)
-    for t, w in zip(times, wrenches):
+    if not flat:            # the thrusts of every sample: one solve for a constant tilt, one per sample otherwise
+        thrusts = (np.linalg.solve(body.allocation(0.0), wrenches.T).T if body.profile.constant else
+                   np.array([np.linalg.solve(body.allocation(float(t)), w) for t, w in zip(times, wrenches)]))
+    for i, (t, w) in enumerate(zip(times, wrenches)):
         if flat:
             need, what = np.linalg.norm(w[:3]) / 6.0, "a mean thrust"
             bad = need > u_max
         else:
-            u = np.linalg.solve(body.allocation(float(t)), w)
+            u = thrusts[i]
             beyond = np.maximum(u - u_max, -PULL_TOLERANCE * u_max - u)      # > 0: outside the allowed range
             k = int(np.argmax(beyond))
             need, what = u[k], f"propeller {k + 1} to thrust"

@@ -211,10 +211,11 @@ def fasthex(out: Path, ocp_dirs=(), cases=CASES) -> tuple[dict, list[str], dict]
 
 
 def hover_power(model, a: float, b: float) -> float:
-    """The electrical power (W) of the upright hover at tilt (a, b) deg: the thrusts F^+ [0, 0, m g, 0, 0, 0]."""
-    F = model.allocation(math.radians(a), math.radians(b))
-    u = np.linalg.lstsq(F, np.array([0.0, 0.0, model.p.mass * model.p.gravity, 0.0, 0.0, 0.0]), rcond=None)[0]
-    return float(np.sum(model.p.motor.steady_power(np.sqrt(u / model.p.c_f))))
+    """The electrical power (W) of the upright hover at tilt (a, b) deg (sim/fasthex.py FastHexBody.hover)."""
+    from tiltrotor_ros.sim.fasthex import FastHexBody, TiltProfile
+
+    body = FastHexBody(model, TiltProfile.fixed(math.radians(a), math.radians(b)))
+    return float(np.sum(model.p.motor.steady_power(body.hover()[0])))
 
 
 def _num(x, scale: float = 1.0, fmt: str = ".4f") -> str:
