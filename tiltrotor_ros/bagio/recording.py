@@ -120,6 +120,26 @@ def load(path, warn_as="recording") -> Recording:
     return Recording(mcap, run_dir, types, msgs, complete, run)
 
 
+def recorded_params(rec: Recording, extra_files=()):
+    """The parameters a recorded run's nodes ran with: the defaults, the run's parameter files and ``-p``
+    overrides (run.json ``node_args``), then ``extra_files``; with the node arguments that give them again."""
+    import yaml
+
+    from tiltrotor_ros.core import params as P
+
+    common = list((rec.run or {}).get("node_args", []))
+    extra = [a for f in extra_files for a in ("--params-file", str(Path(f).resolve()))]
+    params = P.load(extra_files=P.files_from_argv(["--ros-args", *common, *extra]))
+    overrides, it = {}, iter(common)
+    for a in it:
+        if a == "-p":
+            key, _, value = next(it, "").partition(":=")
+            if key in P.SCHEMA:
+                overrides[key] = yaml.safe_load(value)
+    params = params.with_overrides(overrides, source="run.json") if overrides else params
+    return params, common + extra
+
+
 def _migrations(mcap, schemas, channels, warn_as) -> dict:
     """{channel id: bytes -> installed bytes or None} for the channels whose schema differs from the installed
     definition of their type (wire.Migration), said once per type; a type that is not installed is left as

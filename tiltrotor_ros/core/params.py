@@ -601,6 +601,19 @@ def _check_battery(values: dict[str, Any], fail) -> None:
              f"the battery gives {at[0]:.2f} V", "vehicle.motor.velocity_constant", *pack)
 
 
+def files_from_argv(argv: Iterable[str]) -> list[str]:
+    """The ``--params-file`` arguments inside ``--ros-args`` sections of a ROS node's command line ``argv``."""
+    files, in_ros, it = [], False, iter(argv)
+    for a in it:
+        if a == "--ros-args":
+            in_ros = True
+        elif a == "--":
+            in_ros = False
+        elif in_ros and a == "--params-file":
+            files.append(next(it, ""))
+    return files
+
+
 def load(files: Iterable[os.PathLike | str] | None = None, *, node_name: str | None = None,
          extra_files: Iterable[os.PathLike | str] = ()) -> Params:
     """Load, merge and validate parameter files.

@@ -14,7 +14,7 @@ import numpy as np
 
 from tiltrotor_ros.bagio.bag import cdr_stamp_ns, message_class
 from tiltrotor_ros.graph.compose import module_of
-from tiltrotor_ros.bagio.recording import Recording, RecordingError
+from tiltrotor_ros.bagio.recording import Recording, RecordingError, recorded_params
 from tiltrotor_ros.runtime.output import write_json
 
 SKIP = {"/rosout", "/parameter_events", "/graph/ready"}
@@ -125,26 +125,11 @@ def _play(rec, node, ex, intr, chosen, rate, wait, await_ready, progress) -> dic
 
 # ---------------------------------------------------------------------------------------------- NUC
 def run_params(rec: Recording, extra_files=()):
-    """The parameters the recorded NUC nodes ran with: defaults, the run's files and -p overrides
-    (run.json), then ``extra_files``; and the node arguments to start them with again."""
-    import yaml
-
-    from tiltrotor_ros.core import params as P
-    from tiltrotor_ros.nodes.base import params_files_from_argv
-
-    common = list((rec.run or {}).get("node_args", []))
+    """The parameters the recorded NUC nodes ran with (bagio/recording.py ``recorded_params``), the node
+    arguments to start them with again, and each chain node's own recorded arguments."""
+    params, args = recorded_params(rec, extra_files)
     node_args = {n: list((rec.run or {}).get("nodes", {}).get(n, [])) for n in chain_of(rec)}
-    extra = [a for f in extra_files for a in ("--params-file", str(Path(f).resolve()))]
-    files = params_files_from_argv(["--ros-args", *common, *extra])
-    params = P.load(extra_files=files)
-    overrides, it = {}, iter(common)
-    for a in it:
-        if a == "-p":
-            key, _, value = next(it, "").partition(":=")
-            if key in P.SCHEMA:
-                overrides[key] = yaml.safe_load(value)
-    params = params.with_overrides(overrides, source="run.json") if overrides else params
-    return params, common + extra, node_args
+    return params, args, node_args
 
 
 def _ticks(rec: Recording, with_reference: bool):

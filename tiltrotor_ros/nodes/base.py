@@ -25,22 +25,9 @@ from tiltrotor_ros.nodes.topics import TOPIC_TYPE
 from tiltrotor_ros.runtime.rosenv import apply_discovery
 
 
-def params_files_from_argv(argv: Iterable[str]) -> list[str]:
-    """The ``--params-file`` arguments inside ``--ros-args`` sections of ``argv``."""
-    files, in_ros, it = [], False, iter(argv)
-    for a in it:
-        if a == "--ros-args":
-            in_ros = True
-        elif a == "--":
-            in_ros = False
-        elif in_ros and a == "--params-file":
-            files.append(next(it, ""))
-    return files
-
-
 def load_params(node_name: str, argv: Iterable[str]) -> P.Params:
     """Defaults plus every --params-file of the command line, validated (ParameterError on a problem)."""
-    return P.load(extra_files=[f for f in params_files_from_argv(argv)], node_name=node_name)
+    return P.load(extra_files=P.files_from_argv(argv), node_name=node_name)
 
 
 def _descriptor(key: str) -> ParameterDescriptor:

@@ -4,7 +4,7 @@ The vehicle is posed, frame by frame, from what the run recorded: the core from 
 (world frame, base_link) and the six arms from the measured tilt angles of ``/pixhawk/actuator_state``,
 both at the plant's ticks; each frame shows the tick nearest to its time (the ticks are 10 ms apart,
 a 30 fps frame is 33 ms). The model is the plant's own (sim/model.py ``build_mjcf``) with the run's
-parameters (run.json, as the NUC replay rebuilds them: graph/replay.py ``run_params``); only its look is
+parameters (run.json: bagio/recording.py ``recorded_params``, as the NUC replay rebuilds them); only its look is
 added to: a checker floor, a sky, a brighter headlight and the outline of the flight volume
 (``sim.geofence_min`` / ``sim.geofence_max``). The rotor discs are axisymmetric, so their spin is not
 drawn.
@@ -161,9 +161,9 @@ def params_of(rec, warn_as="video"):
         print(f"{warn_as}: warning: {rec.path} has no run.json beside it: the vehicle is drawn with the default "
               "parameters (params/*.yaml), which may not be the recorded run's", file=sys.stderr, flush=True)
         return P.load()
-    from tiltrotor_ros.graph.replay import run_params
+    from tiltrotor_ros.bagio.recording import recorded_params
 
-    return run_params(rec)[0]
+    return recorded_params(rec)[0]
 
 
 def parse_size(text: str, option="--size") -> tuple[int, int]:
