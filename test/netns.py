@@ -5,6 +5,7 @@ and iproute2; :func:`veth_pair` skips the test with the reason where they cannot
 import os
 import shutil
 import subprocess
+import textwrap
 from contextlib import contextmanager
 
 import pytest
@@ -42,3 +43,50 @@ def veth_pair(prefix: str, addresses=("192.0.2.1", "192.0.2.2"), default_route_a
     finally:
         subprocess.run(["ip", "netns", "del", a], capture_output=True)
         subprocess.run(["ip", "netns", "del", b], capture_output=True)
+
+
+#: counts, on every interface of this (the root) namespace, UDP frames carrying RTPS (loopback apart from the rest),
+#: frames on the other interfaces, and IPv4 frames there from or to the testbeds' 192.0.2.0/24
+CAPTURE = textwrap.dedent("""
+    import select, socket, struct, sys
+    s = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(0x0003))
+    print("ready", flush=True)
+    lo = other = frames = testbed = 0
+    while True:
+        r, _, _ = select.select([s, sys.stdin], [], [], 60.0)
+        if sys.stdin in r or not r:
+            break
+        frame, addr = s.recvfrom(65535)
+        if addr[0] != "lo":
+            frames += 1
+        eth = struct.unpack("!H", frame[12:14])[0]
+        if addr[0] != "lo" and eth == 0x0800 and bytes([192, 0, 2]) in (frame[26:29], frame[30:33]):
+            testbed += 1
+        if eth == 0x0800 and frame[23] == 17:
+            payload = frame[14 + (frame[14] & 0x0F) * 4 + 8:]
+        elif eth == 0x86DD and frame[20] == 17:
+            payload = frame[14 + 40 + 8:]
+        else:
+            continue
+        if payload[:4] == b"RTPS":
+            if addr[0] == "lo":
+                lo += 1
+            else:
+                other += 1
+    print(lo, other, frames, testbed, flush=True)
+""")
+
+
+#: a second of ROS traffic on this machine (LOCALHOST): its discovery on loopback proves the capture sees RTPS
+TALKER = textwrap.dedent("""
+    import time, rclpy
+    from std_msgs.msg import String
+    rclpy.init()
+    node = rclpy.create_node("capture_check")
+    pub = node.create_publisher(String, "capture_check", 10)
+    end = time.monotonic() + 1.5
+    while time.monotonic() < end:
+        pub.publish(String(data="x"))
+        rclpy.spin_once(node, timeout_sec=0.05)
+    rclpy.try_shutdown()
+""")

@@ -219,7 +219,8 @@ def test_a_campaign_on_a_local_ray_completes_resumes_and_reports_a_failed_missio
                          stderr=subprocess.PIPE, text=True, env=dict(os.environ, TILTROTOR_TEST_MARK=mark[20:]))
     try:
         # the mission made to fail: its recorder is killed once it runs (a node that crashes)
-        victim = _wait_for(lambda: [q for q in _pids_naming(out / "runs" / "hop-pid-s0" / "bag")], 240,
+        # (a mission flies in runs/.flights/<id>-<flight>/ until the campaign takes its result)
+        victim = _wait_for(lambda: [q for q in _pids_naming(out / "runs" / ".flights" / "hop-pid-s0-1" / "bag")], 240,
                            "hop-pid-s0's recorder", p)
         listeners = _ray_listeners()
         os.kill(victim[0], signal.SIGKILL)
@@ -282,8 +283,9 @@ def test_ctrl_c_stops_a_campaign_finishes_its_bags_and_leaves_nothing_running(tm
                          stderr=subprocess.PIPE, text=True, start_new_session=True,
                          env=dict(os.environ, TILTROTOR_TEST_MARK=mark[20:]))
     try:
-        _wait_for(lambda: len({q for d in (out / "runs").glob("*") for q in _pids_naming(d / "bag")}) >= 2
-                  and all("sim " in (d / "mission.log").read_text() for d in (out / "runs").glob("*")
+        flights = out / "runs" / ".flights"
+        _wait_for(lambda: len({q for d in flights.glob("*") for q in _pids_naming(d / "bag")}) >= 2
+                  and all("sim " in (d / "mission.log").read_text() for d in flights.glob("*")
                           if (d / "mission.log").exists()), 240, "two missions in flight", p)
         os.killpg(p.pid, signal.SIGINT)                  # as a terminal's Ctrl-C: the whole process group
         stdout, stderr = p.communicate(timeout=300)

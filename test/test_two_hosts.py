@@ -10,44 +10,14 @@ import json
 import os
 import subprocess
 import sys
-import textwrap
 import time
 
 import pytest
 
-from netns import NEEDS_ROOT, veth_pair
+from netns import CAPTURE, NEEDS_ROOT, TALKER, veth_pair
 from recorded import WALL_FIELDS, recorded, status_fields
 
 pytestmark = NEEDS_ROOT
-
-#: counts UDP frames carrying RTPS on every interface of this (the root) namespace: loopback apart from the rest
-CAPTURE = textwrap.dedent("""
-    import select, socket, struct, sys
-    s = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(0x0003))
-    print("ready", flush=True)
-    lo = other = frames = 0
-    while True:
-        r, _, _ = select.select([s, sys.stdin], [], [], 60.0)
-        if sys.stdin in r or not r:
-            break
-        frame, addr = s.recvfrom(65535)
-        if addr[0] != "lo":
-            frames += 1
-        eth = struct.unpack("!H", frame[12:14])[0]
-        if eth == 0x0800 and frame[23] == 17:
-            payload = frame[14 + (frame[14] & 0x0F) * 4 + 8:]
-        elif eth == 0x86DD and frame[20] == 17:
-            payload = frame[14 + 40 + 8:]
-        else:
-            continue
-        if payload[:4] == b"RTPS":
-            if addr[0] == "lo":
-                lo += 1
-            else:
-                other += 1
-    print(lo, other, frames, flush=True)
-""")
-
 
 def _mission(*args, ns=None, timeout=300):
     cmd = [sys.executable, "-m", "tiltrotor_ros.tools.mission", *args]
@@ -58,21 +28,6 @@ def _mission(*args, ns=None, timeout=300):
 def _finish(p, timeout=300):
     out, err = p.communicate(timeout=timeout)
     return p.returncode, out, err
-
-
-#: a second of ROS traffic on this machine (LOCALHOST): its discovery on loopback proves the capture sees RTPS
-TALKER = textwrap.dedent("""
-    import time, rclpy
-    from std_msgs.msg import String
-    rclpy.init()
-    node = rclpy.create_node("capture_check")
-    pub = node.create_publisher(String, "capture_check", 10)
-    end = time.monotonic() + 1.5
-    while time.monotonic() < end:
-        pub.publish(String(data="x"))
-        rclpy.spin_once(node, timeout_sec=0.05)
-    rclpy.try_shutdown()
-""")
 
 
 def test_two_hosts_record_what_one_host_records_and_nothing_leaves_the_machine(tmp_path, hop_file, hop_seed7):
@@ -99,7 +54,7 @@ def test_two_hosts_record_what_one_host_records_and_nothing_leaves_the_machine(t
             wcode, wout, werr = _finish(world)
             ncode, nout, nerr = _finish(nuc)
         cap.stdin.close()
-        lo, other, frames = map(int, cap.stdout.readline().split())
+        lo, other, frames, testbed = map(int, cap.stdout.readline().split())
     finally:
         cap.kill()
         cap.wait(timeout=10)
@@ -110,6 +65,7 @@ def test_two_hosts_record_what_one_host_records_and_nothing_leaves_the_machine(t
     # the capture saw the talker's discovery on loopback, and nothing of the two-host run anywhere else
     assert lo > 0, "the capture saw no RTPS on loopback: it would miss DDS traffic"
     assert other == 0, f"{other} RTPS packets on the machine's own interfaces ({frames} frames there in all)"
+    assert testbed == 0, f"{testbed} frames of the testbed's addresses on the machine's own interfaces"
     a, sa = recorded(one)
     b, sb = recorded(tmp_path / "two")
     assert sorted(a) == sorted(b) and len(a["/clock"]) == 301

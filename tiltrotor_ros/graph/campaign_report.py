@@ -15,7 +15,7 @@ from pathlib import Path
 from tiltrotor_ros.graph.campaign import Campaign
 
 FIRST = ("id", "trajectory", "controller", "seed", "scenario", "override", "status", "reason", "exit_code", "host",
-         "ros_domain_id", "wall_s")
+         "node", "flights", "ros_domain_id", "wall_s")
 RMSE = "position_rmse_norm_m"                    # added: the norm of summary.position_rmse_m (x, y, z)
 
 
@@ -40,6 +40,7 @@ def rows(campaign: Campaign, runs: Path, records: dict) -> list[dict]:
             continue
         row = dict(m.coords())
         row.update({k: rec.get(k) for k in FIRST if k not in row})
+        row["flights"] = len(rec.get("flights_lost") or []) + (1 if rec.get("status") != "not_flown" else 0)
         f = runs / m.id / "summary.json"
         summary = json.loads(f.read_text()) if f.is_file() else {}
         scal = _scalars(summary)
@@ -144,6 +145,9 @@ def report(campaign: Campaign, out: Path, result: dict) -> dict:
                "from_before": result["skipped"], "wall_time_s": wall_now,
                "missions_per_hour": len(now) / wall_now * 3600.0 if now and wall_now > 0 else None,
                "hosts": sorted({r.get("host") for r in flown if r.get("host")}),
+               "nodes": sorted({r.get("node") for r in flown if r.get("node")}),
+               "flown_again": {r["id"]: r["flights_lost"] for r in result["records"].values()
+                               if r.get("flights_lost")},
                "verdicts": dict(Counter(r.get("verdict") for r in table if r["status"] == "completed")),
                "rows": table}
     plots = _plots(out, table)
@@ -165,7 +169,7 @@ def _markdown(campaign: Campaign, s: dict, table: list[dict], plots: list[str]) 
     lines += [f"{s['missions']} missions in `{campaign.file}`: {s['completed']} completed, {s['failed']} failed, "
               f"{s['interrupted']} interrupted, {s['not_flown']} not flown. This run flew {s['flown_now']} in "
               f"{s['wall_time_s']:.0f} s ({rate}); {s['from_before']} were kept from before. "
-              f"Hosts: {', '.join(s['hosts']) or '-'}.", ""]
+              f"Hosts: {', '.join(s['hosts']) or '-'}; Ray nodes: {', '.join(s['nodes']) or '-'}.", ""]
     groups = defaultdict(list)
     for r in table:
         groups[(r["trajectory"], r["controller"], r["scenario"], r["override"])].append(r)
@@ -182,6 +186,16 @@ def _markdown(campaign: Campaign, s: dict, table: list[dict], plots: list[str]) 
     if failed:
         lines += ["", "## Missions that did not complete", ""]
         lines += [f"- `{r['id']}` ({r['status']}): {r.get('reason') or '-'}" for r in failed]
+    if s["flown_again"]:
+        lines += ["", "## Missions flown again", "",
+                  "A flight lost with its node (the node died or went away) is flown again on another node; only the "
+                  "flight that finished counts.", ""]
+        final = {r["id"]: r for r in table}
+        for mid, lost in sorted(s["flown_again"].items()):
+            why = "; ".join(f"flight {x['flight']} on node {x['node']} (host {x['host']}): {x['reason']}" for x in lost)
+            end = final.get(mid, {})
+            lines.append(f"- `{mid}`: {why}; then {end.get('status', '-')}"
+                         + (f" on node {end.get('node')}" if end.get("node") else ""))
     if plots:
         lines += ["", "## Plots", ""] + [f"![{p}]({p})" for p in plots]
     lines += ["", "Every mission's bag, summary and plots are in `runs/<id>/`; every figure above is in "

@@ -23,6 +23,7 @@
 
 from __future__ import annotations
 
+import collections
 import io
 import ipaddress
 import json
@@ -42,6 +43,10 @@ from pathlib import Path
 from tiltrotor_ros.graph.campaign import Mission
 
 TOKEN = ".campaign-token"
+#: runs/<FLIGHTS>/<id>-<n>/: the n-th flight of a mission while it flies (a worker that sees the campaign's directory)
+FLIGHTS = ".flights"
+#: flights of one mission at most: a flight lost with its node is flown again on another node
+MAX_FLIGHTS = 3
 #: finished missions: a rerun skips them (failed ones only without retry_failed)
 FINISHED = ("completed", "failed")
 #: the environment of the shell that started the campaign that must not reach a mission: env.sh reserves a
@@ -112,17 +117,20 @@ class Board:
 STOP = ".campaign-stop"
 
 
-def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None) -> dict:
-    """Fly one mission (the body of the Ray task): its record (mission.json), with the summary; and "archive"
-    (the run directory as a .tar) when this worker does not see the campaign's directory."""
+def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None, flight: int = 1) -> dict:
+    """Fly one mission (the body of the Ray task): its record (mission.json), with the summary. A worker that sees
+    the campaign's directory flies into runs/.flights/<id>-<flight>/ ("staged": the driver moves it to runs/<id>
+    when it takes the result, so that a flight it gave up, on a node it lost, never writes over the one it
+    kept); one that does not returns the run directory as a .tar ("archive")."""
     mission = Mission.from_dict(spec)
     run_dir = Path(run_dir)
     token_file = run_dir.parent.parent / TOKEN
     shared = token_file.is_file() and token_file.read_text().strip() == token
-    here = run_dir if shared else Path(tempfile.mkdtemp(prefix="campaign-")) / mission.id
+    here = (run_dir.parent / FLIGHTS / f"{mission.id}-{flight}" if shared
+            else Path(tempfile.mkdtemp(prefix="campaign-")) / mission.id)
     host = socket.gethostname()
-    record = {"id": mission.id, "spec": spec, "host": host, "ros_domain_id": None, "nice": os.nice(0),
-              "started": time.time()}
+    record = {"id": mission.id, "spec": spec, "host": host, "node": _node_address(), "flight": flight,
+              "shared_directory": shared, "ros_domain_id": None, "nice": os.nice(0), "started": time.time()}
     if not (Path(root) / "scripts" / "env.sh").is_file():
         record.update(status="failed", exit_code=None, ended=time.time(),
                       reason=f"no tiltrotor_ros checkout at {root} on {host}: set it up there at the same path "
@@ -149,7 +157,7 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None) -> dic
                              stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, cwd=root,
                              start_new_session=True, preexec_fn=_orphan_guard)
         if board is not None:
-            board.started.remote(mission.id, host)
+            board.started.remote(mission.id, f"{host} {record['node']}")
         while True:
             try:
                 # short waits: the campaign's stop file is seen within 0.2 s, and ray.cancel's KeyboardInterrupt
@@ -193,7 +201,9 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None) -> dic
 def _finish(record, here: Path, shared: bool) -> dict:
     here.mkdir(parents=True, exist_ok=True)
     (here / "mission.json").write_text(json.dumps({k: v for k, v in record.items() if k != "summary"}, indent=2))
-    if not shared:
+    if shared:
+        record["staged"] = str(here)
+    else:
         buf = io.BytesIO()
         with tarfile.open(fileobj=buf, mode="w") as tar:
             tar.add(here, arcname=here.name)
@@ -203,11 +213,18 @@ def _finish(record, here: Path, shared: bool) -> dict:
 
 
 def unpack(record: dict, runs: Path) -> None:
-    """A record from a worker without the campaign's directory: its run directory, into ``runs``."""
-    data = record.pop("archive", None)
+    """The run directory of a finished flight into runs/<id>: moved from its staged directory (a worker that sees
+    the campaign's directory), or unpacked from its archive (one that does not)."""
+    staged, data = record.pop("staged", None), record.pop("archive", None)
+    target = runs / record["id"]
+    if staged is not None:
+        if Path(staged).is_dir():
+            if target.exists():
+                shutil.rmtree(target)
+            os.replace(staged, target)
+        return
     if data is None:
         return
-    target = runs / record["id"]
     if target.exists():
         shutil.rmtree(target)
     with tarfile.open(fileobj=io.BytesIO(data), mode="r") as tar:
@@ -283,6 +300,8 @@ def start(address: str | None, num_cpus: int | None, temp_dir: Path | None):
     except ImportError:
         raise CampaignError("Ray is not installed in this environment: run scripts/setup.sh (it installs ray, "
                             "pinned)") from None
+    if hostport is not None:
+        _check_cluster(address)
     kw = dict(log_to_driver=False, logging_level="ERROR", namespace="tiltrotor_campaign")
     try:
         if address is None:
@@ -297,9 +316,144 @@ def start(address: str | None, num_cpus: int | None, temp_dir: Path | None):
     return ray
 
 
+def _check_cluster(address: str) -> None:
+    """Ask the head at ``address`` (host:port) for its Ray and Python versions before joining: CampaignError when
+    it refuses this machine's token or runs another version (Ray's own refusals say neither clearly)."""
+    import platform
+
+    import ray
+
+    try:
+        from ray._common.usage.usage_lib import get_cluster_metadata
+        from ray._raylet import GcsClient
+        from ray.exceptions import AuthenticationError
+    except ImportError:                    # another Ray layout: ray.init checks the versions itself
+        return
+    try:
+        meta = get_cluster_metadata(GcsClient(address=address))
+    except AuthenticationError:
+        raise CampaignError(f"--address {address}: the cluster refused this machine's Ray token (missing, or not "
+                            "the cluster's): copy the head's ~/.ray/auth_token to ~/.ray/auth_token here (or export "
+                            "RAY_AUTH_TOKEN with its content), as on every node (docs/campaigns.md)") from None
+    except Exception:                      # noqa: BLE001 - ray.init says what is wrong
+        return
+    theirs = (str(meta.get("ray_version")), str(meta.get("python_version")))
+    ours = (ray.__version__, platform.python_version())
+    if theirs != ours:
+        raise CampaignError(f"--address {address}: the cluster runs Ray {theirs[0]} on Python {theirs[1]}, this "
+                            f"environment Ray {ours[0]} on Python {ours[1]}: start every node from the project's "
+                            "environment (source scripts/env.sh; ray start ...), which pins Ray, on the same Python")
+
+
 def node_cpus(ray) -> list[float]:
     """The CPUs of each live node of the cluster."""
     return [n["Resources"].get("CPU", 0.0) for n in ray.nodes() if n.get("Alive")]
+
+
+def _node_address() -> str | None:
+    """The address this Ray node is known by in its cluster (None outside Ray)."""
+    try:
+        import ray
+
+        return ray.util.get_node_ip_address()
+    except Exception:                                  # noqa: BLE001 - outside a Ray worker
+        return None
+
+
+def checkout_id(root) -> dict:
+    """What identifies the checkout at ``root``: whether it is there, its git commit (None when it is not a git
+    checkout or git is missing) and a digest of its uncommitted changes to tracked files (None when there are
+    none)."""
+    import hashlib
+
+    root = Path(root)
+    out = {"checkout": (root / "scripts" / "env.sh").is_file(), "commit": None, "changes": None}
+    if not out["checkout"]:
+        return out
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=30)
+        if head.returncode == 0:
+            out["commit"] = head.stdout.strip()
+            diff = subprocess.run(["git", "-C", str(root), "diff", "HEAD", "--binary"], capture_output=True,
+                                  timeout=60)
+            if diff.returncode == 0 and diff.stdout:
+                out["changes"] = hashlib.sha256(diff.stdout).hexdigest()[:12]
+    except (OSError, subprocess.TimeoutExpired):
+        pass
+    return out
+
+
+def probe_task(root: str) -> dict:
+    """The body of the task a campaign sends to each node before anything flies: the node's host name and
+    address, its Ray and Python versions, and its checkout at ``root`` (:func:`checkout_id`)."""
+    import platform
+
+    import ray
+
+    return {"host": socket.gethostname(), "node": ray.util.get_node_ip_address(), "ray": ray.__version__,
+            "python": platform.python_version(), **checkout_id(root)}
+
+
+def _short(commit: str | None, changes: str | None) -> str:
+    if commit is None:
+        return "no git commit"
+    return commit[:12] + (f" with uncommitted changes {changes}" if changes else "")
+
+
+def survey(ray, root: Path, cpus_per_mission: float, timeout: float, say=print) -> dict[str, dict]:
+    """The nodes of the cluster that can fly missions: {node id: probe answer with "cpus" and "lanes" (missions
+    at once)}. Each live node with at least ``cpus_per_mission`` CPUs is asked (:func:`probe_task`); a node that
+    does not answer within ``timeout`` s is named and skipped. CampaignError, before anything flies, for a node
+    without the checkout at ``root`` or with another commit of it (naming the node and both commits), and when no
+    node is left."""
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
+    here = checkout_id(root)
+    alive = [n for n in ray.nodes() if n.get("Alive")]
+    able = [n for n in alive if n["Resources"].get("CPU", 0.0) >= cpus_per_mission]
+    if not able:
+        biggest = max([n["Resources"].get("CPU", 0.0) for n in alive] or [0.0])
+        raise CampaignError(f"--cpus-per-mission {cpus_per_mission:g}: no node of the cluster has that many CPUs "
+                            f"(the largest has {biggest:g}); ask for fewer")
+    probe = ray.remote(num_cpus=0, max_retries=0)(probe_task)
+    refs = {probe.options(scheduling_strategy=NodeAffinitySchedulingStrategy(n["NodeID"], soft=False)).remote(
+        str(root)): n for n in able}
+    ready, late = ray.wait(list(refs), num_returns=len(refs), timeout=timeout)
+    nodes, problems = {}, []
+    for ref in late:
+        n = refs[ref]
+        say(f"node {n['NodeManagerAddress']} did not answer within {timeout:g} s (unreachable, or too slow to "
+            "start a worker): skipped; its missions fly on the other nodes")
+        ray.cancel(ref, force=True)
+    for ref in ready:
+        n = refs[ref]
+        try:
+            info = ray.get(ref)
+        except Exception as exc:                        # noqa: BLE001 - a node that failed its probe is not used
+            say(f"node {n['NodeManagerAddress']} failed its probe ({str(exc).strip().splitlines()[0][:200]}): "
+                "skipped")
+            continue
+        where = f"node {info['node']} (host {info['host']})"
+        if not info["checkout"]:
+            problems.append(f"{where} has no tiltrotor_ros checkout at {root}: set it up there at the same path "
+                            "(git clone, scripts/setup.sh)")
+        elif here["commit"] and info["commit"] and (info["commit"], info["changes"]) != (
+                here["commit"], here["changes"]):
+            problems.append(f"{where} has {root} at {_short(info['commit'], info['changes'])}, this checkout is "
+                            f"at {_short(here['commit'], here['changes'])}: check out the same commit on every "
+                            "node (git -C ROOT checkout COMMIT)")
+        elif here["commit"] != info["commit"]:
+            say(f"{where}: cannot compare its checkout with this one ({_short(info['commit'], None)} there, "
+                f"{_short(here['commit'], None)} here): flying on it anyway")
+        cpus = n["Resources"].get("CPU", 0.0)
+        nodes[n["NodeID"]] = dict(info, cpus=cpus, lanes=int(cpus // cpus_per_mission + 1e-9))
+    if problems:
+        raise CampaignError("; ".join(problems))
+    if not nodes:
+        raise CampaignError(f"no node of the cluster answered within {timeout:g} s; check the nodes (ray status) "
+                            "or give a longer --node-timeout")
+    return nodes
 
 
 MARK = "TILTROTOR_CAMPAIGN_RUN"
@@ -532,15 +686,41 @@ def _watch(temp: str, mark: str, grace: float) -> None:
     shutil.rmtree(temp, ignore_errors=True)
 
 
+#: s each node of a cluster gets to answer the campaign's survey before it is skipped (it starts a worker)
+NODE_TIMEOUT_S = 60.0
+
+
+def _adopt_staged(runs: Path, mid: str, finished_only: bool) -> None:
+    """Move the newest staged flight of mission ``mid`` (runs/.flights/<id>-<n>/) to runs/<id>: one that finished
+    (completed or failed: its driver ended before it took the result), or with ``finished_only`` False any one
+    (a flight its driver is giving up)."""
+    current = read_record(runs / mid)
+    if current is not None and current.get("status") in FINISHED:
+        return
+    flights = {int(f.name.rsplit("-", 1)[1]): f for f in (runs / FLIGHTS).glob(f"{mid}-*")
+               if f.name.rsplit("-", 1)[0] == mid and f.name.rsplit("-", 1)[1].isdigit()}
+    if not flights:
+        return
+    newest = flights[max(flights)]
+    rec = read_record(newest)
+    if rec is None or (finished_only and rec.get("status") not in FINISHED):
+        return
+    target = runs / mid
+    if target.exists():
+        shutil.rmtree(target)
+    os.replace(newest, target)
+
+
 def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.0, num_cpus=None,
-        retry_failed=False, root: Path | None = None) -> dict:
+        retry_failed=False, root: Path | None = None, node_timeout: float = NODE_TIMEOUT_S) -> dict:
     """Fly ``missions`` into out/runs/ on Ray: {"records": {id: mission.json}, "flown", "skipped", "wall_s",
     "interrupted": signal number or None, "left_running": PIDs of a local run still alive 60 s after the end,
-    then killed}."""
+    then killed}. ``node_timeout``: s a node gets to answer the survey (:func:`survey`)."""
     root = Path(root or os.environ.get("TILTROTOR_ROOT") or Path(__file__).resolve().parents[2])
     runs = out / "runs"
     records, todo = {}, []
     for m in missions:
+        _adopt_staged(runs, m.id, finished_only=True)    # a flight that finished after its driver had gone
         rec = read_record(runs / m.id)
         # a record written before missions named their vehicle flew the OMAV
         if rec is not None and {"vehicle": "omav", **(rec.get("spec") or {})} != m.as_dict():
@@ -563,14 +743,18 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
                       again="still stopping the running missions (each finishes its bag)")
     try:
         with session:
-            _fly_all(session, todo, out, runs, root, cpus_per_mission, records, prog)
+            _fly_all(session, todo, out, runs, root, cpus_per_mission, records, prog, node_timeout)
     finally:
         for m in todo:                                 # a task that ended with its worker: said as interrupted
+            if m.id in records:
+                continue
+            _adopt_staged(runs, m.id, finished_only=False)
             rec = read_record(runs / m.id)
             if rec is not None and rec.get("status") == "running":
                 rec.update(status="interrupted", reason="its Ray worker ended before the mission did")
                 (runs / m.id / "mission.json").write_text(json.dumps(rec, indent=2))
                 records[m.id] = rec
+        shutil.rmtree(runs / FLIGHTS, ignore_errors=True)   # flights given up (lost with their node)
         (out / STOP).unlink(missing_ok=True)
     prog.show(force=True)
     if prog.tty:
@@ -581,28 +765,74 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
 
 
 def _fly_all(session: Session, todo: list[Mission], out: Path, runs: Path, root: Path, cpus_per_mission: float,
-             records: dict, prog: Progress) -> None:
-    """The missions of ``todo`` as tasks of ``session``, until all are collected or a signal stops them."""
+             records: dict, prog: Progress, node_timeout: float) -> None:
+    """The missions of ``todo`` as tasks of ``session``, until all are collected or a signal stops them. The driver
+    schedules: each mission goes to a node of :func:`survey` with a free lane (the least busy), pinned there; a
+    flight lost with its node (the node died, or its worker) is flown again on another node, up to MAX_FLIGHTS
+    flights, and that node is not used again."""
+    from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
     ray, stop, address = session.ray, session.stop, session.address
-    biggest = max(node_cpus(ray) or [0.0])
-    if biggest < cpus_per_mission:
-        raise CampaignError(f"--cpus-per-mission {cpus_per_mission:g}: no node of the cluster has that many CPUs "
-                            f"(the largest has {biggest:g}); ask for fewer")
+    nodes = survey(ray, root, cpus_per_mission, node_timeout, say=lambda text: prog.say(f"campaign: {text}"))
     runs.mkdir(parents=True, exist_ok=True)       # only now: bad input writes nothing
     (out / STOP).unlink(missing_ok=True)          # an earlier run's stop
+    shutil.rmtree(runs / FLIGHTS, ignore_errors=True)    # an earlier driver's unfinished flights (run() took the rest)
     token_file = out / TOKEN
     if not token_file.is_file():
         token_file.write_text(uuid.uuid4().hex)
     token = token_file.read_text().strip()
 
-    board = ray.remote(num_cpus=0)(Board).remote()
+    here = NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=False)
+    board = ray.remote(num_cpus=0)(Board).options(scheduling_strategy=here).remote()   # on the driver's node
     task = ray.remote(num_cpus=cpus_per_mission, max_retries=0)(fly_task)
-    refs = {task.remote(m.as_dict(), str(root), str(runs / m.id), token, board): m for m in todo}
+    queue = collections.deque((m, 1) for m in todo)
+    lost: dict[str, list] = {}                    # mission id -> its flights lost with their node
+    running: dict = {}                            # ref -> (mission, node id, flight)
+    busy = dict.fromkeys(nodes, 0)
+
+    def submit():
+        while queue and not stop:
+            free = [n for n in nodes if busy[n] < nodes[n]["lanes"]]
+            if not free:
+                return
+            nid = min(free, key=lambda n: (busy[n] / nodes[n]["lanes"], nodes[n]["node"]))
+            m, flight = queue.popleft()
+            ref = task.options(scheduling_strategy=NodeAffinitySchedulingStrategy(nid, soft=False)).remote(
+                m.as_dict(), str(root), str(runs / m.id), token, board, flight)
+            running[ref] = (m, nid, flight)
+            busy[nid] += 1
+
+    def land(ref, cancelled=False):
+        m, nid, flight = running.pop(ref)
+        busy[nid] = busy.get(nid, 1) - 1
+        why = _collect(ray, ref, m, records, runs, prog, cancelled=cancelled, lost=lost.get(m.id, []))
+        if why is None:
+            return
+        node = nodes.pop(nid, None) or {"node": "?", "host": "?"}
+        busy.pop(nid, None)
+        lost.setdefault(m.id, []).append({"flight": flight, "node": node["node"], "host": node["host"],
+                                          "reason": why})
+        left = len(nodes)
+        prog.say(f"campaign: node {node['node']} (host {node['host']}) lost flight {flight} of {m.id} ({why}): "
+                 f"not used again; {left} node(s) left")
+        if flight < MAX_FLIGHTS and nodes:
+            queue.appendleft((m, flight + 1))
+        else:
+            _give_up(m, runs, records, prog, lost[m.id],
+                     "no node left to fly it" if not nodes else f"lost with its node in {flight} flights")
+
+    submit()
     prog.show(force=True)
-    while refs and not stop:
-        ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
+    while (running or queue) and not stop:
+        if not running:                           # queued missions and no node left
+            while queue:
+                m, _ = queue.popleft()
+                _give_up(m, runs, records, prog, lost.get(m.id, []), "no node of the cluster left to fly it")
+            break
+        ready, _ = ray.wait(list(running), num_returns=1, timeout=0.5)
         for ref in ready:
-            _collect(ray, ref, refs.pop(ref), records, runs, prog)
+            land(ref)
+        submit()
         try:
             where = ray.get(board.get.remote(), timeout=5)
         except Exception:                                  # noqa: BLE001 - progress only
@@ -611,54 +841,80 @@ def _fly_all(session: Session, todo: list[Mission], out: Path, runs: Path, root:
         prog.show()
     if not stop:
         return
-    prog.say(f"campaign: {signal.Signals(stop[0]).name}: cancelling {len(refs)} mission(s); the running ones "
-             "stop their graph and finish their bag")
+    prog.say(f"campaign: {signal.Signals(stop[0]).name}: {len(queue)} mission(s) not started; the {len(running)} "
+             "running stop their graph and finish their bag")
+    for m, _ in queue:
+        records[m.id] = {"id": m.id, "spec": m.as_dict(), "status": "not_flown", "exit_code": None,
+                         "reason": "the campaign stopped before it started"}
+    queue.clear()
     (out / STOP).write_text(f"{signal.Signals(stop[0]).name}\n")   # the running missions see it
     try:
         begun = ray.get(board.get.remote(), timeout=10)
     except Exception:                                  # noqa: BLE001 - then cancel every one
         begun = {}
-    for ref, m in refs.items():
-        # the waiting ones do not start; on a cluster, a running one on a worker without the campaign's
-        # directory gets ray.cancel's KeyboardInterrupt (a local one has the stop file: a second
+    for ref, (m, _, _) in running.items():
+        # one not started yet does not start; on a cluster, a running one on a worker without the campaign's
+        # directory gets ray.cancel's KeyboardInterrupt (one that sees it has the stop file: a second
         # interruption would only cut its stopping short)
         if address is not None or m.id not in begun:
             ray.cancel(ref)
     end = time.monotonic() + 180           # a mission stops its graph within seconds (the main job)
-    while refs and time.monotonic() < end:
-        ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
+    while running and time.monotonic() < end:
+        ready, _ = ray.wait(list(running), num_returns=1, timeout=1.0)
         for ref in ready:
-            _collect(ray, ref, refs.pop(ref), records, runs, prog, cancelled=True)
+            land(ref, cancelled=True)
 
 
-def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelled=False):
-    """The result of a finished task (or what its mission.json says, or why there is none)."""
-    from ray.exceptions import RayError, TaskCancelledError
+def _give_up(m: Mission, runs: Path, records: dict, prog: Progress, lost: list, why: str) -> None:
+    rec = {"id": m.id, "spec": m.as_dict(), "status": "failed", "exit_code": None, "reason": why,
+           "flights_lost": lost}
+    (runs / m.id).mkdir(parents=True, exist_ok=True)
+    (runs / m.id / "mission.json").write_text(json.dumps(rec, indent=2))
+    records[m.id] = rec
+    prog.failed += 1
+    prog.say(f"  {m.id}: FAILED: {why}")
+
+
+def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelled=False, lost=()) -> str | None:
+    """Take the result of a finished task into ``records`` (its run directory into runs/<id>); None, or (the
+    flight lost with its node or worker, nothing recorded) what Ray said."""
+    from ray.exceptions import RayError, RayTaskError, TaskCancelledError
 
     try:
         rec = ray.get(ref)
         unpack(rec, runs)
     except TaskCancelledError:
-        rec = read_record(runs / m.id) or {"id": m.id, "spec": m.as_dict(), "status": "not_flown",
-                                           "reason": "cancelled before it started", "exit_code": None}
-    except RayError as exc:                                      # the worker died, the node went away
+        rec = {"id": m.id, "spec": m.as_dict(), "status": "not_flown", "reason": "cancelled before it started",
+               "exit_code": None}
+    except RayTaskError as exc:                                  # the engine's task itself raised
         rec = {"id": m.id, "spec": m.as_dict(), "status": "failed", "exit_code": None,
                "reason": f"the Ray task failed: {str(exc).strip().splitlines()[0][:300]}"}
         (runs / m.id).mkdir(parents=True, exist_ok=True)
         (runs / m.id / "mission.json").write_text(json.dumps(rec, indent=2))
+    except RayError as exc:                                      # the worker died, the node went away
+        if not cancelled:
+            return f"{type(exc).__name__}: {str(exc).strip().splitlines()[0][:200]}"
+        rec = {"id": m.id, "spec": m.as_dict(), "status": "interrupted", "exit_code": None,
+               "reason": f"stopped, and its node or worker went away: {type(exc).__name__}"}
     rec.pop("summary", None)
+    if lost:
+        rec["flights_lost"] = list(lost)
+        if (runs / m.id / "mission.json").is_file():
+            (runs / m.id / "mission.json").write_text(json.dumps(rec, indent=2))
     if cancelled and rec.get("status") not in ("completed", "not_flown"):
         rec["status"] = "interrupted"
     records[m.id] = rec
     prog.running.pop(m.id, None)
+    again = f", flight {rec.get('flight')}" if lost else ""
     if rec["status"] == "completed":
         prog.done += 1
         prog.walls.append(rec.get("wall_s") or 0.0)
-        prog.say(f"  {m.id}: completed in {rec.get('wall_s', 0):.0f} s on {rec.get('host')} "
-                 f"(domain {rec.get('ros_domain_id')})")
+        prog.say(f"  {m.id}: completed in {rec.get('wall_s', 0):.0f} s on {rec.get('host')} node {rec.get('node')} "
+                 f"(domain {rec.get('ros_domain_id')}{again})")
     elif rec["status"] == "failed":
         prog.failed += 1
         prog.walls.append(rec.get("wall_s") or 0.0)
         prog.say(f"  {m.id}: FAILED: {rec.get('reason')}")
     else:
         prog.say(f"  {m.id}: {rec['status'].replace('_', ' ')}")
+    return None

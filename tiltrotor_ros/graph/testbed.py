@@ -1,18 +1,25 @@
-"""Two hosts on one machine, with a link between them: network namespaces "world" and "nuc" (192.0.2.1 and
-192.0.2.2, addresses of the documentation range), each joined by a veth pair to a namespace in the middle where
-the user-space relay of graph/link.py bridges the two with a link profile. Nothing touches the machine's own
-interfaces. Needs root and iproute2 (RuntimeError saying so). Used by the link study (tools/link_study.py) and
-its test."""
+"""Hosts on one machine, made of network namespaces (addresses of the 192.0.2.0/24 documentation range; nothing
+touches the machine's own interfaces; needs root and iproute2, RuntimeError saying so).
+
+- :func:`linked_hosts`: two hosts, "world" and "nuc" (192.0.2.1 and 192.0.2.2), each joined by a veth pair to a
+  namespace in the middle where the user-space relay of graph/link.py bridges the two with a link profile. Used
+  by the link study (tools/link_study.py) and its test.
+- :func:`cluster_hosts` and :func:`start_ray`: a Ray cluster of a head and workers, for the campaign engine's
+  cluster path (test/test_cluster.py)."""
 
 from __future__ import annotations
 
 import json
 import os
+import shlex
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 
 WORLD_ADDR, NUC_ADDR = "192.0.2.1", "192.0.2.2"
 
@@ -85,3 +92,130 @@ def linked_hosts(profile: str | None, prefix: str = "trlink", seed: int = 0):
                 relay.kill()
         for ns in made:
             subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+
+
+#: the cluster testbed's addresses: the head, then the workers (documentation range, inside the namespaces only)
+CLUSTER_NET = "192.0.2"
+HEAD_HOST = 10
+
+
+@dataclass
+class ClusterBed:
+    """The namespaces of :func:`cluster_hosts`: the head's and each worker's, with their addresses, and the one in
+    the middle that joins them (a kernel bridge)."""
+
+    head: str
+    workers: list[str]
+    middle: str
+    head_addr: str
+    worker_addrs: list[str]
+    scratch: list = field(default_factory=list)     # directories removed with the testbed
+
+    def namespaces(self) -> list[str]:
+        """Every namespace of the testbed, the head's first."""
+        return [self.head, *self.workers, self.middle]
+
+
+@contextmanager
+def cluster_hosts(n_workers: int, prefix: str = "trray"):
+    """A :class:`ClusterBed`: a head and ``n_workers`` worker namespaces, each joined by a veth pair to a bridge in
+    a namespace in the middle (addresses CLUSTER_NET.10, .11, ...); everything, and every process left in those
+    namespaces, removed afterwards. Nothing touches the machine's own interfaces. Needs root and iproute2."""
+    if os.geteuid() != 0:
+        raise RuntimeError("the cluster testbed makes network namespaces: run it as root")
+    tag = os.getpid() % 100000
+    names = [f"{prefix}-h{tag}"] + [f"{prefix}-w{i}{tag}" for i in range(1, n_workers + 1)]
+    addrs = [f"{CLUSTER_NET}.{HEAD_HOST + i}" for i in range(n_workers + 1)]
+    middle = f"{prefix}-m{tag}"
+    made, bed = [], None
+    try:
+        for ns in (middle, *names):
+            _ip("netns", "add", ns)
+            made.append(ns)
+            _ip("-n", ns, "link", "set", "lo", "up")
+        _ip("-n", middle, "link", "add", "br0", "type", "bridge")
+        _ip("-n", middle, "link", "set", "br0", "up")
+        for i, (ns, addr) in enumerate(zip(names, addrs)):
+            _ip("link", "add", "v0", "netns", ns, "type", "veth", "peer", "name", f"p{i}", "netns", middle)
+            _ip("-n", middle, "link", "set", f"p{i}", "master", "br0")
+            _ip("-n", middle, "link", "set", f"p{i}", "up")
+            _ip("-n", ns, "addr", "add", f"{addr}/24", "dev", "v0")
+            _ip("-n", ns, "link", "set", "v0", "up")
+        bed = ClusterBed(names[0], names[1:], middle, addrs[0], addrs[1:])
+        yield bed
+    finally:
+        for ns in made:
+            kill_namespace(ns)
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+        for d in bed.scratch if bed is not None else ():
+            shutil.rmtree(d, ignore_errors=True)
+
+
+def namespace_pids(ns: str) -> list[int]:
+    """The processes whose network namespace is ``ns``."""
+    r = subprocess.run(["ip", "netns", "pids", ns], capture_output=True, text=True, timeout=30)
+    return [int(p) for p in r.stdout.split() if p.isdigit()]
+
+
+def kill_namespace(ns: str) -> list[int]:
+    """SIGKILL every process of namespace ``ns`` (a host lost at once): their PIDs."""
+    pids = namespace_pids(ns)
+    for p in pids:
+        try:
+            os.kill(p, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    return pids
+
+
+RAY_PORT = 6379
+
+
+def _in_ns(ns: str, script: str, env: dict, mounts=(), timeout=120) -> subprocess.CompletedProcess:
+    """Run bash ``script`` in namespace ``ns`` (with ``mounts`` in a mount namespace of its own: (None, path) a
+    private empty tmpfs over path, (src, path) a bind mount)."""
+    pre = "".join(f"mount -t tmpfs tmpfs {shlex.quote(dst)} && " if src is None else
+                  f"mount --bind {shlex.quote(src)} {shlex.quote(dst)} && " for src, dst in mounts)
+    cmd = ["ip", "netns", "exec", ns] + (["unshare", "-m", "--propagation", "private"] if mounts else [])
+    return subprocess.run(cmd + ["bash", "-c", pre + script], env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def start_ray(bed: ClusterBed, root, home, worker_cpus: int = 1, mounts: dict | None = None) -> dict:
+    """Start Ray on the testbed as docs/campaigns.md tells users to: from the project's environment (scripts/env.sh),
+    usage statistics off, token authentication with a token made on the head (``ray get-auth-token --generate``,
+    ~/.ray/auth_token) and copied into every other node's ~/.ray/, no dashboard; the head with no CPU (it runs
+    the campaign), each worker with ``worker_cpus``. The hosts of a real cluster have homes and temporary
+    directories of their own: here each node gets ``home``/<node>/ as HOME and a --temp-dir of its own under
+    /tmp (Ray's socket paths must stay short).
+    ``mounts``: {worker index: [(src or None, path), ...]} for a worker that sees the file system otherwise
+    (:func:`_in_ns`). The environment to run the campaign's driver with (in ``bed.head``)."""
+    root, home = Path(root), Path(home)
+    base = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    base.update(RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="token")
+    env_sh = f"source {shlex.quote(str(root / 'scripts' / 'env.sh'))} >/dev/null && "
+    nodes = [("head", bed.head, bed.head_addr)] + [(f"worker{i + 1}", ns, a)
+                                                    for i, (ns, a) in enumerate(zip(bed.workers, bed.worker_addrs))]
+    envs = {}
+    scratch = Path(tempfile.mkdtemp(prefix="trray-", dir="/tmp"))
+    bed.scratch.append(scratch)
+    for name, _, _ in nodes:
+        (home / name / ".ray").mkdir(parents=True, exist_ok=True)
+        envs[name] = dict(base, HOME=str(home / name))
+    r = subprocess.run(["bash", "-c", env_sh + "ray get-auth-token --generate >/dev/null"], env=envs["head"],
+                       capture_output=True, text=True, timeout=120)
+    token = home / "head" / ".ray" / "auth_token"
+    if r.returncode != 0 or not token.is_file():
+        raise RuntimeError(f"ray get-auth-token --generate: {r.stderr.strip()[-500:]}")
+    for i, (name, ns, addr) in enumerate(nodes):
+        if name == "head":
+            cmd = (f"ray start --head --node-ip-address {addr} --port {RAY_PORT} --include-dashboard false "
+                   f"--num-cpus 0 --temp-dir {scratch / name}")
+        else:
+            shutil.copy(token, home / name / ".ray" / "auth_token")
+            cmd = (f"ray start --address {bed.head_addr}:{RAY_PORT} --num-cpus {worker_cpus} "
+                   f"--temp-dir {scratch / name}")
+        r = _in_ns(ns, env_sh + cmd, envs[name], (mounts or {}).get(i - 1, ()) if i else ())
+        if r.returncode != 0:
+            raise RuntimeError(f"ray start on {name} ({ns}): {(r.stderr or r.stdout).strip()[-800:]}")
+    return envs["head"]

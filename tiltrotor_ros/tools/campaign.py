@@ -45,6 +45,9 @@ def main(argv=None) -> int:
     ap.add_argument("--cpus-per-mission", type=float, default=2.0, help="CPUs each mission asks Ray for (default 2)")
     ap.add_argument("--num-cpus", type=int, help="without --address: the CPUs of the local Ray (default: this "
                     "machine's)")
+    ap.add_argument("--node-timeout", type=float, default=60.0,
+                    help="s each node of the cluster gets to answer before anything flies; one that does not is "
+                         "named and skipped (default 60)")
     ap.add_argument("--retry-failed", action="store_true", help="fly failed missions of an earlier run again")
     ap.add_argument("--list", action="store_true", help="list the missions and exit")
     args = ap.parse_args(argv)
@@ -52,6 +55,8 @@ def main(argv=None) -> int:
     from tiltrotor_ros.graph.campaign import load_campaign
 
     try:
+        if not args.node_timeout > 0:
+            raise ParameterError(f"--node-timeout {args.node_timeout:g}: give a positive number of seconds")
         if not args.cpus_per_mission > 0:
             raise ParameterError(f"--cpus-per-mission {args.cpus_per_mission:g}: give a positive number")
         if args.num_cpus is not None and (args.address or args.num_cpus < 1):
@@ -83,7 +88,8 @@ def main(argv=None) -> int:
           f"each; into {out}", flush=True)
     try:
         result = engine.run(campaign.missions, out, address=args.address, cpus_per_mission=args.cpus_per_mission,
-                            num_cpus=args.num_cpus, retry_failed=args.retry_failed)
+                            num_cpus=args.num_cpus, retry_failed=args.retry_failed,
+                            node_timeout=args.node_timeout)
     except engine.CampaignError as exc:
         print(f"campaign: {exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,172 @@
+"""The campaign engine's cluster path on a Ray cluster of network namespaces this test makes (graph/testbed.py: a
+head with no CPU and two workers of one CPU each, joined by a bridge; Ray started as docs/campaigns.md says, with
+a token made on the head and copied). The smoke campaign through --address flies missions on both workers, one
+of which does not see the campaign's directory (a private tmpfs over it: its runs come back as archives), and
+its verdicts and RMSE equal a one-node run's, mission by mission; no Ray or DDS frame appears on the machine's own
+interfaces meanwhile, and Ray listens on none of them. A worker killed mid-mission (every process of its
+namespace) loses that flight: it is flown again on the other worker, every mission completes once, the report
+says which was flown again and why. A driver killed mid-campaign: the same command resumes without flying a
+finished mission again. Bad input is refused before anything flies: another Ray version, a node without the
+checkout or at another commit, a token that is not the cluster's."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from netns import CAPTURE, NEEDS_ROOT, TALKER
+
+pytestmark = [NEEDS_ROOT, pytest.mark.full]
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _campaign(env, ns, *args, timeout=600):
+    return subprocess.run(["ip", "netns", "exec", ns, str(ROOT / "scripts" / "campaign.sh"), *args], env=env,
+                          capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+
+
+def _rows(out: Path) -> dict:
+    with open(out / "campaign.csv") as f:
+        return {r["id"]: r for r in csv.DictReader(f)}
+
+
+def _listening() -> set:
+    """Listening TCP and UDP sockets of the root namespace that are not on loopback."""
+    r = subprocess.run(["ss", "-lntuH"], capture_output=True, text=True, timeout=30, check=True)
+    out = set()
+    for line in r.stdout.splitlines():
+        local = line.split()[4]
+        if not local.startswith(("127.", "[::1]", "::1")):
+            out.add(local)
+    return out
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    from tiltrotor_ros.graph import testbed
+
+    def make(mounts=None):
+        return testbed.start_ray(bed, ROOT, tmp_path / "homes", mounts=mounts)
+
+    with testbed.cluster_hosts(2) as bed:
+        yield bed, make
+
+
+def test_a_campaign_flies_on_both_workers_as_on_one_node_and_nothing_leaves_the_namespaces(tmp_path, cluster):
+    bed, start = cluster
+    before = _listening()
+    outdir = tmp_path / "private"
+    outdir.mkdir()
+    env = start(mounts={1: [(None, str(outdir))]})    # worker 2 does not see the campaign's directory
+    during = _listening()
+    cap = subprocess.Popen([sys.executable, "-c", CAPTURE], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)
+    try:
+        assert cap.stdout.readline().strip() == "ready", cap.stderr.read()
+        subprocess.run([sys.executable, "-c", TALKER], check=True, capture_output=True, timeout=60)
+        r = _campaign(env, bed.head, "smoke", "--address", f"{bed.head_addr}:6379", "--cpus-per-mission", "1",
+                      "--out", str(outdir / "two"))
+        cap.stdin.close()
+        lo, rtps, frames, testbed_frames = map(int, cap.stdout.readline().split())
+    finally:
+        cap.kill()
+        cap.wait(timeout=10)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    one = subprocess.run([str(ROOT / "scripts" / "campaign.sh"), "smoke", "--cpus-per-mission", "1", "--out",
+                          str(tmp_path / "one")], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert one.returncode == 0, one.stdout[-3000:] + one.stderr[-3000:]
+    two_rows, one_rows = _rows(outdir / "two"), _rows(tmp_path / "one")
+    assert sorted(two_rows) == sorted(one_rows) and len(two_rows) == 5
+    # missions on both workers, every run directory in the head's --out (worker 2's came back as archives)
+    assert {r["node"] for r in two_rows.values()} == set(bed.worker_addrs), two_rows
+    for mid, row in two_rows.items():
+        assert row["status"] == "completed" and row["flights"] == "1", row
+        assert (outdir / "two" / "runs" / mid / "bag" / "bag.mcap").is_file()
+        rec = json.loads((outdir / "two" / "runs" / mid / "mission.json").read_text())
+        assert rec["node"] == row["node"] and rec["shared_directory"] == (row["node"] == bed.worker_addrs[0]), rec
+        # lockstep: the same flight, seed by seed, whichever node flew it
+        assert row["verdict"] == one_rows[mid]["verdict"], (mid, row["verdict"], one_rows[mid]["verdict"])
+        assert float(row["position_rmse_norm_m"]) == float(one_rows[mid]["position_rmse_norm_m"]), mid
+    assert not (outdir / "two" / "runs" / ".flights").exists()
+    # nothing of the cluster on the machine's own interfaces; the capture saw DDS on loopback, so it sees frames
+    assert lo > 0, "the capture saw no RTPS on loopback: it would miss traffic"
+    assert rtps == 0 and testbed_frames == 0, (rtps, testbed_frames, frames)
+    assert during == before, f"listening on the machine's own addresses while Ray ran: {sorted(during - before)}"
+
+
+def _completed(out: Path) -> dict:
+    """{mission id: start time} of the completed missions in out/runs/."""
+    done = {}
+    for f in (out / "runs").glob("*/mission.json"):
+        try:
+            rec = json.loads(f.read_text())
+        except ValueError:
+            continue
+        if rec.get("status") == "completed":
+            done[rec["id"]] = rec["started"]
+    return done
+
+
+def _running_on(runs: Path, node: str, since: float):
+    """A mission flying on ``node`` for at least a second, started after ``since`` (its staged flight's
+    mission.json), or None."""
+    for f in (runs / ".flights").glob("*/mission.json"):
+        try:
+            rec = json.loads(f.read_text())
+        except ValueError:
+            continue
+        if rec.get("node") == node and rec.get("status") == "running" and since < rec["started"] < time.time() - 1.0:
+            return rec["id"]
+    return None
+
+
+def test_a_worker_lost_mid_mission_and_a_driver_killed_lose_nothing_and_fly_nothing_twice(tmp_path, cluster):
+    from tiltrotor_ros.graph import testbed
+
+    bed, start = cluster
+    env = start()
+    out = tmp_path / "out"
+    args = ["smoke", "--address", f"{bed.head_addr}:6379", "--cpus-per-mission", "1", "--out", str(out)]
+    cmd = ["ip", "netns", "exec", bed.head, str(ROOT / "scripts" / "campaign.sh"), *args]
+
+    # the driver killed once two missions have completed: the same command resumes
+    driver = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
+                              start_new_session=True)
+    end = time.monotonic() + 300
+    while time.monotonic() < end and len(_completed(out)) < 2:
+        time.sleep(0.5)
+    os.killpg(driver.pid, signal.SIGKILL)
+    driver.wait(timeout=30)
+    kept = _completed(out)
+    assert len(kept) >= 2, kept
+
+    # the rerun, and worker 1 lost while it flies one of the remaining missions
+    since = time.time()
+    driver = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    end, lost = time.monotonic() + 300, None
+    while time.monotonic() < end and lost is None and driver.poll() is None:
+        lost = _running_on(out / "runs", bed.worker_addrs[0], since)
+        time.sleep(0.2)
+    assert lost is not None, "no mission flew on worker 1 in the rerun"
+    testbed.kill_namespace(bed.workers[0])
+    text, _ = driver.communicate(timeout=600)
+    assert driver.returncode == 0, text[-4000:]
+    rows = _rows(out)
+    assert len(rows) == 5 and all(r["status"] == "completed" for r in rows.values()), rows
+    for mid, started in kept.items():          # kept from before the kill, not flown again
+        assert json.loads((out / "runs" / mid / "mission.json").read_text())["started"] == started
+    rec = json.loads((out / "runs" / lost / "mission.json").read_text())
+    assert rec["node"] == bed.worker_addrs[1] and rec["flight"] == 2, rec
+    assert [x["node"] for x in rec["flights_lost"]] == [bed.worker_addrs[0]], rec
+    assert rows[lost]["flights"] == "2" and all(r["flights"] == "1" for m, r in rows.items() if m != lost)
+    report = (out / "report.md").read_text()
+    assert "## Missions flown again" in report and f"`{lost}`: flight 1 on node {bed.worker_addrs[0]}" in report
+    assert f"{len(kept)} from before" in text or f"{len(kept)} were kept from before" in report
+    assert not (out / "runs" / ".flights").exists()
