@@ -170,3 +170,73 @@ def test_a_worker_lost_mid_mission_and_a_driver_killed_lose_nothing_and_fly_noth
     assert "## Missions flown again" in report and f"`{lost}`: flight 1 on node {bed.worker_addrs[0]}" in report
     assert f"{len(kept)} from before" in text or f"{len(kept)} were kept from before" in report
     assert not (out / "runs" / ".flights").exists()
+
+
+def _set_cluster_version(env, ns, addr, version) -> None:
+    """Write ``version`` as the cluster's Ray version where a head stores it (GCS, the cluster's metadata: what a
+    head of that version writes at its start and every joining process checks)."""
+    code = ("import json, sys\n"
+            "from ray._raylet import GcsClient\n"
+            "from ray._common.usage import usage_constants as uc\n"
+            "from ray._private import ray_constants as rc\n"
+            "c = GcsClient(address=sys.argv[1])\n"
+            "meta = json.loads(c.internal_kv_get(uc.CLUSTER_METADATA_KEY, namespace=rc.KV_NAMESPACE_CLUSTER))\n"
+            "meta['ray_version'] = sys.argv[2]\n"
+            "c.internal_kv_put(uc.CLUSTER_METADATA_KEY, json.dumps(meta).encode(), overwrite=True,\n"
+            "                  namespace=rc.KV_NAMESPACE_CLUSTER)\n")
+    subprocess.run(["ip", "netns", "exec", ns, sys.executable, "-c", code, addr, version], env=env, check=True,
+                   capture_output=True, timeout=60)
+
+
+def test_another_ray_version_and_a_token_not_the_clusters_are_refused_before_anything_flies(tmp_path, cluster):
+    import ray
+
+    bed, start = cluster
+    env = start()
+    address = f"{bed.head_addr}:6379"
+    args = ["smoke", "--address", address, "--cpus-per-mission", "1"]
+
+    # a token that is not the cluster's, then none at all (a home without ~/.ray/auth_token)
+    for name, token in (("wrong", "0" * 64), ("none", None)):
+        home = tmp_path / f"home_{name}"
+        (home / ".ray").mkdir(parents=True)
+        if token:
+            (home / ".ray" / "auth_token").write_text(token)
+        r = _campaign(dict(env, HOME=str(home)), bed.head, *args, "--out", str(tmp_path / name), timeout=180)
+        assert r.returncode == 2, (name, r.stdout[-2000:] + r.stderr[-2000:])
+        said = ("the cluster refused this machine's Ray token" if token else
+                f"RAY_AUTH_MODE=token but no Ray token here ({home / '.ray' / 'auth_token'} is missing")
+        assert f"--address {address}: {said}" in r.stderr, r.stderr[-2000:]
+        assert "Traceback" not in r.stderr and not (tmp_path / name).exists()
+
+    _set_cluster_version(env, bed.head, address, "2.59.0")
+    r = _campaign(env, bed.head, *args, "--out", str(tmp_path / "version"), timeout=180)
+    assert r.returncode == 2, r.stdout[-2000:] + r.stderr[-2000:]
+    assert f"the cluster runs Ray 2.59.0 on Python {sys.version.split()[0]}, this environment Ray {ray.__version__}" \
+        in r.stderr, r.stderr[-2000:]
+    assert "Traceback" not in r.stderr and not (tmp_path / "version").exists()
+
+
+def test_a_node_without_the_checkout_or_at_another_commit_is_refused_naming_both(tmp_path, cluster):
+    from tiltrotor_ros.graph.engine import checkout_id
+
+    bed, start = cluster
+    here = checkout_id(ROOT)
+    if here["commit"] is None or not (ROOT / ".git").is_dir():
+        pytest.skip("needs the project as a git checkout with its .git directory")
+    other = tmp_path / "other"          # the same tree, one commit further: another commit of the checkout
+    subprocess.run(["git", "clone", "-q", "--no-checkout", str(ROOT), str(other)], check=True, timeout=120)
+    subprocess.run(["git", "-C", str(other), "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q",
+                    "--allow-empty", "-m", "another commit"], check=True, timeout=60)
+    theirs = subprocess.run(["git", "-C", str(other), "rev-parse", "HEAD"], capture_output=True, text=True,
+                            check=True).stdout.strip()
+    # worker 1 sees .git of that clone over the checkout's; worker 2 sees no scripts/ (no checkout there)
+    env = start(mounts={0: [(str(other / ".git"), str(ROOT / ".git"))], 1: [(None, str(ROOT / "scripts"))]})
+    r = _campaign(env, bed.head, "smoke", "--address", f"{bed.head_addr}:6379", "--cpus-per-mission", "1",
+                  "--out", str(tmp_path / "out"), timeout=300)
+    assert r.returncode == 2, r.stdout[-2000:] + r.stderr[-2000:]
+    w1, w2 = bed.worker_addrs
+    assert f"node {w1} (host " in r.stderr and f"at {theirs[:12]}" in r.stderr, r.stderr[-3000:]
+    assert f"this checkout is at {here['commit'][:12]}" in r.stderr, r.stderr[-3000:]
+    assert f"node {w2} (host " in r.stderr and f"has no tiltrotor_ros checkout at {ROOT}" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()

@@ -284,11 +284,18 @@ def start(address: str | None, num_cpus: int | None, temp_dir: Path | None):
         # it read), and nothing is written into the home. (RAY_AUTH_MODE is left to Ray, which refreshes its
         # configuration when it turns token authentication on itself.)
         os.environ["RAY_AUTH_TOKEN"] = _OWN_TOKEN[0]
-    if address and "RAY_AUTH_MODE" not in os.environ and (
-            os.environ.get("RAY_AUTH_TOKEN") or os.environ.get("RAY_AUTH_TOKEN_PATH")
-            or (Path.home() / ".ray" / "auth_token").is_file()):
+    path = os.environ.get("RAY_AUTH_TOKEN_PATH")
+    have_token = bool(os.environ.get("RAY_AUTH_TOKEN") or (Path(path).is_file() if path else
+                                                            (Path.home() / ".ray" / "auth_token").is_file()))
+    if address and "RAY_AUTH_MODE" not in os.environ and have_token:
         # Ray sends its token only to a cluster it found itself; one named by address gets it when asked for
         os.environ["RAY_AUTH_MODE"] = "token"
+    if address and os.environ.get("RAY_AUTH_MODE", "").lower() == "token" and not have_token:
+        # (Ray itself aborts the process, with a C++ stack, when it is told to use a token it cannot find)
+        where = path or Path.home() / ".ray" / "auth_token"
+        raise CampaignError(f"--address {address}: RAY_AUTH_MODE=token but no Ray token here ({where} is "
+                            "missing and RAY_AUTH_TOKEN is not set): copy the head's ~/.ray/auth_token here, as "
+                            "on every node (docs/campaigns.md)")
     if hostport is not None:            # Ray retries an address that answers nothing for minutes: ask first
         try:
             socket.create_connection(hostport, timeout=5.0).close()

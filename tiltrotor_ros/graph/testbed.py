@@ -171,14 +171,14 @@ def kill_namespace(ns: str) -> list[int]:
 RAY_PORT = 6379
 
 
-def _in_ns(ns: str, script: str, env: dict, mounts=(), timeout=120) -> subprocess.CompletedProcess:
-    """Run bash ``script`` in namespace ``ns`` (with ``mounts`` in a mount namespace of its own: (None, path) a
-    private empty tmpfs over path, (src, path) a bind mount)."""
-    pre = "".join(f"mount -t tmpfs tmpfs {shlex.quote(dst)} && " if src is None else
+def _in_ns(ns: str, before: str, script: str, env: dict, mounts=(), timeout=120) -> subprocess.CompletedProcess:
+    """Run bash ``before``, then ``script``, in namespace ``ns``; with ``mounts`` made between the two, in a mount
+    namespace of its own ((None, path): an empty private tmpfs over path; (src, path): a bind mount)."""
+    mnt = "".join(f"mount -t tmpfs tmpfs {shlex.quote(dst)} && " if src is None else
                   f"mount --bind {shlex.quote(src)} {shlex.quote(dst)} && " for src, dst in mounts)
     cmd = ["ip", "netns", "exec", ns] + (["unshare", "-m", "--propagation", "private"] if mounts else [])
-    return subprocess.run(cmd + ["bash", "-c", pre + script], env=env, capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(cmd + ["bash", "-c", f"{before} && {mnt}{script}"], env=env, capture_output=True,
+                          text=True, timeout=timeout)
 
 
 def start_ray(bed: ClusterBed, root, home, worker_cpus: int = 1, mounts: dict | None = None) -> dict:
@@ -189,11 +189,12 @@ def start_ray(bed: ClusterBed, root, home, worker_cpus: int = 1, mounts: dict | 
     directories of their own: here each node gets ``home``/<node>/ as HOME and a --temp-dir of its own under
     /tmp (Ray's socket paths must stay short).
     ``mounts``: {worker index: [(src or None, path), ...]} for a worker that sees the file system otherwise
-    (:func:`_in_ns`). The environment to run the campaign's driver with (in ``bed.head``)."""
+    (:func:`_in_ns`; made after env.sh, before ray start). The environment to run the campaign's driver with (in
+    ``bed.head``)."""
     root, home = Path(root), Path(home)
     base = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
     base.update(RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="token")
-    env_sh = f"source {shlex.quote(str(root / 'scripts' / 'env.sh'))} >/dev/null && "
+    env_sh = f"source {shlex.quote(str(root / 'scripts' / 'env.sh'))} >/dev/null"
     nodes = [("head", bed.head, bed.head_addr)] + [(f"worker{i + 1}", ns, a)
                                                     for i, (ns, a) in enumerate(zip(bed.workers, bed.worker_addrs))]
     envs = {}
@@ -202,7 +203,7 @@ def start_ray(bed: ClusterBed, root, home, worker_cpus: int = 1, mounts: dict | 
     for name, _, _ in nodes:
         (home / name / ".ray").mkdir(parents=True, exist_ok=True)
         envs[name] = dict(base, HOME=str(home / name))
-    r = subprocess.run(["bash", "-c", env_sh + "ray get-auth-token --generate >/dev/null"], env=envs["head"],
+    r = subprocess.run(["bash", "-c", env_sh + " && ray get-auth-token --generate >/dev/null"], env=envs["head"],
                        capture_output=True, text=True, timeout=120)
     token = home / "head" / ".ray" / "auth_token"
     if r.returncode != 0 or not token.is_file():
@@ -215,7 +216,7 @@ def start_ray(bed: ClusterBed, root, home, worker_cpus: int = 1, mounts: dict | 
             shutil.copy(token, home / name / ".ray" / "auth_token")
             cmd = (f"ray start --address {bed.head_addr}:{RAY_PORT} --num-cpus {worker_cpus} "
                    f"--temp-dir {scratch / name}")
-        r = _in_ns(ns, env_sh + cmd, envs[name], (mounts or {}).get(i - 1, ()) if i else ())
+        r = _in_ns(ns, env_sh, cmd, envs[name], (mounts or {}).get(i - 1, ()) if i else ())
         if r.returncode != 0:
             raise RuntimeError(f"ray start on {name} ({ns}): {(r.stderr or r.stdout).strip()[-800:]}")
     return envs["head"]
