@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -48,15 +49,19 @@ def _listening() -> set:
     return out
 
 
-@pytest.fixture
-def cluster(tmp_path):
+@contextmanager
+def _cluster(tmp_path, workers=2, profile=None):
+    """(the testbed, a function that starts Ray on it: the driver's environment)."""
     from tiltrotor_ros.graph import testbed
 
-    def make(mounts=None):
-        return testbed.start_ray(bed, ROOT, tmp_path / "homes", mounts=mounts)
+    with testbed.cluster_hosts(workers, profile) as bed:
+        yield bed, lambda mounts=None: testbed.start_ray(bed, ROOT, tmp_path / "homes", mounts=mounts)
 
-    with testbed.cluster_hosts(2) as bed:
-        yield bed, make
+
+@pytest.fixture
+def cluster(tmp_path):
+    with _cluster(tmp_path) as c:
+        yield c
 
 
 def test_a_campaign_flies_on_both_workers_as_on_one_node_and_nothing_leaves_the_namespaces(tmp_path, cluster):
@@ -240,3 +245,23 @@ def test_a_node_without_the_checkout_or_at_another_commit_is_refused_naming_both
     assert f"this checkout is at {here['commit'][:12]}" in r.stderr, r.stderr[-3000:]
     assert f"node {w2} (host " in r.stderr and f"has no tiltrotor_ros checkout at {ROOT}" in r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
+
+
+def test_over_bad_wifi_a_node_that_cannot_be_reached_is_named_and_skipped(tmp_path):
+    with _cluster(tmp_path, workers=3, profile="bad-wifi") as (bed, start):
+        env = start()
+        bed.cut(2)                              # worker 3 joined, then its link went down
+        t0 = time.monotonic()
+        r = _campaign(env, bed.head, "smoke", "--address", f"{bed.head_addr}:6379", "--cpus-per-mission", "1",
+                      "--out", str(tmp_path / "out"), "--node-timeout", "20")
+        wall = time.monotonic() - t0
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    w1, w2, w3 = bed.worker_addrs
+    assert f"campaign: node {w3} did not answer within 20 s" in r.stdout and "skipped" in r.stdout, r.stdout[-3000:]
+    rows = _rows(tmp_path / "out")
+    assert len(rows) == 5 and all(x["status"] == "completed" for x in rows.values()), rows
+    assert {x["node"] for x in rows.values()} == {w1, w2}, rows
+    assert wall < 300, f"the campaign took {wall:.0f} s: it waited for the node it could not reach"
+    # the profile was on the links: the relay dropped frames on the way (5 % loss)
+    counts = bed.relay["forwarded_dropped"]
+    assert sum(d for _, d in counts.values()) > 0 and counts["p0>p1"][0] > 0, counts

@@ -3,7 +3,7 @@
 
 - On hosts whose kernel has it, Linux ``tc netem`` on each host's interface (:func:`netem_command`;
   ``python -m tiltrotor_ros.tools.link netem apply|clear``).
-- Where it has not (this machine's kernel has no sch_netem), :class:`Relay`: a user-space bridge between two
+- Where it has not (a kernel without sch_netem), :class:`Relay`: a user-space bridge between two (or more)
   interfaces of a namespace in the middle. It takes every frame that arrives on one side and sends it out on the
   other after the profile's delay (normal, its mean the latency, its standard deviation the jitter, never
   negative), its serialisation time at the bandwidth, in arrival order (a frame never overtakes another, as on
@@ -93,27 +93,32 @@ def netem_command(profile: LinkProfile, dev: str) -> list[str]:
 
 
 class Relay:
-    """A user-space link between interfaces ``a`` and ``b`` (of this process's network namespace, without
-    addresses, set promiscuous) with ``profile`` each way. ``stats``: frames forwarded and dropped per
-    direction ("a>b", "b>a")."""
+    """A user-space link between the interfaces ``ports`` (two or more, of this process's network namespace, without
+    addresses, set promiscuous) with ``profile`` on every path between two of them. With more than two it is a
+    learning switch: a frame for a station it has seen goes out on that station's port only, any other (broadcast,
+    multicast, a station not seen yet) on every other port, each copy delayed, serialised and dropped on its own.
+    ``stats``: frames forwarded and dropped per direction ("a>b")."""
 
-    def __init__(self, a: str, b: str, profile: LinkProfile, seed: int = 0):
+    def __init__(self, ports, profile: LinkProfile, seed: int = 0):
+        ports = list(ports)
+        if len(ports) < 2 or len(set(ports)) != len(ports):
+            raise ValueError(f"a relay joins two or more different interfaces, not {ports}")
         self.profile = profile
         self.rng = np.random.default_rng(seed)
         self.socks = {}
-        for name in (a, b):
+        for name in ports:
             s = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(_ETH_P_ALL))
             s.bind((name, 0))
             s.setblocking(False)
             self.socks[name] = s
-        self.a, self.b = a, b
-        self.queues: dict[str, list] = {a: [], b: []}       # by the interface the frames go out on: (due, n, frame)
-        self.last_due = {a: 0.0, b: 0.0}
-        self.stats = {f"{a}>{b}": [0, 0], f"{b}>{a}": [0, 0]}
+        self.ports = ports
+        self.queues: dict[str, list] = {p: [] for p in ports}   # by the interface the frames go out on
+        self.last_due = dict.fromkeys(ports, 0.0)
+        self.stats = {f"{a}>{b}": [0, 0] for a in ports for b in ports if a != b}
+        self.stations: dict[bytes, str] = {}                     # MAC address -> the port it was seen on
         self._n = 0
 
     def _arrive(self, src: str, frame: bytes, now: float) -> None:
-        dst = self.b if src == self.a else self.a
         if len(frame) > 42 and frame[12:14] == b"\x08\x00" and frame[23] == 17 and not (
                 (frame[20] & 0x1F) << 8 | frame[21]):
             # IPv4 UDP (its first fragment: the one with the UDP header): a veth hands the sender's frames over
@@ -121,6 +126,13 @@ class Relay:
             # without one (0: none, allowed in IPv4)
             off = 14 + (frame[14] & 0x0F) * 4
             frame = frame[:off + 6] + b"\x00\x00" + frame[off + 8:]
+        if not frame[6] & 1:
+            self.stations[frame[6:12]] = src
+        known = self.stations.get(frame[0:6]) if not frame[0] & 1 else None
+        for dst in ([known] if known is not None and known != src else [p for p in self.ports if p != src]):
+            self._send_later(src, dst, frame, now)
+
+    def _send_later(self, src: str, dst: str, frame: bytes, now: float) -> None:
         key = f"{src}>{dst}"
         p = self.profile
         if self.rng.random() * 100.0 < p.loss_percent:

@@ -43,6 +43,51 @@ def _ip(*args):
         raise RuntimeError(f"ip {' '.join(args)}: {r.stderr.strip()}")
 
 
+#: turns off transmit checksum offload on an interface (ethtool -K DEV tx off, through SIOCETHTOOL with
+#: ETHTOOL_STXCSUM): run in the interface's namespace
+_TX_CSUM_OFF = ("import array, fcntl, socket, struct, sys\n"
+                "value = array.array('I', [0x17, 0])\n"
+                "req = struct.pack('16sP', sys.argv[1].encode(), value.buffer_info()[0])\n"
+                "sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\n"
+                "fcntl.ioctl(sock.fileno(), 0x8946, req)\n")
+
+
+def _tx_checksum_off(ns: str, dev: str) -> None:
+    """Make ``dev`` of ``ns`` send TCP and UDP with their checksums computed: a veth leaves them to the receiving
+    hardware, which the user-space relay is not (it resends the frame as it read it)."""
+    r = subprocess.run(["ip", "netns", "exec", ns, sys.executable, "-c", _TX_CSUM_OFF, dev], capture_output=True,
+                       text=True, timeout=30)
+    if r.returncode != 0:
+        raise RuntimeError(f"cannot turn off checksum offload on {dev} in {ns}: {r.stderr.strip()[-300:]}")
+
+
+def _start_relay(ns: str, ports: list[str], profile: str, seed: int) -> subprocess.Popen:
+    """The user-space relay of graph/link.py between ``ports`` of namespace ``ns`` (set up and promiscuous)."""
+    for dev in ports:
+        _ip("-n", ns, "link", "set", dev, "up", "promisc", "on")
+    relay = subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "tiltrotor_ros.tools.link", "relay",
+                              "--profile", profile, "--between", ",".join(ports), "--seed", str(seed)],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    line = relay.stderr.readline()
+    if "relaying" not in line:
+        relay.wait(timeout=10)
+        raise RuntimeError(f"the relay did not start: {line.strip()} {relay.stderr.read().strip()}")
+    return relay
+
+
+def _stop_relay(relay: subprocess.Popen | None) -> dict:
+    """Stop a relay of :func:`_start_relay`: its counts ({} when there are none)."""
+    if relay is None or relay.poll() is not None:
+        return {}
+    relay.send_signal(signal.SIGTERM)
+    try:
+        out, _ = relay.communicate(timeout=10)
+        return json.loads(out.strip().splitlines()[-1]) if out.strip() else {}
+    except (subprocess.TimeoutExpired, ValueError):
+        relay.kill()
+        return {}
+
+
 @contextmanager
 def linked_hosts(profile: str | None, prefix: str = "trlink", seed: int = 0):
     """A :class:`Testbed` with the relay running ``profile`` (a name of params/links/ or a file) between the two
@@ -72,24 +117,10 @@ def linked_hosts(profile: str | None, prefix: str = "trlink", seed: int = 0):
         if profile is None:
             yield tb
             return
-        for dev in ("vRw", "vRn"):
-            _ip("-n", r, "link", "set", dev, "up", "promisc", "on")
-        relay = subprocess.Popen(["ip", "netns", "exec", r, sys.executable, "-m", "tiltrotor_ros.tools.link", "relay",
-                                  "--profile", profile, "--between", "vRw,vRn", "--seed", str(seed)],
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        line = relay.stderr.readline()
-        if "relaying" not in line:
-            relay.wait(timeout=10)
-            raise RuntimeError(f"the relay did not start: {line.strip()} {relay.stderr.read().strip()}")
+        relay = _start_relay(r, ["vRw", "vRn"], profile, seed)
         yield tb
     finally:
-        if relay is not None and relay.poll() is None:
-            relay.send_signal(signal.SIGTERM)
-            try:
-                out, _ = relay.communicate(timeout=10)
-                tb.relay = json.loads(out.strip().splitlines()[-1]) if out.strip() else {}
-            except (subprocess.TimeoutExpired, ValueError):
-                relay.kill()
+        tb.relay = _stop_relay(relay)
         for ns in made:
             subprocess.run(["ip", "netns", "del", ns], capture_output=True)
 
@@ -102,7 +133,8 @@ HEAD_HOST = 10
 @dataclass
 class ClusterBed:
     """The namespaces of :func:`cluster_hosts`: the head's and each worker's, with their addresses, and the one in
-    the middle that joins them (a kernel bridge)."""
+    the middle that joins them (a kernel bridge, or the relay of a link profile); ``relay``: the relay's counts,
+    once it has stopped."""
 
     head: str
     workers: list[str]
@@ -110,6 +142,11 @@ class ClusterBed:
     head_addr: str
     worker_addrs: list[str]
     scratch: list = field(default_factory=list)     # directories removed with the testbed
+    relay: dict = field(default_factory=dict)
+
+    def cut(self, worker: int) -> None:
+        """Take worker ``worker``'s (0-based) link down: the node stays up, nothing reaches it."""
+        _ip("-n", self.workers[worker], "link", "set", "v0", "down")
 
     def namespaces(self) -> list[str]:
         """Every namespace of the testbed, the head's first."""
@@ -117,33 +154,48 @@ class ClusterBed:
 
 
 @contextmanager
-def cluster_hosts(n_workers: int, prefix: str = "trray"):
-    """A :class:`ClusterBed`: a head and ``n_workers`` worker namespaces, each joined by a veth pair to a bridge in
-    a namespace in the middle (addresses CLUSTER_NET.10, .11, ...); everything, and every process left in those
-    namespaces, removed afterwards. Nothing touches the machine's own interfaces. Needs root and iproute2."""
+def cluster_hosts(n_workers: int, profile: str | None = None, prefix: str = "trray", seed: int = 0):
+    """A :class:`ClusterBed`: a head and ``n_workers`` worker namespaces, each joined by a veth pair to a namespace
+    in the middle (addresses CLUSTER_NET.10, .11, ...), where a kernel bridge joins them, or (``profile``: a name of
+    params/links/ or a file) the relay of graph/link.py with that profile on every path; everything, and every
+    process left in those namespaces, removed afterwards. Nothing touches the machine's own interfaces. Needs root
+    and iproute2."""
     if os.geteuid() != 0:
         raise RuntimeError("the cluster testbed makes network namespaces: run it as root")
     tag = os.getpid() % 100000
     names = [f"{prefix}-h{tag}"] + [f"{prefix}-w{i}{tag}" for i in range(1, n_workers + 1)]
     addrs = [f"{CLUSTER_NET}.{HEAD_HOST + i}" for i in range(n_workers + 1)]
     middle = f"{prefix}-m{tag}"
-    made, bed = [], None
+    made, bed, relay = [], None, None
     try:
         for ns in (middle, *names):
             _ip("netns", "add", ns)
             made.append(ns)
             _ip("-n", ns, "link", "set", "lo", "up")
-        _ip("-n", middle, "link", "add", "br0", "type", "bridge")
-        _ip("-n", middle, "link", "set", "br0", "up")
-        for i, (ns, addr) in enumerate(zip(names, addrs)):
-            _ip("link", "add", "v0", "netns", ns, "type", "veth", "peer", "name", f"p{i}", "netns", middle)
-            _ip("-n", middle, "link", "set", f"p{i}", "master", "br0")
-            _ip("-n", middle, "link", "set", f"p{i}", "up")
+        if profile is None:
+            _ip("-n", middle, "link", "add", "br0", "type", "bridge")
+            _ip("-n", middle, "link", "set", "br0", "up")
+        else:
+            subprocess.run(["ip", "netns", "exec", middle, "sysctl", "-qw", "net.ipv6.conf.all.disable_ipv6=1"],
+                           capture_output=True)
+        ports = [f"p{i}" for i in range(len(names))]
+        for ns, addr, port in zip(names, addrs, ports):
+            _ip("link", "add", "v0", "netns", ns, "type", "veth", "peer", "name", port, "netns", middle)
+            if profile is None:
+                _ip("-n", middle, "link", "set", port, "master", "br0")
+                _ip("-n", middle, "link", "set", port, "up")
             _ip("-n", ns, "addr", "add", f"{addr}/24", "dev", "v0")
             _ip("-n", ns, "link", "set", "v0", "up")
+            if profile is not None:
+                _tx_checksum_off(ns, "v0")
+        if profile is not None:
+            relay = _start_relay(middle, ports, profile, seed)
         bed = ClusterBed(names[0], names[1:], middle, addrs[0], addrs[1:])
         yield bed
     finally:
+        counts = _stop_relay(relay)
+        if bed is not None:
+            bed.relay = counts
         for ns in made:
             kill_namespace(ns)
             subprocess.run(["ip", "netns", "del", ns], capture_output=True)
@@ -192,7 +244,8 @@ def start_ray(bed: ClusterBed, root, home, worker_cpus: int = 1, mounts: dict | 
     (:func:`_in_ns`; made after env.sh, before ray start). The environment to run the campaign's driver with (in
     ``bed.head``)."""
     root, home = Path(root), Path(home)
-    base = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    base = {k: v for k, v in os.environ.items() if not k.startswith("RAY_") and k not in (
+        "ROS_DOMAIN_ID", "TILTROTOR_DOMAIN_LOCK_FD")}       # each node's env.sh reserves a domain of its own
     base.update(RAY_USAGE_STATS_ENABLED="0", RAY_AUTH_MODE="token")
     env_sh = f"source {shlex.quote(str(root / 'scripts' / 'env.sh'))} >/dev/null"
     nodes = [("head", bed.head, bed.head_addr)] + [(f"worker{i + 1}", ns, a)

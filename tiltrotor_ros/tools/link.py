@@ -8,8 +8,8 @@
                                              [--trajectory a_figure_eight]              (as root; scripts/link.sh)
 
 netem: the profile as Linux tc netem on the outgoing side of DEV (each host delays what it sends; run it on both).
-relay: the user-space link where the kernel has no netem: it bridges two interfaces of this network namespace,
-each way through the profile, until SIGINT/SIGTERM, then prints its counts as one JSON line.
+relay: the user-space link where the kernel has no netem: it bridges two (or more: a learning switch) interfaces of
+this network namespace, each way through the profile, until SIGINT/SIGTERM, then prints its counts as one JSON line.
 study: the mission flown on two hosts of this machine (network namespaces, graph/testbed.py) over each profile,
 in lockstep and in real time: report.md, summary.json and links.png in DIR (default bags/links_<date-time>/),
 each run's directory under runs/.
@@ -41,9 +41,10 @@ def main(argv=None) -> int:
     ne.add_argument("action", choices=("apply", "clear"))
     ne.add_argument("--profile", help="apply: a name of params/links/ or a profile file")
     ne.add_argument("--dev", required=True, help="the interface towards the other host")
-    re_ = sub.add_parser("relay", help="bridge two interfaces of this namespace through a profile (user space)")
+    re_ = sub.add_parser("relay", help="bridge two or more interfaces of this namespace through a profile (user "
+                         "space; with more than two, a learning switch)")
     re_.add_argument("--profile", required=True, help="a name of params/links/ or a profile file")
-    re_.add_argument("--between", required=True, help="IF_A,IF_B: the two interfaces to bridge")
+    re_.add_argument("--between", required=True, help="IF_A,IF_B[,...]: the interfaces to bridge")
     re_.add_argument("--seed", type=int, default=0, help="seed of the delays and losses")
     st = sub.add_parser("study", help="fly the mission over each profile, lockstep and real time (as root)")
     st.add_argument("--out", type=Path, help="output directory (default bags/links_<date-time>/)")
@@ -93,18 +94,18 @@ def _netem(args) -> int:
 
 def _relay(args) -> int:
     names = [x.strip() for x in args.between.split(",") if x.strip()]
-    if len(names) != 2 or names[0] == names[1]:
-        raise ParameterError(f"--between {args.between}: give two different interfaces, IF_A,IF_B")
+    if len(names) < 2 or len(set(names)) != len(names):
+        raise ParameterError(f"--between {args.between}: give two or more different interfaces, IF_A,IF_B[,...]")
     profile = load_link(args.profile)
     try:
-        relay = Relay(names[0], names[1], profile, seed=args.seed)
+        relay = Relay(names, profile, seed=args.seed)
     except OSError as exc:
         raise ParameterError(f"--between {args.between}: cannot open the interfaces ({exc.strerror}); they must "
                              "exist in this network namespace, and raw sockets need root") from None
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda s, f: stop.append(s))
-    print(f"link: relaying {names[0]} <-> {names[1]} as {profile.name}", file=sys.stderr, flush=True)
+    print(f"link: relaying {' <-> '.join(names)} as {profile.name}", file=sys.stderr, flush=True)
     stats = relay.run(until=lambda: bool(stop))
     print(json.dumps({"profile": profile.as_dict(), "forwarded_dropped": stats}), flush=True)
     return 0
