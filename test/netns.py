@@ -90,3 +90,25 @@ TALKER = textwrap.dedent("""
         rclpy.spin_once(node, timeout_sec=0.05)
     rclpy.try_shutdown()
 """)
+
+
+@contextmanager
+def captured():
+    """Count frames on the machine's own interfaces while the block runs (CAPTURE; a TALKER's second of DDS on
+    loopback first, which the capture must see): a dict filled on exit with lo (RTPS frames on loopback), rtps (on
+    the other interfaces), testbed (frames of 192.0.2.0/24 there) and frames (all frames there)."""
+    import sys
+
+    counts = {}
+    cap = subprocess.Popen([sys.executable, "-c", CAPTURE], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)
+    try:
+        assert cap.stdout.readline().strip() == "ready", cap.stderr.read()
+        subprocess.run([sys.executable, "-c", TALKER], check=True, capture_output=True, timeout=60)
+        yield counts
+        cap.stdin.close()
+        lo, rtps, frames, testbed = map(int, cap.stdout.readline().split())
+        counts.update(lo=lo, rtps=rtps, frames=frames, testbed=testbed)
+    finally:
+        cap.kill()
+        cap.wait(timeout=10)

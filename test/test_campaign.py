@@ -430,3 +430,60 @@ def test_a_local_ray_writes_no_token_into_the_home(tmp_path):
     shutil.rmtree(f"/tmp/trtok-{os.getpid()}", ignore_errors=True)
     assert r.returncode == 0 and "task 42" in r.stdout, r.stdout[-2000:] + r.stderr[-3000:]
     assert not (home / ".ray").exists(), sorted(str(p) for p in home.rglob("*"))
+
+
+def test_a_checkout_is_known_by_its_commit_and_its_uncommitted_changes(tmp_path):
+    from tiltrotor_ros.graph.engine import checkout_id
+
+    repo = tmp_path / "repo"
+    (repo / "scripts").mkdir(parents=True)
+    assert checkout_id(repo) == {"checkout": False, "commit": None, "changes": None}     # no scripts/env.sh
+    (repo / "scripts" / "env.sh").write_text("# env\n")
+    assert checkout_id(repo) == {"checkout": True, "commit": None, "changes": None}      # not a git checkout
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run(git + ["init", "-q"], check=True)
+    subprocess.run(git + ["add", "."], check=True)
+    subprocess.run(git + ["commit", "-q", "-m", "one"], check=True)
+    head = subprocess.run(git + ["rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+    assert checkout_id(repo) == {"checkout": True, "commit": head, "changes": None}
+    (repo / "scripts" / "env.sh").write_text("# env, edited\n")
+    a = checkout_id(repo)
+    (repo / "scripts" / "env.sh").write_text("# env, edited otherwise\n")
+    b = checkout_id(repo)
+    assert a["commit"] == b["commit"] == head and None not in (a["changes"], b["changes"])
+    assert a["changes"] != b["changes"], "two different edits of the same commit look alike"
+
+
+def test_a_staged_flight_is_taken_only_when_it_finished_and_never_over_a_finished_run(tmp_path):
+    from tiltrotor_ros.graph.engine import FLIGHTS, _adopt_staged, read_record
+
+    runs = tmp_path / "runs"
+
+    def flight(mid, n, status):
+        d = runs / FLIGHTS / f"{mid}-{n}"
+        d.mkdir(parents=True)
+        (d / "mission.json").write_text(json.dumps({"id": mid, "flight": n, "status": status}))
+
+    flight("m", 1, "interrupted")
+    flight("m", 2, "running")
+    flight("m-b", 1, "completed")          # another mission whose id starts with this one's
+    _adopt_staged(runs, "m", finished_only=True)
+    assert read_record(runs / "m") is None                    # the newest flight of m is still running
+    _adopt_staged(runs, "m", finished_only=False)            # the driver gives it up: taken as it is
+    assert read_record(runs / "m")["flight"] == 2 and read_record(runs / "m-b") is None
+    flight("m", 3, "completed")
+    _adopt_staged(runs, "m", finished_only=True)
+    assert read_record(runs / "m")["flight"] == 3
+    flight("m", 4, "completed")
+    _adopt_staged(runs, "m", finished_only=True)             # m has a finished run: kept
+    assert read_record(runs / "m")["flight"] == 3
+    _adopt_staged(runs, "m-b", finished_only=True)
+    assert read_record(runs / "m-b")["status"] == "completed"
+
+
+def test_the_cluster_costs_tool_refuses_bad_input_before_it_makes_anything(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "tiltrotor_ros.tools.cluster_costs", "--profiles", "wired,nosuch",
+                        "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stdout + r.stderr
+    said = "link profile nosuch: no such file" if os.geteuid() == 0 else "run this as root"
+    assert said in r.stderr and "Traceback" not in r.stderr and not (tmp_path / "out").exists(), r.stderr

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from netns import CAPTURE, NEEDS_ROOT, TALKER
+from netns import NEEDS_ROOT, captured
 
 pytestmark = [NEEDS_ROOT, pytest.mark.full]
 
@@ -36,6 +36,13 @@ def _campaign(env, ns, *args, timeout=600):
 def _rows(out: Path) -> dict:
     with open(out / "campaign.csv") as f:
         return {r["id"]: r for r in csv.DictReader(f)}
+
+
+def _nothing_outside(seen: dict) -> None:
+    """Nothing of the cluster (its addresses, DDS) on the machine's own interfaces; the capture saw DDS on
+    loopback, so it sees frames."""
+    assert seen["lo"] > 0, "the capture saw no RTPS on loopback: it would miss traffic"
+    assert seen["rtps"] == 0 and seen["testbed"] == 0, seen
 
 
 def _listening() -> set:
@@ -71,18 +78,9 @@ def test_a_campaign_flies_on_both_workers_as_on_one_node_and_nothing_leaves_the_
     outdir.mkdir()
     env = start(mounts={1: [(None, str(outdir))]})    # worker 2 does not see the campaign's directory
     during = _listening()
-    cap = subprocess.Popen([sys.executable, "-c", CAPTURE], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                           stderr=subprocess.PIPE, text=True)
-    try:
-        assert cap.stdout.readline().strip() == "ready", cap.stderr.read()
-        subprocess.run([sys.executable, "-c", TALKER], check=True, capture_output=True, timeout=60)
+    with captured() as seen:
         r = _campaign(env, bed.head, "smoke", "--address", f"{bed.head_addr}:6379", "--cpus-per-mission", "1",
                       "--out", str(outdir / "two"))
-        cap.stdin.close()
-        lo, rtps, frames, testbed_frames = map(int, cap.stdout.readline().split())
-    finally:
-        cap.kill()
-        cap.wait(timeout=10)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     one = subprocess.run([str(ROOT / "scripts" / "campaign.sh"), "smoke", "--cpus-per-mission", "1", "--out",
                           str(tmp_path / "one")], capture_output=True, text=True, timeout=600, cwd=ROOT)
@@ -101,8 +99,7 @@ def test_a_campaign_flies_on_both_workers_as_on_one_node_and_nothing_leaves_the_
         assert float(row["position_rmse_norm_m"]) == float(one_rows[mid]["position_rmse_norm_m"]), mid
     assert not (outdir / "two" / "runs" / ".flights").exists()
     # nothing of the cluster on the machine's own interfaces; the capture saw DDS on loopback, so it sees frames
-    assert lo > 0, "the capture saw no RTPS on loopback: it would miss traffic"
-    assert rtps == 0 and testbed_frames == 0, (rtps, testbed_frames, frames)
+    _nothing_outside(seen)
     assert during == before, f"listening on the machine's own addresses while Ray ran: {sorted(during - before)}"
 
 
@@ -133,13 +130,36 @@ def _running_on(runs: Path, node: str, since: float):
 
 
 def test_a_worker_lost_mid_mission_and_a_driver_killed_lose_nothing_and_fly_nothing_twice(tmp_path, cluster):
-    from tiltrotor_ros.graph import testbed
-
     bed, start = cluster
     env = start()
     out = tmp_path / "out"
     args = ["smoke", "--address", f"{bed.head_addr}:6379", "--cpus-per-mission", "1", "--out", str(out)]
     cmd = ["ip", "netns", "exec", bed.head, str(ROOT / "scripts" / "campaign.sh"), *args]
+
+    with captured() as seen:
+        lost, kept, text, code = _kill_the_driver_then_a_worker(bed, env, cmd, out)
+    _nothing_outside(seen)
+    assert code == 0, text[-4000:]
+    rows = _rows(out)
+    assert len(rows) == 5 and all(r["status"] == "completed" for r in rows.values()), rows
+    for mid, started in kept.items():          # kept from before the kill, not flown again
+        assert json.loads((out / "runs" / mid / "mission.json").read_text())["started"] == started
+    rec = json.loads((out / "runs" / lost / "mission.json").read_text())
+    assert rec["node"] == bed.worker_addrs[1] and rec["flight"] == 2, rec
+    assert [x["node"] for x in rec["flights_lost"]] == [bed.worker_addrs[0]], rec
+    assert rows[lost]["flights"] == "2" and all(r["flights"] == "1" for m, r in rows.items() if m != lost)
+    report = (out / "report.md").read_text()
+    assert "## Missions flown again" in report and f"`{lost}`: flight 1 on node {bed.worker_addrs[0]}" in report
+    summary = json.loads((out / "campaign.json").read_text())    # the rerun's: what it kept, what it flew
+    assert summary["from_before"] >= len(kept) and summary["from_before"] + summary["flown_now"] == 5, summary
+    assert not (out / "runs" / ".flights").exists()
+
+
+def _kill_the_driver_then_a_worker(bed, env, cmd, out):
+    """The driver killed once two missions completed; the same command again, and worker 1 killed while it flies
+    one of the remaining missions: (that mission, {mission id: start} of those kept, the rerun's output and exit
+    code)."""
+    from tiltrotor_ros.graph import testbed
 
     # the driver killed once two missions have completed: the same command resumes
     driver = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
@@ -162,19 +182,7 @@ def test_a_worker_lost_mid_mission_and_a_driver_killed_lose_nothing_and_fly_noth
     assert lost is not None, "no mission flew on worker 1 in the rerun"
     testbed.kill_namespace(bed.workers[0])
     text, _ = driver.communicate(timeout=600)
-    assert driver.returncode == 0, text[-4000:]
-    rows = _rows(out)
-    assert len(rows) == 5 and all(r["status"] == "completed" for r in rows.values()), rows
-    for mid, started in kept.items():          # kept from before the kill, not flown again
-        assert json.loads((out / "runs" / mid / "mission.json").read_text())["started"] == started
-    rec = json.loads((out / "runs" / lost / "mission.json").read_text())
-    assert rec["node"] == bed.worker_addrs[1] and rec["flight"] == 2, rec
-    assert [x["node"] for x in rec["flights_lost"]] == [bed.worker_addrs[0]], rec
-    assert rows[lost]["flights"] == "2" and all(r["flights"] == "1" for m, r in rows.items() if m != lost)
-    report = (out / "report.md").read_text()
-    assert "## Missions flown again" in report and f"`{lost}`: flight 1 on node {bed.worker_addrs[0]}" in report
-    assert f"{len(kept)} from before" in text or f"{len(kept)} were kept from before" in report
-    assert not (out / "runs" / ".flights").exists()
+    return lost, kept, text, driver.returncode
 
 
 def _set_cluster_version(env, ns, addr, version) -> None:

@@ -15,7 +15,7 @@ from pathlib import Path
 from tiltrotor_ros.graph.campaign import Campaign
 
 FIRST = ("id", "trajectory", "controller", "seed", "scenario", "override", "status", "reason", "exit_code", "host",
-         "node", "flights", "ros_domain_id", "wall_s")
+         "node", "flights", "ros_domain_id", "wall_s", "cpu_s", "returned_s", "archive_bytes")
 RMSE = "position_rmse_norm_m"                    # added: the norm of summary.position_rmse_m (x, y, z)
 
 
@@ -146,6 +146,9 @@ def report(campaign: Campaign, out: Path, result: dict) -> dict:
                "missions_per_hour": len(now) / wall_now * 3600.0 if now and wall_now > 0 else None,
                "hosts": sorted({r.get("host") for r in flown if r.get("host")}),
                "nodes": sorted({r.get("node") for r in flown if r.get("node")}),
+               "mission_wall_s_median": _median([r.get("wall_s") for r in now]),
+               "mission_cpu_s_median": _median([r.get("cpu_s") for r in now]),
+               "returned_s_median": _median([r.get("returned_s") for r in now]),
                "flown_again": {r["id"]: r["flights_lost"] for r in result["records"].values()
                                if r.get("flights_lost")},
                "verdicts": dict(Counter(r.get("verdict") for r in table if r["status"] == "completed")),
@@ -155,6 +158,11 @@ def report(campaign: Campaign, out: Path, result: dict) -> dict:
     (out / "campaign.json").write_text(json.dumps(summary, indent=2, default=str))
     (out / "report.md").write_text(_markdown(campaign, summary, table, plots))
     return summary
+
+
+def _median(values):
+    v = [x for x in values if isinstance(x, (int, float))]
+    return statistics.median(v) if v else None
 
 
 def _fmt_mm(v):

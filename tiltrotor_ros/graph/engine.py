@@ -6,12 +6,16 @@
   (``RAY_USAGE_STATS_ENABLED=0``) wherever the project starts or joins Ray.
 - **A mission** is a task asking for ``cpus_per_mission`` CPUs (default 2: a 2-core host flies one at a time). It
   runs ``scripts/env.sh`` and the main job (tools/mission.py) of the checkout at the same path on the worker's
-  host, in a session of its own, into runs/<id>/ (mission.log: its output). env.sh reserves a ROS domain on that
-  host (its flock pool), so concurrent missions on a host never share one. The task writes runs/<id>/mission.json
-  (status completed | failed | interrupted | not_flown, the reason, the exit code, host, domain, start and end)
-  and returns it
-  with the summary. A worker that does not see the campaign's directory (no shared file system) flies into a
-  directory of its own and returns the run directory as an archive, unpacked here.
+  host, in a session of its own (mission.log: its output). env.sh reserves a ROS domain on that host (its flock
+  pool), so concurrent missions on a host never share one. The task writes mission.json (status completed |
+  failed | interrupted | not_flown, the reason, the exit code, host, node, flight, domain, start and end, CPU time)
+  and returns it with the summary. A worker that sees the campaign's directory flies into
+  runs/.flights/<id>-<flight>/, which the driver moves to runs/<id>/ when it takes the result; one that does not
+  (no shared file system) flies into a directory of its own and returns the run directory as an archive.
+- **The driver schedules** (:func:`survey`, :func:`_fly_all`): it asks each node who it is before anything
+  flies (refusing a node without the checkout or at another commit, skipping one that does not answer), sends
+  each mission to the least busy node with a free lane, pinned there, and flies a flight lost with its node again
+  on another node (MAX_FLIGHTS), never using that node again.
 - **Stopping.** The first Ctrl-C (or SIGTERM) cancels the missions not started and interrupts the running ones
   (they watch for the campaign's stop file; a worker without the campaign's directory gets ray.cancel's
   KeyboardInterrupt): each gets SIGTERM, stops its graph in order (the bag is finished) and is marked
@@ -28,6 +32,7 @@ import io
 import ipaddress
 import json
 import os
+import resource
 import secrets
 import shutil
 import signal
@@ -152,6 +157,7 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None, flight
     env = {k: v for k, v in os.environ.items() if k not in _NOT_INHERITED}
     log = here / "mission.log"
     interrupted = False
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     with open(log, "w") as out:
         p = subprocess.Popen(["bash", "-c", _SHELL, root, *mission.mission_args(here)], stdout=out,
                              stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, cwd=root,
@@ -177,6 +183,9 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None, flight
                     os.killpg(p.pid, signal.SIGKILL)
                     code = p.wait()
                 break
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    # the CPU time of the mission and every process it waited for (its nodes): this worker runs one task at a time
+    record["cpu_s"] = round(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime, 3)
     text = log.read_text(errors="replace")
     tail = text[-4000:]
     for line in text.splitlines()[:5]:
@@ -889,7 +898,16 @@ def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelle
 
     try:
         rec = ray.get(ref)
+        if rec.get("archive") is not None:
+            rec["archive_bytes"] = len(rec["archive"])
+        # from the end of the flight to its run directory here: the result's way back (and the archive's)
+        t = time.time()
         unpack(rec, runs)
+        rec["returned_s"] = round(time.time() - rec["ended"], 3) if rec.get("ended") else None
+        rec["unpack_s"] = round(time.time() - t, 3)
+        if (runs / m.id / "mission.json").is_file():
+            (runs / m.id / "mission.json").write_text(json.dumps({k: v for k, v in rec.items() if k != "summary"},
+                                                                 indent=2))
     except TaskCancelledError:
         rec = {"id": m.id, "spec": m.as_dict(), "status": "not_flown", "reason": "cancelled before it started",
                "exit_code": None}

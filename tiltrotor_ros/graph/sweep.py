@@ -36,7 +36,7 @@ def as_mission(run, out: Path) -> Mission:
 
 
 def _adopt(out: Path, runs, reuse: bool) -> None:
-    """Runs of ``out`` flown before the engine (a summary.json, no mission.json): kept with ``reuse`` unless they
+    """Runs of ``out`` that the engine did not fly (a summary.json, no mission.json): kept with ``reuse`` unless they
     were interrupted; without it, refused like any existing run (FileExistsError: nothing is overwritten)."""
     for r in runs:
         d = out / "runs" / r.id
