@@ -3,7 +3,8 @@
 # local Ray of this machine only by default (127.0.0.1, no dashboard, no usage statistics), a running
 # cluster with --address. Output: DIR/runs/<id>/, campaign.csv, campaign.json, report.md, plots.
 # Rerun with the same --out to resume (docs/campaigns.md).
-#   scripts/campaign.sh FILE [--out DIR] [--address ADDR] [--cpus-per-mission N] [--retry-failed] [--list]
+#   scripts/campaign.sh FILE [--out DIR] [--address ADDR] [--cpus-per-mission N] [--node-timeout S]
+#                       [--retry-failed] [--list]
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 SETUP_QUIET=1 "$root/scripts/setup.sh" >&2   # shows set-up steps only when they run

@@ -1,14 +1,16 @@
 """Many missions of the main job from one campaign file, on Ray (scripts/campaign.sh; docs/campaigns.md).
 
     python -m tiltrotor_ros.tools.campaign FILE [--out DIR] [--address ADDR] [--cpus-per-mission N]
-        [--num-cpus N] [--retry-failed] [--list]
+        [--num-cpus N] [--node-timeout S] [--retry-failed] [--list]
 
 FILE: a campaign (params/campaigns/*.yaml; the format: graph/campaign.py), a name of params/campaigns/ or a path.
 Every mission is checked before anything flies. Each mission is one Ray task running the main job unchanged (its
 own processes, its own ROS domain) into DIR/runs/<id>/; then DIR/campaign.csv, campaign.json, report.md and plots.
 Without --address, a Ray instance of this machine only (127.0.0.1, no dashboard), ended with the campaign; with
-it, a running Ray cluster (each node set up with the project at the same path). --cpus-per-mission (default 2)
-is each mission's CPU request: a 2-core host flies one at a time.
+it, a running Ray cluster (each node set up with the project at the same path and commit: a node without it, or
+at another commit, another Ray version or a token that is not the cluster's are refused before anything flies; a
+node that does not answer within --node-timeout s is skipped; a flight lost with its node is flown again on
+another). --cpus-per-mission (default 2) is each mission's CPU request: a 2-core host flies one at a time.
 
 Rerunning with the same --out resumes: finished missions (completed, or failed: --retry-failed flies those again)
 are kept, interrupted and not flown ones are flown again. The first Ctrl-C stops the running missions (each
