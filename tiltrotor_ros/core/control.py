@@ -180,6 +180,8 @@ class _Base:
             compiled_kernels()               # compiled (or loaded) now, not in the first tick
 
     def update(self, t: float, s: State, r: Reference) -> JerkCommand:
+        """The jerk-level command at time ``t`` [s] for state ``s`` and reference ``r`` (integrators advanced by
+        the time since the last call; compiled where the inputs are float64 arrays, numpy otherwise)."""
         if self.compiled and _shaped(s, _STATE_VECTORS) and _shaped(r, _REFERENCE_VECTORS):
             dt = 0.0 if self._t is None else max(0.0, float(t - self._t))
             try:
@@ -197,11 +199,15 @@ class _Base:
         return bool(np.any(np.abs(self.e_pi) >= self.lim_p) or np.any(np.abs(self.e_Ri) >= self.lim_R))
 
     def reset(self):
+        """Zero the position and attitude integrators and forget the last call's time."""
         self.e_pi = np.zeros(3)
         self.e_Ri = np.zeros(3)
         self._t = None
 
     def errors(self, t, s: State, r: Reference):
+        """The 24-element error vector (position [m], its integral [m s], velocity [m/s], acceleration [m/s^2],
+        attitude [rad], its integral [rad s], body rate [rad/s], angular acceleration [rad/s^2]) and the step dt
+        [s]; advances and clamps the integrators."""
         R = s.R
         e_p = s.p - r.p
         e_v = s.v - r.v
@@ -219,6 +225,8 @@ class _Base:
         return e, dt
 
     def wrench_rate(self, s: State, j_cmd_W, psi_dot):
+        """From a world jerk command [m/s^3] and an angular jerk [rad/s^3]: the body-frame jerk [m/s^3], angular
+        jerk [rad/s^3], force rate [N/s] and torque rate [N m/s]."""
         R = s.R
         f_B = self.m * R.T @ (s.a - self.g_W)
         f_rate = self.m * R.T @ j_cmd_W - cross(s.omega, f_B)
