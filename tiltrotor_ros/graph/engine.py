@@ -361,11 +361,6 @@ def _check_cluster(address: str) -> None:
                             "environment (source scripts/env.sh; ray start ...), which pins Ray, on the same Python")
 
 
-def node_cpus(ray) -> list[float]:
-    """The CPUs of each live node of the cluster."""
-    return [n["Resources"].get("CPU", 0.0) for n in ray.nodes() if n.get("Alive")]
-
-
 def _node_address() -> str | None:
     """The address this Ray node is known by in its cluster (None outside Ray)."""
     try:
