@@ -56,6 +56,7 @@ setup(
             "step_response = tiltrotor_ros.tools.step_response:main",
             "link = tiltrotor_ros.tools.link:main",
             "campaign = tiltrotor_ros.tools.campaign:main",
+            "cluster_costs = tiltrotor_ros.tools.cluster_costs:main",
         ],
     },
 )

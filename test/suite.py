@@ -18,7 +18,8 @@ Guard. With TILTROTOR_SUITE_GUARD=1 (scripts/test.sh sets it when it runs the wh
 when it took longer than LIMIT_LOOPS calibration loops, the loop timed in the same run, while no test runs: at its
 start and at its end, the median of a few each, and the mean of the two (a single sample of a loaded machine
 varies: beside two CPU hogs one run measured 0.178 s at its start and 0.108 s at its end). That is 12 minutes on
-the machine where one loop took REFERENCE_LOOP_S idle, longer in proportion on a slower or busier one."""
+the machine where one loop took REFERENCE_LOOP_S idle, longer in proportion on a slower or busier one, and never
+less on a faster one (see over_limit)."""
 
 from __future__ import annotations
 
@@ -61,14 +62,16 @@ def calibrate(n: int = 5) -> float:
 
 
 def over_limit(wall_s: float, loop_s: float, limit_loops: float) -> str | None:
-    """Why a run of ``wall_s`` seconds is over the limit when one loop took ``loop_s``; None within it."""
-    allowed = limit_loops * loop_s
+    """Why a run of ``wall_s`` seconds is over the limit when one loop took ``loop_s``; None within it. A loop
+    faster than REFERENCE_LOOP_S counts as REFERENCE_LOOP_S: much of the suite is real time, start-ups and waits,
+    which a faster processor does not shorten, so the limit never falls below the reference machine's."""
+    allowed = limit_loops * max(loop_s, REFERENCE_LOOP_S)
     if wall_s <= allowed:
         return None
     return (f"the default suite took {wall_s / 60:.1f} min, over its limit of {allowed / 60:.1f} min on this machine "
-            f"({limit_loops:.0f} calibration loops of {loop_s:.3f} s; {REFERENCE_LOOP_S} s on the reference machine, "
-            f"where the limit is 12 min): make the slowest tests above shorter or move a long check to the full tier "
-            f"(@pytest.mark.full)")
+            f"({limit_loops:.0f} calibration loops of {max(loop_s, REFERENCE_LOOP_S):.3f} s, measured {loop_s:.3f} s; "
+            f"{REFERENCE_LOOP_S} s on the reference machine, where the limit is 12 min, and never less): make the "
+            "slowest tests above shorter or move a long check to the full tier (@pytest.mark.full)")
 
 
 _CONFIG: dict = {}          # the controller's config (None in a worker)
@@ -201,7 +204,8 @@ def pytest_sessionfinish(session, exitstatus):
     tr = session.config.pluginmanager.get_plugin("terminalreporter")
     say = tr.write_line if tr is not None else print
     if why is None:
-        say(f"suite: {wall / 60:.1f} min, within its limit of {limit * loop / 60:.1f} min on this machine "
+        say(f"suite: {wall / 60:.1f} min, within its limit of {limit * max(loop, REFERENCE_LOOP_S) / 60:.1f} min "
+            f"on this machine "
             f"(calibration loop {loop:.3f} s: {' and '.join(f'{x:.3f}' for x in state['loops'])} s at the start "
             f"and the end)")
     else:

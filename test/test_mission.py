@@ -233,3 +233,33 @@ def test_the_stopped_line_says_what_summary_json_says(short_run):
     # a Ctrl-C after the last tick leaves a completed flight, one before it an incomplete one
     assert report(s).splitlines()[-1].endswith("summary.json says completed: true")
     assert report({**s, "completed": False}).splitlines()[-1].endswith("summary.json says completed: false")
+
+
+def test_waiting_for_the_other_host_ends_when_the_plant_has_flown_and_stops_when_another_node_dies():
+    from tiltrotor_ros.graph.run import GraphStopped, _await_remote
+
+    class Procs:
+        def __init__(self, dead):
+            self._dead = dead
+
+        def dead(self):
+            return self._dead
+
+    class Quiet:
+        def check(self):
+            pass
+
+        def spin_once(self, timeout_sec=0.0):
+            pass
+
+    q = Quiet()
+    remote = ["estimator", "controller"]
+    # the plant ended its flight (it heard the other host's announcements) before this listener did: judged
+    assert _await_remote(None, q, q, Procs(("plant", 0)), remote, set(), 30.0, "192.0.2.2", False) is None
+    # a node that died while waiting stops the run, naming it; so does a plant that failed
+    for dead in (("estimator_local", 1), ("plant", 1), ("plant", -9)):
+        stop = _await_remote(None, q, q, Procs(dead), remote, set(), 30.0, "192.0.2.2", False)
+        assert isinstance(stop, GraphStopped) and stop.kind == "node_died" and dead[0] in str(stop), stop
+    # nobody dies and nobody comes: the other host is named as missing after the timeout
+    stop = _await_remote(None, q, q, Procs(None), remote, {"estimator"}, 0.2, "192.0.2.2", False)
+    assert stop.kind == "peer_missing" and "controller" in str(stop) and "estimator," not in str(stop)

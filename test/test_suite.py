@@ -82,8 +82,15 @@ def test_the_guard_fails_a_run_over_its_limit_and_passes_one_within_it(tmp_path)
     assert r.returncode == 0 and "limit" not in r.stdout, r.stdout
 
 
-def test_the_limit_scales_with_the_calibration_loop():
-    assert over_limit(700.0, 0.1, 7200) is None
-    assert over_limit(721.0, 0.1, 7200) is not None and "12.0 min" in over_limit(721.0, 0.1, 7200)
-    assert over_limit(1400.0, 0.2, 7200) is None                     # a machine half as fast: twice the time
-    assert over_limit(1441.0, 0.2, 7200) is not None
+def test_the_limit_scales_with_the_calibration_loop_and_never_falls_below_the_reference():
+    from suite import REFERENCE_LOOP_S
+
+    at_ref = 7200 * REFERENCE_LOOP_S                                 # 7200 loops of the reference machine
+    assert over_limit(at_ref - 1, REFERENCE_LOOP_S, 7200) is None
+    why = over_limit(at_ref + 1, REFERENCE_LOOP_S, 7200)
+    assert why is not None and f"{at_ref / 60:.1f} min" in why, why
+    assert over_limit(2 * at_ref - 1, 2 * REFERENCE_LOOP_S, 7200) is None   # a machine half as fast: twice the time
+    assert over_limit(2 * at_ref + 1, 2 * REFERENCE_LOOP_S, 7200) is not None
+    # a faster machine keeps the reference's limit (real-time flights and waits do not shorten), not half of it
+    assert over_limit(at_ref - 1, REFERENCE_LOOP_S / 2, 7200) is None
+    assert over_limit(at_ref + 1, REFERENCE_LOOP_S / 2, 7200) is not None

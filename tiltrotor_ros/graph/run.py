@@ -344,12 +344,16 @@ class _Stop(Exception):
 def _await_remote(node, ex, intr, procs, remote, announced, timeout, peers, progress):
     """Spin until every node of ``remote`` (on the other host) announced itself ready; a GraphStopped
     ("peer_missing", naming the nodes and ``peers``) after ``timeout`` s, or ("node_died") if a local node
-    ends meanwhile; None once all are there."""
+    ends meanwhile; None once all are there, or once the plant has ended its flight (exit 0: the plant waits for
+    the same announcements, graph.await_ready, before it flies, so it heard them; this listener's copies can
+    come later than a whole short flight on a loaded machine)."""
     end = time.monotonic() + timeout
     said = False
     while not set(remote) <= announced:
         intr.check()
         dead = procs.dead()
+        if dead == ("plant", 0):
+            return None
         if dead:
             return GraphStopped(f"node {dead[0]} exited with {dead[1]} while waiting for the other host", "node_died",
                                 node=dead[0], exit_code=dead[1])
