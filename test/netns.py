@@ -54,8 +54,10 @@ CAPTURE = textwrap.dedent("""
     lo = other = frames = testbed = 0
     while True:
         r, _, _ = select.select([s, sys.stdin], [], [], 60.0)
-        if sys.stdin in r or not r:
+        if sys.stdin in r:
             break
+        if not r:
+            continue
         frame, addr = s.recvfrom(65535)
         if addr[0] != "lo":
             frames += 1

@@ -487,3 +487,51 @@ def test_the_cluster_costs_tool_refuses_bad_input_before_it_makes_anything(tmp_p
     assert r.returncode == 2, r.stdout + r.stderr
     said = "link profile nosuch: no such file" if os.geteuid() == 0 else "run this as root"
     assert said in r.stderr and "Traceback" not in r.stderr and not (tmp_path / "out").exists(), r.stderr
+
+
+def _ray_worker_above(pid: int) -> int | None:
+    """The Ray worker process (title ray::...) that ``pid`` descends from, or None."""
+    while pid > 1:
+        try:
+            if (Path("/proc") / str(pid) / "cmdline").read_bytes().startswith(b"ray::"):
+                return pid
+            pid = int((Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            return None
+    return None
+
+
+@pytest.mark.serial("ray")
+def test_a_mission_whose_ray_worker_dies_is_flown_again_on_the_same_live_node(tmp_path):
+    f = _campaign(tmp_path, {"name": "crash", "matrix": {"trajectories": ["hop.yaml"], "controllers": ["lqri"],
+                                                         "seeds": [0, 1]}})
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "tiltrotor_ros.tools.campaign", str(f), "--out", str(out),
+                          "--num-cpus", "1", "--cpus-per-mission", "1"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        # the first flight of hop-lqri-s0 in the air: its Ray worker (the mission's parent) killed, the node lives
+        mission = _wait_for(lambda: _pids_naming(out / "runs" / ".flights" / "hop-lqri-s0-1" / "bag"), 240,
+                            "hop-lqri-s0's first flight", p)
+        worker = _ray_worker_above(mission[0])
+        assert worker is not None, mission
+        os.kill(worker, signal.SIGKILL)
+        stdout, stderr = p.communicate(timeout=400)
+    finally:
+        p.kill()
+    assert p.returncode == 0, stdout[-3000:] + stderr[-3000:]
+    rows = _rows(out)
+    assert {i: r["status"] for i, r in rows.items()} == {"hop-lqri-s0": "completed", "hop-lqri-s1": "completed"}
+    rec = json.loads((out / "runs" / "hop-lqri-s0" / "mission.json").read_text())
+    assert rec["flight"] == 2 and len(rec["flights_lost"]) == 1 and rows["hop-lqri-s0"]["flights"] == "2", rec
+    assert rec["node"] == rec["flights_lost"][0]["node"] == "127.0.0.1", rec      # the same node, still alive
+    assert "not used again" not in stdout and "flight 1 of hop-lqri-s0 lost on node 127.0.0.1" in stdout, stdout
+    assert rows["hop-lqri-s1"]["flights"] == "1" and not (out / "runs" / ".flights").exists()
+
+
+def test_a_node_timeout_that_is_not_a_number_of_seconds_is_refused(tmp_path):
+    f = _campaign(tmp_path, {"name": "t", "matrix": {"trajectories": ["hop.yaml"]}})
+    for bad in ("0", "-5", "inf", "nan", "1e300"):
+        r = _cli(f, "--out", tmp_path / "out", "--node-timeout", bad, timeout=120)
+        assert r.returncode == 2 and "--node-timeout" in r.stderr and "Traceback" not in r.stderr, (bad, r.stderr)
+        assert not (tmp_path / "out").exists()

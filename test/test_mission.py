@@ -238,12 +238,21 @@ def test_the_stopped_line_says_what_summary_json_says(short_run):
 def test_waiting_for_the_other_host_ends_when_the_plant_has_flown_and_stops_when_another_node_dies():
     from tiltrotor_ros.graph.run import GraphStopped, _await_remote
 
+    class Proc:
+        def __init__(self, code):
+            self.returncode = code
+
+        def poll(self):
+            return self.returncode
+
     class Procs:
-        def __init__(self, dead):
-            self._dead = dead
+        """As graph/processes.py's: processes by name in start order (the plant last), dead() the first ended."""
+
+        def __init__(self, **codes):
+            self.procs = {n: Proc(c) for n, c in codes.items()}
 
         def dead(self):
-            return self._dead
+            return next(((n, p.returncode) for n, p in self.procs.items() if p.returncode is not None), None)
 
     class Quiet:
         def check(self):
@@ -254,12 +263,19 @@ def test_waiting_for_the_other_host_ends_when_the_plant_has_flown_and_stops_when
 
     q = Quiet()
     remote = ["estimator", "controller"]
-    # the plant ended its flight (it heard the other host's announcements) before this listener did: judged
-    assert _await_remote(None, q, q, Procs(("plant", 0)), remote, set(), 30.0, "192.0.2.2", False) is None
+
+    def wait(procs, announced=(), timeout=30.0):
+        return _await_remote(None, q, q, procs, remote, set(announced), timeout, "192.0.2.2", False)
+
+    # the plant ended its flight (it heard the other host's announcements) before this listener did: judged,
+    # also when a node started before it has ended after it
+    assert wait(Procs(recorder=None, plant=0)) is None
+    assert wait(Procs(viz=0, recorder=None, plant=0)) is None
     # a node that died while waiting stops the run, naming it; so does a plant that failed
-    for dead in (("estimator_local", 1), ("plant", 1), ("plant", -9)):
-        stop = _await_remote(None, q, q, Procs(dead), remote, set(), 30.0, "192.0.2.2", False)
-        assert isinstance(stop, GraphStopped) and stop.kind == "node_died" and dead[0] in str(stop), stop
+    for procs, name in ((Procs(estimator_local=1, plant=None), "estimator_local"), (Procs(plant=1), "plant"),
+                        (Procs(plant=-9), "plant")):
+        stop = wait(procs)
+        assert isinstance(stop, GraphStopped) and stop.kind == "node_died" and name in str(stop), stop
     # nobody dies and nobody comes: the other host is named as missing after the timeout
-    stop = _await_remote(None, q, q, Procs(None), remote, {"estimator"}, 0.2, "192.0.2.2", False)
+    stop = wait(Procs(plant=None), announced={"estimator"}, timeout=0.2)
     assert stop.kind == "peer_missing" and "controller" in str(stop) and "estimator," not in str(stop)

@@ -40,7 +40,10 @@ def rows(campaign: Campaign, runs: Path, records: dict) -> list[dict]:
             continue
         row = dict(m.coords())
         row.update({k: rec.get(k) for k in FIRST if k not in row})
-        row["flights"] = len(rec.get("flights_lost") or []) + (1 if rec.get("status") != "not_flown" else 0)
+        flights = rec.get("flights")             # a mission given up, or never flown: its flights so far
+        if flights is None:                      # else the flight that counts is the last one
+            flights = rec.get("flight") or (0 if rec.get("status") == "not_flown" else 1)
+        row["flights"] = flights
         f = runs / m.id / "summary.json"
         summary = json.loads(f.read_text()) if f.is_file() else {}
         scal = _scalars(summary)

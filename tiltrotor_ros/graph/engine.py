@@ -108,15 +108,20 @@ class Board:
     wait for: a task that waits on Ray gives its CPUs back meanwhile, and Ray would start another mission)."""
 
     def __init__(self):
-        self.where = {}
+        self.where, self.shared = {}, {}
 
-    def started(self, mid, host):
-        """Note that mission ``mid`` started on ``host``."""
+    def started(self, mid, host, shared=True):
+        """Note that mission ``mid`` started on ``host`` (``shared``: its worker sees the campaign's directory)."""
         self.where[mid] = host
+        self.shared[mid] = shared
 
     def get(self):
         """The missions started so far: {mission id: host}, a copy."""
         return dict(self.where)
+
+    def unshared(self):
+        """The missions started on a worker that does not see the campaign's directory (no stop file there)."""
+        return {m for m, s in self.shared.items() if not s}
 
 
 STOP = ".campaign-stop"
@@ -163,7 +168,7 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None, flight
                              stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env, cwd=root,
                              start_new_session=True, preexec_fn=_orphan_guard)
         if board is not None:
-            board.started.remote(mission.id, f"{host} {record['node']}")
+            board.started.remote(mission.id, f"{host} {record['node']}", shared)
         while True:
             try:
                 # short waits: the campaign's stop file is seen within 0.2 s, and ray.cancel's KeyboardInterrupt
@@ -177,11 +182,7 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None, flight
             except KeyboardInterrupt:            # stop the mission as SIGTERM stops the main job
                 interrupted = True
                 p.send_signal(signal.SIGTERM)
-                try:
-                    code = p.wait(timeout=120)
-                except subprocess.TimeoutExpired:
-                    os.killpg(p.pid, signal.SIGKILL)
-                    code = p.wait()
+                code = _wait_through_interrupts(p, 120.0)
                 break
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     # the CPU time of the mission and every process it waited for (its nodes): this worker runs one task at a time
@@ -207,6 +208,20 @@ def fly_task(spec: dict, root: str, run_dir: str, token: str, board=None, flight
     return _finish(record, here, shared)
 
 
+def _wait_through_interrupts(p: subprocess.Popen, timeout: float) -> int:
+    """Wait up to ``timeout`` s for ``p`` (its graph stopping, its bag finishing), whatever more KeyboardInterrupts
+    come meanwhile (a second stop must not cut the bag short); then SIGKILL its session."""
+    end = time.monotonic() + timeout
+    while True:
+        try:
+            return p.wait(timeout=max(0.1, end - time.monotonic()))
+        except KeyboardInterrupt:
+            continue
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            return p.wait()
+
+
 def _finish(record, here: Path, shared: bool) -> dict:
     here.mkdir(parents=True, exist_ok=True)
     (here / "mission.json").write_text(json.dumps({k: v for k, v in record.items() if k != "summary"}, indent=2))
@@ -221,19 +236,22 @@ def _finish(record, here: Path, shared: bool) -> dict:
     return record
 
 
-def unpack(record: dict, runs: Path) -> None:
+def unpack(record: dict, runs: Path) -> bool:
     """The run directory of a finished flight into runs/<id>: moved from its staged directory (a worker that sees
-    the campaign's directory), or unpacked from its archive (one that does not)."""
-    staged, data = record.pop("staged", None), record.pop("archive", None)
+    the campaign's directory), or unpacked from its archive (one that does not). False when the staged directory
+    is not here (the worker's copy of the campaign's directory is another file system's)."""
+    staged, data = record.get("staged"), record.pop("archive", None)
     target = runs / record["id"]
     if staged is not None:
-        if Path(staged).is_dir():
-            if target.exists():
-                shutil.rmtree(target)
-            os.replace(staged, target)
-        return
+        if not Path(staged).is_dir():
+            return False
+        record.pop("staged")
+        if target.exists():
+            shutil.rmtree(target)
+        os.replace(staged, target)
+        return True
     if data is None:
-        return
+        return True
     if target.exists():
         shutil.rmtree(target)
     with tarfile.open(fileobj=io.BytesIO(data), mode="r") as tar:
@@ -247,6 +265,7 @@ def unpack(record: dict, runs: Path) -> None:
                     raise CampaignError(f"the run archive of mission {record['id']} holds {member.name!r}, which "
                                         "is not a file or folder of its run directory: not unpacked")
             tar.extractall(runs)
+    return True
 
 
 def read_record(run_dir: Path) -> dict | None:
@@ -431,7 +450,7 @@ def survey(ray, root: Path, cpus_per_mission: float, timeout: float, say=print) 
     refs = {probe.options(scheduling_strategy=NodeAffinitySchedulingStrategy(n["NodeID"], soft=False)).remote(
         str(root)): n for n in able}
     ready, late = ray.wait(list(refs), num_returns=len(refs), timeout=timeout)
-    nodes, problems = {}, []
+    nodes, problems, failed = {}, [], []
     for ref in late:
         n = refs[ref]
         say(f"node {n['NodeManagerAddress']} did not answer within {timeout:g} s (unreachable, or too slow to "
@@ -442,8 +461,9 @@ def survey(ray, root: Path, cpus_per_mission: float, timeout: float, say=print) 
         try:
             info = ray.get(ref)
         except Exception as exc:                        # noqa: BLE001 - a node that failed its probe is not used
-            say(f"node {n['NodeManagerAddress']} failed its probe ({str(exc).strip().splitlines()[0][:200]}): "
-                "skipped")
+            why = str(exc).strip().splitlines()[0][:200]
+            failed.append(f"node {n['NodeManagerAddress']}: {why}")
+            say(f"node {n['NodeManagerAddress']} failed its probe ({why}): skipped")
             continue
         where = f"node {info['node']} (host {info['host']})"
         if not info["checkout"]:
@@ -451,9 +471,11 @@ def survey(ray, root: Path, cpus_per_mission: float, timeout: float, say=print) 
                             "(git clone, scripts/setup.sh)")
         elif here["commit"] and info["commit"] and (info["commit"], info["changes"]) != (
                 here["commit"], here["changes"]):
+            fix = ("check out the same commit on every node (git -C ROOT checkout COMMIT)"
+                   if info["commit"] != here["commit"] else
+                   "commit the changes and check that commit out on every node, or give every node the same ones")
             problems.append(f"{where} has {root} at {_short(info['commit'], info['changes'])}, this checkout is "
-                            f"at {_short(here['commit'], here['changes'])}: check out the same commit on every "
-                            "node (git -C ROOT checkout COMMIT)")
+                            f"at {_short(here['commit'], here['changes'])}: {fix}")
         elif here["commit"] != info["commit"]:
             say(f"{where}: cannot compare its checkout with this one ({_short(info['commit'], None)} there, "
                 f"{_short(here['commit'], None)} here): flying on it anyway")
@@ -461,6 +483,9 @@ def survey(ray, root: Path, cpus_per_mission: float, timeout: float, say=print) 
         nodes[n["NodeID"]] = dict(info, cpus=cpus, lanes=int(cpus // cpus_per_mission + 1e-9))
     if problems:
         raise CampaignError("; ".join(problems))
+    if not nodes and failed:
+        raise CampaignError("no node of the cluster can fly: every probe failed (" + "; ".join(failed) + "); "
+                            "check the project's environment there (scripts/setup.sh)")
     if not nodes:
         raise CampaignError(f"no node of the cluster answered within {timeout:g} s; check the nodes (ray status) "
                             "or give a longer --node-timeout")
@@ -706,8 +731,6 @@ def _adopt_staged(runs: Path, mid: str, finished_only: bool) -> None:
     (completed or failed: its driver ended before it took the result), or with ``finished_only`` False any one
     (a flight its driver is giving up)."""
     current = read_record(runs / mid)
-    if current is not None and current.get("status") in FINISHED:
-        return
     flights = {int(f.name.rsplit("-", 1)[1]): f for f in (runs / FLIGHTS).glob(f"{mid}-*")
                if f.name.rsplit("-", 1)[0] == mid and f.name.rsplit("-", 1)[1].isdigit()}
     if not flights:
@@ -716,6 +739,9 @@ def _adopt_staged(runs: Path, mid: str, finished_only: bool) -> None:
     rec = read_record(newest)
     if rec is None or (finished_only and rec.get("status") not in FINISHED):
         return
+    if current is not None and current.get("status") in FINISHED and not (
+            rec.get("status") in FINISHED and rec.get("started", 0) > current.get("started", 0)):
+        return           # a finished run is replaced only by a later finished flight (--retry-failed)
     target = runs / mid
     if target.exists():
         shutil.rmtree(target)
@@ -750,14 +776,15 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
         prog.show(force=True)
         return {"records": records, "flown": 0, "skipped": prog.skipped, "wall_s": time.monotonic() - t0,
                 "t_start_epoch": t0_epoch, "interrupted": None, "left_running": []}
+    submitted: set[str] = set()
     session = Session(address, num_cpus, say=lambda text: prog.say(f"campaign: {text}"),
                       again="still stopping the running missions (each finishes its bag)")
     try:
         with session:
-            _fly_all(session, todo, out, runs, root, cpus_per_mission, records, prog, node_timeout)
+            _fly_all(session, todo, out, runs, root, cpus_per_mission, records, prog, node_timeout, submitted)
     finally:
         for m in todo:                                 # a task that ended with its worker: said as interrupted
-            if m.id in records:
+            if m.id in records or m.id not in submitted:
                 continue
             _adopt_staged(runs, m.id, finished_only=False)
             rec = read_record(runs / m.id)
@@ -765,7 +792,8 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
                 rec.update(status="interrupted", reason="its Ray worker ended before the mission did")
                 (runs / m.id / "mission.json").write_text(json.dumps(rec, indent=2))
                 records[m.id] = rec
-        shutil.rmtree(runs / FLIGHTS, ignore_errors=True)   # flights given up (lost with their node)
+        if submitted:
+            shutil.rmtree(runs / FLIGHTS, ignore_errors=True)   # flights given up (lost with their node)
         (out / STOP).unlink(missing_ok=True)
     prog.show(force=True)
     if prog.tty:
@@ -776,14 +804,14 @@ def run(missions: list[Mission], out: Path, *, address=None, cpus_per_mission=2.
 
 
 def _fly_all(session: Session, todo: list[Mission], out: Path, runs: Path, root: Path, cpus_per_mission: float,
-             records: dict, prog: Progress, node_timeout: float) -> None:
+             records: dict, prog: Progress, node_timeout: float, submitted: set) -> None:
     """The missions of ``todo`` as tasks of ``session``, until all are collected or a signal stops them. The driver
     schedules: each mission goes to a node of :func:`survey` with a free lane (the least busy), pinned there; a
-    flight lost with its node (the node died, or its worker) is flown again on another node, up to MAX_FLIGHTS
-    flights, and that node is not used again."""
+    flight lost with its node or its worker is flown again, up to MAX_FLIGHTS flights, and a node that died is not
+    used again (a worker that crashed on a live node leaves the node in use). ``submitted``: the ids sent to Ray."""
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
-    ray, stop, address = session.ray, session.stop, session.address
+    ray, stop = session.ray, session.stop
     nodes = survey(ray, root, cpus_per_mission, node_timeout, say=lambda text: prog.say(f"campaign: {text}"))
     runs.mkdir(parents=True, exist_ok=True)       # only now: bad input writes nothing
     (out / STOP).unlink(missing_ok=True)          # an earlier run's stop
@@ -799,6 +827,7 @@ def _fly_all(session: Session, todo: list[Mission], out: Path, runs: Path, root:
     queue = collections.deque((m, 1) for m in todo)
     lost: dict[str, list] = {}                    # mission id -> its flights lost with their node
     running: dict = {}                            # ref -> (mission, node id, flight)
+    retired: dict = {}                            # node id -> its survey answer: the nodes no longer used
     busy = dict.fromkeys(nodes, 0)
 
     def submit():
@@ -808,6 +837,7 @@ def _fly_all(session: Session, todo: list[Mission], out: Path, runs: Path, root:
                 return
             nid = min(free, key=lambda n: (busy[n] / nodes[n]["lanes"], nodes[n]["node"]))
             m, flight = queue.popleft()
+            submitted.add(m.id)
             ref = task.options(scheduling_strategy=NodeAffinitySchedulingStrategy(nid, soft=False)).remote(
                 m.as_dict(), str(root), str(runs / m.id), token, board, flight)
             running[ref] = (m, nid, flight)
@@ -815,30 +845,37 @@ def _fly_all(session: Session, todo: list[Mission], out: Path, runs: Path, root:
 
     def land(ref, cancelled=False):
         m, nid, flight = running.pop(ref)
-        busy[nid] = busy.get(nid, 1) - 1
-        why = _collect(ray, ref, m, records, runs, prog, cancelled=cancelled, lost=lost.get(m.id, []))
-        if why is None:
+        if nid in busy:
+            busy[nid] -= 1
+        got = _collect(ray, ref, m, records, runs, prog, cancelled=cancelled, lost=lost.get(m.id, []))
+        if got is None:
             return
-        node = nodes.pop(nid, None) or {"node": "?", "host": "?"}
-        busy.pop(nid, None)
+        why, node_died = got
+        node = nodes.get(nid) or retired.get(nid) or {"node": "?", "host": "?"}
         lost.setdefault(m.id, []).append({"flight": flight, "node": node["node"], "host": node["host"],
                                           "reason": why})
-        left = len(nodes)
-        prog.say(f"campaign: node {node['node']} (host {node['host']}) lost flight {flight} of {m.id} ({why}): "
-                 f"not used again; {left} node(s) left")
+        if node_died or not _alive(ray, nid):      # a worker that crashed on a live node: the node stays
+            retired[nid] = nodes.pop(nid, node)
+            busy.pop(nid, None)
+            prog.say(f"campaign: node {node['node']} (host {node['host']}) lost flight {flight} of {m.id} ({why}): "
+                     f"not used again; {len(nodes)} node(s) left")
+        else:
+            prog.say(f"campaign: flight {flight} of {m.id} lost on node {node['node']} (host {node['host']}): {why}")
         if flight < MAX_FLIGHTS and nodes:
             queue.appendleft((m, flight + 1))
-        else:
-            _give_up(m, runs, records, prog, lost[m.id],
-                     "no node left to fly it" if not nodes else f"lost with its node in {flight} flights")
+        elif flight >= MAX_FLIGHTS:
+            _give_up(m, runs, records, prog, lost[m.id], f"lost with its node or worker in {flight} flights")
 
     submit()
     prog.show(force=True)
     while (running or queue) and not stop:
-        if not running:                           # queued missions and no node left
+        if not running:                           # queued missions and no node left: not flown (a rerun flies them)
             while queue:
                 m, _ = queue.popleft()
-                _give_up(m, runs, records, prog, lost.get(m.id, []), "no node of the cluster left to fly it")
+                records[m.id] = {"id": m.id, "spec": m.as_dict(), "status": "not_flown", "exit_code": None,
+                                 "reason": "no node of the cluster was left to fly it", "flights": len(
+                                     lost.get(m.id, [])), **({"flights_lost": lost[m.id]} if m.id in lost else {})}
+                prog.say(f"  {m.id}: not flown: no node of the cluster left")
             break
         ready, _ = ray.wait(list(running), num_returns=1, timeout=0.5)
         for ref in ready:
@@ -860,14 +897,14 @@ def _fly_all(session: Session, todo: list[Mission], out: Path, runs: Path, root:
     queue.clear()
     (out / STOP).write_text(f"{signal.Signals(stop[0]).name}\n")   # the running missions see it
     try:
-        begun = ray.get(board.get.remote(), timeout=10)
+        begun, unshared = ray.get([board.get.remote(), board.unshared.remote()], timeout=10)
     except Exception:                                  # noqa: BLE001 - then cancel every one
-        begun = {}
+        begun, unshared = {}, {m.id for m, _, _ in running.values()}
     for ref, (m, _, _) in running.items():
-        # one not started yet does not start; on a cluster, a running one on a worker without the campaign's
-        # directory gets ray.cancel's KeyboardInterrupt (one that sees it has the stop file: a second
-        # interruption would only cut its stopping short)
-        if address is not None or m.id not in begun:
+        # one not started yet does not start; a running one on a worker without the campaign's directory gets
+        # ray.cancel's KeyboardInterrupt; one that sees the directory has the stop file (a cancel as well would
+        # only come as a second interruption while it finishes its bag)
+        if m.id not in begun or m.id in unshared:
             ray.cancel(ref)
     end = time.monotonic() + 180           # a mission stops its graph within seconds (the main job)
     while running and time.monotonic() < end:
@@ -876,9 +913,17 @@ def _fly_all(session: Session, todo: list[Mission], out: Path, runs: Path, root:
             land(ref, cancelled=True)
 
 
+def _alive(ray, node_id: str) -> bool:
+    """Whether Ray counts node ``node_id`` alive (True when it cannot tell)."""
+    try:
+        return any(n["NodeID"] == node_id and n.get("Alive") for n in ray.nodes())
+    except Exception:                                  # noqa: BLE001 - then the node is kept
+        return True
+
+
 def _give_up(m: Mission, runs: Path, records: dict, prog: Progress, lost: list, why: str) -> None:
     rec = {"id": m.id, "spec": m.as_dict(), "status": "failed", "exit_code": None, "reason": why,
-           "flights_lost": lost}
+           "flights": len(lost), "flights_lost": lost}
     (runs / m.id).mkdir(parents=True, exist_ok=True)
     (runs / m.id / "mission.json").write_text(json.dumps(rec, indent=2))
     records[m.id] = rec
@@ -886,10 +931,11 @@ def _give_up(m: Mission, runs: Path, records: dict, prog: Progress, lost: list, 
     prog.say(f"  {m.id}: FAILED: {why}")
 
 
-def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelled=False, lost=()) -> str | None:
+def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelled=False,
+             lost=()) -> tuple[str, bool] | None:
     """Take the result of a finished task into ``records`` (its run directory into runs/<id>); None, or (the
-    flight lost with its node or worker, nothing recorded) what Ray said."""
-    from ray.exceptions import RayError, RayTaskError, TaskCancelledError
+    flight lost with its node or worker, nothing recorded) (what Ray said, whether it says the node died)."""
+    from ray.exceptions import NodeDiedError, RayError, RayTaskError, TaskCancelledError
 
     try:
         rec = ray.get(ref)
@@ -897,15 +943,21 @@ def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelle
             rec["archive_bytes"] = len(rec["archive"])
         # from the end of the flight to its run directory here: the result's way back (and the archive's)
         t = time.time()
-        unpack(rec, runs)
+        if not unpack(rec, runs):
+            rec.update(status="failed", reason=f"its run directory stayed on {rec.get('host')} (node "
+                       f"{rec.get('node')}): {rec.get('staged')} is not in this --out, though that worker "
+                       "took its copy of the campaign's directory for this one")
+            (runs / m.id).mkdir(parents=True, exist_ok=True)
+            (runs / m.id / "mission.json").touch()
         rec["returned_s"] = round(time.time() - rec["ended"], 3) if rec.get("ended") else None
         rec["unpack_s"] = round(time.time() - t, 3)
         if (runs / m.id / "mission.json").is_file():
             (runs / m.id / "mission.json").write_text(json.dumps({k: v for k, v in rec.items() if k != "summary"},
                                                                  indent=2))
     except TaskCancelledError:
-        rec = {"id": m.id, "spec": m.as_dict(), "status": "not_flown", "reason": "cancelled before it started",
-               "exit_code": None}
+        _adopt_staged(runs, m.id, finished_only=False)        # one that had started: what its flight left
+        rec = read_record(runs / m.id) or {"id": m.id, "spec": m.as_dict(), "status": "not_flown",
+                                           "reason": "cancelled before it started", "exit_code": None}
     except RayTaskError as exc:                                  # the engine's task itself raised
         rec = {"id": m.id, "spec": m.as_dict(), "status": "failed", "exit_code": None,
                "reason": f"the Ray task failed: {str(exc).strip().splitlines()[0][:300]}"}
@@ -913,7 +965,7 @@ def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelle
         (runs / m.id / "mission.json").write_text(json.dumps(rec, indent=2))
     except RayError as exc:                                      # the worker died, the node went away
         if not cancelled:
-            return f"{type(exc).__name__}: {str(exc).strip().splitlines()[0][:200]}"
+            return f"{type(exc).__name__}: {str(exc).strip().split('. ')[0][:200]}", isinstance(exc, NodeDiedError)
         rec = {"id": m.id, "spec": m.as_dict(), "status": "interrupted", "exit_code": None,
                "reason": f"stopped, and its node or worker went away: {type(exc).__name__}"}
     rec.pop("summary", None)

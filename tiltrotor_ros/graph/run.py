@@ -351,9 +351,10 @@ def _await_remote(node, ex, intr, procs, remote, announced, timeout, peers, prog
     said = False
     while not set(remote) <= announced:
         intr.check()
-        dead = procs.dead()
-        if dead == ("plant", 0):
+        plant = getattr(procs, "procs", {}).get("plant")
+        if plant is not None and plant.poll() == 0:
             return None
+        dead = procs.dead()
         if dead:
             return GraphStopped(f"node {dead[0]} exited with {dead[1]} while waiting for the other host", "node_died",
                                 node=dead[0], exit_code=dead[1])

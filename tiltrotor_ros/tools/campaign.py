@@ -57,8 +57,8 @@ def main(argv=None) -> int:
     from tiltrotor_ros.graph.campaign import load_campaign
 
     try:
-        if not args.node_timeout > 0:
-            raise ParameterError(f"--node-timeout {args.node_timeout:g}: give a positive number of seconds")
+        if not 0 < args.node_timeout <= 3600:
+            raise ParameterError(f"--node-timeout {args.node_timeout:g}: give a number of seconds in (0, 3600]")
         if not args.cpus_per_mission > 0:
             raise ParameterError(f"--cpus-per-mission {args.cpus_per_mission:g}: give a positive number")
         if args.num_cpus is not None and (args.address or args.num_cpus < 1):
@@ -103,7 +103,8 @@ def main(argv=None) -> int:
           + (f" and {', '.join(s['plots'])}" if s["plots"] else ""))
     again = " ".join(shlex.quote(a) for a in ["scripts/campaign.sh", args.file, "--out", str(out)]
                      + (["--address", args.address] if args.address else [])
-                     + (["--cpus-per-mission", f"{args.cpus_per_mission:g}"] if args.cpus_per_mission != 2 else []))
+                     + (["--cpus-per-mission", f"{args.cpus_per_mission:g}"] if args.cpus_per_mission != 2 else [])
+                     + (["--node-timeout", f"{args.node_timeout:g}"] if args.node_timeout != 60.0 else []))
     if result["left_running"]:
         print(f"campaign: WARNING: processes it started had not ended 60 s after it stopped and were killed: "
               f"{result['left_running']}", file=sys.stderr)

@@ -69,7 +69,6 @@ def main(argv=None) -> int:
     ap.add_argument("--profiles", default="direct,wired,wifi,bad-wifi",
                     help="link profiles of the cluster's paths, comma-separated; direct: a kernel bridge")
     args = ap.parse_args(argv)
-    from tiltrotor_ros.graph import testbed
     from tiltrotor_ros.graph.link import load_link
 
     try:
@@ -77,7 +76,9 @@ def main(argv=None) -> int:
             raise ParameterError("the cluster is made of network namespaces: run this as root")
         if not 1 <= args.workers <= 8:
             raise ParameterError(f"--workers {args.workers}: give 1 to 8")
-        profiles = [p.strip() for p in args.profiles.split(",") if p.strip()]
+        profiles = list(dict.fromkeys(p.strip() for p in args.profiles.split(",") if p.strip()))
+        if not profiles:
+            raise ParameterError(f"--profiles {args.profiles!r}: give one or more of direct and params/links/'s names")
         for p in profiles:
             if p != "direct":
                 load_link(p)
@@ -95,18 +96,11 @@ def main(argv=None) -> int:
     print(f"cluster_costs: [1/{len(profiles) + 1}] one node (a local Ray of {args.workers} CPUs)", flush=True)
     run = _campaign(campaign + ["--num-cpus", str(args.workers)], dict(os.environ), out / "campaigns" / "one_node")
     rows.append(_row("one node", run))
-    for k, prof in enumerate(profiles, start=2):
-        print(f"cluster_costs: [{k}/{len(profiles) + 1}] cluster of {args.workers} workers, {prof}", flush=True)
-        private = out / "campaigns" / f"cluster_{prof}"      # the last worker mounts a private tmpfs over it
-        private.mkdir(parents=True, exist_ok=True)
-        where = private / "campaign"
-        with testbed.cluster_hosts(args.workers, None if prof == "direct" else prof) as bed:
-            t0 = time.monotonic()
-            env = testbed.start_ray(bed, ROOT, out / "homes" / prof, mounts={args.workers - 1: [(None, str(private))]})
-            start_s = time.monotonic() - t0
-            cmd = ["ip", "netns", "exec", bed.head] + campaign + ["--address", f"{bed.head_addr}:{testbed.RAY_PORT}"]
-            run = _campaign(cmd, env, where)
-        rows.append(dict(_row(f"cluster, {prof}", run), ray_start_s=start_s))
+    try:
+        _clusters(args, profiles, campaign, out, rows)
+    except (RuntimeError, subprocess.TimeoutExpired) as exc:
+        print(f"cluster_costs: the cluster could not be made or flown: {str(exc).strip()[-800:]}", file=sys.stderr)
+        return 1
     for r in rows:
         print(f"  {r['config']:<22} exit {r['exit']}, {r['completed']}/{r['missions']} completed in "
               f"{r['campaign_wall_s'] or 0:.0f} s: {r['missions_per_hour'] or 0:.0f} missions/h; mission wall "
@@ -119,6 +113,23 @@ def main(argv=None) -> int:
     (out / "report.md").write_text(_report(summary))
     print(f"wrote {out / 'report.md'}, {out / 'summary.json'}, {out / 'costs.png'}")
     return 0 if all(r["exit"] == 0 for r in rows) else 1
+
+
+def _clusters(args, profiles: list[str], campaign: list[str], out: Path, rows: list) -> None:
+    """The campaign on a cluster of namespaces per profile (module docstring): a row each into ``rows``."""
+    from tiltrotor_ros.graph import testbed
+
+    for k, prof in enumerate(profiles, start=2):
+        print(f"cluster_costs: [{k}/{len(profiles) + 1}] cluster of {args.workers} workers, {prof}", flush=True)
+        private = out / "campaigns" / f"cluster_{prof}"      # the last worker mounts a private tmpfs over it
+        private.mkdir(parents=True, exist_ok=True)
+        with testbed.cluster_hosts(args.workers, None if prof == "direct" else prof) as bed:
+            t0 = time.monotonic()
+            env = testbed.start_ray(bed, ROOT, out / "homes" / prof, mounts={args.workers - 1: [(None, str(private))]})
+            start_s = time.monotonic() - t0
+            cmd = ["ip", "netns", "exec", bed.head] + campaign + ["--address", f"{bed.head_addr}:{testbed.RAY_PORT}"]
+            run = _campaign(cmd, env, private / "campaign")
+        rows.append(dict(_row(f"cluster, {prof}", run), ray_start_s=start_s))
 
 
 def _f(v) -> str:
