@@ -501,6 +501,7 @@ def _ray_worker_above(pid: int) -> int | None:
     return None
 
 
+@pytest.mark.full
 @pytest.mark.serial("ray")
 def test_a_mission_whose_ray_worker_dies_is_flown_again_on_the_same_live_node(tmp_path):
     f = _campaign(tmp_path, {"name": "crash", "matrix": {"trajectories": ["hop.yaml"], "controllers": ["lqri"],
