@@ -46,11 +46,13 @@ def veth_pair(prefix: str, addresses=("192.0.2.1", "192.0.2.2"), default_route_a
 
 
 #: counts, on every interface of this (the root) namespace, UDP frames carrying RTPS (loopback apart from the rest),
-#: frames on the other interfaces, and IPv4 frames there from or to the testbeds' 192.0.2.0/24
+#: frames on the other interfaces, and IPv4 frames there from or to the network whose first three bytes argv[1]
+#: gives (e.g. 198.18.0: the cluster testbed's; none without it)
 CAPTURE = textwrap.dedent("""
     import select, socket, struct, sys
     s = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(0x0003))
     print("ready", flush=True)
+    net = bytes(int(x) for x in sys.argv[1].split(".")) if len(sys.argv) > 1 else None
     lo = other = frames = testbed = 0
     while True:
         r, _, _ = select.select([s, sys.stdin], [], [], 60.0)
@@ -62,7 +64,7 @@ CAPTURE = textwrap.dedent("""
         if addr[0] != "lo":
             frames += 1
         eth = struct.unpack("!H", frame[12:14])[0]
-        if addr[0] != "lo" and eth == 0x0800 and bytes([192, 0, 2]) in (frame[26:29], frame[30:33]):
+        if net and addr[0] != "lo" and eth == 0x0800 and net in (frame[26:29], frame[30:33]):
             testbed += 1
         if eth == 0x0800 and frame[23] == 17:
             payload = frame[14 + (frame[14] & 0x0F) * 4 + 8:]
@@ -95,15 +97,16 @@ TALKER = textwrap.dedent("""
 
 
 @contextmanager
-def captured():
+def captured(net: str | None = None):
     """Count frames on the machine's own interfaces while the block runs (CAPTURE; a TALKER's second of DDS on
     loopback first, which the capture must see): a dict filled on exit with lo (RTPS frames on loopback), rtps (on
-    the other interfaces), testbed (frames of 192.0.2.0/24 there) and frames (all frames there)."""
+    the other interfaces), testbed (frames from or to ``net``, three bytes such as "198.18.0", there) and frames
+    (all frames there)."""
     import sys
 
     counts = {}
-    cap = subprocess.Popen([sys.executable, "-c", CAPTURE], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                           stderr=subprocess.PIPE, text=True)
+    cap = subprocess.Popen([sys.executable, "-c", CAPTURE] + ([net] if net else []), stdin=subprocess.PIPE,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert cap.stdout.readline().strip() == "ready", cap.stderr.read()
         subprocess.run([sys.executable, "-c", TALKER], check=True, capture_output=True, timeout=60)

@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 
 from netns import NEEDS_ROOT, captured
+from tiltrotor_ros.graph.testbed import CLUSTER_NET
 
 pytestmark = [NEEDS_ROOT, pytest.mark.full]
 
@@ -78,7 +79,7 @@ def test_a_campaign_flies_on_both_workers_as_on_one_node_and_nothing_leaves_the_
     outdir.mkdir()
     env = start(mounts={1: [(None, str(outdir))]})    # worker 2 does not see the campaign's directory
     during = _listening()
-    with captured() as seen:
+    with captured(CLUSTER_NET) as seen:
         r = _campaign(env, bed.head, "smoke", "--address", f"{bed.head_addr}:6379", "--cpus-per-mission", "1",
                       "--out", str(outdir / "two"))
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
@@ -136,7 +137,7 @@ def test_a_worker_lost_mid_mission_and_a_driver_killed_lose_nothing_and_fly_noth
     args = ["smoke", "--address", f"{bed.head_addr}:6379", "--cpus-per-mission", "1", "--out", str(out)]
     cmd = ["ip", "netns", "exec", bed.head, str(ROOT / "scripts" / "campaign.sh"), *args]
 
-    with captured() as seen:
+    with captured(CLUSTER_NET) as seen:
         lost, kept, text, code = _kill_the_driver_then_a_worker(bed, env, cmd, out)
     _nothing_outside(seen)
     assert code == 0, text[-4000:]

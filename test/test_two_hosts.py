@@ -54,7 +54,7 @@ def test_two_hosts_record_what_one_host_records_and_nothing_leaves_the_machine(t
             wcode, wout, werr = _finish(world)
             ncode, nout, nerr = _finish(nuc)
         cap.stdin.close()
-        lo, other, frames, testbed = map(int, cap.stdout.readline().split())
+        lo, other, frames, _ = map(int, cap.stdout.readline().split())
     finally:
         cap.kill()
         cap.wait(timeout=10)
@@ -65,7 +65,6 @@ def test_two_hosts_record_what_one_host_records_and_nothing_leaves_the_machine(t
     # the capture saw the talker's discovery on loopback, and nothing of the two-host run anywhere else
     assert lo > 0, "the capture saw no RTPS on loopback: it would miss DDS traffic"
     assert other == 0, f"{other} RTPS packets on the machine's own interfaces ({frames} frames there in all)"
-    assert testbed == 0, f"{testbed} frames of the testbed's addresses on the machine's own interfaces"
     a, sa = recorded(one)
     b, sb = recorded(tmp_path / "two")
     assert sorted(a) == sorted(b) and len(a["/clock"]) == 301

@@ -1,5 +1,5 @@
-"""Hosts on one machine, made of network namespaces (addresses of the 192.0.2.0/24 documentation range; nothing
-touches the machine's own interfaces; needs root and iproute2, RuntimeError saying so).
+"""Hosts on one machine, made of network namespaces (addresses that exist only inside them; nothing touches the
+machine's own interfaces; needs root and iproute2, RuntimeError saying so).
 
 - :func:`linked_hosts`: two hosts, "world" and "nuc" (192.0.2.1 and 192.0.2.2), each joined by a veth pair to a
   namespace in the middle where the user-space relay of graph/link.py bridges the two with a link profile. Used
@@ -125,8 +125,9 @@ def linked_hosts(profile: str | None, prefix: str = "trlink", seed: int = 0):
             subprocess.run(["ip", "netns", "del", ns], capture_output=True)
 
 
-#: the cluster testbed's addresses: the head, then the workers (documentation range, inside the namespaces only)
-CLUSTER_NET = "192.0.2"
+#: the cluster testbed's addresses: the head, then the workers (198.18.0.0/15, the benchmarking range, inside the
+#: namespaces only: a capture on the machine's own interfaces can tell them from the machine's own traffic)
+CLUSTER_NET = "198.18.0"
 HEAD_HOST = 10
 
 
