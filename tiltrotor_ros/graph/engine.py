@@ -941,19 +941,12 @@ def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelle
         rec = ray.get(ref)
         if rec.get("archive") is not None:
             rec["archive_bytes"] = len(rec["archive"])
-        # from the end of the flight to its run directory here: the result's way back (and the archive's)
-        t = time.time()
         if not unpack(rec, runs):
             rec.update(status="failed", reason=f"its run directory stayed on {rec.get('host')} (node "
                        f"{rec.get('node')}): {rec.get('staged')} is not in this --out, though that worker "
                        "took its copy of the campaign's directory for this one")
-            (runs / m.id).mkdir(parents=True, exist_ok=True)
-            (runs / m.id / "mission.json").touch()
+        # from the end of the flight to its run directory here: the result's way back (and the archive's)
         rec["returned_s"] = round(time.time() - rec["ended"], 3) if rec.get("ended") else None
-        rec["unpack_s"] = round(time.time() - t, 3)
-        if (runs / m.id / "mission.json").is_file():
-            (runs / m.id / "mission.json").write_text(json.dumps({k: v for k, v in rec.items() if k != "summary"},
-                                                                 indent=2))
     except TaskCancelledError:
         _adopt_staged(runs, m.id, finished_only=False)        # one that had started: what its flight left
         rec = read_record(runs / m.id) or {"id": m.id, "spec": m.as_dict(), "status": "not_flown",
@@ -961,8 +954,6 @@ def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelle
     except RayTaskError as exc:                                  # the engine's task itself raised
         rec = {"id": m.id, "spec": m.as_dict(), "status": "failed", "exit_code": None,
                "reason": f"the Ray task failed: {str(exc).strip().splitlines()[0][:300]}"}
-        (runs / m.id).mkdir(parents=True, exist_ok=True)
-        (runs / m.id / "mission.json").write_text(json.dumps(rec, indent=2))
     except RayError as exc:                                      # the worker died, the node went away
         if not cancelled:
             return f"{type(exc).__name__}: {str(exc).strip().split('. ')[0][:200]}", isinstance(exc, NodeDiedError)
@@ -971,10 +962,11 @@ def _collect(ray, ref, m: Mission, records, runs: Path, prog: Progress, cancelle
     rec.pop("summary", None)
     if lost:
         rec["flights_lost"] = list(lost)
-        if (runs / m.id / "mission.json").is_file():
-            (runs / m.id / "mission.json").write_text(json.dumps(rec, indent=2))
     if cancelled and rec.get("status") not in ("completed", "not_flown"):
         rec["status"] = "interrupted"
+    if rec["status"] != "not_flown":                  # the record the run directory keeps, as the campaign took it
+        (runs / m.id).mkdir(parents=True, exist_ok=True)
+        (runs / m.id / "mission.json").write_text(json.dumps(rec, indent=2))
     records[m.id] = rec
     prog.running.pop(m.id, None)
     again = f", flight {rec.get('flight')}" if lost else ""

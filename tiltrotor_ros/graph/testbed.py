@@ -149,10 +149,6 @@ class ClusterBed:
         """Take worker ``worker``'s (0-based) link down: the node stays up, nothing reaches it."""
         _ip("-n", self.workers[worker], "link", "set", "v0", "down")
 
-    def namespaces(self) -> list[str]:
-        """Every namespace of the testbed, the head's first."""
-        return [self.head, *self.workers, self.middle]
-
 
 @contextmanager
 def cluster_hosts(n_workers: int, profile: str | None = None, prefix: str = "trray", seed: int = 0):
