@@ -1,10 +1,10 @@
 """Deliberately broken copies of the example controller (examples/se3_controller), for the contract's tests:
 
-    python3 test/broken_node.py late|nan|wrong_type|silent|exit [--ros-args ...]
+    python3 test/broken_node.py late|nan|wrong_type|silent|exit|unclean [--ros-args ...]
 
 late: every answer 60 ms after its tick (a parameter file sets the deadline below that); nan: every wrench rate
 NaN; wrong_type: /nuc/jerk_command published as std_msgs/String; silent: never announces itself; exit: exits
-with 3 at once.
+with 3 at once; unclean: flies as the example does, and exits with 3 when it is stopped.
 """
 
 import math
@@ -52,6 +52,9 @@ def main() -> int:
     finally:
         n.destroy_node()
         rclpy.try_shutdown()
+    if mode == "unclean":
+        print("broken: stopped, exiting with 3", flush=True)
+        return 3
     return 0
 
 

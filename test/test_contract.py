@@ -244,6 +244,23 @@ def test_a_broken_outside_node_stops_the_run_naming_it(tmp_path, hop_file, stric
         assert "broken: exiting with 3" in s["stopped"]["reason"]
 
 
+def test_an_outside_node_that_fails_after_the_flight_is_named(tmp_path, hop_file):
+    """A node that flies the whole trajectory and exits with an error when it is stopped: the flight is whole
+    (completed, judged, the bag finished), the run is not (exit 1, the node and its code named)."""
+    out = tmp_path / "run"
+    r = _mission("--trajectory", hop_file, "--node", f"controller={BROKEN} unclean", "--viz", "off", "--out", out)
+    assert r.returncode == 1, r.stdout[-2000:] + r.stderr[-3000:]
+    stopped = [x for x in r.stdout.splitlines() if x.startswith("STOPPED:")]
+    assert stopped and stopped[0].startswith(f"STOPPED: the outside controller ({BROKEN} unclean) exited with 3 "
+                                             "after the flight's end"), r.stdout[-3000:]
+    assert r.stdout.strip().endswith("summary.json says completed: true"), r.stdout[-3000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["completed"] and s["verdict"] == "tracked" and s["bag_complete"], s
+    assert s["stopped"]["kind"] == "node_died" and s["stopped"]["node"] == "controller"
+    assert s["stopped"]["node_exit_codes"]["controller"] == 3 and "broken: stopped" in s["stopped"]["reason"]
+    assert s["ticks_compared"] == s["ticks_flown"] == 301
+
+
 @pytest.mark.full
 @pytest.mark.serial("ray")
 def test_a_campaign_compares_the_example_with_lqri_and_pid(tmp_path):

@@ -27,8 +27,10 @@ from tiltrotor_ros.bagio.bag import has_footer
 ROOT = Path(__file__).resolve().parents[1]
 HOP = {"name": "hop", "description": "test: a 0.4 m hop with a 30 deg yaw",
        "waypoints": [{"t": 0.0, "position": [0.0, 0.0, 1.0], "rpy_deg": [0, 0, 0]},
-                     {"t": 3.0, "position": [0.4, 0.0, 1.2], "rpy_deg": [0, 0, 30]},
-                     {"t": 15.0, "position": [0.4, 0.0, 1.2]}]}     # long enough to be in flight 2.5 s after
+                     {"t": 3.0, "position": [0.4, 0.0, 1.2], "rpy_deg": [0, 0, 30], "stop": True},
+                     # long enough to be still in flight 2.5 s after the first progress line (which comes 2 s
+                     # after the start) at any speed: the graph runs 9 times faster than real time and more
+                     {"t": 120.0, "position": [0.4, 0.0, 1.2]}]}
 RNG = random.Random(int(os.environ.get("TILTROTOR_TEST_SEED", "0")))
 
 

@@ -202,15 +202,7 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
                     break
                 dead = procs.dead(exclude=("plant",))
                 if dead:
-                    name, code = dead
-                    how = f"was killed by {signal.Signals(-code).name}" if code < 0 else f"exited with {code}"
-                    if name in outside:
-                        stop = GraphStopped(f"the outside {name} ({watch.command(name)}) {how} at t = {sim_t():.2f} s "
-                                            f"of the run{watch.tail(name)}", "node_died", node=name, exit_code=code)
-                        break
-                    who = f"{name} ({', '.join(together)})" if name == "nuc" else name
-                    stop = GraphStopped(f"node {who} {how} at t = {sim_t():.2f} s of the run; its messages are "
-                                        "above", "node_died", node=name, exit_code=code)
+                    stop = _died(*dead, f"at t = {sim_t():.2f} s of the run", outside, watch, together)
                     break
                 if outside:
                     stop = watch.check(started=bool(status))
@@ -259,11 +251,32 @@ def _run(duration, nodes, intr, node_args, plant_args, topics, progress, min_sub
                             "sim.lockstep_deadline_ticks ticks each answered later than sim.lockstep_deadline (its "
                             f"log above says how late); the answers come through {who}"
                             f"{''.join(watch.tail(n) for n in outside)}", "late", node=next(iter(outside), None))
+    if stop is None:
+        # a node that died after the plant's last tick (or exited with an error when stopped): the flight is whole,
+        # but the run is not, e.g. the recorder's bag is not finished
+        stop = next((_died(n, c, f"after the flight's end (t = {sim_t():.2f} s)", outside, watch, together)
+                     for n, c in procs.exit_codes().items()
+                     if n != "plant" and n not in killed and c is not None and c not in STOPPED_CODES), None)
     if stop is not None:
         stop.msgs, stop.wall, stop.killed = msgs, wall, killed
         stop.exit_codes = procs.exit_codes()
         raise stop
     return msgs, wall
+
+
+#: the exit codes of a node that stopped when asked: 0, or the SIGTERM that asked it (the default action of a
+#: program that does not handle it, as a process or as a shell reports it)
+STOPPED_CODES = (0, -signal.SIGTERM, 128 + signal.SIGTERM)
+
+
+def _died(name, code, when, outside, watch, together) -> GraphStopped:
+    """The stop of a node process ``name`` that ended with ``code`` (negative: the signal that killed it) ``when``."""
+    how = f"was killed by {signal.Signals(-code).name}" if code < 0 else f"exited with {code}"
+    if name in outside:
+        return GraphStopped(f"the outside {name} ({watch.command(name)}) {how} {when}{watch.tail(name)}",
+                            "node_died", node=name, exit_code=code)
+    who = f"{name} ({', '.join(together)})" if name == "nuc" else name
+    return GraphStopped(f"node {who} {how} {when}; its messages are above", "node_died", node=name, exit_code=code)
 
 
 def _is_topic_readers(args, i) -> bool:
