@@ -5,8 +5,9 @@ Tiers. ``@pytest.mark.full`` marks a long check (a soak, a sweep of paper size, 
 (``scripts/test.sh --full``) runs those alone; the default run leaves them out.
 
 Turns. The suite runs on pytest-xdist workers (scripts/test.sh: two). A test marked ``@pytest.mark.exclusive``
-(its bound depends on the machine's load: real time, a deliberate CPU hog, a timed relay) runs while no other test
-runs; ``@pytest.mark.serial("name")`` tests run one at a time among those of the same name (the Ray tests look for
+(its bound depends on the machine's load: real time, a deliberate CPU hog, a timed relay; or it checks the whole
+machine, such as what listens on its addresses) runs while no other test runs; ``@pytest.mark.serial("name")``
+tests run one at a time among those of the same name (the Ray tests look for
 Ray processes anywhere on the machine). The turns are flock(2) locks in a directory the controller makes: a
 turnstile that an exclusive test holds while it waits for the room, so that the other worker's next tests queue
 behind it and it is not starved.
@@ -89,7 +90,8 @@ def pytest_addoption(parser):
 def pytest_configure(config):
     config.addinivalue_line("markers", "full: a long check, run by --full (scripts/test.sh --full) instead of the "
                             "default tier")
-    config.addinivalue_line("markers", "exclusive: runs while no other test runs (its bound depends on the load)")
+    config.addinivalue_line("markers", "exclusive: runs while no other test runs (its bound depends on the "
+                            "load, or it checks the machine)")
     config.addinivalue_line("markers", "serial(name): one test at a time among those of the same name")
     if not _controller(config):
         return

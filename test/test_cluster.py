@@ -72,6 +72,7 @@ def cluster(tmp_path):
         yield c
 
 
+@pytest.mark.exclusive        # what listens on the machine's own addresses is the machine's: no other test beside it
 def test_a_campaign_flies_on_both_workers_as_on_one_node_and_nothing_leaves_the_namespaces(tmp_path, cluster):
     bed, start = cluster
     before = _listening()
