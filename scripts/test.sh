@@ -17,6 +17,11 @@ source "$root/scripts/env.sh"
 cd "$root"
 echo "test.sh: ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE"
 workers=$(( $(nproc) < 2 ? $(nproc) : 2 ))
+# one BLAS / OpenMP thread per process: the workers already fill the cores, and a pool of its own in each (the
+# optimisers' linear algebra) oversubscribes them: beside two CPU hogs, two FAST-Hex OCP tests took 134 s with
+# the libraries' own pools and 37 s with one thread each
+export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}" OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}" \
+  MKL_NUM_THREADS="${MKL_NUM_THREADS:-1}"
 # a path (test/..., test/file.py::name) given in place of the whole folder; the value of an option is not one
 paths=0 own_workers=0 prev=""
 for a in "$@"; do
