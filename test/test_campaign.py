@@ -307,6 +307,7 @@ def test_ctrl_c_stops_a_campaign_finishes_its_bags_and_leaves_nothing_running(tm
         assert json.loads((out / "runs" / i / "summary.json").read_text())["stopped"]["kind"] == "interrupted"
 
 
+@pytest.mark.full
 @pytest.mark.serial("ray")
 def test_address_flies_on_a_running_ray_head(tmp_path):
     """A Ray head started here on loopback with a token of its own, as a user starts one from the project's

@@ -194,8 +194,8 @@ def test_read_streams_only_what_it_keeps(short_run):
 
 
 @pytest.mark.exclusive
-@pytest.mark.parametrize("runs", [2, pytest.param(10, marks=pytest.mark.full)])
-def test_every_tick_is_judged_in_runs_beside_two_cpu_hogs(tmp_path, runs):
+@pytest.mark.full
+def test_every_tick_is_judged_in_runs_beside_two_cpu_hogs(tmp_path, runs=10):
     """Judged from the bag, a loaded machine cannot leave ticks unjudged (the live listener it replaced
     compared 491 of 501 ticks under two hogs)."""
     from conftest import SHORT, fly

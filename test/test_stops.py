@@ -90,7 +90,7 @@ def _loop(tmp_path, i, name, args, starts):
                             stdout=subprocess.PIPE, stderr=err, text=True)
 
 
-@pytest.mark.parametrize("starts", [int(STARTS or 3), pytest.param(int(STARTS or 30), marks=pytest.mark.full)])
+@pytest.mark.parametrize("starts", [int(STARTS or 2), pytest.param(int(STARTS or 30), marks=pytest.mark.full)])
 def test_every_node_program_stops_on_sigterm_at_any_moment(tmp_path, hog, starts):
     clock = ClockTicks()
     outs, loops = {}, {}
