@@ -24,7 +24,9 @@ import pytest
 from netns import NEEDS_ROOT, captured
 from tiltrotor_ros.graph.testbed import CLUSTER_NET
 
-pytestmark = [NEEDS_ROOT, pytest.mark.full]
+# alone on the machine: a Ray cluster of one-CPU nodes on two cores, whose start-up and health checks are timed,
+# and the first test compares what listens on the machine's own addresses
+pytestmark = [NEEDS_ROOT, pytest.mark.full, pytest.mark.exclusive]
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -72,7 +74,6 @@ def cluster(tmp_path):
         yield c
 
 
-@pytest.mark.exclusive        # what listens on the machine's own addresses is the machine's: no other test beside it
 def test_a_campaign_flies_on_both_workers_as_on_one_node_and_nothing_leaves_the_namespaces(tmp_path, cluster):
     bed, start = cluster
     before = _listening()
@@ -163,28 +164,32 @@ def _kill_the_driver_then_a_worker(bed, env, cmd, out):
     code)."""
     from tiltrotor_ros.graph import testbed
 
+    # the driver's output goes to a file: a pipe nobody reads while the test waits would stop the driver once full
+    logs = out.parent / "driver-1.log", out.parent / "driver-2.log"
     # the driver killed once two missions have completed: the same command resumes
-    driver = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
-                              start_new_session=True)
+    with open(logs[0], "w") as log:
+        driver = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
+                                  start_new_session=True)
     end = time.monotonic() + 300
     while time.monotonic() < end and len(_completed(out)) < 2:
         time.sleep(0.5)
     os.killpg(driver.pid, signal.SIGKILL)
     driver.wait(timeout=30)
     kept = _completed(out)
-    assert len(kept) >= 2, kept
+    assert len(kept) >= 2, (kept, logs[0].read_text()[-4000:])
 
     # the rerun, and worker 1 lost while it flies one of the remaining missions
     since = time.time()
-    driver = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    with open(logs[1], "w") as log:
+        driver = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
     end, lost = time.monotonic() + 300, None
     while time.monotonic() < end and lost is None and driver.poll() is None:
         lost = _running_on(out / "runs", bed.worker_addrs[0], since)
         time.sleep(0.2)
-    assert lost is not None, "no mission flew on worker 1 in the rerun"
+    assert lost is not None, "no mission flew on worker 1 in the rerun\n" + logs[1].read_text()[-4000:]
     testbed.kill_namespace(bed.workers[0])
-    text, _ = driver.communicate(timeout=600)
-    return lost, kept, text, driver.returncode
+    driver.wait(timeout=600)
+    return lost, kept, logs[1].read_text(), driver.returncode
 
 
 def _set_cluster_version(env, ns, addr, version) -> None:
